@@ -1,0 +1,340 @@
+//! The command line: raw arguments become a validated [`Plan`] before any work starts, and
+//! every error is one line naming the flag or key and the bad value.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use nalgebra::Vector4;
+use serde_json::json;
+
+use crate::config;
+use crate::engine::{self, Engine};
+use crate::output;
+use crate::plan::Plan;
+use crate::progress::Progress;
+use crate::runner;
+use crate::trace;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "ilcsweep",
+    version,
+    about = "Monte Carlo studies of U-model iterative learning control of a 2-DOF arm"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Where the configuration comes from.
+#[derive(Args, Debug, Clone)]
+pub struct ConfigArgs {
+    /// A TOML configuration file (keys in docs/config.md); unset keys take the preset's values.
+    pub config: Option<PathBuf>,
+    /// The base configuration.
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    /// Sets one key, e.g. --set law.rectify=fixed (repeatable; applied in order, after the file).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Number of trials K (sets sim.trials).
+    #[arg(long)]
+    pub trials: Option<u32>,
+    /// Seed of every random draw (sets sim.seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+impl ConfigArgs {
+    /// The validated plan, with `extra` overrides (e.g. sim.arms) applied last.
+    pub fn plan(&self, extra: &[String]) -> anyhow::Result<Plan> {
+        let mut sets = self.sets.clone();
+        if let Some(k) = self.trials {
+            sets.push(format!("sim.trials={k}"));
+        }
+        if let Some(s) = self.seed {
+            sets.push(format!("sim.seed={s}"));
+        }
+        sets.extend_from_slice(extra);
+        let (cfg, _) = config::load(self.config.as_deref(), &self.preset, &sets)?;
+        Ok(Plan::new(cfg)?)
+    }
+}
+
+/// Which engine runs the arms.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Backend {
+    /// The GPU when an adapter is found, otherwise the CPU engine.
+    Auto,
+    /// The GPU engine (wgpu); an error if no adapter is found.
+    Gpu,
+    /// The f64 CPU reference engine.
+    Cpu,
+}
+
+/// Options of the engine.
+#[derive(Args, Debug, Clone)]
+pub struct EngineArgs {
+    /// Engine to run on.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub backend: Backend,
+    /// Arms per GPU chunk (default: as many as the adapter's limits allow).
+    #[arg(long, value_name = "N")]
+    pub chunk_arms: Option<u64>,
+    /// Arms of a GPU run re-run on the f64 CPU engine to check it (0 to skip).
+    #[arg(long, value_name = "N", default_value_t = 8)]
+    pub verify: u64,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// A Monte Carlo run: every arm with its own random initial states.
+    Run {
+        #[command(flatten)]
+        cfg: ConfigArgs,
+        /// Number of arms (sets sim.arms).
+        #[arg(long)]
+        arms: Option<u64>,
+        #[command(flatten)]
+        engine: EngineArgs,
+        /// Output directory.
+        #[arg(long, default_value = "out/run")]
+        out: PathBuf,
+    },
+    /// One arm, every control step: trace.csv.
+    Trace {
+        #[command(flatten)]
+        cfg: ConfigArgs,
+        /// Initial state q1,q2,qd1,qd2 (rad, rad/s): once for every trial, or once per trial
+        /// (+1 after the last with law.reference = next).
+        #[arg(long, value_name = "Q1,Q2,QD1,QD2", required = true)]
+        x0: Vec<String>,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Checks a configuration and prints it resolved, with the stability check and ρ of eq. 16.
+    Validate {
+        #[command(flatten)]
+        cfg: ConfigArgs,
+    },
+}
+
+/// Entry point of the binary.
+pub fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            };
+        }
+    };
+    match dispatch(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn dispatch(cmd: Command) -> anyhow::Result<()> {
+    match cmd {
+        Command::Run {
+            cfg,
+            arms,
+            engine,
+            out,
+        } => cmd_run(&cfg, arms, &engine, &out),
+        Command::Trace { cfg, x0, out } => cmd_trace(&cfg, &x0, &out),
+        Command::Validate { cfg } => cmd_validate(&cfg),
+    }
+}
+
+/// Picks the engine; returns it with a note to print (and record) when `auto` fell back.
+pub fn select_engine(args: &EngineArgs) -> anyhow::Result<(Box<dyn Engine>, Option<String>)> {
+    engine::select(args.backend, args.chunk_arms)
+}
+
+fn cmd_run(
+    cfg: &ConfigArgs,
+    arms: Option<u64>,
+    eargs: &EngineArgs,
+    out: &Path,
+) -> anyhow::Result<()> {
+    let extra: Vec<String> = arms.map(|a| format!("sim.arms={a}")).into_iter().collect();
+    let plan = cfg.plan(&extra)?;
+    for w in &plan.warnings {
+        eprintln!("warning: {w}");
+    }
+    let (mut eng, note) = select_engine(eargs)?;
+    if let Some(n) = &note {
+        eprintln!("{n}");
+    }
+    let total = plan.arms * plan.trials as u64 * plan.sim.steps as u64;
+    let progress = Progress::new(total, !eargs.quiet, "run");
+    let t0 = Instant::now();
+    let result = runner::run_plan(eng.as_mut(), &plan, runner::DEFAULT_CHUNK, &progress)?;
+    progress.finish();
+    let verify = engine::verify_sample(eng.as_ref(), &plan, &result, eargs.verify)?;
+    let wall = t0.elapsed().as_secs_f64();
+
+    let stats = output::trial_stats(&result.records, plan.trials as usize);
+    let trials_csv = output::trials_csv(&result.records)?;
+    let mut man = output::manifest_base(&plan, "run");
+    man.insert("backend".into(), json!(eng.backend()));
+    man.insert("engine".into(), json!(eng.describe()));
+    man.insert("backend_note".into(), json!(note));
+    man.insert(
+        "timings".into(),
+        json!({
+            "wall_s": wall,
+            "engine_s": result.engine_seconds,
+            "arm_steps": result.arm_steps,
+            "arm_steps_per_s": result.arm_steps as f64 / result.engine_seconds.max(1e-12),
+        }),
+    );
+    man.insert("verify".into(), verify);
+    output::prepare_dir(out)?;
+    output::write_atomic(&out.join("trials.csv"), &trials_csv)?;
+    output::write_json(&out.join("summary.json"), &output::summary_json(&stats))?;
+    output::write_json(&out.join("manifest.json"), &serde_json::Value::Object(man))?;
+    print_run_table(&stats);
+    println!(
+        "{} arms × {} trials × {} steps on {} in {:.2} s ({:.3e} arm-steps/s); wrote {}",
+        plan.arms,
+        plan.trials,
+        plan.sim.steps,
+        eng.describe(),
+        result.engine_seconds,
+        result.arm_steps as f64 / result.engine_seconds.max(1e-12),
+        out.display()
+    );
+    Ok(())
+}
+
+/// Prints the per-trial table of a run: diverged share, tracking time and tail errors.
+pub fn print_run_table(stats: &[output::TrialStats]) {
+    let f = |v: Option<f64>, p: usize| v.map_or("-".to_string(), |x| format!("{x:.p$}"));
+    println!("trial  diverged  t_track p50 [p5, p95] (s)   tail1 p50 (rad)  tail2 p50 (rad)");
+    for s in stats {
+        let t = &s.metrics[8];
+        println!(
+            "{:>5}  {:>7.1}%  {:>6} [{:>6}, {:>6}]        {:>10}       {:>10}",
+            s.trial,
+            100.0 * s.diverged as f64 / s.arms.max(1) as f64,
+            f(t.p50, 3),
+            f(t.p5, 3),
+            f(t.p95, 3),
+            s.metrics[4].p50.map_or("-".into(), |x| format!("{x:.2e}")),
+            s.metrics[5].p50.map_or("-".into(), |x| format!("{x:.2e}")),
+        );
+    }
+}
+
+/// Parses `q1,q2,qd1,qd2`.
+pub fn parse_state(flag: &str, s: &str) -> anyhow::Result<Vector4<f64>> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| anyhow::anyhow!("{flag} {s}: expected four numbers q1,q2,qd1,qd2"))?;
+    if v.len() != 4 || !v.iter().all(|x| x.is_finite()) {
+        bail!("{flag} {s}: expected four finite numbers q1,q2,qd1,qd2");
+    }
+    Ok(Vector4::new(v[0], v[1], v[2], v[3]))
+}
+
+fn cmd_trace(cfg: &ConfigArgs, x0: &[String], out: &Path) -> anyhow::Result<()> {
+    let plan = cfg.plan(&["sim.arms=1".to_string()])?;
+    for w in &plan.warnings {
+        eprintln!("warning: {w}");
+    }
+    let states: Vec<Vector4<f64>> = x0
+        .iter()
+        .map(|s| parse_state("--x0", s))
+        .collect::<anyhow::Result<_>>()?;
+    let need = plan.states_per_arm();
+    let states = match states.len() {
+        1 => vec![states[0]; need],
+        n if n == need => states,
+        n if n == plan.trials as usize && need == n + 1 => {
+            let mut s = states;
+            s.push(s[n - 1]);
+            s
+        }
+        n => bail!("--x0 given {n} times: give it once, or once per trial ({need} with law.reference = {:?})", plan.config.law.reference),
+    };
+    let tr = trace::trace_arm(&plan, 0, &states);
+    let csv = trace::trace_csv(&tr)?;
+    let mut man = output::manifest_base(&plan, "trace");
+    man.insert("backend".into(), json!("cpu"));
+    man.insert(
+        "x0".into(),
+        json!(states
+            .iter()
+            .map(|s| [s[0], s[1], s[2], s[3]])
+            .collect::<Vec<_>>()),
+    );
+    output::prepare_dir(out)?;
+    output::write_atomic(&out.join("trace.csv"), &csv)?;
+    output::write_json(&out.join("manifest.json"), &serde_json::Value::Object(man))?;
+    println!("trial  t_track (s)  sup1 (rad)  sup2 (rad)  tail1 (rad)  tail2 (rad)");
+    for (j, o) in tr.outcomes.iter().enumerate() {
+        match o.metrics() {
+            Some(m) => println!(
+                "{j:>5}  {:>11.3}  {:>10.3e}  {:>10.3e}  {:>11.3e}  {:>11.3e}",
+                m.t_track, m.sup[0], m.sup[1], m.tail[0], m.tail[1]
+            ),
+            None => println!("{j:>5}  diverged"),
+        }
+    }
+    println!("wrote {}", out.join("trace.csv").display());
+    Ok(())
+}
+
+fn cmd_validate(cfg: &ConfigArgs) -> anyhow::Result<()> {
+    let plan = cfg.plan(&[])?;
+    let toml = toml::to_string(&plan.config).context("cannot print the config")?;
+    println!("# resolved configuration\n{toml}");
+    let s = &plan.stability;
+    println!("# checks");
+    println!(
+        "control steps per trial S = {}; tail from sample {}",
+        plan.sim.steps, plan.sim.tail_start
+    );
+    println!(
+        "stiffest closed-loop mode |λ| = {:.2} 1/s; λ·h = {:.4} (RK4 bound {:.3}); smallest stable sim.substeps = {}",
+        s.lambda,
+        s.lambda_h,
+        crate::plan::RK4_REAL_BOUND,
+        s.min_substeps
+    );
+    println!(
+        "rho of eq. 16: sup ‖I − M⁻¹Γd‖ = {:.2} (printed form); ‖I − Γd‖ = {:.2} (U-model, B = [0; I]); Lemma 1 needs < 1",
+        plan.rho.eq16, plan.rho.u_model
+    );
+    println!(
+        "arm-steps: {} arms × {} trials × {} steps = {:.3e}; stored command on a GPU: {:.1} MiB",
+        plan.arms,
+        plan.trials,
+        plan.sim.steps,
+        (plan.arms * plan.trials as u64 * plan.sim.steps as u64) as f64,
+        (plan.arms * plan.sim.steps as u64 * 8) as f64 / (1024.0 * 1024.0)
+    );
+    for w in &plan.warnings {
+        println!("warning: {w}");
+    }
+    println!("ok");
+    Ok(())
+}

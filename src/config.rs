@@ -1,0 +1,596 @@
+//! The configuration: a TOML file (or the `paper` preset), `--set key.path=value` overrides,
+//! and the validation that turns it into a [`Plan`] before any work starts.
+//!
+//! Every key is documented in `docs/config.md`; units are SI (rad, s, kg, m, N·m).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::control::ControllerKind;
+use crate::law::{LawKind, Rectify, Reference};
+use crate::model::{mass_matrix_as_printed, ArmParams};
+
+/// The whole configuration, as written in TOML. Defaults are the paper's setup (`--preset paper`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub arm: ArmConfig,
+    pub nominal: NominalConfig,
+    pub trajectory: TrajectoryConfig,
+    pub plant: PlantConfig,
+    pub controller: ControllerConfig,
+    pub law: LawConfig,
+    pub sim: SimConfig,
+    pub init: InitConfig,
+    pub metrics: MetricsConfig,
+    pub sweep: SweepConfig,
+}
+
+/// Which form of eq. 32 the arm uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ArmModel {
+    /// The standard two-link form (Spong), correcting the paper's two typos.
+    Corrected,
+    /// Eq. 32 exactly as printed: selectable only to be refused (its M(q) is not positive definite).
+    AsPrinted,
+}
+
+/// `[arm]`: the simulated plant (eq. 33 by default).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArmConfig {
+    /// Which form of eq. 32.
+    pub model: ArmModel,
+    /// Link masses, kg.
+    pub m1: f64,
+    pub m2: f64,
+    /// Link lengths, m.
+    pub l1: f64,
+    pub l2: f64,
+    /// Joint-to-centre-of-mass distances, m (0 < lc ≤ l).
+    pub lc1: f64,
+    pub lc2: f64,
+    /// Link inertias about their centres of mass, kg·m².
+    pub i1: f64,
+    pub i2: f64,
+    /// Gravity, m/s².
+    pub g: f64,
+}
+
+impl Default for ArmConfig {
+    fn default() -> Self {
+        let p = ArmParams::PAPER;
+        ArmConfig {
+            model: ArmModel::Corrected,
+            m1: p.m1,
+            m2: p.m2,
+            l1: p.l1,
+            l2: p.l2,
+            lc1: p.lc1,
+            lc2: p.lc2,
+            i1: p.i1,
+            i2: p.i2,
+            g: p.g,
+        }
+    }
+}
+
+impl ArmConfig {
+    pub fn params(&self) -> ArmParams<f64> {
+        ArmParams {
+            m1: self.m1,
+            m2: self.m2,
+            l1: self.l1,
+            l2: self.l2,
+            lc1: self.lc1,
+            lc2: self.lc2,
+            i1: self.i1,
+            i2: self.i2,
+            g: self.g,
+        }
+    }
+}
+
+/// `[nominal]`: the controller's model `M̂, Ĉ, Ĝ`; each key defaults to the `[arm]` value.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NominalConfig {
+    pub m1: Option<f64>,
+    pub m2: Option<f64>,
+    pub l1: Option<f64>,
+    pub l2: Option<f64>,
+    pub lc1: Option<f64>,
+    pub lc2: Option<f64>,
+    pub i1: Option<f64>,
+    pub i2: Option<f64>,
+    pub g: Option<f64>,
+}
+
+impl NominalConfig {
+    /// The nominal parameters: each set key, else the arm's.
+    pub fn params(&self, arm: &ArmParams<f64>) -> ArmParams<f64> {
+        ArmParams {
+            m1: self.m1.unwrap_or(arm.m1),
+            m2: self.m2.unwrap_or(arm.m2),
+            l1: self.l1.unwrap_or(arm.l1),
+            l2: self.l2.unwrap_or(arm.l2),
+            lc1: self.lc1.unwrap_or(arm.lc1),
+            lc2: self.lc2.unwrap_or(arm.lc2),
+            i1: self.i1.unwrap_or(arm.i1),
+            i2: self.i2.unwrap_or(arm.i2),
+            g: self.g.unwrap_or(arm.g),
+        }
+    }
+}
+
+/// `[trajectory]`: per joint `y_d = offset + amplitude · sin(omega · t + phase)`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrajectoryConfig {
+    /// rad
+    pub amplitude: [f64; 2],
+    /// rad/s
+    pub omega: [f64; 2],
+    /// rad
+    pub phase: [f64; 2],
+    /// rad
+    pub offset: [f64; 2],
+}
+
+impl Default for TrajectoryConfig {
+    fn default() -> Self {
+        TrajectoryConfig {
+            amplitude: [1.0, 1.0],
+            omega: [3.0, 3.0],
+            phase: [0.0, std::f64::consts::FRAC_PI_2],
+            offset: [0.0, 0.0],
+        }
+    }
+}
+
+/// `[plant]`: how the simulated plant differs from the nominal model.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantConfig {
+    /// Per-arm relative perturbation of every plant parameter, uniform in ±mismatch (0 ≤ p < 1).
+    pub mismatch: f64,
+    /// Standard deviation of the noise on the measured q, rad.
+    pub noise_q: f64,
+    /// Standard deviation of the noise on the measured q̇, rad/s.
+    pub noise_qd: f64,
+    pub disturbance: DisturbanceConfig,
+}
+
+/// `[plant.disturbance]`: `u_a(t) = constant + amplitude · sin(omega · t + phase)`, N·m.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DisturbanceConfig {
+    /// N·m per joint
+    pub constant: [f64; 2],
+    /// N·m per joint
+    pub amplitude: [f64; 2],
+    /// rad/s
+    pub omega: f64,
+    /// rad
+    pub phase: f64,
+}
+
+impl Default for DisturbanceConfig {
+    fn default() -> Self {
+        DisturbanceConfig {
+            constant: [0.0, 0.0],
+            amplitude: [0.0, 0.0],
+            omega: 1.0,
+            phase: 0.0,
+        }
+    }
+}
+
+/// `[controller]`
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerConfig {
+    /// `"u-model"` (eq. 8) or `"direct"` (u = v).
+    pub kind: ControllerKind,
+    /// The controller's estimate û_a of the disturbance, N·m.
+    pub ua_hat: [f64; 2],
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        ControllerConfig {
+            kind: ControllerKind::UModel,
+            ua_hat: [0.0, 0.0],
+        }
+    }
+}
+
+/// `[law]`: the learning law of eq. 13–15 and its readings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LawConfig {
+    /// `"current"` (eq. 13) or `"previous"` (eq. 18).
+    pub kind: LawKind,
+    /// Diagonal of Γ on e (1/s² under the U-model).
+    pub gamma_p: [f64; 2],
+    /// Diagonal of Γ on ė (1/s under the U-model).
+    pub gamma_d: [f64; 2],
+    /// `"shrinking"` (window h/a^j), `"fixed"` (h) or `"none"`.
+    pub rectify: Rectify,
+    /// `"next"`, `"previous"` or `"desired"`: the states X_j of eq. 15 compares.
+    pub reference: Reference,
+    /// Whether the rectifying term stays in the stored command (eq. 13 literally: true).
+    pub keep_rectify: bool,
+    /// Window shrink factor a (eq. 14, a > 1; 1 gives the fixed window).
+    pub a: f64,
+    /// Initial window h, s (0 < h < T).
+    pub h: f64,
+}
+
+impl Default for LawConfig {
+    fn default() -> Self {
+        LawConfig {
+            kind: LawKind::Current,
+            gamma_p: [200.0, 200.0],
+            gamma_d: [200.0, 200.0],
+            rectify: Rectify::Shrinking,
+            reference: Reference::Next,
+            keep_rectify: true,
+            a: 2.0,
+            h: 0.1,
+        }
+    }
+}
+
+/// `[sim]`
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    /// Horizon T, s.
+    pub t_end: f64,
+    /// Control period, s.
+    pub dt: f64,
+    /// RK4 plant steps per control period.
+    pub substeps: u32,
+    /// Trials (iterations) K per arm.
+    pub trials: u32,
+    /// Monte Carlo arms.
+    pub arms: u64,
+    /// Seed of every random draw.
+    pub seed: u64,
+    /// A state component beyond this magnitude marks divergence (rad, rad/s).
+    pub divergence_bound: f64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            t_end: 10.0,
+            dt: 0.001,
+            substeps: 1,
+            trials: 10,
+            arms: 1024,
+            seed: 1,
+            divergence_bound: 1e6,
+        }
+    }
+}
+
+/// How initial states are drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum InitKind {
+    /// Each component uniform on [0, 1) (MATLAB `rand`, the paper's reading).
+    UnitUniform,
+    /// `x_d(0)` + uniform on ±half_width per component.
+    Box,
+    /// `x_d(0)` + Gaussian with standard deviation sigma per component.
+    Gaussian,
+}
+
+/// `[init]`
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InitConfig {
+    pub kind: InitKind,
+    /// For `box`: half widths for q1, q2 (rad), q̇1, q̇2 (rad/s).
+    pub half_width: [f64; 4],
+    /// For `gaussian`: standard deviations for q1, q2 (rad), q̇1, q̇2 (rad/s).
+    pub sigma: [f64; 4],
+}
+
+impl Default for InitConfig {
+    fn default() -> Self {
+        InitConfig {
+            kind: InitKind::UnitUniform,
+            half_width: [0.5; 4],
+            sigma: [0.1; 4],
+        }
+    }
+}
+
+/// `[metrics]`
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MetricsConfig {
+    /// Tracking tolerance, rad.
+    pub tol: f64,
+    /// Tail window as a fraction of the horizon (0 < tail ≤ 1).
+    pub tail: f64,
+    /// Convergence threshold ε on the tail sup error for iterations-to-converge, rad.
+    pub epsilon: f64,
+}
+
+impl Default for MetricsConfig {
+    fn default() -> Self {
+        MetricsConfig {
+            tol: 0.01,
+            tail: 0.5,
+            epsilon: 0.01,
+        }
+    }
+}
+
+/// `[sweep]`: grid axes (key → list of numbers or "start:stop:count") and the sweep's options.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SweepConfig {
+    pub grid: BTreeMap<String, toml::Value>,
+    /// Monte Carlo arms per grid point.
+    pub arms_per_point: u64,
+    /// Objective for best.json (see `docs/config.md`).
+    pub objective: String,
+}
+
+impl Default for SweepConfig {
+    fn default() -> Self {
+        SweepConfig {
+            grid: BTreeMap::new(),
+            arms_per_point: 64,
+            objective: "p95-t-track".into(),
+        }
+    }
+}
+
+/// A configuration problem, naming the key and the bad value.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("config file {path}: {msg}")]
+    Parse { path: String, msg: String },
+    #[error("unknown config key `{0}`")]
+    UnknownKey(String),
+    #[error("`{key}`: {msg}")]
+    BadType { key: String, msg: String },
+    #[error("--set {0}: expected key.path=value")]
+    BadSet(String),
+    #[error("unknown preset `{0}` (known: paper)")]
+    UnknownPreset(String),
+    #[error("invalid `{key}` = {value}: {reason}")]
+    Invalid {
+        key: String,
+        value: String,
+        reason: String,
+    },
+    #[error(
+        "arm.model = \"as-printed\": eq. 32 as printed gives M(q2=0) = [[{m11:.4}, {m12:.4}], [{m12:.4}, {m22:.4}]] \
+         with det = {det:.3} < 0, so M is not positive definite and this is not a physical arm \
+         (the printed m11 has 2·l1·l2·cos q2 for 2·l1·lc2·cos q2 and m12 adds l2 for I2); use arm.model = \"corrected\""
+    )]
+    AsPrinted {
+        m11: f64,
+        m12: f64,
+        m22: f64,
+        det: f64,
+    },
+}
+
+impl ConfigError {
+    pub fn invalid(key: &str, value: impl std::fmt::Display, reason: impl Into<String>) -> Self {
+        ConfigError::Invalid {
+            key: key.to_string(),
+            value: value.to_string(),
+            reason: reason.into(),
+        }
+    }
+}
+
+/// The `as-printed` refusal, with the numbers of the printed M(0).
+pub fn as_printed_error(arm: &ArmParams<f64>) -> ConfigError {
+    let m = mass_matrix_as_printed(arm, 0.0);
+    ConfigError::AsPrinted {
+        m11: m[(0, 0)],
+        m12: m[(0, 1)],
+        m22: m[(1, 1)],
+        det: m.determinant(),
+    }
+}
+
+/// The base table of a preset.
+pub fn preset(name: &str) -> Result<Config, ConfigError> {
+    match name {
+        "paper" => Ok(Config::default()),
+        other => Err(ConfigError::UnknownPreset(other.to_string())),
+    }
+}
+
+/// The key schema: every known key path, as a TOML table of the default values (with every
+/// optional `nominal` key present).
+fn schema() -> toml::Table {
+    let mut c = Config::default();
+    let a = c.arm.params();
+    c.nominal = NominalConfig {
+        m1: Some(a.m1),
+        m2: Some(a.m2),
+        l1: Some(a.l1),
+        l2: Some(a.l2),
+        lc1: Some(a.lc1),
+        lc2: Some(a.lc2),
+        i1: Some(a.i1),
+        i2: Some(a.i2),
+        g: Some(a.g),
+    };
+    toml::Table::try_from(&c).expect("default config serialises")
+}
+
+/// Checks that every key of `user` exists in `schema` (free-form below `sweep.grid`).
+fn check_keys(user: &toml::Table, schema: &toml::Table, prefix: &str) -> Result<(), ConfigError> {
+    for (k, v) in user {
+        let path = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        if path == "sweep.grid" {
+            continue;
+        }
+        match (schema.get(k), v) {
+            (None, _) => return Err(ConfigError::UnknownKey(path)),
+            (Some(toml::Value::Table(s)), toml::Value::Table(u)) => check_keys(u, s, &path)?,
+            (Some(toml::Value::Table(_)), _) => {
+                return Err(ConfigError::BadType {
+                    key: path,
+                    msg: "expected a table".into(),
+                })
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+/// Parses a `--set` value as a TOML value; a bare word that is not TOML is taken as a string.
+pub fn parse_value(raw: &str) -> toml::Value {
+    let doc = format!("v = {raw}");
+    match doc.parse::<toml::Table>() {
+        Ok(mut t) => t
+            .remove("v")
+            .unwrap_or(toml::Value::String(raw.to_string())),
+        Err(_) => toml::Value::String(raw.to_string()),
+    }
+}
+
+/// Sets `path` (dotted) in `table` to `value`, creating tables on the way.
+pub fn set_path(
+    table: &mut toml::Table,
+    path: &str,
+    value: toml::Value,
+) -> Result<(), ConfigError> {
+    let parts: Vec<&str> = path.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(ConfigError::BadSet(path.to_string()));
+    }
+    let mut cur = table;
+    for p in &parts[..parts.len() - 1] {
+        let entry = cur
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        cur = match entry {
+            toml::Value::Table(t) => t,
+            _ => return Err(ConfigError::UnknownKey(path.to_string())),
+        };
+    }
+    cur.insert(parts[parts.len() - 1].to_string(), value);
+    Ok(())
+}
+
+/// Reads a value at a dotted path of a table.
+pub fn get_path<'a>(table: &'a toml::Table, path: &str) -> Option<&'a toml::Value> {
+    let mut parts = path.split('.');
+    let first = parts.next()?;
+    let mut cur = table.get(first)?;
+    for p in parts {
+        cur = cur.as_table()?.get(p)?;
+    }
+    Some(cur)
+}
+
+/// Deserialises a config table, with unknown keys and type errors named by their key path.
+pub fn from_table(table: &toml::Table) -> Result<Config, ConfigError> {
+    check_keys(table, &schema(), "")?;
+    let de = toml::Value::Table(table.clone());
+    serde_path_to_error::deserialize(de).map_err(|e| ConfigError::BadType {
+        key: e.path().to_string(),
+        msg: one_line(&e.inner().to_string()),
+    })
+}
+
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+/// Splits `key.path=value`.
+pub fn split_set(s: &str) -> Result<(&str, &str), ConfigError> {
+    let (k, v) = s
+        .split_once('=')
+        .ok_or_else(|| ConfigError::BadSet(s.to_string()))?;
+    let k = k.trim();
+    if k.is_empty() {
+        return Err(ConfigError::BadSet(s.to_string()));
+    }
+    Ok((k, v.trim()))
+}
+
+/// Loads the configuration: the preset (or the file, which starts from the paper's defaults),
+/// then each `--set` in order.
+pub fn load(
+    path: Option<&Path>,
+    preset_name: &str,
+    sets: &[String],
+) -> Result<(Config, toml::Table), ConfigError> {
+    let mut table = match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|source| ConfigError::Read {
+                path: p.display().to_string(),
+                source,
+            })?;
+            text.parse::<toml::Table>()
+                .map_err(|e| ConfigError::Parse {
+                    path: p.display().to_string(),
+                    msg: one_line(&e.to_string()),
+                })?
+        }
+        None => {
+            preset(preset_name)?;
+            toml::Table::new()
+        }
+    };
+    for s in sets {
+        let (k, v) = split_set(s)?;
+        set_path(&mut table, k, parse_value(v))?;
+    }
+    let base = toml::Table::try_from(preset(preset_name)?).expect("preset serialises");
+    let merged = merge(base, &table);
+    let cfg = from_table(&merged)?;
+    Ok((cfg, table))
+}
+
+/// `over` laid over `base`, table by table.
+pub fn merge(mut base: toml::Table, over: &toml::Table) -> toml::Table {
+    for (k, v) in over {
+        match (base.get_mut(k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => {
+                let merged = merge(std::mem::take(b), o);
+                *b = merged;
+            }
+            _ => {
+                base.insert(k.clone(), v.clone());
+            }
+        }
+    }
+    base
+}
+
+impl Config {
+    /// This config as a TOML table (with unset `nominal` keys left out).
+    pub fn to_table(&self) -> toml::Table {
+        toml::Table::try_from(self).expect("config serialises")
+    }
+}

@@ -1,0 +1,120 @@
+//! The CPU reference engine: every arm's trials in turn with [`rollout_trial`], arms in
+//! parallel with rayon. Generic over the float type: f64 is the reference, f32 separates
+//! rounding from bugs when comparing with the GPU.
+
+use nalgebra::Vector2;
+use rayon::prelude::*;
+
+use super::{ArmOutcomes, Engine};
+use crate::plan::ArmJob;
+use crate::progress::Progress;
+use crate::real::Real;
+use crate::rollout::{rollout_trial, SimParams, TrialInput, TrialOutcome};
+
+/// Runs all trials of one arm, reusing `stored` for its command (reset to `v_{−1} = 0`).
+pub fn run_arm<T: Real>(
+    sim: &SimParams,
+    job: &ArmJob,
+    stored: &mut Vec<Vector2<T>>,
+    progress: &Progress,
+) -> ArmOutcomes {
+    stored.clear();
+    stored.resize(sim.steps as usize, Vector2::zeros());
+    let setup = job.setup.cast::<T>();
+    let mut out = Vec::with_capacity(job.inputs.len());
+    let mut diverged = false;
+    for (j, inp) in job.inputs.iter().enumerate() {
+        if diverged {
+            out.push(TrialOutcome::Diverged);
+            continue;
+        }
+        let input = cast_input::<T>(inp);
+        let o = rollout_trial(
+            sim,
+            &setup,
+            &input,
+            job.sample as u32,
+            j as u32,
+            stored,
+            None,
+        );
+        diverged = matches!(o, TrialOutcome::Diverged);
+        progress.add(sim.steps as u64);
+        out.push(o);
+    }
+    out
+}
+
+/// A trial input in another float type.
+pub fn cast_input<T: Real>(i: &TrialInput<f64>) -> TrialInput<T> {
+    TrialInput {
+        x0: i.x0.map(T::lit),
+        rect: i.rect.map(T::lit),
+        window: T::lit(i.window),
+    }
+}
+
+/// The float type of a CPU engine.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Precision {
+    F64,
+    F32,
+}
+
+/// The CPU engine.
+#[derive(Clone, Debug)]
+pub struct CpuEngine {
+    pub precision: Precision,
+}
+
+impl Default for CpuEngine {
+    fn default() -> Self {
+        CpuEngine {
+            precision: Precision::F64,
+        }
+    }
+}
+
+impl CpuEngine {
+    fn run_typed<T: Real>(
+        &self,
+        sim: &SimParams,
+        jobs: &[ArmJob],
+        progress: &Progress,
+    ) -> Vec<ArmOutcomes> {
+        jobs.par_iter()
+            .map_init(Vec::<Vector2<T>>::new, |stored, job| {
+                run_arm::<T>(sim, job, stored, progress)
+            })
+            .collect()
+    }
+}
+
+impl Engine for CpuEngine {
+    fn backend(&self) -> &'static str {
+        "cpu"
+    }
+
+    fn describe(&self) -> String {
+        let p = match self.precision {
+            Precision::F64 => "f64",
+            Precision::F32 => "f32",
+        };
+        format!(
+            "CPU reference engine ({p}, {} threads)",
+            rayon::current_num_threads()
+        )
+    }
+
+    fn run_batch(
+        &mut self,
+        sim: &SimParams,
+        jobs: &[ArmJob],
+        progress: &Progress,
+    ) -> anyhow::Result<Vec<ArmOutcomes>> {
+        Ok(match self.precision {
+            Precision::F64 => self.run_typed::<f64>(sim, jobs, progress),
+            Precision::F32 => self.run_typed::<f32>(sim, jobs, progress),
+        })
+    }
+}

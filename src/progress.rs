@@ -1,0 +1,66 @@
+//! Progress reporting: an indicatif bar on a terminal (arm-steps done, arm-steps/s, ETA),
+//! nothing with `--quiet` or when stderr is not a terminal.
+
+use std::io::IsTerminal;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+/// Counts arm-steps done; thread-safe.
+pub struct Progress {
+    bar: Option<ProgressBar>,
+    done: AtomicU64,
+    start: Instant,
+}
+
+impl Progress {
+    /// A progress counter for `total` arm-steps; a visible bar only if `show` and stderr is a
+    /// terminal.
+    pub fn new(total: u64, show: bool, label: &str) -> Progress {
+        let bar = (show && std::io::stderr().is_terminal()).then(|| {
+            let b =
+                ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr_with_hz(4));
+            b.set_style(
+                ProgressStyle::with_template(
+                    "{prefix} [{elapsed_precise}] {wide_bar} {percent:>3}% {msg} ETA {eta}",
+                )
+                .expect("valid template"),
+            );
+            b.set_prefix(label.to_string());
+            b
+        });
+        Progress {
+            bar,
+            done: AtomicU64::new(0),
+            start: Instant::now(),
+        }
+    }
+
+    /// A counter that shows nothing.
+    pub fn hidden() -> Progress {
+        Progress::new(0, false, "")
+    }
+
+    /// Adds `arm_steps` finished arm-steps.
+    pub fn add(&self, arm_steps: u64) {
+        let done = self.done.fetch_add(arm_steps, Ordering::Relaxed) + arm_steps;
+        if let Some(b) = &self.bar {
+            b.set_position(done);
+            let rate = done as f64 / self.start.elapsed().as_secs_f64().max(1e-9);
+            b.set_message(format!("{:.2e} arm-steps/s", rate));
+        }
+    }
+
+    /// Arm-steps counted so far.
+    pub fn done(&self) -> u64 {
+        self.done.load(Ordering::Relaxed)
+    }
+
+    /// Removes the bar.
+    pub fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}

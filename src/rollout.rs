@@ -1,0 +1,380 @@
+//! One trial of one arm: the control loop, RK4 integration of the plant and the per-trial
+//! metrics, generic over the float type. This is the CPU reference; `shaders/rollout.wgsl`
+//! mirrors it function for function (`integrate_step`, `rk4_step`, `metric_observe`,
+//! `control_step`, `rollout_trial`).
+
+use nalgebra::{Vector2, Vector4};
+
+use crate::control::{control_torque, ControllerKind};
+use crate::law::{rectify_phi, LawKind};
+use crate::model::{state_derivative, ArmParams};
+use crate::noise::{gauss_from_hash, noise_hash};
+use crate::real::Real;
+use crate::trajectory::{desired, disturbance, Disturbance, Trajectory};
+
+/// Everything numeric that may differ from arm to arm (a sweep's grid point, a Monte Carlo
+/// sample's perturbed plant).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmSetup<T> {
+    /// The simulated plant (possibly perturbed from `nominal`).
+    pub plant: ArmParams<T>,
+    /// The controller's model `M̂, Ĉ, Ĝ`.
+    pub nominal: ArmParams<T>,
+    /// The desired trajectory.
+    pub traj: Trajectory<T>,
+    /// Disturbance torque acting on the plant.
+    pub dist: Disturbance<T>,
+    /// The controller's estimate `û_a` of the disturbance, N·m (default 0).
+    pub ua_hat: Vector2<T>,
+    /// Learning gain on the position error (diagonal of Γ), 1/s² under the U-model.
+    pub gamma_p: Vector2<T>,
+    /// Learning gain on the velocity error (diagonal of Γ), 1/s under the U-model.
+    pub gamma_d: Vector2<T>,
+    /// Standard deviation of the measurement noise on q, rad.
+    pub noise_q: T,
+    /// Standard deviation of the measurement noise on q̇, rad/s.
+    pub noise_qd: T,
+}
+
+impl<T: Real> ArmSetup<T> {
+    /// The same setup in another float type.
+    pub fn cast<U: Real>(&self) -> ArmSetup<U> {
+        let v = |x: Vector2<T>| Vector2::new(U::lit(x[0].to_f64()), U::lit(x[1].to_f64()));
+        let s = |x: T| U::lit(x.to_f64());
+        ArmSetup {
+            plant: self.plant.cast(),
+            nominal: self.nominal.cast(),
+            traj: Trajectory {
+                amplitude: v(self.traj.amplitude),
+                omega: v(self.traj.omega),
+                phase: v(self.traj.phase),
+                offset: v(self.traj.offset),
+            },
+            dist: Disturbance {
+                constant: v(self.dist.constant),
+                amplitude: v(self.dist.amplitude),
+                omega: s(self.dist.omega),
+                phase: s(self.dist.phase),
+            },
+            ua_hat: v(self.ua_hat),
+            gamma_p: v(self.gamma_p),
+            gamma_d: v(self.gamma_d),
+            noise_q: s(self.noise_q),
+            noise_qd: s(self.noise_qd),
+        }
+    }
+}
+
+/// What is the same for every arm of a batch.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SimParams {
+    /// Control period, s.
+    pub dt: f64,
+    /// Control steps per trial, `S = T/dt`.
+    pub steps: u32,
+    /// RK4 plant steps per control step.
+    pub substeps: u32,
+    /// Controller kind.
+    pub controller: ControllerKind,
+    /// Learning law kind.
+    pub law: LawKind,
+    /// Whether the rectifying term stays in the stored command.
+    pub keep_rectify: bool,
+    /// First sample index of the tail window.
+    pub tail_start: u32,
+    /// Tracking tolerance, rad.
+    pub tol: f64,
+    /// A state component beyond this magnitude (or non-finite) marks divergence.
+    pub bound: f64,
+    /// 32-bit key of the measurement noise.
+    pub noise_key: u32,
+}
+
+/// The inputs of one trial the CPU prepares for each arm.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrialInput<T> {
+    /// Initial state `x_j(0)`.
+    pub x0: Vector4<T>,
+    /// Rectifying vector `R_j = B(0)⁺ X_j`.
+    pub rect: Vector2<T>,
+    /// Window of the pulse `φ_j`, s (0 for none).
+    pub window: T,
+}
+
+/// Per-joint metrics of one trial, over the control grid `t_n = n·dt`, `n = 0..=S`.
+#[derive(Clone, Copy, Debug, PartialEq, Default, serde::Serialize)]
+pub struct TrialMetrics {
+    /// sup |e| over [0, T], rad.
+    pub sup: [f64; 2],
+    /// RMS of e over the S+1 samples, rad.
+    pub rms: [f64; 2],
+    /// sup |e| over the tail samples `t_n ≥ (1 − tail)·T`, rad.
+    pub tail: [f64; 2],
+    /// |e(T)|, rad.
+    pub end: [f64; 2],
+    /// Tracking time t*, s: `t_{m+1}` for the last sample `m` with |e1| or |e2| > tol.
+    pub t_track: f64,
+}
+
+/// How one trial of one arm ended.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TrialOutcome {
+    /// The trial ran to the end.
+    Done(TrialMetrics),
+    /// The state left the bound during this trial, or an earlier trial diverged.
+    Diverged,
+}
+
+impl TrialOutcome {
+    pub fn metrics(&self) -> Option<&TrialMetrics> {
+        match self {
+            TrialOutcome::Done(m) => Some(m),
+            TrialOutcome::Diverged => None,
+        }
+    }
+}
+
+/// Running metrics of a trial (twin of `MetricAcc` / `metric_observe` in WGSL).
+#[derive(Clone, Copy, Debug)]
+pub struct MetricAcc<T> {
+    pub sup: Vector2<T>,
+    pub sumsq: Vector2<T>,
+    pub tail: Vector2<T>,
+    /// Last sample index with an error beyond tol, -1 if none yet.
+    pub last_bad: i64,
+}
+
+impl<T: Real> MetricAcc<T> {
+    pub fn new() -> Self {
+        MetricAcc {
+            sup: Vector2::zeros(),
+            sumsq: Vector2::zeros(),
+            tail: Vector2::zeros(),
+            last_bad: -1,
+        }
+    }
+}
+
+impl<T: Real> Default for MetricAcc<T> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Adds the true error `e` of sample `n` to the running metrics.
+#[inline(always)]
+pub fn metric_observe<T: Real>(
+    acc: &mut MetricAcc<T>,
+    n: u32,
+    e: Vector2<T>,
+    tail_start: u32,
+    tol: T,
+) {
+    let ae = e.abs();
+    acc.sup = acc.sup.sup(&ae);
+    acc.sumsq += e.component_mul(&e);
+    if n >= tail_start {
+        acc.tail = acc.tail.sup(&ae);
+    }
+    if ae[0] > tol || ae[1] > tol {
+        acc.last_bad = n as i64;
+    }
+}
+
+/// The metrics of a finished trial from its accumulator and its last error `e(T)`.
+pub fn metric_finish<T: Real>(
+    acc: &MetricAcc<T>,
+    e_end: Vector2<T>,
+    sim: &SimParams,
+) -> TrialMetrics {
+    let samples = (sim.steps + 1) as f64;
+    let t_end = sim.steps as f64 * sim.dt;
+    let t_track = if acc.last_bad < 0 {
+        0.0
+    } else if acc.last_bad as u32 >= sim.steps {
+        t_end
+    } else {
+        (acc.last_bad + 1) as f64 * sim.dt
+    };
+    let f = |v: Vector2<T>| [v[0].to_f64(), v[1].to_f64()];
+    TrialMetrics {
+        sup: f(acc.sup),
+        rms: [
+            (acc.sumsq[0].to_f64() / samples).sqrt(),
+            (acc.sumsq[1].to_f64() / samples).sqrt(),
+        ],
+        tail: f(acc.tail),
+        end: f(e_end.abs()),
+        t_track,
+    }
+}
+
+/// One classical RK4 step of length `h` from time `t` with the command torque `u` held and the
+/// disturbance `u_a(t)` evaluated at the stage times.
+#[inline(always)]
+pub fn rk4_step<T: Real>(
+    p: &ArmParams<T>,
+    dist: &Disturbance<T>,
+    x: &Vector4<T>,
+    u: Vector2<T>,
+    t: T,
+    h: T,
+) -> Vector4<T> {
+    let half = T::lit(0.5) * h;
+    let (ua0, ua1, ua2) = if dist.has_sine() {
+        (
+            disturbance(dist, t),
+            disturbance(dist, t + half),
+            disturbance(dist, t + h),
+        )
+    } else {
+        (dist.constant, dist.constant, dist.constant)
+    };
+    let k1 = state_derivative(p, x, u - ua0);
+    let k2 = state_derivative(p, &(x + k1 * half), u - ua1);
+    let k3 = state_derivative(p, &(x + k2 * half), u - ua1);
+    let k4 = state_derivative(p, &(x + k3 * h), u - ua2);
+    x + (k1 + (k2 + k3) * T::lit(2.0) + k4) * (h / T::lit(6.0))
+}
+
+/// Advances the plant over one control period `dt` (from `t`) in `substeps` RK4 steps.
+#[inline(always)]
+pub fn integrate_step<T: Real>(
+    p: &ArmParams<T>,
+    dist: &Disturbance<T>,
+    x: &Vector4<T>,
+    u: Vector2<T>,
+    t: T,
+    dt: T,
+    substeps: u32,
+) -> Vector4<T> {
+    let h = dt / T::lit(substeps as f64);
+    let mut y = *x;
+    for s in 0..substeps {
+        y = rk4_step(p, dist, &y, u, t + T::lit(s as f64) * h, h);
+    }
+    y
+}
+
+/// Whether every component of the state is within `bound` (false for NaN).
+#[inline(always)]
+pub fn state_ok<T: Real>(x: &Vector4<T>, bound: T) -> bool {
+    x.iter().all(|c| c.abs() <= bound)
+}
+
+/// One row of a trace: everything at control step `n`.
+#[derive(Clone, Copy, Debug)]
+pub struct TraceRow<T> {
+    pub n: u32,
+    pub t: T,
+    pub x: Vector4<T>,
+    pub yd: Vector2<T>,
+    pub e: Vector2<T>,
+    /// Learning output applied over `[t_n, t_{n+1})`; `None` at the last sample `n = S`.
+    pub v: Option<Vector2<T>>,
+    /// Torque applied over `[t_n, t_{n+1})`; `None` at `n = S`.
+    pub u: Option<Vector2<T>>,
+}
+
+/// Runs trial `trial` of arm `arm` (its global index, for the noise) from `input`, updating the
+/// stored command `stored` (one `v` per control step) in place, as the learning law says.
+/// `trace`, if given, receives every sample. Returns the trial's outcome.
+pub fn rollout_trial<T: Real>(
+    sim: &SimParams,
+    arm_setup: &ArmSetup<T>,
+    input: &TrialInput<T>,
+    arm: u32,
+    trial: u32,
+    stored: &mut [Vector2<T>],
+    mut trace: Option<&mut dyn FnMut(&TraceRow<T>)>,
+) -> TrialOutcome {
+    let s = arm_setup;
+    let dt = T::lit(sim.dt);
+    let tol = T::lit(sim.tol);
+    let bound = T::lit(sim.bound);
+    let noisy = s.noise_q != T::zero() || s.noise_qd != T::zero();
+    let mut x = input.x0;
+    let mut acc = MetricAcc::new();
+    for n in 0..sim.steps {
+        let t = T::lit(n as f64) * dt;
+        let (yd, ydd) = desired(&s.traj, t);
+        let q = Vector2::new(x[0], x[1]);
+        let qd = Vector2::new(x[2], x[3]);
+        let e_true = yd - q;
+        metric_observe(&mut acc, n, e_true, sim.tail_start, tol);
+        // The measurement the controller sees.
+        let (qm, qdm) = if noisy {
+            let g = |c: u32| gauss_from_hash::<T>(noise_hash(sim.noise_key, arm, trial, n, c));
+            (
+                q + Vector2::new(g(0), g(1)) * s.noise_q,
+                qd + Vector2::new(g(2), g(3)) * s.noise_qd,
+            )
+        } else {
+            (q, qd)
+        };
+        let e = yd - qm;
+        let ed = ydd - qdm;
+        let learn = s.gamma_p.component_mul(&e) + s.gamma_d.component_mul(&ed);
+        let rect = input.rect * rectify_phi(t, input.window);
+        let prev = stored[n as usize];
+        let (v, next) = control_step(sim.law, sim.keep_rectify, prev, learn, rect);
+        stored[n as usize] = next;
+        let u = control_torque(sim.controller, &s.nominal, qm, qdm, v, s.ua_hat);
+        if let Some(f) = trace.as_deref_mut() {
+            f(&TraceRow {
+                n,
+                t,
+                x,
+                yd,
+                e: e_true,
+                v: Some(v),
+                u: Some(u),
+            });
+        }
+        x = integrate_step(&s.plant, &s.dist, &x, u, t, dt, sim.substeps);
+        if !state_ok(&x, bound) {
+            return TrialOutcome::Diverged;
+        }
+    }
+    let t_end = T::lit(sim.steps as f64) * dt;
+    let (yd, _) = desired(&s.traj, t_end);
+    let e_end = yd - Vector2::new(x[0], x[1]);
+    metric_observe(&mut acc, sim.steps, e_end, sim.tail_start, tol);
+    if let Some(f) = trace.as_deref_mut() {
+        f(&TraceRow {
+            n: sim.steps,
+            t: t_end,
+            x,
+            yd,
+            e: e_end,
+            v: None,
+            u: None,
+        });
+    }
+    TrialOutcome::Done(metric_finish(&acc, e_end, sim))
+}
+
+/// The learning law at one control step: from the stored command `prev` (`v_{j−1}(t)`, or for
+/// the previous-trial law `v_{j−1}(t) + Γ e_{j−1}(t)`), the learning term `learn = Γp e + Γd ė`
+/// of this instant and the rectifying term `rect = φ_j(t) R_j`, returns the command applied now
+/// and the value stored for the next trial.
+#[inline(always)]
+pub fn control_step<T: Real>(
+    law: LawKind,
+    keep_rectify: bool,
+    prev: Vector2<T>,
+    learn: Vector2<T>,
+    rect: Vector2<T>,
+) -> (Vector2<T>, Vector2<T>) {
+    let kept = if keep_rectify { rect } else { Vector2::zeros() };
+    match law {
+        LawKind::Current => {
+            let v = prev + learn + rect;
+            (v, prev + learn + kept)
+        }
+        LawKind::Previous => {
+            let v = prev + rect;
+            (v, prev + kept + learn)
+        }
+    }
+}
