@@ -11,7 +11,7 @@
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
-use crate::model::{coriolis, gravity, mass_matrix, trig, ArmParams};
+use crate::model::{coriolis, gravity, mass_matrix, ArmParams, Trig};
 use crate::real::Real;
 
 /// Which controller turns the learning output `v` into torque.
@@ -34,31 +34,32 @@ impl ControllerKind {
     }
 }
 
-/// Eq. 8 for the nominal model `nom`: `u = M̂(q) v + Ĉ(q, q̇) q̇ + Ĝ(q) + û_a` (N·m).
+/// Eq. 8 for the nominal model `nom`: `u = M̂(q) v + Ĉ(q, q̇) q̇ + Ĝ(q) + û_a` (N·m), with
+/// `tr = trig(q)` of the measured angles.
 #[inline(always)]
 pub fn u_model_torque<T: Real>(
     nom: &ArmParams<T>,
-    q: Vector2<T>,
+    tr: &Trig<T>,
     qd: Vector2<T>,
     v: Vector2<T>,
     ua_hat: Vector2<T>,
 ) -> Vector2<T> {
-    let tr = trig(q);
-    mass_matrix(nom, &tr) * v + coriolis(nom, &tr, qd) * qd + gravity(nom, &tr) + ua_hat
+    mass_matrix(nom, tr) * v + coriolis(nom, tr, qd) * qd + gravity(nom, tr) + ua_hat
 }
 
-/// The torque the controller applies for learning output `v` at the measured state `(q, q̇)`.
+/// The torque the controller applies for learning output `v` at the measured state `(q, q̇)`,
+/// `tr = trig(q)`.
 #[inline(always)]
 pub fn control_torque<T: Real>(
     kind: ControllerKind,
     nom: &ArmParams<T>,
-    q: Vector2<T>,
+    tr: &Trig<T>,
     qd: Vector2<T>,
     v: Vector2<T>,
     ua_hat: Vector2<T>,
 ) -> Vector2<T> {
     match kind {
-        ControllerKind::UModel => u_model_torque(nom, q, qd, v, ua_hat),
+        ControllerKind::UModel => u_model_torque(nom, tr, qd, v, ua_hat),
         ControllerKind::Direct => v,
     }
 }

@@ -79,8 +79,8 @@ pub struct Trig<T> {
 /// `sin`/`cos` of the joint angles (two `sin_cos` calls; cos(q1+q2) by the sum formula).
 #[inline(always)]
 pub fn trig<T: Real>(q: Vector2<T>) -> Trig<T> {
-    let (s1, c1) = q[0].sin_cos();
-    let (s2, c2) = q[1].sin_cos();
+    let (s1, c1) = q[0].sincos();
+    let (s2, c2) = q[1].sincos();
     Trig {
         c1,
         s2,
@@ -121,10 +121,10 @@ pub fn gravity<T: Real>(p: &ArmParams<T>, tr: &Trig<T>) -> Vector2<T> {
 /// Solves the 2×2 system `m x = b` in closed form (`m` symmetric positive definite here).
 #[inline(always)]
 pub fn solve2<T: Real>(m: &Matrix2<T>, b: Vector2<T>) -> Vector2<T> {
-    let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)];
+    let inv_det = T::one() / (m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)]);
     Vector2::new(
-        (m[(1, 1)] * b[0] - m[(0, 1)] * b[1]) / det,
-        (m[(0, 0)] * b[1] - m[(1, 0)] * b[0]) / det,
+        (m[(1, 1)] * b[0] - m[(0, 1)] * b[1]) * inv_det,
+        (m[(0, 0)] * b[1] - m[(1, 0)] * b[0]) * inv_det,
     )
 }
 
@@ -132,23 +132,32 @@ pub fn solve2<T: Real>(m: &Matrix2<T>, b: Vector2<T>) -> Vector2<T> {
 #[inline(always)]
 pub fn arm_accel<T: Real>(
     p: &ArmParams<T>,
-    q: Vector2<T>,
+    tr: &Trig<T>,
     qd: Vector2<T>,
     tau: Vector2<T>,
 ) -> Vector2<T> {
-    let tr = trig(q);
-    let m = mass_matrix(p, &tr);
-    let rhs = tau - coriolis(p, &tr, qd) * qd - gravity(p, &tr);
+    let m = mass_matrix(p, tr);
+    let rhs = tau - coriolis(p, tr, qd) * qd - gravity(p, tr);
     solve2(&m, rhs)
 }
 
-/// `ẋ = [q̇, q̈]` for the net torque `tau = u − u_a` (eq. 9 with `W = 0`).
+/// `ẋ = [q̇, q̈]` for the net torque `tau = u − u_a` (eq. 9 with `W = 0`), with `tr = trig(q)`.
 #[inline(always)]
-pub fn state_derivative<T: Real>(p: &ArmParams<T>, x: &Vector4<T>, tau: Vector2<T>) -> Vector4<T> {
-    let q = Vector2::new(x[0], x[1]);
+pub fn state_derivative<T: Real>(
+    p: &ArmParams<T>,
+    x: &Vector4<T>,
+    tr: &Trig<T>,
+    tau: Vector2<T>,
+) -> Vector4<T> {
     let qd = Vector2::new(x[2], x[3]);
-    let a = arm_accel(p, q, qd, tau);
+    let a = arm_accel(p, tr, qd, tau);
     Vector4::new(qd[0], qd[1], a[0], a[1])
+}
+
+/// `trig` of the angles of a state.
+#[inline(always)]
+pub fn state_trig<T: Real>(x: &Vector4<T>) -> Trig<T> {
+    trig(Vector2::new(x[0], x[1]))
 }
 
 /// Kinetic energy `½ q̇ᵀ M q̇` (J).

@@ -7,7 +7,7 @@ use nalgebra::{Vector2, Vector4};
 
 use crate::control::{control_torque, ControllerKind};
 use crate::law::{rectify_phi, LawKind};
-use crate::model::{state_derivative, ArmParams};
+use crate::model::{state_derivative, state_trig, trig, ArmParams, Trig};
 use crate::noise::{gauss_from_hash, noise_hash};
 use crate::real::Real;
 use crate::trajectory::{desired, disturbance, Disturbance, Trajectory};
@@ -216,6 +216,7 @@ pub fn rk4_step<T: Real>(
     p: &ArmParams<T>,
     dist: &Disturbance<T>,
     x: &Vector4<T>,
+    tr: &Trig<T>,
     u: Vector2<T>,
     t: T,
     h: T,
@@ -230,30 +231,48 @@ pub fn rk4_step<T: Real>(
     } else {
         (dist.constant, dist.constant, dist.constant)
     };
-    let k1 = state_derivative(p, x, u - ua0);
-    let k2 = state_derivative(p, &(x + k1 * half), u - ua1);
-    let k3 = state_derivative(p, &(x + k2 * half), u - ua1);
-    let k4 = state_derivative(p, &(x + k3 * h), u - ua2);
+    let k1 = state_derivative(p, x, tr, u - ua0);
+    let x2 = x + k1 * half;
+    let k2 = state_derivative(p, &x2, &state_trig(&x2), u - ua1);
+    let x3 = x + k2 * half;
+    let k3 = state_derivative(p, &x3, &state_trig(&x3), u - ua1);
+    let x4 = x + k3 * h;
+    let k4 = state_derivative(p, &x4, &state_trig(&x4), u - ua2);
     x + (k1 + (k2 + k3) * T::lit(2.0) + k4) * (h / T::lit(6.0))
 }
 
-/// Advances the plant over one control period `dt` (from `t`) in `substeps` RK4 steps.
+/// Advances the plant over one control period `dt` (from `t`) in `substeps` RK4 steps;
+/// `tr = trig` of `x`'s angles (shared with the controller when there is no noise).
 #[inline(always)]
 pub fn integrate_step<T: Real>(
     p: &ArmParams<T>,
     dist: &Disturbance<T>,
     x: &Vector4<T>,
+    tr: &Trig<T>,
     u: Vector2<T>,
     t: T,
     dt: T,
     substeps: u32,
 ) -> Vector4<T> {
     let h = dt / T::lit(substeps as f64);
-    let mut y = *x;
-    for s in 0..substeps {
-        y = rk4_step(p, dist, &y, u, t + T::lit(s as f64) * h, h);
+    let mut y = rk4_step(p, dist, x, tr, u, t, h);
+    for s in 1..substeps {
+        y = rk4_step(p, dist, &y, &state_trig(&y), u, t + T::lit(s as f64) * h, h);
     }
     y
+}
+
+/// `(y_d(t_n), ẏ_d(t_n))` for `n = 0..=steps`: computed once per arm by the CPU engine and
+/// shared by its trials (the shader calls `desired` at each step instead; same values).
+pub fn desired_table<T: Real>(
+    traj: &Trajectory<T>,
+    dt: f64,
+    steps: u32,
+) -> Vec<(Vector2<T>, Vector2<T>)> {
+    let dt = T::lit(dt);
+    (0..=steps)
+        .map(|n| desired(traj, T::lit(n as f64) * dt))
+        .collect()
 }
 
 /// Whether every component of the state is within `bound` (false for NaN).
@@ -261,6 +280,9 @@ pub fn integrate_step<T: Real>(
 pub fn state_ok<T: Real>(x: &Vector4<T>, bound: T) -> bool {
     x.iter().all(|c| c.abs() <= bound)
 }
+
+/// Where a trace's samples go.
+pub type TraceSink<'a, T> = &'a mut dyn FnMut(&TraceRow<T>);
 
 /// One row of a trace: everything at control step `n`.
 #[derive(Clone, Copy, Debug)]
@@ -278,7 +300,8 @@ pub struct TraceRow<T> {
 
 /// Runs trial `trial` of arm `arm` (its global index, for the noise) from `input`, updating the
 /// stored command `stored` (one `v` per control step) in place, as the learning law says.
-/// `trace`, if given, receives every sample. Returns the trial's outcome.
+/// `yd_table` is [`desired_table`] of the arm's trajectory. `trace`, if given, receives every
+/// sample. Returns the trial's outcome.
 pub fn rollout_trial<T: Real>(
     sim: &SimParams,
     arm_setup: &ArmSetup<T>,
@@ -286,7 +309,8 @@ pub fn rollout_trial<T: Real>(
     arm: u32,
     trial: u32,
     stored: &mut [Vector2<T>],
-    mut trace: Option<&mut dyn FnMut(&TraceRow<T>)>,
+    yd_table: &[(Vector2<T>, Vector2<T>)],
+    mut trace: Option<TraceSink<'_, T>>,
 ) -> TrialOutcome {
     let s = arm_setup;
     let dt = T::lit(sim.dt);
@@ -297,20 +321,19 @@ pub fn rollout_trial<T: Real>(
     let mut acc = MetricAcc::new();
     for n in 0..sim.steps {
         let t = T::lit(n as f64) * dt;
-        let (yd, ydd) = desired(&s.traj, t);
+        let (yd, ydd) = yd_table[n as usize];
         let q = Vector2::new(x[0], x[1]);
         let qd = Vector2::new(x[2], x[3]);
         let e_true = yd - q;
         metric_observe(&mut acc, n, e_true, sim.tail_start, tol);
         // The measurement the controller sees.
-        let (qm, qdm) = if noisy {
+        let tr = trig(q);
+        let (qm, qdm, trm) = if noisy {
             let g = |c: u32| gauss_from_hash::<T>(noise_hash(sim.noise_key, arm, trial, n, c));
-            (
-                q + Vector2::new(g(0), g(1)) * s.noise_q,
-                qd + Vector2::new(g(2), g(3)) * s.noise_qd,
-            )
+            let qm = q + Vector2::new(g(0), g(1)) * s.noise_q;
+            (qm, qd + Vector2::new(g(2), g(3)) * s.noise_qd, trig(qm))
         } else {
-            (q, qd)
+            (q, qd, tr)
         };
         let e = yd - qm;
         let ed = ydd - qdm;
@@ -319,7 +342,7 @@ pub fn rollout_trial<T: Real>(
         let prev = stored[n as usize];
         let (v, next) = control_step(sim.law, sim.keep_rectify, prev, learn, rect);
         stored[n as usize] = next;
-        let u = control_torque(sim.controller, &s.nominal, qm, qdm, v, s.ua_hat);
+        let u = control_torque(sim.controller, &s.nominal, &trm, qdm, v, s.ua_hat);
         if let Some(f) = trace.as_deref_mut() {
             f(&TraceRow {
                 n,
@@ -331,16 +354,16 @@ pub fn rollout_trial<T: Real>(
                 u: Some(u),
             });
         }
-        x = integrate_step(&s.plant, &s.dist, &x, u, t, dt, sim.substeps);
+        x = integrate_step(&s.plant, &s.dist, &x, &tr, u, t, dt, sim.substeps);
         if !state_ok(&x, bound) {
             return TrialOutcome::Diverged;
         }
     }
     let t_end = T::lit(sim.steps as f64) * dt;
-    let (yd, _) = desired(&s.traj, t_end);
+    let (yd, _) = yd_table[sim.steps as usize];
     let e_end = yd - Vector2::new(x[0], x[1]);
     metric_observe(&mut acc, sim.steps, e_end, sim.tail_start, tol);
-    if let Some(f) = trace.as_deref_mut() {
+    if let Some(f) = trace {
         f(&TraceRow {
             n: sim.steps,
             t: t_end,

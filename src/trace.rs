@@ -4,7 +4,7 @@ use nalgebra::{Vector2, Vector4};
 
 use crate::engine::cpu::cast_input;
 use crate::plan::Plan;
-use crate::rollout::{rollout_trial, TraceRow, TrialOutcome};
+use crate::rollout::{desired_table, rollout_trial, TraceRow, TrialOutcome};
 
 /// One recorded sample of a trace.
 #[derive(Clone, Copy, Debug)]
@@ -25,6 +25,7 @@ pub struct Trace {
 pub fn trace_arm(plan: &Plan, sample: u64, states: &[Vector4<f64>]) -> Trace {
     let job = plan.job_with_states(sample, states);
     let mut stored = vec![Vector2::<f64>::zeros(); plan.sim.steps as usize];
+    let table = desired_table(&job.setup.traj, plan.sim.dt, plan.sim.steps);
     let mut samples = Vec::new();
     let mut outcomes = Vec::new();
     let mut diverged = false;
@@ -47,6 +48,7 @@ pub fn trace_arm(plan: &Plan, sample: u64, states: &[Vector4<f64>]) -> Trace {
             sample as u32,
             j as u32,
             &mut stored,
+            &table,
             Some(&mut sink),
         );
         diverged = matches!(o, TrialOutcome::Diverged);

@@ -37,7 +37,7 @@ pub struct Disturbance<T> {
 #[inline(always)]
 pub fn reduce_angle<T: Real>(x: T) -> T {
     let two_pi = T::two_pi();
-    x - two_pi * (x / two_pi).round()
+    x - two_pi * (x * (T::one() / two_pi)).rint()
 }
 
 /// Desired position and velocity `(y_d(t), ẏ_d(t))`, rad and rad/s.
@@ -46,7 +46,7 @@ pub fn desired<T: Real>(tr: &Trajectory<T>, t: T) -> (Vector2<T>, Vector2<T>) {
     let mut y = Vector2::zeros();
     let mut yd = Vector2::zeros();
     for j in 0..2 {
-        let (s, c) = reduce_angle(tr.omega[j] * t + tr.phase[j]).sin_cos();
+        let (s, c) = reduce_angle(tr.omega[j] * t + tr.phase[j]).sincos();
         y[j] = tr.offset[j] + tr.amplitude[j] * s;
         yd[j] = tr.amplitude[j] * tr.omega[j] * c;
     }

@@ -9,7 +9,7 @@ use super::{ArmOutcomes, Engine};
 use crate::plan::ArmJob;
 use crate::progress::Progress;
 use crate::real::Real;
-use crate::rollout::{rollout_trial, SimParams, TrialInput, TrialOutcome};
+use crate::rollout::{desired_table, rollout_trial, SimParams, TrialInput, TrialOutcome};
 
 /// Runs all trials of one arm, reusing `stored` for its command (reset to `v_{−1} = 0`).
 pub fn run_arm<T: Real>(
@@ -21,6 +21,7 @@ pub fn run_arm<T: Real>(
     stored.clear();
     stored.resize(sim.steps as usize, Vector2::zeros());
     let setup = job.setup.cast::<T>();
+    let table = desired_table(&setup.traj, sim.dt, sim.steps);
     let mut out = Vec::with_capacity(job.inputs.len());
     let mut diverged = false;
     for (j, inp) in job.inputs.iter().enumerate() {
@@ -36,6 +37,7 @@ pub fn run_arm<T: Real>(
             job.sample as u32,
             j as u32,
             stored,
+            &table,
             None,
         );
         diverged = matches!(o, TrialOutcome::Diverged);
