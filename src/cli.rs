@@ -124,6 +124,23 @@ pub enum Command {
         #[command(flatten)]
         cfg: ConfigArgs,
     },
+    /// Reproduces the paper's experiments under every reading of its law: results/paper/.
+    Reproduce {
+        /// Output directory.
+        #[arg(long, default_value = "results/paper")]
+        out: PathBuf,
+        /// Arms per case.
+        #[arg(long, default_value_t = 1024)]
+        arms: u64,
+        /// Seed of every random draw (the same initial states in every case).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Only the paper's literal reading (law current, reference next, kept), not all twelve.
+        #[arg(long)]
+        literal_only: bool,
+        #[command(flatten)]
+        engine: EngineArgs,
+    },
 }
 
 /// Entry point of the binary.
@@ -158,6 +175,13 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
         } => cmd_run(&cfg, arms, &engine, &out),
         Command::Trace { cfg, x0, out } => cmd_trace(&cfg, &x0, &out),
         Command::Validate { cfg } => cmd_validate(&cfg),
+        Command::Reproduce {
+            out,
+            arms,
+            seed,
+            literal_only,
+            engine,
+        } => crate::reproduce::cmd_reproduce(&out, arms, seed, literal_only, &engine),
     }
 }
 

@@ -15,6 +15,7 @@ pub mod output;
 pub mod plan;
 pub mod progress;
 pub mod real;
+pub mod reproduce;
 pub mod rollout;
 pub mod runner;
 pub mod stats;

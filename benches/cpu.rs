@@ -1,0 +1,46 @@
+//! Throughput of the f64 CPU reference engine on the paper preset, in arm-steps/s
+//! (criterion reports it as elements/s). Target (issue 2): ≥ 7e6 arm-steps/s per core,
+//! scaling with threads. Run: `cargo bench --bench cpu`.
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+
+use ilcsweep::config;
+use ilcsweep::engine::{cpu::CpuEngine, Engine};
+use ilcsweep::plan::Plan;
+use ilcsweep::progress::Progress;
+
+fn paper_plan(arms: u64) -> Plan {
+    let sets = vec![format!("sim.arms={arms}"), "sim.trials=2".to_string()];
+    let (cfg, _) = config::load(None, "paper", &sets).expect("paper preset");
+    Plan::new(cfg).expect("valid plan")
+}
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("cpu-engine-paper");
+    g.sample_size(10);
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    for t in [1, threads] {
+        let arms = 16 * t as u64;
+        let plan = paper_plan(arms);
+        let jobs: Vec<_> = (0..arms).map(|i| plan.job(i)).collect();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build()
+            .unwrap();
+        g.throughput(Throughput::Elements(
+            arms * plan.trials as u64 * plan.sim.steps as u64,
+        ));
+        g.bench_function(format!("{t}-threads-{arms}-arms"), |b| {
+            b.iter(|| {
+                pool.install(|| {
+                    let mut e = CpuEngine::default();
+                    e.run_batch(&plan.sim, &jobs, &Progress::hidden()).unwrap()
+                })
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
