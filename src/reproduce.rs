@@ -222,7 +222,10 @@ pub struct ClaimRow {
     pub comparison: String,
     pub paper: String,
     pub measured: String,
+    /// `reproduced`, `partly` or `not reproduced`.
     pub verdict: String,
+    /// Why, when the verdict is not `reproduced`.
+    pub note: String,
 }
 
 fn fmt_s(s: &Summary) -> String {
@@ -289,13 +292,24 @@ pub fn claims(results: &[CaseResult], eps: f64) -> Vec<ClaimRow> {
                 fmt_iters(&fd),
                 fmt_iters(&idr)
             ),
-            verdict: match (u_stays, u_once, d_ok) {
-                (true, _, true) => "reproduced",
-                (true, _, false) => "partly: U-model holds, direct does not converge in 2-3",
-                (false, true, true) => "partly: U-model within the bound after 1 iteration but does not stay",
-                (false, true, false) => "partly: U-model within the bound after 1 iteration but does not stay; direct does not converge in 2-3",
-                (false, false, true) => "partly: direct holds, U-model does not",
-                _ => "not reproduced",
+            verdict: if u_stays && d_ok {
+                "reproduced"
+            } else if u_once || d_ok {
+                "partly"
+            } else {
+                "not reproduced"
+            }
+            .into(),
+            note: match (u_stays, u_once, d_ok) {
+                (true, _, true) => "",
+                (true, _, false) => "U-model holds; direct torque does not converge in 2-3 iterations",
+                (false, true, true) => "U-model within the bound after 1 iteration, but it does not stay there",
+                (false, true, false) => {
+                    "U-model within the bound after 1 iteration, but it does not stay there; \
+                     direct torque does not converge in 2-3 iterations"
+                }
+                (false, false, true) => "direct torque holds; the U-model does not",
+                _ => "neither holds",
             }
             .into(),
         });
@@ -312,24 +326,30 @@ pub fn claims(results: &[CaseResult], eps: f64) -> Vec<ClaimRow> {
             ] {
                 let (sp, dp) = t_track_at(p, trial);
                 let (sc, dc) = t_track_at(c, trial);
-                let verdict = match (sp.p50, sc.p50) {
+                let (verdict, note) = match (sp.p50, sc.p50) {
                     (Some(mp), Some(mc)) if dp <= 0.5 && dc <= 0.5 => {
                         let p_ok = if paper_p == 0.0 {
                             mp <= 0.1
                         } else {
                             (mp / paper_p - 1.0).abs() <= 0.25
                         };
-                        let c_ok =
-                            (mc / paper_c - 1.0).abs() <= if paper_p == 0.0 { 0.5 } else { 0.25 };
+                        let c_tol = if paper_p == 0.0 { 0.5 } else { 0.25 };
+                        let c_ok = (mc / paper_c - 1.0).abs() <= c_tol;
                         if p_ok && c_ok {
-                            "reproduced"
+                            ("reproduced", "")
                         } else if mp < mc {
-                            "partly"
+                            (
+                                "partly",
+                                "the proposed law is faster, but the times differ from the paper's",
+                            )
                         } else {
-                            "not reproduced"
+                            (
+                                "not reproduced",
+                                "the proposed law is not faster than the comparison",
+                            )
                         }
                     }
-                    _ => "not reproduced",
+                    _ => ("not reproduced", "more than half of the arms diverged"),
                 };
                 let paper = if paper_p == 0.0 {
                     format!("{} iterations: proposed tracks from the start, comparison after {paper_c} s", trial + 1)
@@ -350,6 +370,7 @@ pub fn claims(results: &[CaseResult], eps: f64) -> Vec<ClaimRow> {
                         100.0 * dc
                     ),
                     verdict: verdict.into(),
+                    note: note.into(),
                 });
             }
         }
@@ -458,9 +479,14 @@ pub fn write_all(
 ) -> anyhow::Result<Vec<ClaimRow>> {
     let rows = claims(results, eps);
     output::prepare_dir(out)?;
+    let plots: Vec<(String, String)> = Vec::new();
     output::write_atomic(&out.join("summary.csv"), &summary_csv(results)?)?;
     output::write_atomic(&out.join("claims.csv"), &claims_csv(&rows)?)?;
     output::write_json(&out.join("manifest.json"), &meta)?;
+    output::write_atomic(
+        &out.join("REPORT.md"),
+        report_md(results, &rows, &meta, &plots).as_bytes(),
+    )?;
     Ok(rows)
 }
 
@@ -575,4 +601,162 @@ pub fn cmd_reproduce(
         out.display()
     );
     Ok(())
+}
+
+/// REPORT.md: the paper's statements, what was measured, under which reading, and a verdict.
+pub fn report_md(
+    results: &[CaseResult],
+    rows: &[ClaimRow],
+    meta: &serde_json::Value,
+    plots: &[(String, String)],
+) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let facts = &meta["paper"];
+    let arms = meta["arms_per_case"].as_u64().unwrap_or(0);
+    let _ = writeln!(s, "# Does the paper hold? A Monte Carlo reproduction\n");
+    let _ = writeln!(
+        s,
+        "Paper: *Trajectory Tracking Control of Robot Manipulators Based on U-Model* (the seed paper). \
+         Generated by `ilcsweep reproduce` (ilcsweep {}), seed {}, {} arms per case, {} trials per arm, \
+         backend `{}` ({}). Every arm has its own random initial states, drawn as MATLAB's `rand` \
+         (each component of x(0) uniform on [0, 1)) anew for every trial; the same draws are used in every \
+         case, so cases differ only by the law. Horizon 10 s, control period 1 ms, RK4; `docs/model.md` \
+         states the model and every choice. Numbers are medians over arms with the 5th–95th percentile \
+         range in brackets; `summary.csv` has every case and trial, `claims.csv` every verdict.\n",
+        meta["version"].as_str().unwrap_or("?"),
+        meta["seed"],
+        arms,
+        meta["trials"],
+        meta["backend"].as_str().unwrap_or("?"),
+        meta["engine"].as_str().unwrap_or("?"),
+    );
+    let _ = writeln!(s, "## The paper's model and its Lemma\n");
+    let m0 = &facts["printed_m0"];
+    let _ = writeln!(
+        s,
+        "- **Eq. 32 has two typos.** `m11` prints `2 l1 l2 cos q2` for `2 l1 lc2 cos q2`, and `m12` adds \
+         `l2` where the standard form adds `I2`. As printed, with eq. 33, M(q2 = 0) = [[{:.4}, {:.4}], [{:.4}, {:.4}]] \
+         with det = {:.4} < 0: not positive definite, not a physical arm. ilcsweep uses the standard form and refuses \
+         the printed one (`arm.model = \"as-printed\"`).",
+        m0[0][0].as_f64().unwrap_or(f64::NAN),
+        m0[0][1].as_f64().unwrap_or(f64::NAN),
+        m0[1][0].as_f64().unwrap_or(f64::NAN),
+        m0[1][1].as_f64().unwrap_or(f64::NAN),
+        facts["printed_det"].as_f64().unwrap_or(f64::NAN),
+    );
+    let _ = writeln!(
+        s,
+        "- **Lemma 1 does not apply.** Its condition ρ = sup ‖I − M⁻¹Γ‖ < 1 (eq. 16) gives ρ = {:.0} for the paper's \
+         arm and Γ = diag(200, 200) (and ‖I − Γ‖ = {:.0} with the U-model's B = [0; I]). The convergence proof does \
+         not cover the paper's own experiment; what converges here is shown by simulation only.\n",
+        facts["rho_eq16"].as_f64().unwrap_or(f64::NAN),
+        facts["rho_u_model"].as_f64().unwrap_or(f64::NAN),
+    );
+
+    let lit = Reading::LITERAL.id();
+    let _ = writeln!(
+        s,
+        "## Verdicts under the paper's literal reading\n\nLaw `current` (eq. 13: the error of the trial being run), \
+         reference `next` (eq. 15: x_k(0) − x_{{k+1}}(0)), rectifying term kept in the stored command. \
+         \"After 5 iterations\" is read as the 5th trial, \"after 10\" as the 10th.\n"
+    );
+    let _ = writeln!(
+        s,
+        "| claim | comparison | the paper says | ilcsweep measured | verdict |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|");
+    for r in rows.iter().filter(|r| r.reading == lit) {
+        let v = if r.note.is_empty() {
+            format!("**{}**", r.verdict)
+        } else {
+            format!("**{}**: {}", r.verdict, r.note)
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} |",
+            r.claim, r.comparison, r.paper, r.measured, v
+        );
+    }
+
+    let _ = writeln!(
+        s,
+        "\n## Under every reading\n\nThe paper leaves open (a) whose error the law uses (`current` trial, or `previous` \
+         as in the proof's eq. 18), (c) which initial states X compares (`next`, `previous`, `desired`), and (d) whether \
+         the rectifying term stays in the stored command; and (e) what its comparison law is (a fixed window, or no \
+         rectifying term). One verdict per claim and reading:\n"
+    );
+    let _ = writeln!(s, "| reading (a-c-d) | claim 1 | claim 2 vs fixed | claim 2 vs none | claim 3 vs fixed | claim 3 vs none |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    for reading in Reading::all() {
+        let id = reading.id();
+        let get = |claim: &str, comp: &str| {
+            rows.iter()
+                .find(|r| {
+                    r.reading == id && r.claim.starts_with(claim) && r.comparison.starts_with(comp)
+                })
+                .map_or("-".to_string(), |r| r.verdict.clone())
+        };
+        if rows.iter().all(|r| r.reading != id) {
+            continue;
+        }
+        let _ = writeln!(
+            s,
+            "| {id} | {} | {} | {} | {} | {} |",
+            get("1", "direct"),
+            get("2", "fixed"),
+            get("2", "no"),
+            get("3", "fixed"),
+            get("3", "no")
+        );
+    }
+    let count = |claim: &str, v: &str| {
+        rows.iter()
+            .filter(|r| r.claim.starts_with(claim) && r.verdict == v)
+            .count()
+    };
+    let total = |claim: &str| rows.iter().filter(|r| r.claim.starts_with(claim)).count();
+    let _ = writeln!(s, "\nIn short:");
+    for (c, what) in [
+        (
+            "1",
+            "one iteration with the U-model against two or three without",
+        ),
+        ("2", "tracked after 2.5 s against 4.5 s, 5 iterations"),
+        (
+            "3",
+            "tracked from the start against after 0.5 s, 10 iterations",
+        ),
+    ] {
+        let _ = writeln!(
+            s,
+            "- Claim {c} ({what}): reproduced in {} of {} reading/comparison pairs, partly in {}, not in {}.",
+            count(c, "reproduced"),
+            total(c),
+            count(c, "partly"),
+            count(c, "not reproduced")
+        );
+    }
+
+    if !plots.is_empty() {
+        let _ = writeln!(s, "\n## Plots\n");
+        for (title, file) in plots {
+            let _ = writeln!(s, "**{title}**\n\n![{title}]({file})\n");
+        }
+    }
+    let _ = writeln!(
+        s,
+        "## Notes\n\n- The typical arm of the time plots is the arm whose tracking time in the 5th trial of the \
+         proposed law (literal reading) is closest to the median over arms (lowest index on ties); the same arm, \
+         with the same initial states, is shown under the comparison law.\n\
+         - Direct torque (\"without U-model\") runs with {DIRECT_SUBSTEPS} RK4 substeps per 1 ms control period (RK4 \
+         needs at least 2 at Γ = 200); its feedback, held over each period, has gain Γ·λmax(M⁻¹)·dt ≈ 3.6 > 2.\n\
+         - A diverged arm (a state beyond 1e6) is counted as never converging; tracking-time statistics are over \
+         the arms not diverged by that trial, with the diverged share beside them.\n\
+         - The tracking time t* is the first time after which both joint errors stay within 0.01 rad.\n\
+         - {} cases ran: {}.",
+        results.len(),
+        results.iter().map(|r| format!("`{}`", r.case.id())).collect::<Vec<_>>().join(", ")
+    );
+    s
 }
