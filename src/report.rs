@@ -1,0 +1,360 @@
+//! The sweep's plots and `report.md`: what was run, the best points, and the figures
+//! (convergence bands of the chosen points, histograms of their tracking times, a heatmap of a
+//! summary over two axes). Also the helpers that turn statistics into plot data, reusable by
+//! other reports.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use crate::output::{TrialStats, METRIC_NAMES};
+use crate::plot::{self, Band, BandPanel, Heatmap, HistSeries};
+use crate::runner::ArmRecord;
+use crate::stats::Summary;
+use crate::sweep::{self, Axis, Objective, Point, PointStats};
+
+/// The median and p5–p95 band of metric column `metric` (an index into [`METRIC_NAMES`]) over
+/// trials, labelled `label`.
+pub fn metric_band(label: &str, trials: &[TrialStats], metric: usize) -> Band {
+    let get = |f: fn(&Summary) -> Option<f64>| -> Vec<f64> {
+        trials
+            .iter()
+            .map(|t| f(&t.metrics[metric]).unwrap_or(f64::NAN))
+            .collect()
+    };
+    Band {
+        label: label.to_string(),
+        x: trials.iter().map(|t| t.trial as f64).collect(),
+        lo: get(|s| s.p5),
+        mid: get(|s| s.p50),
+        hi: get(|s| s.p95),
+    }
+}
+
+/// The tracking times (s) of the non-diverged arms at trial `trial`.
+pub fn t_track_values(records: &[ArmRecord], trial: usize) -> Vec<f64> {
+    records
+        .iter()
+        .filter_map(|r| r.outcomes.get(trial).and_then(|o| o.metrics()))
+        .map(|m| m.t_track)
+        .collect()
+}
+
+/// Which points the convergence plot and the histogram show: the best, the median-ranked and
+/// the worst (all of them when there are three or fewer).
+pub fn shown_points(order: &[usize]) -> Vec<(usize, &'static str)> {
+    match order.len() {
+        0 => vec![],
+        1 => vec![(order[0], "best")],
+        2 => vec![(order[0], "best"), (order[1], "worst")],
+        n => vec![
+            (order[0], "best"),
+            (order[n / 2], "median-ranked"),
+            (order[n - 1], "worst"),
+        ],
+    }
+}
+
+/// Options of the heatmap: the summary drawn and the two axes (indices into the axes).
+#[derive(Clone, Debug)]
+pub struct HeatmapSpec {
+    pub value: Objective,
+    pub x_axis: usize,
+    pub y_axis: usize,
+}
+
+/// The heatmap's grid: for each (x, y) the best (lowest) value over the other axes.
+pub fn heatmap_grid(
+    axes: &[Axis],
+    points: &[Point],
+    stats: &[PointStats],
+    spec: &HeatmapSpec,
+) -> Heatmap {
+    let xs = &axes[spec.x_axis].values;
+    let ys = &axes[spec.y_axis].values;
+    let mut z = vec![vec![None::<f64>; xs.len()]; ys.len()];
+    for (p, ps) in points.iter().zip(stats) {
+        let ix = xs.iter().position(|v| *v == p.values[spec.x_axis]);
+        let iy = ys.iter().position(|v| *v == p.values[spec.y_axis]);
+        if let (Some(ix), Some(iy), Some(v)) = (ix, iy, spec.value.value(ps)) {
+            if v.is_finite() {
+                let c = &mut z[iy][ix];
+                *c = Some(c.map_or(v, |old: f64| old.min(v)));
+            }
+        }
+    }
+    let others: Vec<&str> = axes
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i != spec.x_axis && *i != spec.y_axis)
+        .map(|(_, a)| a.name.as_str())
+        .collect();
+    let note = if others.is_empty() {
+        "at the last trial; lower is better".to_string()
+    } else {
+        format!(
+            "at the last trial; each cell: the best (lowest) value over {}; lower is better",
+            others.join(", ")
+        )
+    };
+    Heatmap {
+        title: format!("{} ({})", spec.value.name(), spec.value.unit()),
+        note,
+        x_label: axis_label(&axes[spec.x_axis]),
+        y_label: axis_label(&axes[spec.y_axis]),
+        z_label: format!("{} ({})", spec.value.name(), spec.value.unit()),
+        x_values: xs.clone(),
+        y_values: ys.clone(),
+        z,
+    }
+}
+
+/// The unit of a config key, for axis labels.
+pub fn key_unit(path: &str) -> &'static str {
+    match path {
+        "law.gamma_p" => "1/s²",
+        "law.gamma_d" => "1/s",
+        "law.h" | "sim.t_end" | "sim.dt" => "s",
+        "metrics.tol" | "metrics.epsilon" | "plant.noise_q" => "rad",
+        "plant.noise_qd" => "rad/s",
+        p if p.starts_with("arm.m") || p.starts_with("nominal.m") => "kg",
+        p if p.starts_with("arm.i") || p.starts_with("nominal.i") => "kg·m²",
+        p if p.starts_with("arm.l") || p.starts_with("nominal.l") => "m",
+        "arm.g" | "nominal.g" => "m/s²",
+        "trajectory.amplitude" | "trajectory.phase" | "trajectory.offset" => "rad",
+        "trajectory.omega" | "plant.disturbance.omega" => "rad/s",
+        "plant.disturbance.constant" | "plant.disturbance.amplitude" | "controller.ua_hat" => "N·m",
+        _ => "",
+    }
+}
+
+/// An axis's label: its name, the keys it sets and their unit.
+pub fn axis_label(a: &Axis) -> String {
+    let keys: Vec<String> = a.targets.iter().map(|t| t.display()).collect();
+    let units: Vec<&str> = a
+        .targets
+        .iter()
+        .map(|t| key_unit(&t.path))
+        .filter(|u| !u.is_empty())
+        .collect();
+    let mut s = if keys.len() == 1 && keys[0] == a.name {
+        a.name.clone()
+    } else {
+        format!("{} ({})", a.name, keys.join(", "))
+    };
+    if let Some(u) = units.first() {
+        if units.iter().all(|x| x == u) {
+            let _ = write!(s, " [{u}]");
+        } else {
+            let _ = write!(s, " [{}]", units.join(", "));
+        }
+    }
+    s
+}
+
+/// A file written by [`write_plots`], for the report.
+#[derive(Clone, Debug)]
+pub struct Figure {
+    pub file: String,
+    pub caption: String,
+}
+
+/// Writes the sweep's SVGs into `dir` and returns them in report order.
+pub fn write_plots(
+    dir: &Path,
+    axes: &[Axis],
+    points: &[Point],
+    stats: &[PointStats],
+    records: &[Vec<ArmRecord>],
+    order: &[usize],
+    heat: Option<&HeatmapSpec>,
+) -> anyhow::Result<Vec<Figure>> {
+    let mut figs = Vec::new();
+    let shown = shown_points(order);
+    let label = |i: usize, tag: &str| {
+        format!(
+            "{tag}: #{i} {}",
+            sweep::point_label(axes, &points[i].values)
+        )
+    };
+    let tail = |j: usize| {
+        METRIC_NAMES
+            .iter()
+            .position(|m| *m == format!("tail{j}"))
+            .unwrap()
+    };
+    let panels: Vec<BandPanel> = (1..=2)
+        .map(|j| BandPanel {
+            title: format!("joint {j}"),
+            y_label: format!("tail sup |e{j}| (rad)"),
+            bands: shown
+                .iter()
+                .map(|&(i, tag)| metric_band(&label(i, tag), &stats[i].trials, tail(j)))
+                .collect(),
+        })
+        .collect();
+    plot::band_plot(
+        &dir.join("convergence.svg"),
+        "Tail error over trials: median and p5–p95 over arms",
+        "trial j",
+        true,
+        &panels,
+    )?;
+    figs.push(Figure {
+        file: "convergence.svg".into(),
+        caption: "Convergence: the sup |e| over the tail window per joint, median and p5–p95 band \
+                  over each point's non-diverged arms (best, median-ranked and worst points)"
+            .into(),
+    });
+    let hist: Vec<HistSeries> = shown
+        .iter()
+        .map(|&(i, tag)| HistSeries {
+            label: label(i, tag),
+            values: t_track_values(&records[i], stats[i].trials.len().saturating_sub(1)),
+        })
+        .collect();
+    plot::histogram(
+        &dir.join("hist_t_track.svg"),
+        "Tracking time at the last trial",
+        "tracking time t* (s)",
+        &hist,
+        30,
+    )?;
+    figs.push(Figure {
+        file: "hist_t_track.svg".into(),
+        caption: "Histogram of the tracking time t* at the last trial (non-diverged arms)".into(),
+    });
+    if let Some(spec) = heat {
+        let hm = heatmap_grid(axes, points, stats, spec);
+        plot::heatmap(&dir.join("heatmap.svg"), &hm)?;
+        figs.push(Figure {
+            file: "heatmap.svg".into(),
+            caption: format!(
+                "{} over {} × {}; {}",
+                spec.value.name(),
+                axes[spec.x_axis].name,
+                axes[spec.y_axis].name,
+                hm.note
+            ),
+        });
+    }
+    Ok(figs)
+}
+
+fn f3(x: Option<f64>) -> String {
+    x.map_or("–".to_string(), plot::fmt_num)
+}
+
+/// What report.md says about the run.
+pub struct ReportInfo<'a> {
+    pub backend: &'a str,
+    pub engine: &'a str,
+    pub seed: u64,
+    pub arms_per_point: u64,
+    pub trials: u32,
+    pub wall_s: f64,
+    pub arm_steps_per_s: f64,
+    pub config_toml: &'a str,
+    pub argv: &'a [String],
+}
+
+/// report.md.
+pub fn report_md(
+    info: &ReportInfo,
+    axes: &[Axis],
+    points: &[Point],
+    stats: &[PointStats],
+    objective: &Objective,
+    order: &[usize],
+    figs: &[Figure],
+    top: usize,
+) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# ilcsweep sweep report\n");
+    let _ = writeln!(s, "Command: `{}`\n", info.argv.join(" "));
+    let _ = writeln!(
+        s,
+        "- grid: {} points × {} arms per point × {} trials; seed {} (arm i of every point draws the same initial states, plant and noise)",
+        points.len(),
+        info.arms_per_point,
+        info.trials,
+        info.seed
+    );
+    let _ = writeln!(s, "- backend: {} ({})", info.backend, info.engine);
+    let _ = writeln!(
+        s,
+        "- wall time {:.2} s; {:.3e} arm-steps/s in the engine",
+        info.wall_s, info.arm_steps_per_s
+    );
+    let _ = writeln!(s, "- axes:");
+    for a in axes {
+        let keys: Vec<String> = a.targets.iter().map(|t| t.display()).collect();
+        let vals: Vec<String> = a.values.iter().map(|v| plot::fmt_num(*v)).collect();
+        let _ = writeln!(
+            s,
+            "  - `{}` → {}: {}",
+            a.name,
+            keys.iter()
+                .map(|k| format!("`{k}`"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            vals.join(", ")
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\n## Best points\n\nObjective `{}` ({}, minimised) at the last trial; ties broken by the p95 tail error, then the diverged fraction.\n",
+        objective.name(),
+        objective.unit()
+    );
+    let mut head = String::from("| rank | point |");
+    let mut rule = String::from("|---:|---:|");
+    for a in axes {
+        let _ = write!(head, " {} |", a.name);
+        rule.push_str("---:|");
+    }
+    head.push_str(" objective | t* p50 (s) | t* p95 (s) | tail p95 (rad) | diverged | converged | itc p50 | ratio p50 | ρ eq. 16 | ρ U-model |");
+    rule.push_str("---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let _ = writeln!(s, "{head}\n{rule}");
+    for (rank, &i) in order.iter().take(top).enumerate() {
+        let ps = &stats[i];
+        let last = ps.trials.last();
+        let st = |stat: &str, m: &str| last.and_then(|t| sweep::metric_stat(t, stat, m));
+        let div = last.map(sweep::diverged_fraction).map_or(0.0, |d| d.0);
+        let mut row = format!("| {} | {} |", rank + 1, i);
+        for v in &points[i].values {
+            let _ = write!(row, " {} |", plot::fmt_num(*v));
+        }
+        let _ = write!(
+            row,
+            " {} | {} | {} | {} | {:.1}% | {:.1}% | {} | {} | {} | {} |",
+            f3(objective.value(ps)),
+            f3(st("p50", "t_track")),
+            f3(st("p95", "t_track")),
+            f3(st("p95", "tail")),
+            100.0 * div,
+            100.0 * ps.conv.converged as f64 / ps.conv.arms.max(1) as f64,
+            f3(ps.conv.itc_all.p50),
+            f3(ps.conv.ratio_gm.p50),
+            plot::fmt_num(ps.conv.rho_eq16),
+            plot::fmt_num(ps.conv.rho_u_model),
+        );
+        let _ = writeln!(s, "{row}");
+    }
+    let _ = writeln!(
+        s,
+        "\n`converged`: share of arms whose tail error stays below ε = metrics.epsilon from some trial on; \
+         `itc p50`: median iterations to converge (trial index, never counted as K); \
+         `ratio p50`: median over arms of the geometric-mean per-trial contraction ratio of the tail error. \
+         Every point: points.csv; per trial: summary.csv; convergence: convergence.csv.\n"
+    );
+    let _ = writeln!(s, "## Plots\n");
+    for f in figs {
+        let _ = writeln!(s, "![{}]({})\n\n{}\n", f.file, f.file, f.caption);
+    }
+    let _ = writeln!(
+        s,
+        "## Configuration (before the grid)\n\n```toml\n{}```",
+        info.config_toml
+    );
+    s
+}
