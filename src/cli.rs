@@ -291,6 +291,12 @@ fn cmd_trace(cfg: &ConfigArgs, x0: &[String], out: &Path) -> anyhow::Result<()> 
     );
     output::prepare_dir(out)?;
     output::write_atomic(&out.join("trace.csv"), &csv)?;
+    let shown = crate::report::traced_trials(plan.trials);
+    crate::plot::lines(
+        &out.join("trace.svg"),
+        "Joint angles q and desired q_d over time",
+        &crate::report::trace_panels(&tr, &shown),
+    )?;
     output::write_json(&out.join("manifest.json"), &serde_json::Value::Object(man))?;
     println!("trial  t_track (s)  sup1 (rad)  sup2 (rad)  tail1 (rad)  tail2 (rad)");
     for (j, o) in tr.outcomes.iter().enumerate() {
@@ -302,7 +308,11 @@ fn cmd_trace(cfg: &ConfigArgs, x0: &[String], out: &Path) -> anyhow::Result<()> 
             None => println!("{j:>5}  diverged"),
         }
     }
-    println!("wrote {}", out.join("trace.csv").display());
+    println!(
+        "wrote {} and {}",
+        out.join("trace.csv").display(),
+        out.join("trace.svg").display()
+    );
     Ok(())
 }
 

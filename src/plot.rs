@@ -126,23 +126,44 @@ fn padded(lo: f64, hi: f64) -> (f64, f64) {
     }
 }
 
-/// Formats a tick or cell value with about three significant digits.
+/// Formats a tick or cell value with at most three significant digits (trailing zeros dropped).
 pub fn fmt_num(v: f64) -> String {
     if v == 0.0 {
         return "0".into();
     }
+    if !v.is_finite() {
+        return format!("{v}");
+    }
     let a = v.abs();
     if !(1e-3..1e5).contains(&a) {
-        format!("{v:.2e}")
-    } else if a >= 100.0 {
-        format!("{v:.0}")
-    } else if a >= 10.0 {
-        format!("{v:.1}")
-    } else if a >= 1.0 {
-        format!("{v:.2}")
-    } else {
-        format!("{v:.3}")
+        let s = format!("{v:.2e}");
+        return match s.split_once('e') {
+            Some((m, e)) if m.contains('.') => {
+                format!("{}e{e}", m.trim_end_matches('0').trim_end_matches('.'))
+            }
+            _ => s,
+        };
     }
+    let decimals = (2 - a.log10().floor() as i32).max(0) as usize;
+    let s = format!("{v:.decimals$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
+/// `10^k` with a superscript exponent (a log axis's decade label).
+pub fn decade(k: i32) -> String {
+    const SUP: [char; 10] = ['⁰', '¹', '²', '³', '⁴', '⁵', '⁶', '⁷', '⁸', '⁹'];
+    let mut s = String::from("10");
+    if k < 0 {
+        s.push('⁻');
+    }
+    for c in k.unsigned_abs().to_string().chars() {
+        s.push(SUP[c.to_digit(10).unwrap_or(0) as usize]);
+    }
+    s
 }
 
 /// Band plot as SVG text: one panel per [`BandPanel`] side by side; with `log_y` the y axis is
@@ -179,6 +200,8 @@ pub fn band_plot_svg(
             } else {
                 padded(ys.0, ys.1)
             };
+            // Headroom for the legend above the data.
+            let y1 = y1 + (y1 - y0) * 0.09 * panel.bands.len() as f64;
             let (x0, x1) = (xs.0 - 0.3, xs.1 + 0.3);
             let mut chart = ChartBuilder::on(area)
                 .caption(&panel.title, (FONT, 18))
@@ -189,7 +212,11 @@ pub fn band_plot_svg(
                 .map_err(perr)?;
             let ylab = |v: &f64| {
                 if log_y {
-                    fmt_num(10f64.powf(*v))
+                    if (v - v.round()).abs() < 1e-6 {
+                        decade(v.round() as i32)
+                    } else {
+                        String::new()
+                    }
                 } else {
                     fmt_num(*v)
                 }
@@ -208,7 +235,7 @@ pub fn band_plot_svg(
                 .y_desc(&panel.y_label)
                 .x_labels(span.clamp(2, 12))
                 .y_labels(if log_y {
-                    ((y1 - y0) as usize + 1).clamp(2, 12)
+                    ((y1 - y0).ceil() as usize + 1).clamp(2, 12)
                 } else {
                     8
                 })
@@ -253,7 +280,7 @@ pub fn band_plot_svg(
                 chart
                     .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
                     .map_err(perr)?
-                    .label(format!("{} (median, p5–p95 band)", b.label))
+                    .label(b.label.clone())
                     .legend(move |(x, y)| {
                         PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(3))
                     });
@@ -468,7 +495,7 @@ pub fn heatmap_svg(hm: &Heatmap) -> anyhow::Result<String> {
             .margin(12)
             .x_label_area_size(48)
             .y_label_area_size(80)
-            .build_cartesian_2d((0..nx).into_segmented(), (0..ny).into_segmented())
+            .build_cartesian_2d((0..nx - 1).into_segmented(), (0..ny - 1).into_segmented())
             .map_err(perr)?;
         let xv = hm.x_values.clone();
         let yv = hm.y_values.clone();
@@ -587,12 +614,16 @@ pub fn lines_svg(title: &str, panels: &[LinePanel]) -> anyhow::Result<String> {
                 .y_label_area_size(64)
                 .build_cartesian_2d(x0..x1, y0..y1)
                 .map_err(perr)?;
+            let tiny = 1e-9 * (y1 - y0);
+            let yfmt = |v: &f64| fmt_num(if v.abs() < tiny { 0.0 } else { *v });
+            let tiny_x = 1e-9 * (x1 - x0);
+            let xfmt = |v: &f64| fmt_num(if v.abs() < tiny_x { 0.0 } else { *v });
             chart
                 .configure_mesh()
                 .x_desc(&panel.x_label)
                 .y_desc(&panel.y_label)
-                .x_label_formatter(&|v| fmt_num(*v))
-                .y_label_formatter(&|v| fmt_num(*v))
+                .x_label_formatter(&xfmt)
+                .y_label_formatter(&yfmt)
                 .label_style((FONT, 13))
                 .axis_desc_style((FONT, 15))
                 .light_line_style(RGBColor(235, 235, 235))

@@ -358,3 +358,68 @@ pub fn report_md(
     );
     s
 }
+
+/// The trials a trace plot shows: all when there are at most four, else the first two, the
+/// middle one and the last.
+pub fn traced_trials(k: u32) -> Vec<u32> {
+    if k <= 4 {
+        (0..k).collect()
+    } else {
+        vec![0, 1, k / 2, k - 1]
+    }
+}
+
+/// trace.svg's panels: per joint, q over time in the chosen trials and q_d dashed (the form of
+/// the paper's Figs. 5–8).
+pub fn trace_panels(tr: &crate::trace::Trace, trials: &[u32]) -> Vec<plot::LinePanel> {
+    (0..2)
+        .map(|j| {
+            let mut lines: Vec<plot::Line> = trials
+                .iter()
+                .enumerate()
+                .map(|(c, &k)| {
+                    let (x, y): (Vec<f64>, Vec<f64>) = tr
+                        .samples
+                        .iter()
+                        .filter(|s| s.trial == k)
+                        .map(|s| (s.row.t, s.row.x[j]))
+                        .unzip();
+                    let diverged = tr
+                        .outcomes
+                        .get(k as usize)
+                        .is_some_and(|o| o.metrics().is_none());
+                    plot::Line {
+                        label: format!(
+                            "q{} trial {k}{}",
+                            j + 1,
+                            if diverged { " (diverged)" } else { "" }
+                        ),
+                        x,
+                        y,
+                        dashed: false,
+                        colour: c,
+                    }
+                })
+                .collect();
+            let (x, y): (Vec<f64>, Vec<f64>) = tr
+                .samples
+                .iter()
+                .filter(|s| s.trial == trials.first().copied().unwrap_or(0))
+                .map(|s| (s.row.t, s.row.yd[j]))
+                .unzip();
+            lines.push(plot::Line {
+                label: format!("q{}d (desired)", j + 1),
+                x,
+                y,
+                dashed: true,
+                colour: 7,
+            });
+            plot::LinePanel {
+                title: format!("joint {}", j + 1),
+                x_label: "time t (s)".into(),
+                y_label: format!("q{} (rad)", j + 1),
+                lines,
+            }
+        })
+        .collect()
+}
