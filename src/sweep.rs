@@ -341,10 +341,11 @@ pub fn combine_axes(file: Vec<Axis>, cli: Vec<Axis>) -> Result<Vec<Axis>, SweepE
                     let clash = ta.path == tb.path
                         && (ta.index.is_none() || tb.index.is_none() || ta.index == tb.index);
                     if clash {
+                        let key = if ta.index.is_some() { ta } else { tb };
                         return Err(SweepError::Overlap(
                             a.name.clone(),
                             b.name.clone(),
-                            ta.display(),
+                            key.display(),
                         ));
                     }
                 }
