@@ -450,7 +450,14 @@ fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         .iter()
         .map(|p| arms * p.plan.trials as u64 * p.plan.sim.steps as u64)
         .sum();
-    let progress = Progress::new(total, !a.engine.quiet, "sweep");
+    let sizes: Vec<u64> = points
+        .iter()
+        .map(|p| p.plan.trials as u64 * p.plan.sim.steps as u64)
+        .collect();
+    let mut progress = Progress::new(total, !a.engine.quiet, "sweep");
+    if sizes.iter().all(|s| *s == sizes[0]) {
+        progress = progress.with_arm_size(sizes[0]);
+    }
     let t0 = Instant::now();
     let run = sweep::run_points(
         eng.as_mut(),

@@ -12,6 +12,9 @@ pub struct Progress {
     bar: Option<ProgressBar>,
     done: AtomicU64,
     start: Instant,
+    /// Arm-steps of one arm (all its trials), to show arms done; 0 when arms differ in size.
+    arm_size: AtomicU64,
+    total: u64,
 }
 
 impl Progress {
@@ -34,6 +37,8 @@ impl Progress {
             bar,
             done: AtomicU64::new(0),
             start: Instant::now(),
+            arm_size: AtomicU64::new(0),
+            total,
         }
     }
 
@@ -48,8 +53,24 @@ impl Progress {
         if let Some(b) = &self.bar {
             b.set_position(done);
             let rate = done as f64 / self.start.elapsed().as_secs_f64().max(1e-9);
-            b.set_message(format!("{:.2e} arm-steps/s", rate));
+            let size = self.arm_size.load(Ordering::Relaxed);
+            if size > 0 {
+                b.set_message(format!(
+                    "{}/{} arms, {:.2e} arm-steps/s",
+                    done / size,
+                    self.total / size,
+                    rate
+                ));
+            } else {
+                b.set_message(format!("{:.2e} arm-steps/s", rate));
+            }
         }
+    }
+
+    /// Shows arms done, counting `arm_steps` arm-steps (trials × steps) per arm.
+    pub fn with_arm_size(self, arm_steps: u64) -> Progress {
+        self.arm_size.store(arm_steps, Ordering::Relaxed);
+        self
     }
 
     /// Arm-steps counted so far.

@@ -965,3 +965,116 @@ pub fn best_json(
         "ranking": ranking,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rollout::{TrialMetrics, TrialOutcome};
+    use nalgebra::Vector4;
+
+    #[test]
+    fn ranges_and_lists() {
+        assert_eq!(
+            parse_values("1:4:7").unwrap(),
+            [1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0]
+        );
+        assert_eq!(parse_values("5:9:1").unwrap(), [5.0]);
+        assert_eq!(parse_values(" 50, 100,200 ").unwrap(), [50.0, 100.0, 200.0]);
+        assert!(parse_values("1:4:0").unwrap_err().contains("count 0"));
+        assert!(parse_values("1,inf").is_err());
+        assert!(parse_values("").is_err());
+    }
+
+    #[test]
+    fn aliases_and_elements() {
+        let t = resolve_key("gamma").unwrap();
+        assert_eq!(t.len(), 2);
+        assert!(t.iter().all(|t| t.index.is_none()));
+        let t = resolve_key("gamma_d2").unwrap();
+        assert_eq!(t[0].path, "law.gamma_d");
+        assert_eq!(t[0].index, Some(1));
+        assert!(resolve_key("sim.substeps").unwrap()[0].integer);
+        assert!(resolve_key("nominal.m2").is_ok());
+        assert!(resolve_key("init.sigma.5").is_err());
+        assert!(resolve_key("law.rectify").is_err());
+    }
+
+    #[test]
+    fn apply_sets_one_element_or_all() {
+        let mut t = Config::default().to_table();
+        let g = resolve_key("gamma_p2").unwrap();
+        apply(&mut t, &g[0], 7.0).unwrap();
+        let c = config::from_table(&t).unwrap();
+        assert_eq!(c.law.gamma_p, [200.0, 7.0]);
+        for tg in resolve_key("gamma").unwrap() {
+            apply(&mut t, &tg, 3.0).unwrap();
+        }
+        let c = config::from_table(&t).unwrap();
+        assert_eq!((c.law.gamma_p, c.law.gamma_d), ([3.0; 2], [3.0; 2]));
+        apply(&mut t, &resolve_key("nominal.m1").unwrap()[0], 1.5).unwrap();
+        assert_eq!(config::from_table(&t).unwrap().nominal.m1, Some(1.5));
+    }
+
+    #[test]
+    fn points_last_axis_fastest() {
+        let ax = |n: &str, v: &[f64]| Axis {
+            name: n.into(),
+            targets: vec![],
+            values: v.to_vec(),
+        };
+        let p = grid_points(&[ax("x", &[1.0, 2.0]), ax("y", &[10.0, 20.0, 30.0])]);
+        assert_eq!(p.len(), 6);
+        assert_eq!(p[1], [1.0, 20.0]);
+        assert_eq!(p[3], [2.0, 10.0]);
+    }
+
+    fn rec(tails: &[Option<f64>]) -> ArmRecord {
+        ArmRecord {
+            arm: 0,
+            x0: vec![Vector4::zeros(); tails.len()],
+            outcomes: tails
+                .iter()
+                .map(|t| match t {
+                    Some(e) => TrialOutcome::Done(TrialMetrics {
+                        tail: [*e, e / 2.0],
+                        ..Default::default()
+                    }),
+                    None => TrialOutcome::Diverged,
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn convergence_definitions() {
+        let r = rec(&[Some(1.0), Some(0.005), Some(0.02), Some(0.004), Some(0.001)]);
+        assert_eq!(iterations_to_converge(&r, 0.01), Some(3));
+        assert_eq!(contraction_ratio(&r, 1), Some(0.005));
+        assert_eq!(contraction_ratio(&r, 0), None);
+        assert_eq!(
+            iterations_to_converge(&rec(&[Some(0.001), Some(0.5)]), 0.01),
+            None
+        );
+        assert_eq!(
+            iterations_to_converge(&rec(&[Some(0.001), None]), 0.01),
+            None
+        );
+        assert_eq!(
+            iterations_to_converge(&rec(&[Some(0.001), Some(0.002)]), 0.01),
+            Some(0)
+        );
+    }
+
+    #[test]
+    fn objectives_parse() {
+        assert_eq!(
+            Objective::parse("p95-t-track").unwrap().name(),
+            "p95-t-track"
+        );
+        assert_eq!(Objective::parse("p50-tail2").unwrap().name(), "p50-tail2");
+        assert_eq!(Objective::parse("diverged").unwrap(), Objective::Diverged);
+        assert!(Objective::parse("itc-p50").is_ok());
+        assert!(Objective::parse("p97-t-track").is_err());
+        assert!(Objective::parse("p95-speed").is_err());
+    }
+}
