@@ -54,15 +54,11 @@ impl Progress {
             b.set_position(done);
             let rate = done as f64 / self.start.elapsed().as_secs_f64().max(1e-9);
             let size = self.arm_size.load(Ordering::Relaxed);
-            if size > 0 {
-                b.set_message(format!(
-                    "{}/{} arms, {:.2e} arm-steps/s",
-                    done / size,
-                    self.total / size,
-                    rate
-                ));
-            } else {
-                b.set_message(format!("{:.2e} arm-steps/s", rate));
+            match (done.checked_div(size), self.total.checked_div(size)) {
+                (Some(a), Some(n)) => {
+                    b.set_message(format!("{a}/{n} arms, {rate:.2e} arm-steps/s"))
+                }
+                _ => b.set_message(format!("{rate:.2e} arm-steps/s")),
             }
         }
     }
