@@ -537,6 +537,7 @@ fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         &stats,
         &run.records,
         &order,
+        &objective,
         heat.as_ref(),
     )?;
     let argv: Vec<String> = std::env::args().collect();

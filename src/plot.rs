@@ -97,6 +97,8 @@ pub struct Line {
     pub dashed: bool,
     /// Colour index into [`PALETTE`].
     pub colour: usize,
+    /// A dot at every point (for few, discrete points such as grid values).
+    pub markers: bool,
 }
 
 /// One panel of a time-series plot.
@@ -637,6 +639,11 @@ pub fn lines_svg(title: &str, panels: &[LinePanel]) -> anyhow::Result<String> {
                         .filter(|(x, y)| x.is_finite() && y.is_finite())
                         .map(|(x, y)| (*x, *y))
                         .collect();
+                if l.markers {
+                    chart
+                        .draw_series(pts.iter().map(|p| Circle::new(*p, 4, c.filled())))
+                        .map_err(perr)?;
+                }
                 if l.dashed {
                     chart
                         .draw_series(DashedLineSeries::new(pts, 8, 5, c.stroke_width(2)))

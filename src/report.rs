@@ -166,6 +166,7 @@ pub fn write_plots(
     stats: &[PointStats],
     records: &[Vec<ArmRecord>],
     order: &[usize],
+    objective: &Objective,
     heat: Option<&HeatmapSpec>,
 ) -> anyhow::Result<Vec<Figure>> {
     let mut figs = Vec::new();
@@ -222,6 +223,22 @@ pub fn write_plots(
     figs.push(Figure {
         file: "hist_t_track.svg".into(),
         caption: "Histogram of the tracking time t* at the last trial (non-diverged arms)".into(),
+    });
+    plot::lines(
+        &dir.join("profile.svg"),
+        &format!(
+            "{} ({}) along each axis, best over the other axes",
+            objective.name(),
+            objective.unit()
+        ),
+        &profile_panels(axes, points, stats, objective),
+    )?;
+    figs.push(Figure {
+        file: "profile.svg".into(),
+        caption: format!(
+            "The objective {} at the last trial along each axis: at each value, the best (lowest) over the other axes",
+            objective.name()
+        ),
     });
     if let Some(spec) = heat {
         let hm = heatmap_grid(axes, points, stats, spec);
@@ -398,6 +415,7 @@ pub fn trace_panels(tr: &crate::trace::Trace, trials: &[u32]) -> Vec<plot::LineP
                         y,
                         dashed: false,
                         colour: c,
+                        markers: false,
                     }
                 })
                 .collect();
@@ -413,12 +431,54 @@ pub fn trace_panels(tr: &crate::trace::Trace, trials: &[u32]) -> Vec<plot::LineP
                 y,
                 dashed: true,
                 colour: 7,
+                markers: false,
             });
             plot::LinePanel {
                 title: format!("joint {}", j + 1),
                 x_label: "time t (s)".into(),
                 y_label: format!("q{} (rad)", j + 1),
                 lines,
+            }
+        })
+        .collect()
+}
+
+/// profile.svg's panels: per axis, the objective at each of its values, the best (lowest) over
+/// the other axes.
+pub fn profile_panels(
+    axes: &[Axis],
+    points: &[Point],
+    stats: &[PointStats],
+    objective: &Objective,
+) -> Vec<plot::LinePanel> {
+    axes.iter()
+        .enumerate()
+        .map(|(k, a)| {
+            let y: Vec<f64> = a
+                .values
+                .iter()
+                .map(|v| {
+                    points
+                        .iter()
+                        .zip(stats)
+                        .filter(|(p, _)| p.values[k] == *v)
+                        .filter_map(|(_, s)| objective.value(s))
+                        .filter(|x| x.is_finite())
+                        .fold(f64::NAN, f64::min)
+                })
+                .collect();
+            plot::LinePanel {
+                title: axis_label(a),
+                x_label: axis_label(a),
+                y_label: format!("{} ({})", objective.name(), objective.unit()),
+                lines: vec![plot::Line {
+                    label: "best over the other axes".into(),
+                    x: a.values.clone(),
+                    y,
+                    dashed: false,
+                    colour: 0,
+                    markers: true,
+                }],
             }
         })
         .collect()

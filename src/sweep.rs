@@ -44,11 +44,12 @@ pub enum SweepError {
     TooBig(usize),
     #[error("--arms-per-point {0}: must be 1 to 4294967295 in all (points × arms = {1})")]
     BadArms(u64, u128),
-    #[error("grid point {index} ({params}): {source}")]
+    /// `err` is not marked as the source, so that `{:#}` prints it once.
+    #[error("grid point {index} ({params}): {err}")]
     BadPoint {
         index: usize,
         params: String,
-        source: ConfigError,
+        err: ConfigError,
     },
     #[error("--objective {0}: {1}")]
     BadObjective(String, String),
@@ -446,10 +447,10 @@ pub fn build_points(
     pts.into_iter()
         .enumerate()
         .map(|(index, values)| {
-            let bad = |source: ConfigError| SweepError::BadPoint {
+            let bad = |err: ConfigError| SweepError::BadPoint {
                 index,
                 params: point_label(axes, &values),
-                source,
+                err,
             };
             let mut t = table.clone();
             for (a, v) in axes.iter().zip(&values) {
