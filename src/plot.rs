@@ -473,13 +473,13 @@ pub fn heatmap_svg(hm: &Heatmap) -> anyhow::Result<String> {
     let (zlo, zhi) =
         finite_range((0..ny).flat_map(|iy| (0..nx).filter_map(move |ix| cell(ix, iy))))
             .unwrap_or((0.0, 1.0));
-    let norm = |v: f64| {
-        if zhi > zlo {
-            (v - zlo) / (zhi - zlo)
-        } else {
-            0.5
-        }
+    let (zlo, zhi) = if zhi > zlo {
+        (zlo, zhi)
+    } else {
+        let d = if zlo == 0.0 { 1.0 } else { 0.1 * zlo.abs() };
+        (zlo - d, zhi + d)
     };
+    let norm = |v: f64| (v - zlo) / (zhi - zlo);
     let mut s = String::new();
     {
         let w = (140 + 90 * nx as u32).clamp(560, 1400);
@@ -560,10 +560,10 @@ pub fn heatmap_svg(hm: &Heatmap) -> anyhow::Result<String> {
             .margin_right(60)
             .y_label_area_size(0)
             .right_y_label_area_size(50)
-            .build_cartesian_2d(0.0..1.0, zlo..(if zhi > zlo { zhi } else { zlo + 1.0 }))
+            .build_cartesian_2d(0.0..1.0, zlo..zhi)
             .map_err(perr)?;
         let steps = 64;
-        let top = if zhi > zlo { zhi } else { zlo + 1.0 };
+        let top = zhi;
         bar.draw_series((0..steps).map(|k| {
             let a = zlo + (top - zlo) * k as f64 / steps as f64;
             let b = zlo + (top - zlo) * (k + 1) as f64 / steps as f64;
@@ -686,4 +686,70 @@ pub fn lines_svg(title: &str, panels: &[LinePanel]) -> anyhow::Result<String> {
 /// Writes [`lines_svg`] to `path`.
 pub fn lines(path: &Path, title: &str, panels: &[LinePanel]) -> anyhow::Result<()> {
     write_atomic(path, lines_svg(title, panels)?.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overlays_write_text_and_every_series() {
+        let band = |l: &str, k: f64| Band {
+            label: l.into(),
+            x: vec![0.0, 1.0, 2.0],
+            lo: vec![0.1 * k, 0.01 * k, f64::NAN],
+            mid: vec![0.2 * k, 0.02 * k, 0.002 * k],
+            hi: vec![0.4 * k, 0.04 * k, f64::NAN],
+        };
+        let svg = band_plot_svg(
+            "T",
+            "trial j",
+            true,
+            &[BandPanel {
+                title: "joint 1".into(),
+                y_label: "e (rad)".into(),
+                bands: vec![band("case A", 1.0), band("case B", 3.0)],
+            }],
+        )
+        .unwrap();
+        assert!(svg.contains("case A") && svg.contains("case B") && svg.contains("e (rad)"));
+        let svg = histogram_svg(
+            "H",
+            "t* (s)",
+            &[
+                HistSeries {
+                    label: "A".into(),
+                    values: vec![1.0, 2.0, 2.5],
+                },
+                HistSeries {
+                    label: "B".into(),
+                    values: vec![f64::NAN, 3.0],
+                },
+            ],
+            10,
+        )
+        .unwrap();
+        assert!(svg.contains("A (n = 3)") && svg.contains("B (n = 1)"));
+        let svg = heatmap_svg(&Heatmap {
+            title: "p95".into(),
+            note: "best over h".into(),
+            x_label: "gamma".into(),
+            y_label: "a".into(),
+            z_label: "s".into(),
+            x_values: vec![50.0, 100.0],
+            y_values: vec![1.0],
+            z: vec![vec![Some(1.25), None]],
+        })
+        .unwrap();
+        assert!(svg.contains("best over h") && svg.contains("1.25") && svg.contains("n/a"));
+    }
+
+    #[test]
+    fn numbers_read_well() {
+        assert_eq!(fmt_num(0.2), "0.2");
+        assert_eq!(fmt_num(1.2744), "1.27");
+        assert_eq!(fmt_num(200.0), "200");
+        assert_eq!(fmt_num(1e-4), "1e-4");
+        assert_eq!(decade(-3), "10⁻³");
+    }
 }

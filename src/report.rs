@@ -96,6 +96,11 @@ pub fn heatmap_grid(
             others.join(", ")
         )
     };
+    let note = if z.iter().flatten().any(|c| c.is_none()) {
+        format!("{note}; grey n/a: undefined (every arm diverged)")
+    } else {
+        note
+    };
     Heatmap {
         title: format!("{} ({})", spec.value.name(), spec.value.unit()),
         note,
@@ -172,9 +177,11 @@ pub fn write_plots(
     let mut figs = Vec::new();
     let shown = shown_points(order);
     let label = |i: usize, tag: &str| {
+        let all_diverged = stats[i].trials.last().is_some_and(|t| t.diverged == t.arms);
         format!(
-            "{tag}: #{i} {}",
-            sweep::point_label(axes, &points[i].values)
+            "{tag}: #{i} {}{}",
+            sweep::point_label(axes, &points[i].values),
+            if all_diverged { " (all diverged)" } else { "" }
         )
     };
     let tail = |j: usize| {
