@@ -467,6 +467,7 @@ fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         &progress,
     )?;
     progress.finish();
+    let verify = sweep::verify_on_cpu(eng.backend(), &points, &run.records, a.engine.verify)?;
     let stats: Vec<sweep::PointStats> = points
         .iter()
         .zip(&run.records)
@@ -509,6 +510,7 @@ fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     man.insert("engine".into(), json!(eng.describe()));
     man.insert("backend_note".into(), json!(note));
     man.insert("warnings".into(), json!(warned));
+    man.insert("verify".into(), verify);
     man.insert(
         "timings".into(),
         json!({

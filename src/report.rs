@@ -30,6 +30,24 @@ pub fn metric_band(label: &str, trials: &[TrialStats], metric: usize) -> Band {
     }
 }
 
+/// Per joint, a panel of the tail sup |e| (rad) over trials with one band per case (label,
+/// per-trial stats): the convergence plot of any number of overlaid cases.
+pub fn tail_panels(cases: &[(String, &[TrialStats])]) -> Vec<BandPanel> {
+    (1..=2)
+        .map(|j| {
+            let col = METRIC_NAMES
+                .iter()
+                .position(|m| *m == format!("tail{j}"))
+                .expect("tail metric");
+            BandPanel {
+                title: format!("joint {j}"),
+                y_label: format!("tail sup |e{j}| (rad)"),
+                bands: cases.iter().map(|(l, t)| metric_band(l, t, col)).collect(),
+            }
+        })
+        .collect()
+}
+
 /// The tracking times (s) of the non-diverged arms at trial `trial`.
 pub fn t_track_values(records: &[ArmRecord], trial: usize) -> Vec<f64> {
     records
@@ -184,22 +202,11 @@ pub fn write_plots(
             if all_diverged { " (all diverged)" } else { "" }
         )
     };
-    let tail = |j: usize| {
-        METRIC_NAMES
-            .iter()
-            .position(|m| *m == format!("tail{j}"))
-            .unwrap()
-    };
-    let panels: Vec<BandPanel> = (1..=2)
-        .map(|j| BandPanel {
-            title: format!("joint {j}"),
-            y_label: format!("tail sup |e{j}| (rad)"),
-            bands: shown
-                .iter()
-                .map(|&(i, tag)| metric_band(&label(i, tag), &stats[i].trials, tail(j)))
-                .collect(),
-        })
+    let cases: Vec<(String, &[TrialStats])> = shown
+        .iter()
+        .map(|&(i, tag)| (label(i, tag), stats[i].trials.as_slice()))
         .collect();
+    let panels = tail_panels(&cases);
     plot::band_plot(
         &dir.join("convergence.svg"),
         "Tail error over trials: median and p5–p95 over arms",

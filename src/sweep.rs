@@ -967,6 +967,60 @@ pub fn best_json(
     })
 }
 
+/// Re-runs up to `n` arms of a sweep (spread over the points) on the f64 CPU engine and reports
+/// the largest deviation of every metric from what `backend` produced (JSON for manifest.json).
+/// Nothing to do when the sweep ran on the CPU.
+pub fn verify_on_cpu(
+    backend: &str,
+    points: &[Point],
+    records: &[Vec<ArmRecord>],
+    n: u64,
+) -> anyhow::Result<serde_json::Value> {
+    use serde_json::json;
+    if backend == "cpu" || n == 0 || points.is_empty() {
+        return Ok(json!({"arms": 0, "note": "not needed: the sweep ran on the CPU reference"}));
+    }
+    let mut cpu = crate::engine::cpu::CpuEngine::default();
+    let mut max_dev = [0.0f64; METRIC_NAMES.len()];
+    let mut diverged_mismatch = 0usize;
+    let mut checked = Vec::new();
+    for k in 0..n as usize {
+        let p = k * points.len() / n as usize;
+        let recs = &records[p];
+        if recs.is_empty() {
+            continue;
+        }
+        let r = &recs[k % recs.len()];
+        let plan = &points[p].plan;
+        let out = cpu.run_batch(&plan.sim, &[plan.job(r.arm)], &Progress::hidden())?;
+        for (a, b) in r.outcomes.iter().zip(&out[0]) {
+            match (a.metrics(), b.metrics()) {
+                (Some(a), Some(b)) => {
+                    let (va, vb) = (output::metric_values(a), output::metric_values(b));
+                    for i in 0..max_dev.len() {
+                        max_dev[i] = max_dev[i].max((va[i] - vb[i]).abs());
+                    }
+                }
+                (None, None) => {}
+                _ => diverged_mismatch += 1,
+            }
+        }
+        checked.push(json!([p, r.arm]));
+    }
+    let dev: serde_json::Map<String, serde_json::Value> = METRIC_NAMES
+        .iter()
+        .zip(max_dev)
+        .map(|(m, d)| (m.to_string(), json!(d)))
+        .collect();
+    Ok(json!({
+        "arms": checked.len(),
+        "checked": checked,
+        "max_abs_deviation": dev,
+        "diverged_mismatches": diverged_mismatch,
+        "note": "[point, arm] pairs re-run on the f64 CPU engine; deviations in the units of trials.csv",
+    }))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1077,5 +1131,29 @@ mod tests {
         assert!(Objective::parse("itc-p50").is_ok());
         assert!(Objective::parse("p97-t-track").is_err());
         assert!(Objective::parse("p95-speed").is_err());
+    }
+
+    #[test]
+    fn batched_points_match_single_runs_and_verify_is_zero_on_cpu() {
+        let mut c = Config::default();
+        c.sim.t_end = 0.2;
+        c.sim.trials = 2;
+        let axes = vec![parse_grid_arg("gamma=100,200").unwrap()];
+        let points = build_points(&c, &axes, 3).unwrap();
+        let mut eng = crate::engine::cpu::CpuEngine::default();
+        let run = run_points(&mut eng, &points, 3, 2, &Progress::hidden()).unwrap();
+        assert_eq!(run.batches, 1);
+        for (p, recs) in points.iter().zip(&run.records) {
+            assert_eq!(recs.len(), 3);
+            let alone = eng
+                .run_batch(&p.plan.sim, &[p.plan.job(2)], &Progress::hidden())
+                .unwrap();
+            assert_eq!(recs[2].arm, 2);
+            assert_eq!(recs[2].outcomes, alone[0]);
+        }
+        let v = verify_on_cpu("gpu", &points, &run.records, 4).unwrap();
+        assert_eq!(v["arms"], 4);
+        assert_eq!(v["max_abs_deviation"]["t_track"], 0.0);
+        assert_eq!(v["diverged_mismatches"], 0);
     }
 }
