@@ -275,6 +275,14 @@ fn bad_grids_are_one_line_errors_without_output() {
         "--objective best",
     );
     refuse(&[], "no grid");
+    refuse(
+        &["--grid", "a=1,2", "--heatmap-axes", "a,h"],
+        "--heatmap-axes a,h: both must be grid axes",
+    );
+    refuse(
+        &["--grid", "a=1,2", "--heatmap", "p95-x"],
+        "--heatmap p95-x",
+    );
 }
 
 #[test]
