@@ -95,11 +95,13 @@ pub struct Line {
     pub y: Vec<f64>,
     /// Dashed (e.g. the desired trajectory).
     pub dashed: bool,
-    /// Colour index into [`PALETTE`].
+    /// Colour index into [`PALETTE`]. A line of at most [`MARKER_MAX`] points also gets a dot
+    /// at each point (e.g. grid values).
     pub colour: usize,
-    /// A dot at every point (for few, discrete points such as grid values).
-    pub markers: bool,
 }
+
+/// Lines with at most this many points are drawn with a dot at each point.
+pub const MARKER_MAX: usize = 40;
 
 /// One panel of a time-series plot.
 #[derive(Clone, Debug, Default)]
@@ -639,7 +641,7 @@ pub fn lines_svg(title: &str, panels: &[LinePanel]) -> anyhow::Result<String> {
                         .filter(|(x, y)| x.is_finite() && y.is_finite())
                         .map(|(x, y)| (*x, *y))
                         .collect();
-                if l.markers {
+                if pts.len() <= MARKER_MAX {
                     chart
                         .draw_series(pts.iter().map(|p| Circle::new(*p, 4, c.filled())))
                         .map_err(perr)?;

@@ -429,7 +429,6 @@ pub fn trace_panels(tr: &crate::trace::Trace, trials: &[u32]) -> Vec<plot::LineP
                         y,
                         dashed: false,
                         colour: c,
-                        markers: false,
                     }
                 })
                 .collect();
@@ -445,7 +444,6 @@ pub fn trace_panels(tr: &crate::trace::Trace, trials: &[u32]) -> Vec<plot::LineP
                 y,
                 dashed: true,
                 colour: 7,
-                markers: false,
             });
             plot::LinePanel {
                 title: format!("joint {}", j + 1),
@@ -491,7 +489,6 @@ pub fn profile_panels(
                     y,
                     dashed: false,
                     colour: 0,
-                    markers: true,
                 }],
             }
         })
