@@ -491,6 +491,7 @@ fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         &progress,
     )?;
     progress.finish();
+    let verify = sweep::verify_on_cpu(eng.backend(), &points, &run.records, a.engine.verify)?;
     let stats: Vec<sweep::PointStats> = points
         .iter()
         .zip(&run.records)
@@ -533,6 +534,7 @@ fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     man.insert("engine".into(), json!(eng.describe()));
     man.insert("backend_note".into(), json!(note));
     man.insert("warnings".into(), json!(warned));
+    man.insert("verify".into(), verify);
     man.insert(
         "timings".into(),
         json!({
@@ -561,6 +563,7 @@ fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         &stats,
         &run.records,
         &order,
+        &objective,
         heat.as_ref(),
     )?;
     let argv: Vec<String> = std::env::args().collect();

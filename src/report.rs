@@ -30,6 +30,24 @@ pub fn metric_band(label: &str, trials: &[TrialStats], metric: usize) -> Band {
     }
 }
 
+/// Per joint, a panel of the tail sup |e| (rad) over trials with one band per case (label,
+/// per-trial stats): the convergence plot of any number of overlaid cases.
+pub fn tail_panels(cases: &[(String, &[TrialStats])]) -> Vec<BandPanel> {
+    (1..=2)
+        .map(|j| {
+            let col = METRIC_NAMES
+                .iter()
+                .position(|m| *m == format!("tail{j}"))
+                .expect("tail metric");
+            BandPanel {
+                title: format!("joint {j}"),
+                y_label: format!("tail sup |e{j}| (rad)"),
+                bands: cases.iter().map(|(l, t)| metric_band(l, t, col)).collect(),
+            }
+        })
+        .collect()
+}
+
 /// The tracking times (s) of the non-diverged arms at trial `trial`.
 pub fn t_track_values(records: &[ArmRecord], trial: usize) -> Vec<f64> {
     records
@@ -95,6 +113,11 @@ pub fn heatmap_grid(
             "at the last trial; each cell: the best (lowest) value over {}; lower is better",
             others.join(", ")
         )
+    };
+    let note = if z.iter().flatten().any(|c| c.is_none()) {
+        format!("{note}; grey n/a: undefined (every arm diverged)")
+    } else {
+        note
     };
     Heatmap {
         title: format!("{} ({})", spec.value.name(), spec.value.unit()),
@@ -166,32 +189,24 @@ pub fn write_plots(
     stats: &[PointStats],
     records: &[Vec<ArmRecord>],
     order: &[usize],
+    objective: &Objective,
     heat: Option<&HeatmapSpec>,
 ) -> anyhow::Result<Vec<Figure>> {
     let mut figs = Vec::new();
     let shown = shown_points(order);
     let label = |i: usize, tag: &str| {
+        let all_diverged = stats[i].trials.last().is_some_and(|t| t.diverged == t.arms);
         format!(
-            "{tag}: #{i} {}",
-            sweep::point_label(axes, &points[i].values)
+            "{tag}: #{i} {}{}",
+            sweep::point_label(axes, &points[i].values),
+            if all_diverged { " (all diverged)" } else { "" }
         )
     };
-    let tail = |j: usize| {
-        METRIC_NAMES
-            .iter()
-            .position(|m| *m == format!("tail{j}"))
-            .unwrap()
-    };
-    let panels: Vec<BandPanel> = (1..=2)
-        .map(|j| BandPanel {
-            title: format!("joint {j}"),
-            y_label: format!("tail sup |e{j}| (rad)"),
-            bands: shown
-                .iter()
-                .map(|&(i, tag)| metric_band(&label(i, tag), &stats[i].trials, tail(j)))
-                .collect(),
-        })
+    let cases: Vec<(String, &[TrialStats])> = shown
+        .iter()
+        .map(|&(i, tag)| (label(i, tag), stats[i].trials.as_slice()))
         .collect();
+    let panels = tail_panels(&cases);
     plot::band_plot(
         &dir.join("convergence.svg"),
         "Tail error over trials: median and p5–p95 over arms",
@@ -222,6 +237,22 @@ pub fn write_plots(
     figs.push(Figure {
         file: "hist_t_track.svg".into(),
         caption: "Histogram of the tracking time t* at the last trial (non-diverged arms)".into(),
+    });
+    plot::lines(
+        &dir.join("profile.svg"),
+        &format!(
+            "{} ({}) along each axis, best over the other axes",
+            objective.name(),
+            objective.unit()
+        ),
+        &profile_panels(axes, points, stats, objective),
+    )?;
+    figs.push(Figure {
+        file: "profile.svg".into(),
+        caption: format!(
+            "The objective {} at the last trial along each axis: at each value, the best (lowest) over the other axes",
+            objective.name()
+        ),
     });
     if let Some(spec) = heat {
         let hm = heatmap_grid(axes, points, stats, spec);
@@ -419,6 +450,46 @@ pub fn trace_panels(tr: &crate::trace::Trace, trials: &[u32]) -> Vec<plot::LineP
                 x_label: "time t (s)".into(),
                 y_label: format!("q{} (rad)", j + 1),
                 lines,
+            }
+        })
+        .collect()
+}
+
+/// profile.svg's panels: per axis, the objective at each of its values, the best (lowest) over
+/// the other axes.
+pub fn profile_panels(
+    axes: &[Axis],
+    points: &[Point],
+    stats: &[PointStats],
+    objective: &Objective,
+) -> Vec<plot::LinePanel> {
+    axes.iter()
+        .enumerate()
+        .map(|(k, a)| {
+            let y: Vec<f64> = a
+                .values
+                .iter()
+                .map(|v| {
+                    points
+                        .iter()
+                        .zip(stats)
+                        .filter(|(p, _)| p.values[k] == *v)
+                        .filter_map(|(_, s)| objective.value(s))
+                        .filter(|x| x.is_finite())
+                        .fold(f64::NAN, f64::min)
+                })
+                .collect();
+            plot::LinePanel {
+                title: axis_label(a),
+                x_label: axis_label(a),
+                y_label: format!("{} ({})", objective.name(), objective.unit()),
+                lines: vec![plot::Line {
+                    label: "best over the other axes".into(),
+                    x: a.values.clone(),
+                    y,
+                    dashed: false,
+                    colour: 0,
+                }],
             }
         })
         .collect()
