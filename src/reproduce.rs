@@ -12,9 +12,11 @@ use crate::law::{LawKind, Rectify, Reference};
 use crate::output::{self, TrialStats, METRIC_NAMES};
 use crate::plan::Plan;
 use crate::progress::Progress;
+use crate::report::t_track_values;
 use crate::rollout::TrialOutcome;
 use crate::runner::{self, ArmRecord};
 use crate::stats::Summary;
+use crate::sweep::iterations_to_converge;
 
 /// The trial indices (0-based) read as "after 5 iterations" and "after 10 iterations": the
 /// 5th and the 10th trial.
@@ -168,24 +170,6 @@ pub struct CaseResult {
     pub stats: Vec<TrialStats>,
 }
 
-/// The first trial from which both joints' tail errors stay below `eps` for every later trial
-/// (`None`: never, including an arm that diverged).
-pub fn iterations_to_converge(outcomes: &[TrialOutcome], eps: f64) -> Option<usize> {
-    let below = |o: &TrialOutcome| {
-        o.metrics()
-            .is_some_and(|m| m.tail[0] < eps && m.tail[1] < eps)
-    };
-    let mut first = None;
-    for (j, o) in outcomes.iter().enumerate().rev() {
-        if below(o) {
-            first = Some(j);
-        } else {
-            break;
-        }
-    }
-    first
-}
-
 /// The first trial whose tail errors are both below `eps` (`None`: never).
 pub fn first_below(outcomes: &[TrialOutcome], eps: f64) -> Option<usize> {
     outcomes.iter().position(|o| {
@@ -260,12 +244,12 @@ pub fn claims(results: &[CaseResult], eps: f64) -> Vec<ClaimRow> {
         let iu: Vec<_> = p
             .records
             .iter()
-            .map(|r| iterations_to_converge(&r.outcomes, eps))
+            .map(|r| iterations_to_converge(r, eps))
             .collect();
         let idr: Vec<_> = d
             .records
             .iter()
-            .map(|r| iterations_to_converge(&r.outcomes, eps))
+            .map(|r| iterations_to_converge(r, eps))
             .collect();
         let fu: Vec<_> = p
             .records
@@ -761,36 +745,11 @@ pub fn report_md(
     s
 }
 
-/// A per-trial band (p5, median, p95) of metric `metric` (index into `METRIC_NAMES`).
+/// A per-trial band (p5, median, p95) of metric `metric`, trials counted from 1.
 fn band(r: &CaseResult, metric: usize, label: &str) -> crate::plot::Band {
-    let nan = f64::NAN;
-    crate::plot::Band {
-        label: label.to_string(),
-        x: (1..=r.stats.len()).map(|j| j as f64).collect(),
-        lo: r
-            .stats
-            .iter()
-            .map(|s| s.metrics[metric].p5.unwrap_or(nan))
-            .collect(),
-        mid: r
-            .stats
-            .iter()
-            .map(|s| s.metrics[metric].p50.unwrap_or(nan))
-            .collect(),
-        hi: r
-            .stats
-            .iter()
-            .map(|s| s.metrics[metric].p95.unwrap_or(nan))
-            .collect(),
-    }
-}
-
-/// The tracking times of one trial over the non-diverged arms.
-fn t_tracks(r: &CaseResult, trial: usize) -> Vec<f64> {
-    r.records
-        .iter()
-        .filter_map(|a| a.outcomes[trial].metrics().map(|m| m.t_track))
-        .collect()
+    let mut b = crate::report::metric_band(label, &r.stats, metric);
+    b.x.iter_mut().for_each(|x| *x += 1.0);
+    b
 }
 
 /// The x-axis label of per-trial plots.
@@ -864,17 +823,17 @@ pub fn write_plots(out: &Path, results: &[CaseResult]) -> anyhow::Result<Vec<(St
         let mut series = vec![
             HistSeries {
                 label: "proposed (shrinking window)".into(),
-                values: t_tracks(p, trial),
+                values: t_track_values(&p.records, trial),
             },
             HistSeries {
                 label: "fixed window (a = 1)".into(),
-                values: t_tracks(f, trial),
+                values: t_track_values(&f.records, trial),
             },
         ];
         if let Some(n) = n {
             series.push(HistSeries {
                 label: "no rectifying term".into(),
-                values: t_tracks(n, trial),
+                values: t_track_values(&n.records, trial),
             });
         }
         let file = format!("fig5-8_tracking_time_trial{tag}.svg");
