@@ -10,7 +10,8 @@ use ilcsweep::plan::Plan;
 use ilcsweep::progress::Progress;
 
 fn paper_plan(arms: u64) -> Plan {
-    let sets = vec![format!("sim.arms={arms}"), "sim.trials=2".to_string()];
+    // The paper preset as it is (10 trials per arm, 10,000 steps per trial).
+    let sets = vec![format!("sim.arms={arms}")];
     let (cfg, _) = config::load(None, "paper", &sets).expect("paper preset");
     Plan::new(cfg).expect("valid plan")
 }
@@ -20,7 +21,7 @@ fn bench(c: &mut Criterion) {
     g.sample_size(10);
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     for t in [1, threads] {
-        let arms = 16 * t as u64;
+        let arms = 4 * t as u64;
         let plan = paper_plan(arms);
         let jobs: Vec<_> = (0..arms).map(|i| plan.job(i)).collect();
         let pool = rayon::ThreadPoolBuilder::new()
