@@ -124,6 +124,20 @@ pub enum Command {
         #[command(flatten)]
         cfg: ConfigArgs,
     },
+    /// Lists the GPU adapters wgpu sees (choose one with WGPU_ADAPTER_NAME=substring).
+    Devices,
+    /// Runs arms on the GPU and on the f64 CPU reference and prints the largest deviations;
+    /// exits non-zero beyond tolerance.
+    Check {
+        #[command(flatten)]
+        cfg: ConfigArgs,
+        /// Number of arms (sets sim.arms).
+        #[arg(long, default_value_t = 32)]
+        arms: u64,
+        /// Arms per GPU chunk (default: as many as the adapter's limits allow).
+        #[arg(long, value_name = "N")]
+        chunk_arms: Option<u64>,
+    },
 }
 
 /// Entry point of the binary.
@@ -158,6 +172,12 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
         } => cmd_run(&cfg, arms, &engine, &out),
         Command::Trace { cfg, x0, out } => cmd_trace(&cfg, &x0, &out),
         Command::Validate { cfg } => cmd_validate(&cfg),
+        Command::Devices => cmd_devices(),
+        Command::Check {
+            cfg,
+            arms,
+            chunk_arms,
+        } => cmd_check(&cfg, arms, chunk_arms),
     }
 }
 
@@ -188,6 +208,7 @@ fn cmd_run(
     progress.finish();
     let verify = engine::verify_sample(eng.as_ref(), &plan, &result, eargs.verify)?;
     let wall = t0.elapsed().as_secs_f64();
+    let note = eng.note().or(note);
 
     let stats = output::trial_stats(&result.records, plan.trials as usize);
     let trials_csv = output::trials_csv(&result.records)?;
@@ -195,6 +216,7 @@ fn cmd_run(
     man.insert("backend".into(), json!(eng.backend()));
     man.insert("engine".into(), json!(eng.describe()));
     man.insert("backend_note".into(), json!(note));
+    man.insert("adapter".into(), json!(eng.adapter_info()));
     man.insert(
         "timings".into(),
         json!({
@@ -336,5 +358,80 @@ fn cmd_validate(cfg: &ConfigArgs) -> anyhow::Result<()> {
         println!("warning: {w}");
     }
     println!("ok");
+    Ok(())
+}
+
+fn cmd_devices() -> anyhow::Result<()> {
+    let inst = engine::gpu::instance();
+    let all = engine::gpu::adapters(&inst);
+    if all.is_empty() {
+        println!("no GPU adapters found (install a Vulkan driver, e.g. Mesa lavapipe)");
+        return Ok(());
+    }
+    println!("name | backend | type | driver | max storage binding (MiB) | max buffer (MiB) | storage buffers/stage | workgroups/dim");
+    for a in &all {
+        let i = a.get_info();
+        let l = a.limits();
+        println!(
+            "{} | {:?} | {:?} | {} {} | {} | {} | {} | {}",
+            i.name,
+            i.backend,
+            i.device_type,
+            i.driver,
+            i.driver_info,
+            l.max_storage_buffer_binding_size >> 20,
+            l.max_buffer_size >> 20,
+            l.max_storage_buffers_per_shader_stage,
+            l.max_compute_workgroups_per_dimension
+        );
+    }
+    match engine::gpu::choose_adapter(&inst) {
+        Ok(a) => println!("the GPU engine would use: {}", a.get_info().name),
+        Err(e) => println!("the GPU engine would not run: {e}"),
+    }
+    Ok(())
+}
+
+fn cmd_check(cfg: &ConfigArgs, arms: u64, chunk_arms: Option<u64>) -> anyhow::Result<()> {
+    let plan = cfg.plan(&[format!("sim.arms={arms}")])?;
+    for w in &plan.warnings {
+        eprintln!("warning: {w}");
+    }
+    let (mut gpu, _) = engine::select(Backend::Gpu, chunk_arms)?;
+    let mut cpu = engine::cpu::CpuEngine::default();
+    let g = runner::run_plan(
+        gpu.as_mut(),
+        &plan,
+        runner::DEFAULT_CHUNK,
+        &Progress::hidden(),
+    )?;
+    let c = runner::run_plan(&mut cpu, &plan, runner::DEFAULT_CHUNK, &Progress::hidden())?;
+    let mut dev = engine::compare::Deviation::default();
+    for (gr, cr) in g.records.iter().zip(&c.records) {
+        dev.add(gr.arm, &gr.outcomes, &cr.outcomes);
+    }
+    println!(
+        "{} arms × {} trials × {} steps: {} on {}, f64 CPU reference",
+        plan.arms,
+        plan.trials,
+        plan.sim.steps,
+        gpu.backend(),
+        gpu.describe()
+    );
+    print!("{}", dev.table());
+    println!(
+        "tolerance: |gpu-cpu| <= {:e} rad + {:e}·|cpu| for error metrics, {} s for t_track",
+        engine::compare::ERR_ABS_TOL,
+        engine::compare::ERR_REL_TOL,
+        engine::compare::T_TRACK_TOL_S
+    );
+    if !dev.ok() {
+        bail!(
+            "check: {} metric values beyond tolerance and {} divergence flags disagree",
+            dev.beyond,
+            dev.flag_mismatch.len()
+        );
+    }
+    println!("ok: within tolerance, divergence flags agree");
     Ok(())
 }

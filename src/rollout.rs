@@ -279,6 +279,7 @@ pub struct TraceRow<T> {
 /// Runs trial `trial` of arm `arm` (its global index, for the noise) from `input`, updating the
 /// stored command `stored` (one `v` per control step) in place, as the learning law says.
 /// `trace`, if given, receives every sample. Returns the trial's outcome.
+#[allow(clippy::type_complexity)]
 pub fn rollout_trial<T: Real>(
     sim: &SimParams,
     arm_setup: &ArmSetup<T>,
@@ -340,7 +341,7 @@ pub fn rollout_trial<T: Real>(
     let (yd, _) = desired(&s.traj, t_end);
     let e_end = yd - Vector2::new(x[0], x[1]);
     metric_observe(&mut acc, sim.steps, e_end, sim.tail_start, tol);
-    if let Some(f) = trace.as_deref_mut() {
+    if let Some(f) = trace {
         f(&TraceRow {
             n: sim.steps,
             t: t_end,

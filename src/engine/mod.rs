@@ -1,7 +1,9 @@
 //! Engines run batches of arm jobs and return every trial's outcome. The CPU engine
 //! ([`cpu::CpuEngine`], f64) is the reference; the GPU engine mirrors it in WGSL.
 
+pub mod compare;
 pub mod cpu;
+pub mod gpu;
 
 use crate::plan::ArmJob;
 use crate::progress::Progress;
@@ -24,6 +26,14 @@ pub trait Engine {
         jobs: &[ArmJob],
         progress: &Progress,
     ) -> anyhow::Result<Vec<ArmOutcomes>>;
+    /// The adapter the engine runs on (name, backend, limits), for manifest.json.
+    fn adapter_info(&self) -> Option<serde_json::Value> {
+        None
+    }
+    /// A note on how the run went that the manifest should record (e.g. a fallback to the CPU).
+    fn note(&self) -> Option<String> {
+        None
+    }
 }
 
 use crate::cli::Backend;
@@ -33,30 +43,81 @@ use crate::runner::RunResult;
 /// The engine for a `--backend` choice, and a note to print when `auto` fell back to the CPU.
 pub fn select(
     backend: Backend,
-    _chunk_arms: Option<u64>,
+    chunk_arms: Option<u64>,
 ) -> anyhow::Result<(Box<dyn Engine>, Option<String>)> {
+    if chunk_arms == Some(0) {
+        anyhow::bail!("--chunk-arms 0: must be at least 1");
+    }
     match backend {
         Backend::Cpu => Ok((Box::new(cpu::CpuEngine::default()), None)),
-        Backend::Auto => Ok((
-            Box::new(cpu::CpuEngine::default()),
-            Some("no GPU engine in this build: running on the CPU engine".to_string()),
+        Backend::Gpu => Ok((
+            Box::new(
+                gpu::GpuEngine::new(chunk_arms, false)
+                    .map_err(|e| anyhow::anyhow!("--backend gpu: {e}"))?,
+            ),
+            None,
         )),
-        Backend::Gpu => anyhow::bail!("--backend gpu: no GPU engine in this build"),
+        Backend::Auto => match gpu::GpuEngine::new(chunk_arms, true) {
+            Ok(g) => Ok((Box::new(g), None)),
+            Err(e) => Ok((
+                Box::new(cpu::CpuEngine::default()),
+                Some(format!(
+                    "--backend auto: no usable GPU ({e}); running on the CPU engine"
+                )),
+            )),
+        },
+    }
+}
+
+/// The arms a verify sample of `n` re-runs: `n` (at most all) evenly spaced over `0..arms`.
+pub fn sample_arms(arms: u64, n: u64) -> Vec<u64> {
+    let m = n.min(arms);
+    match m {
+        0 => Vec::new(),
+        1 => vec![0],
+        _ => (0..m).map(|k| k * (arms - 1) / (m - 1)).collect(),
     }
 }
 
 /// Re-runs up to `n` arms of a GPU run on the f64 CPU engine and reports the largest deviation
-/// (JSON for manifest.json). Nothing to do for a CPU run.
+/// (JSON for manifest.json), warning on stderr beyond tolerance. Nothing to do for a CPU run.
 pub fn verify_sample(
     engine: &dyn Engine,
-    _plan: &Plan,
-    _result: &RunResult,
+    plan: &Plan,
+    result: &RunResult,
     n: u64,
 ) -> anyhow::Result<serde_json::Value> {
     if engine.backend() == "cpu" || n == 0 {
-        return Ok(
-            serde_json::json!({"arms": 0, "note": "not needed: the run is on the CPU reference"}),
+        let note = if n == 0 {
+            "skipped (--verify 0)"
+        } else {
+            "not needed: the run is on the CPU reference"
+        };
+        return Ok(serde_json::json!({"arms": 0, "note": note}));
+    }
+    let arms = sample_arms(plan.arms, n);
+    let jobs: Vec<_> = arms.iter().map(|&a| plan.job(a)).collect();
+    let mut cpu = cpu::CpuEngine::default();
+    let outs = cpu.run_batch(&plan.sim, &jobs, &Progress::hidden())?;
+    let mut dev = compare::Deviation::default();
+    for (&a, c) in arms.iter().zip(&outs) {
+        let rec = result
+            .records
+            .iter()
+            .find(|r| r.arm == a)
+            .ok_or_else(|| anyhow::anyhow!("verify: arm {a} missing from the run's records"))?;
+        dev.add(a, &rec.outcomes, c);
+    }
+    if !dev.ok() {
+        eprintln!(
+            "warning: the GPU run differs from the f64 CPU reference beyond tolerance on {} of {} sampled arms' values \
+             ({} divergence flags disagree); see manifest.json verify",
+            dev.beyond,
+            dev.trials_compared * 9,
+            dev.flag_mismatch.len()
         );
     }
-    Ok(serde_json::Value::Null)
+    let mut v = dev.to_json();
+    v["sampled_arms"] = serde_json::json!(arms);
+    Ok(v)
 }

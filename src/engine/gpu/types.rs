@@ -1,0 +1,230 @@
+//! The structs and constants the host shares with the WGSL (`shaders/common.wgsl`): every one is
+//! `#[repr(C)]` + `bytemuck::Pod`, laid out to match WGSL's alignment rules (only `f32`/`u32`
+//! scalars, `vec2<f32>` at multiples of 8 bytes and `vec4<f32>` at multiples of 16). Keep in sync
+//! with `shaders/common.wgsl`; the size assertions at the bottom catch a field added on one side.
+
+use bytemuck::{Pod, Zeroable};
+
+use crate::model::ArmParams;
+use crate::rollout::{ArmSetup, SimParams, TrialInput};
+
+/// Invocations per workgroup (keep in sync with `WORKGROUP_SIZE` in `shaders/common.wgsl`).
+pub const WORKGROUP_SIZE: u32 = 64;
+/// Arm status codes (keep in sync with `STATUS_*` in `shaders/common.wgsl`).
+pub const STATUS_RUNNING: u32 = 0;
+pub const STATUS_DONE: u32 = 1;
+pub const STATUS_DIVERGED: u32 = 2;
+
+fn v2(v: nalgebra::Vector2<f64>) -> [f32; 2] {
+    [v[0] as f32, v[1] as f32]
+}
+
+/// `ArmParams` in f32 (keep in sync with `ArmParams` in `shaders/common.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct GpuArmParams {
+    pub m1: f32,
+    pub m2: f32,
+    pub l1: f32,
+    pub l2: f32,
+    pub lc1: f32,
+    pub lc2: f32,
+    pub i1: f32,
+    pub i2: f32,
+    pub g: f32,
+}
+
+impl From<&ArmParams<f64>> for GpuArmParams {
+    fn from(p: &ArmParams<f64>) -> Self {
+        let p = p.cast::<f32>();
+        GpuArmParams {
+            m1: p.m1,
+            m2: p.m2,
+            l1: p.l1,
+            l2: p.l2,
+            lc1: p.lc1,
+            lc2: p.lc2,
+            i1: p.i1,
+            i2: p.i2,
+            g: p.g,
+        }
+    }
+}
+
+/// `Trajectory` in f32 (keep in sync with `Trajectory` in `shaders/common.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct GpuTrajectory {
+    pub amplitude: [f32; 2],
+    pub omega: [f32; 2],
+    pub phase: [f32; 2],
+    pub offset: [f32; 2],
+}
+
+/// `Disturbance` in f32 (keep in sync with `Disturbance` in `shaders/common.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct GpuDisturbance {
+    pub constant: [f32; 2],
+    pub amplitude: [f32; 2],
+    pub omega: f32,
+    pub phase: f32,
+}
+
+/// One arm's setup and global index (keep in sync with `ArmSetup` in `shaders/common.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct GpuArmSetup {
+    pub traj: GpuTrajectory,
+    pub dist: GpuDisturbance,
+    pub ua_hat: [f32; 2],
+    pub gamma_p: [f32; 2],
+    pub gamma_d: [f32; 2],
+    pub noise_q: f32,
+    pub noise_qd: f32,
+    /// The arm's sample index (the stream of its measurement noise).
+    pub sample: u32,
+    pub _pad: u32,
+    pub plant: GpuArmParams,
+    pub nominal: GpuArmParams,
+}
+
+impl GpuArmSetup {
+    pub fn new(s: &ArmSetup<f64>, sample: u64) -> Self {
+        GpuArmSetup {
+            traj: GpuTrajectory {
+                amplitude: v2(s.traj.amplitude),
+                omega: v2(s.traj.omega),
+                phase: v2(s.traj.phase),
+                offset: v2(s.traj.offset),
+            },
+            dist: GpuDisturbance {
+                constant: v2(s.dist.constant),
+                amplitude: v2(s.dist.amplitude),
+                omega: s.dist.omega as f32,
+                phase: s.dist.phase as f32,
+            },
+            ua_hat: v2(s.ua_hat),
+            gamma_p: v2(s.gamma_p),
+            gamma_d: v2(s.gamma_d),
+            noise_q: s.noise_q as f32,
+            noise_qd: s.noise_qd as f32,
+            sample: sample as u32,
+            _pad: 0,
+            plant: (&s.plant).into(),
+            nominal: (&s.nominal).into(),
+        }
+    }
+}
+
+/// One trial's input (keep in sync with `TrialInput` in `shaders/common.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct GpuTrialInput {
+    pub x0: [f32; 4],
+    pub rect: [f32; 2],
+    pub window: f32,
+    pub _pad: u32,
+}
+
+impl From<&TrialInput<f64>> for GpuTrialInput {
+    fn from(i: &TrialInput<f64>) -> Self {
+        GpuTrialInput {
+            x0: [
+                i.x0[0] as f32,
+                i.x0[1] as f32,
+                i.x0[2] as f32,
+                i.x0[3] as f32,
+            ],
+            rect: v2(i.rect),
+            window: i.window as f32,
+            _pad: 0,
+        }
+    }
+}
+
+/// Per-arm state kept on the GPU between segments and trials, and read back after each trial
+/// (keep in sync with `ArmState` in `shaders/common.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
+pub struct GpuArmState {
+    pub x: [f32; 4],
+    pub sup: [f32; 2],
+    pub sumsq: [f32; 2],
+    pub tail: [f32; 2],
+    /// |e(T)| per joint.
+    pub end: [f32; 2],
+    pub last_bad: i32,
+    pub status: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+}
+
+/// `SimParams` in f32 (keep in sync with `Sim` in `shaders/common.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct GpuSim {
+    pub dt: f32,
+    pub tol: f32,
+    pub bound: f32,
+    pub noise_key: u32,
+    pub steps: u32,
+    pub substeps: u32,
+    pub controller: u32,
+    pub law: u32,
+    pub keep_rectify: u32,
+    pub tail_start: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+}
+
+impl From<&SimParams> for GpuSim {
+    fn from(s: &SimParams) -> Self {
+        GpuSim {
+            dt: s.dt as f32,
+            tol: s.tol as f32,
+            bound: s.bound as f32,
+            noise_key: s.noise_key,
+            steps: s.steps,
+            substeps: s.substeps,
+            controller: s.controller.code(),
+            law: s.law.code(),
+            keep_rectify: u32::from(s.keep_rectify),
+            tail_start: s.tail_start,
+            _pad0: 0,
+            _pad1: 0,
+        }
+    }
+}
+
+/// The control steps `[n0, n1)` of one dispatch (keep in sync with `Segment` in
+/// `shaders/common.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct GpuSegment {
+    pub n0: u32,
+    pub n1: u32,
+    pub trial: u32,
+    pub _pad: u32,
+}
+
+/// One chunk's size and command stride (keep in sync with `Chunk` in `shaders/common.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct GpuChunk {
+    pub n_arms: u32,
+    pub stride: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+}
+
+// The WGSL sizes (alignment rules of WGSL's storage/uniform address spaces).
+const _: () = assert!(std::mem::size_of::<GpuArmParams>() == 36);
+const _: () = assert!(std::mem::size_of::<GpuTrajectory>() == 32);
+const _: () = assert!(std::mem::size_of::<GpuDisturbance>() == 24);
+const _: () = assert!(std::mem::size_of::<GpuArmSetup>() == 168);
+const _: () = assert!(std::mem::size_of::<GpuTrialInput>() == 32);
+const _: () = assert!(std::mem::size_of::<GpuArmState>() == 64);
+const _: () = assert!(std::mem::size_of::<GpuSim>() == 48);
+const _: () = assert!(std::mem::size_of::<GpuSegment>() == 16);
+const _: () = assert!(std::mem::size_of::<GpuChunk>() == 16);
