@@ -24,6 +24,7 @@ const STATUS_DIVERGED: u32 = 2u;
 
 const PI: f32 = 3.14159265358979323846;
 const TWO_PI: f32 = 6.28318530717958647692;
+const INV_TWO_PI: f32 = 0.15915494309189533577;
 
 // ---- structs shared with the host (keep in sync with src/engine/gpu/types.rs) ----
 
@@ -85,6 +86,7 @@ struct ArmState {
 }
 
 // SimParams of src/rollout.rs in f32; GpuSim on the host.
+// (The controller, the law and keep_rectify are pipeline constants: see rollout.wgsl.)
 struct Sim {
     dt: f32,
     tol: f32,
@@ -92,12 +94,8 @@ struct Sim {
     noise_key: u32,
     steps: u32,
     substeps: u32,
-    controller: u32,
-    law: u32,
-    keep_rectify: u32,
     tail_start: u32,
-    _pad0: u32,
-    _pad1: u32,
+    _pad: u32,
 }
 
 // The control steps [n0, n1) of one dispatch, of trial `trial`; GpuSegment on the host.
@@ -108,12 +106,13 @@ struct Segment {
     _pad: u32,
 }
 
-// One chunk of arms: how many, and the row stride of its stored command; GpuChunk on the host.
+// One chunk of arms: how many, and the layout of its stored command (element (arm i, step n)
+// at i * arm_stride + n * step_stride); GpuChunk on the host.
 struct Chunk {
     n_arms: u32,
-    stride: u32,
-    _pad0: u32,
-    _pad1: u32,
+    arm_stride: u32,
+    step_stride: u32,
+    _pad: u32,
 }
 
 // ---- src/model.rs ----
@@ -126,12 +125,11 @@ struct Trig {
 }
 
 fn trig(q: vec2<f32>) -> Trig {
-    let a1 = reduce_angle(q.x);
-    let a2 = reduce_angle(q.y);
-    let s1 = sin(a1);
-    let c1 = cos(a1);
-    let s2 = sin(a2);
-    let c2 = cos(a2);
+    let sc = sin_cos(q);
+    let s1 = sc.x;
+    let c1 = sc.z;
+    let s2 = sc.y;
+    let c2 = sc.w;
     return Trig(c1, s2, c2, c1 * c2 - s1 * s2);
 }
 
@@ -157,17 +155,22 @@ fn gravity(p: ArmParams, tr: Trig) -> vec2<f32> {
     return vec2<f32>((p.m1 * p.lc1 + p.m2 * p.l1) * p.g * tr.c1 + g2, g2);
 }
 
-// m[col][row]: the host's m[(r, c)] is m[c][r] here.
+// m[col][row]: the host's m[(r, c)] is m[c][r] here. One reciprocal instead of two divisions
+// (a rounding-level difference from the host's twin; divisions are slow on lavapipe).
 fn solve2(m: mat2x2<f32>, b: vec2<f32>) -> vec2<f32> {
-    let det = m[0][0] * m[1][1] - m[1][0] * m[0][1];
+    let inv_det = 1.0 / (m[0][0] * m[1][1] - m[1][0] * m[0][1]);
     return vec2<f32>(
-        (m[1][1] * b.x - m[1][0] * b.y) / det,
-        (m[0][0] * b.y - m[0][1] * b.x) / det,
+        (m[1][1] * b.x - m[1][0] * b.y) * inv_det,
+        (m[0][0] * b.y - m[0][1] * b.x) * inv_det,
     );
 }
 
 fn arm_accel(p: ArmParams, q: vec2<f32>, qd: vec2<f32>, tau: vec2<f32>) -> vec2<f32> {
-    let tr = trig(q);
+    return arm_accel_at(p, trig(q), qd, tau);
+}
+
+// arm_accel with trig(q) already computed (the rollout shares it with the controller).
+fn arm_accel_at(p: ArmParams, tr: Trig, qd: vec2<f32>, tau: vec2<f32>) -> vec2<f32> {
     let m = mass_matrix(p, tr);
     let rhs = tau - coriolis(p, tr, qd) * qd - gravity(p, tr);
     return solve2(m, rhs);
@@ -178,10 +181,41 @@ fn state_derivative(p: ArmParams, x: vec4<f32>, tau: vec2<f32>) -> vec4<f32> {
     return vec4<f32>(x.z, x.w, a.x, a.y);
 }
 
+// state_derivative with tr = trig(x.xy) already computed.
+fn state_derivative_at(p: ArmParams, tr: Trig, x: vec4<f32>, tau: vec2<f32>) -> vec4<f32> {
+    let a = arm_accel_at(p, tr, x.zw, tau);
+    return vec4<f32>(x.z, x.w, a.x, a.y);
+}
+
 // ---- src/trajectory.rs ----
 
+// Multiplies by 1/(2 pi) where the host divides by 2 pi: the two can pick a different k only
+// when x is within rounding of an odd multiple of pi, where both results are valid angles.
 fn reduce_angle(x: f32) -> f32 {
-    return x - TWO_PI * round(x / TWO_PI);
+    return x - TWO_PI * round(x * INV_TWO_PI);
+}
+
+// (sin a.x, sin a.y, cos a.x, cos a.y) of two angles, both reduced to [-pi, pi] first
+// (`reduce_angle`). The host calls `sin_cos` of libm; here one quadrant reduction
+// r = a - k pi/2, |r| <= pi/4 (pi/2 split in two f32 parts, Cody & Waite), and the Taylor
+// polynomials of sin r (degree 9, truncation < 2e-9) and cos r (degree 8, < 3e-8) give both
+// values, within a few f32 ulps: more accurate than WGSL's sin/cos (2^-11 absolute on
+// [-pi, pi]) and, on lavapipe, several times cheaper.
+fn sin_cos(x: vec2<f32>) -> vec4<f32> {
+    let a = vec2<f32>(reduce_angle(x.x), reduce_angle(x.y));
+    let k = round(a * 0.63661977236758134308);
+    let r = (a - k * 1.57079637050628662109375) + k * 4.37113900018624283e-8;
+    let r2 = r * r;
+    let sr = r * (1.0 + r2 * (-0.16666666666666666 + r2 * (0.008333333333333333 + r2 * (-0.0001984126984126984 + r2 * 2.7557319223985893e-6))));
+    let cr = 1.0 + r2 * (-0.5 + r2 * (0.041666666666666664 + r2 * (-0.001388888888888889 + r2 * 2.48015873015873e-5)));
+    // k in {-2, ..., 2}: sin(r + k pi/2), cos(r + k pi/2).
+    let q = vec2<i32>(k) & vec2<i32>(3);
+    let odd = (q & vec2<i32>(1)) == vec2<i32>(1);
+    let sa = select(sr, cr, odd);
+    let ca = select(cr, sr, odd);
+    let sneg = q >= vec2<i32>(2);
+    let cneg = (q == vec2<i32>(1)) | (q == vec2<i32>(2));
+    return vec4<f32>(select(sa, -sa, sneg), select(ca, -ca, cneg));
 }
 
 struct Desired {
@@ -190,10 +224,8 @@ struct Desired {
 }
 
 fn desired(tr: Trajectory, t: f32) -> Desired {
-    let a = vec2<f32>(reduce_angle(tr.omega.x * t + tr.phase.x), reduce_angle(tr.omega.y * t + tr.phase.y));
-    let s = sin(a);
-    let c = cos(a);
-    return Desired(tr.offset + tr.amplitude * s, tr.amplitude * tr.omega * c);
+    let sc = sin_cos(tr.omega * t + tr.phase);
+    return Desired(tr.offset + tr.amplitude * sc.xy, tr.amplitude * tr.omega * sc.zw);
 }
 
 fn disturbance(d: Disturbance, t: f32) -> vec2<f32> {
@@ -230,13 +262,22 @@ fn gauss_from_hash(h: u32) -> f32 {
 // ---- src/control.rs ----
 
 fn u_model_torque(nom: ArmParams, q: vec2<f32>, qd: vec2<f32>, v: vec2<f32>, ua_hat: vec2<f32>) -> vec2<f32> {
-    let tr = trig(q);
+    return u_model_torque_at(nom, trig(q), qd, v, ua_hat);
+}
+
+// u_model_torque with tr = trig(q) already computed.
+fn u_model_torque_at(nom: ArmParams, tr: Trig, qd: vec2<f32>, v: vec2<f32>, ua_hat: vec2<f32>) -> vec2<f32> {
     return mass_matrix(nom, tr) * v + coriolis(nom, tr, qd) * qd + gravity(nom, tr) + ua_hat;
 }
 
 fn control_torque(kind: u32, nom: ArmParams, q: vec2<f32>, qd: vec2<f32>, v: vec2<f32>, ua_hat: vec2<f32>) -> vec2<f32> {
+    return control_torque_at(kind, nom, trig(q), qd, v, ua_hat);
+}
+
+// control_torque with tr = trig(q) of the measured q already computed.
+fn control_torque_at(kind: u32, nom: ArmParams, tr: Trig, qd: vec2<f32>, v: vec2<f32>, ua_hat: vec2<f32>) -> vec2<f32> {
     if (kind == CONTROLLER_U_MODEL) {
-        return u_model_torque(nom, q, qd, v, ua_hat);
+        return u_model_torque_at(nom, tr, qd, v, ua_hat);
     }
     return v;
 }
@@ -253,16 +294,23 @@ fn rectify_phi(t: f32, window: f32) -> f32 {
 // ---- src/rollout.rs ----
 
 fn rk4_step(p: ArmParams, dist: Disturbance, x: vec4<f32>, u: vec2<f32>, t: f32, h: f32) -> vec4<f32> {
+    return rk4_step_at(p, dist, x, trig(x.xy), u, t, h, has_sine(dist));
+}
+
+// rk4_step with tr0 = trig(x.xy) already computed (for k1) and `sine` in place of
+// has_sine(dist) (the rollout passes a pipeline constant; with a zero amplitude the sinusoid
+// adds exactly 0, so the result is the same either way).
+fn rk4_step_at(p: ArmParams, dist: Disturbance, x: vec4<f32>, tr0: Trig, u: vec2<f32>, t: f32, h: f32, sine: bool) -> vec4<f32> {
     let half = 0.5 * h;
     var ua0 = dist.constant;
     var ua1 = dist.constant;
     var ua2 = dist.constant;
-    if (has_sine(dist)) {
+    if (sine) {
         ua0 = disturbance(dist, t);
         ua1 = disturbance(dist, t + half);
         ua2 = disturbance(dist, t + h);
     }
-    let k1 = state_derivative(p, x, u - ua0);
+    let k1 = state_derivative_at(p, tr0, x, u - ua0);
     let k2 = state_derivative(p, x + k1 * half, u - ua1);
     let k3 = state_derivative(p, x + k2 * half, u - ua1);
     let k4 = state_derivative(p, x + k3 * h, u - ua2);
@@ -270,10 +318,16 @@ fn rk4_step(p: ArmParams, dist: Disturbance, x: vec4<f32>, u: vec2<f32>, t: f32,
 }
 
 fn integrate_step(p: ArmParams, dist: Disturbance, x: vec4<f32>, u: vec2<f32>, t: f32, dt: f32, substeps: u32) -> vec4<f32> {
+    return integrate_step_at(p, dist, x, trig(x.xy), u, t, dt, substeps, has_sine(dist));
+}
+
+// integrate_step with tr0 = trig(x.xy) already computed (for the first substep's k1) and
+// `sine` in place of has_sine(dist).
+fn integrate_step_at(p: ArmParams, dist: Disturbance, x: vec4<f32>, tr0: Trig, u: vec2<f32>, t: f32, dt: f32, substeps: u32, sine: bool) -> vec4<f32> {
     let h = dt / f32(substeps);
-    var y = x;
-    for (var s = 0u; s < substeps; s++) {
-        y = rk4_step(p, dist, y, u, t + f32(s) * h, h);
+    var y = rk4_step_at(p, dist, x, tr0, u, t, h, sine);
+    for (var s = 1u; s < substeps; s++) {
+        y = rk4_step_at(p, dist, y, trig(y.xy), u, t + f32(s) * h, h, sine);
     }
     return y;
 }

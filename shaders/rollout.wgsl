@@ -4,13 +4,25 @@
 //
 // Bindings: keep in sync with `bind_group_layout` in src/engine/gpu/mod.rs.
 
+// Pipeline constants: the host compiles one pipeline per combination in use, so that code a
+// configuration does not need is not even compiled (lavapipe runs both sides of every branch
+// that is not known at compile time). Keep in sync with `PipelineKey` in src/engine/gpu/mod.rs.
+override CONTROLLER: u32 = CONTROLLER_U_MODEL;
+override LAW: u32 = LAW_CURRENT;
+override KEEP_RECTIFY: bool = true;
+// Some arm of the batch has measurement noise (arms without it add exactly 0).
+override NOISY: bool = false;
+// Some arm of the batch has a sinusoidal disturbance (arms without it add exactly 0).
+override DIST_SINE: bool = false;
+
 @group(0) @binding(0) var<uniform> sim: Sim;
 @group(0) @binding(1) var<uniform> seg: Segment;
 @group(0) @binding(2) var<uniform> chunk: Chunk;
 @group(0) @binding(3) var<storage, read> arms: array<ArmSetup>;
 @group(0) @binding(4) var<storage, read> inputs: array<TrialInput>;
 @group(0) @binding(5) var<storage, read_write> states: array<ArmState>;
-// The stored command v_{j-1}(t_n) of arm i at states[n * chunk.stride + i]; updated in place.
+// The stored command v_{j-1}(t_n) of arm i at stored[i * chunk.arm_stride + n * chunk.step_stride]
+// (arm-major or step-major, as the host chose for the device); updated in place.
 @group(0) @binding(6) var<storage, read_write> stored: array<vec2<f32>>;
 
 @compute @workgroup_size(WORKGROUP_SIZE)
@@ -35,10 +47,14 @@ fn rollout(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let a = arms[i];
     let dt = sim.dt;
-    let noisy = a.noise_q != 0.0 || a.noise_qd != 0.0;
-    let keep = sim.keep_rectify != 0u;
     var x = st.x;
+    // The stored command is read one step ahead: on lavapipe (and any latency-bound device) the
+    // load then overlaps a whole step of arithmetic instead of stalling it.
+    let row = i * chunk.arm_stride;
+    var prev_next = stored[row + seg.n0 * chunk.step_stride];
     for (var n = seg.n0; n < seg.n1; n++) {
+        let prev = prev_next;
+        prev_next = stored[row + min(n + 1u, seg.n1 - 1u) * chunk.step_stride];
         let t = f32(n) * dt;
         let d = desired(a.traj, t);
         let q = x.xy;
@@ -48,7 +64,7 @@ fn rollout(@builtin(global_invocation_id) gid: vec3<u32>) {
         // The measurement the controller sees.
         var qm = q;
         var qdm = qd;
-        if (noisy) {
+        if (NOISY) {
             let g0 = gauss_from_hash(noise_hash(sim.noise_key, a.sample, seg.trial, n, 0u));
             let g1 = gauss_from_hash(noise_hash(sim.noise_key, a.sample, seg.trial, n, 1u));
             let g2 = gauss_from_hash(noise_hash(sim.noise_key, a.sample, seg.trial, n, 2u));
@@ -60,11 +76,17 @@ fn rollout(@builtin(global_invocation_id) gid: vec3<u32>) {
         let ed = d.yd - qdm;
         let learn = a.gamma_p * e + a.gamma_d * ed;
         let rect = inp.rect * rectify_phi(t, inp.window);
-        let idx = n * chunk.stride + i;
-        let out = control_step(sim.law, keep, stored[idx], learn, rect);
-        stored[idx] = out.next;
-        let u = control_torque(sim.controller, a.nominal, qm, qdm, out.v, a.ua_hat);
-        x = integrate_step(a.plant, a.dist, x, u, t, dt, sim.substeps);
+        let out = control_step(LAW, KEEP_RECTIFY, prev, learn, rect);
+        stored[row + n * chunk.step_stride] = out.next;
+        // trig(q) serves the plant's first RK4 stage, and the controller too when there is
+        // no noise (then qm = q).
+        let tr = trig(q);
+        var trm = tr;
+        if (NOISY) {
+            trm = trig(qm);
+        }
+        let u = control_torque_at(CONTROLLER, a.nominal, trm, qdm, out.v, a.ua_hat);
+        x = integrate_step_at(a.plant, a.dist, x, tr, u, t, dt, sim.substeps, DIST_SINE);
         if (!state_ok(x, sim.bound)) {
             st.status = STATUS_DIVERGED;
             states[i] = st;

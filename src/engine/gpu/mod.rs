@@ -17,6 +17,7 @@
 pub mod types;
 
 use std::borrow::Cow;
+use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
 use serde_json::json;
@@ -138,11 +139,50 @@ pub fn adapter_json(info: &wgpu::AdapterInfo, l: &wgpu::Limits) -> serde_json::V
     })
 }
 
-/// The GPU engine: one device, one pipeline.
+/// The pipeline constants of `shaders/rollout.wgsl` (keep in sync with its `override`s).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct PipelineKey {
+    pub controller: u32,
+    pub law: u32,
+    pub keep_rectify: bool,
+    /// Some arm of the batch has measurement noise.
+    pub noisy: bool,
+    /// Some arm of the batch has a sinusoidal disturbance.
+    pub dist_sine: bool,
+}
+
+impl PipelineKey {
+    pub fn new(sim: &SimParams, jobs: &[ArmJob]) -> Self {
+        PipelineKey {
+            controller: sim.controller.code(),
+            law: sim.law.code(),
+            keep_rectify: sim.keep_rectify,
+            noisy: jobs
+                .iter()
+                .any(|j| j.setup.noise_q != 0.0 || j.setup.noise_qd != 0.0),
+            dist_sine: jobs.iter().any(|j| j.setup.dist.has_sine()),
+        }
+    }
+
+    fn constants(&self) -> [(&'static str, f64); 5] {
+        let b = |x: bool| if x { 1.0 } else { 0.0 };
+        [
+            ("CONTROLLER", self.controller as f64),
+            ("LAW", self.law as f64),
+            ("KEEP_RECTIFY", b(self.keep_rectify)),
+            ("NOISY", b(self.noisy)),
+            ("DIST_SINE", b(self.dist_sine)),
+        ]
+    }
+}
+
+/// The GPU engine: one device, one shader module, one pipeline per [`PipelineKey`] in use.
 pub struct GpuEngine {
     device: wgpu::Device,
     queue: wgpu::Queue,
-    pipeline: wgpu::ComputePipeline,
+    module: wgpu::ShaderModule,
+    pipeline_layout: wgpu::PipelineLayout,
+    pipelines: HashMap<PipelineKey, wgpu::ComputePipeline>,
     layout: wgpu::BindGroupLayout,
     info: wgpu::AdapterInfo,
     limits: wgpu::Limits,
@@ -154,6 +194,8 @@ pub struct GpuEngine {
     fallback: bool,
     /// Set once the engine fell back to the CPU.
     fell_back: Option<String>,
+    /// Layout of the stored command: arm-major on a CPU adapter, step-major on a GPU.
+    cmd_layout: CommandLayout,
 }
 
 fn check_limit(adapter: &str, limit: &'static str, have: u64, need: u64) -> Result<(), GpuError> {
@@ -256,14 +298,6 @@ impl GpuEngine {
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("rollout"),
-            layout: Some(&pl),
-            module: &module,
-            entry_point: Some("rollout"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Device {
                 adapter: name,
@@ -271,10 +305,13 @@ impl GpuEngine {
             });
         }
         let limits = device.limits();
-        Ok(GpuEngine {
+        let cmd_layout = command_layout(&info);
+        let mut eng = GpuEngine {
             device,
             queue,
-            pipeline,
+            module,
+            pipeline_layout: pl,
+            pipelines: HashMap::new(),
             layout,
             info,
             limits,
@@ -282,7 +319,47 @@ impl GpuEngine {
             errors,
             fallback,
             fell_back: None,
-        })
+            cmd_layout,
+        };
+        // Compile the paper's pipeline now, so that a shader problem shows at startup.
+        eng.pipeline(PipelineKey {
+            controller: 0,
+            law: 0,
+            keep_rectify: true,
+            noisy: false,
+            dist_sine: false,
+        })?;
+        Ok(eng)
+    }
+
+    /// The pipeline for `key`, compiled on first use.
+    fn pipeline(&mut self, key: PipelineKey) -> Result<wgpu::ComputePipeline, GpuError> {
+        if let Some(p) = self.pipelines.get(&key) {
+            return Ok(p.clone());
+        }
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let constants = key.constants();
+        let p = self
+            .device
+            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some("rollout"),
+                layout: Some(&self.pipeline_layout),
+                module: &self.module,
+                entry_point: Some("rollout"),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &constants,
+                    zero_initialize_workgroup_memory: false,
+                },
+                cache: None,
+            });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Device {
+                adapter: self.info.name.clone(),
+                msg: format!("the shader does not compile: {}", one_line(&e.to_string())),
+            });
+        }
+        self.pipelines.insert(key, p.clone());
+        Ok(p)
     }
 
     /// The adapter's description.
@@ -356,7 +433,8 @@ impl GpuEngine {
         let per_group = (MEMORY_BUDGET / cmd_per_chunk).max(1) as usize;
         let mut out = Vec::with_capacity(jobs.len());
         for group in jobs.chunks(chunk * per_group) {
-            out.extend(self.run_group(sim, group, chunk, progress)?);
+            let pipeline = self.pipeline(PipelineKey::new(sim, group))?;
+            out.extend(self.run_group(sim, group, chunk, &pipeline, progress)?);
         }
         Ok(out)
     }
@@ -367,6 +445,7 @@ impl GpuEngine {
         sim: &SimParams,
         jobs: &[ArmJob],
         chunk: usize,
+        pipeline: &wgpu::ComputePipeline,
         progress: &Progress,
     ) -> Result<Vec<ArmOutcomes>, GpuError> {
         let d = &self.device;
@@ -416,12 +495,7 @@ impl GpuEngine {
             });
             let chunk_buf = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("chunk"),
-                contents: bytemuck::bytes_of(&GpuChunk {
-                    n_arms: len as u32,
-                    stride: len as u32,
-                    _pad0: 0,
-                    _pad1: 0,
-                }),
+                contents: bytemuck::bytes_of(&GpuChunk::new(len as u32, steps, self.cmd_layout)),
                 usage: wgpu::BufferUsages::UNIFORM,
             });
             let inputs = d.create_buffer(&wgpu::BufferDescriptor {
@@ -513,7 +587,7 @@ impl GpuEngine {
                         label: Some("rollout"),
                         timestamp_writes: None,
                     });
-                    pass.set_pipeline(&self.pipeline);
+                    pass.set_pipeline(pipeline);
                     for c in &chunks {
                         pass.set_bind_group(0, &c.bind, &[]);
                         pass.dispatch_workgroups((c.len as u32).div_ceil(WORKGROUP_SIZE), 1, 1);
@@ -573,6 +647,19 @@ impl GpuEngine {
         };
         readback.unmap();
         Ok(states)
+    }
+}
+
+/// The stored-command layout for an adapter: arm-major on a CPU device (lavapipe: each
+/// invocation streams through its own row, so hardware prefetchers keep up; step-major rows are
+/// a page apart and every step missed the caches), step-major (coalesced) on a GPU. Override with
+/// `ILCSWEEP_GPU_LAYOUT=arm|step`. Results do not depend on it.
+pub fn command_layout(info: &wgpu::AdapterInfo) -> CommandLayout {
+    match std::env::var("ILCSWEEP_GPU_LAYOUT").as_deref() {
+        Ok("arm") => CommandLayout::ArmMajor,
+        Ok("step") => CommandLayout::StepMajor,
+        _ if info.device_type == wgpu::DeviceType::Cpu => CommandLayout::ArmMajor,
+        _ => CommandLayout::StepMajor,
     }
 }
 

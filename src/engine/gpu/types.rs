@@ -160,7 +160,8 @@ pub struct GpuArmState {
     pub _pad1: u32,
 }
 
-/// `SimParams` in f32 (keep in sync with `Sim` in `shaders/common.wgsl`).
+/// `SimParams` in f32 (keep in sync with `Sim` in `shaders/common.wgsl`). The controller, the
+/// law and `keep_rectify` are pipeline constants instead (`PipelineKey`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
 pub struct GpuSim {
@@ -170,12 +171,8 @@ pub struct GpuSim {
     pub noise_key: u32,
     pub steps: u32,
     pub substeps: u32,
-    pub controller: u32,
-    pub law: u32,
-    pub keep_rectify: u32,
     pub tail_start: u32,
-    pub _pad0: u32,
-    pub _pad1: u32,
+    pub _pad: u32,
 }
 
 impl From<&SimParams> for GpuSim {
@@ -187,12 +184,8 @@ impl From<&SimParams> for GpuSim {
             noise_key: s.noise_key,
             steps: s.steps,
             substeps: s.substeps,
-            controller: s.controller.code(),
-            law: s.law.code(),
-            keep_rectify: u32::from(s.keep_rectify),
             tail_start: s.tail_start,
-            _pad0: 0,
-            _pad1: 0,
+            _pad: 0,
         }
     }
 }
@@ -208,14 +201,41 @@ pub struct GpuSegment {
     pub _pad: u32,
 }
 
-/// One chunk's size and command stride (keep in sync with `Chunk` in `shaders/common.wgsl`).
+/// One chunk's size and the layout of its stored command: element (arm `i`, step `n`) at
+/// `i * arm_stride + n * step_stride` (keep in sync with `Chunk` in `shaders/common.wgsl`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
 pub struct GpuChunk {
     pub n_arms: u32,
-    pub stride: u32,
-    pub _pad0: u32,
-    pub _pad1: u32,
+    pub arm_stride: u32,
+    pub step_stride: u32,
+    pub _pad: u32,
+}
+
+/// How the stored command of a chunk is laid out.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CommandLayout {
+    /// Each arm's S steps contiguous: every invocation streams through its own row, which CPU
+    /// caches and prefetchers (lavapipe) handle well.
+    ArmMajor,
+    /// Each step's arms contiguous: neighbouring invocations touch neighbouring words
+    /// (coalesced), which suits a GPU.
+    StepMajor,
+}
+
+impl GpuChunk {
+    pub fn new(n_arms: u32, steps: u32, layout: CommandLayout) -> Self {
+        let (arm_stride, step_stride) = match layout {
+            CommandLayout::ArmMajor => (steps, 1),
+            CommandLayout::StepMajor => (1, n_arms),
+        };
+        GpuChunk {
+            n_arms,
+            arm_stride,
+            step_stride,
+            _pad: 0,
+        }
+    }
 }
 
 // The WGSL sizes (alignment rules of WGSL's storage/uniform address spaces).
@@ -225,6 +245,6 @@ const _: () = assert!(std::mem::size_of::<GpuDisturbance>() == 24);
 const _: () = assert!(std::mem::size_of::<GpuArmSetup>() == 168);
 const _: () = assert!(std::mem::size_of::<GpuTrialInput>() == 32);
 const _: () = assert!(std::mem::size_of::<GpuArmState>() == 64);
-const _: () = assert!(std::mem::size_of::<GpuSim>() == 48);
+const _: () = assert!(std::mem::size_of::<GpuSim>() == 32);
 const _: () = assert!(std::mem::size_of::<GpuSegment>() == 16);
 const _: () = assert!(std::mem::size_of::<GpuChunk>() == 16);
