@@ -196,6 +196,8 @@ pub struct GpuEngine {
     fell_back: Option<String>,
     /// Layout of the stored command: arm-major on a CPU adapter, step-major on a GPU.
     cmd_layout: CommandLayout,
+    /// Control steps per segment, when forced (tests); otherwise from [`SUBMIT_ARM_STEPS`].
+    segment_steps: Option<u32>,
 }
 
 fn check_limit(adapter: &str, limit: &'static str, have: u64, need: u64) -> Result<(), GpuError> {
@@ -320,6 +322,7 @@ impl GpuEngine {
             fallback,
             fell_back: None,
             cmd_layout,
+            segment_steps: None,
         };
         // Compile the paper's pipeline now, so that a shader problem shows at startup.
         eng.pipeline(PipelineKey {
@@ -365,6 +368,27 @@ impl GpuEngine {
     /// The adapter's description.
     pub fn info(&self) -> &wgpu::AdapterInfo {
         &self.info
+    }
+
+    /// The device's limits (as requested from the adapter).
+    pub fn limits(&self) -> &wgpu::Limits {
+        &self.limits
+    }
+
+    /// Forces the arms per chunk (`None`: as many as fit one binding). Results do not change.
+    pub fn set_chunk_arms(&mut self, n: Option<u64>) {
+        self.chunk_arms = n;
+    }
+
+    /// Forces the control steps per segment (`None`: from [`SUBMIT_ARM_STEPS`]). Results do
+    /// not change.
+    pub fn set_segment_steps(&mut self, n: Option<u32>) {
+        self.segment_steps = n;
+    }
+
+    /// Forces the stored-command layout. Results do not change.
+    pub fn set_command_layout(&mut self, l: CommandLayout) {
+        self.cmd_layout = l;
     }
 
     /// The most arms one chunk can hold for `steps` control steps (each binding within the
@@ -549,7 +573,10 @@ impl GpuEngine {
         }
         self.take_errors()?;
 
-        let seg_len = (SUBMIT_ARM_STEPS / n as u64).clamp(1, steps as u64) as u32;
+        let seg_len = match self.segment_steps {
+            Some(s) => s.clamp(1, steps),
+            None => (SUBMIT_ARM_STEPS / n as u64).clamp(1, steps as u64) as u32,
+        };
         let mut outcomes: Vec<ArmOutcomes> = vec![Vec::with_capacity(trials); n];
         let mut diverged = vec![false; n];
         for trial in 0..trials {

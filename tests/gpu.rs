@@ -1,0 +1,307 @@
+//! GPU engine vs the f64 CPU reference on the same sampled arms, and the GPU engine's own
+//! invariances (chunk size, segment length, layout). Without an adapter these tests print that
+//! they were skipped, unless `ILCSWEEP_REQUIRE_GPU=1` (CI), where they fail.
+
+use std::sync::{Mutex, MutexGuard, OnceLock};
+
+use ilcsweep::config;
+use ilcsweep::engine::compare::Deviation;
+use ilcsweep::engine::cpu::CpuEngine;
+use ilcsweep::engine::gpu::types::CommandLayout;
+use ilcsweep::engine::gpu::GpuEngine;
+use ilcsweep::engine::{self, Engine};
+use ilcsweep::plan::Plan;
+use ilcsweep::progress::Progress;
+use ilcsweep::rollout::TrialOutcome;
+use ilcsweep::runner::{self, RunResult};
+
+/// The one GPU engine of this test binary (tests take turns on it), or `None` when there is no
+/// adapter and `ILCSWEEP_REQUIRE_GPU` is not set.
+fn gpu(test: &str) -> Option<MutexGuard<'static, GpuEngine>> {
+    static ENGINE: OnceLock<Option<Mutex<GpuEngine>>> = OnceLock::new();
+    let e = ENGINE.get_or_init(|| match GpuEngine::new(None, false) {
+        Ok(g) => Some(Mutex::new(g)),
+        Err(err) => {
+            if std::env::var("ILCSWEEP_REQUIRE_GPU").as_deref() == Ok("1") {
+                panic!("ILCSWEEP_REQUIRE_GPU=1 but the GPU engine cannot start: {err}");
+            }
+            None
+        }
+    });
+    match e {
+        Some(m) => {
+            let mut g = m.lock().unwrap_or_else(|p| p.into_inner());
+            g.set_chunk_arms(None);
+            g.set_segment_steps(None);
+            let layout = ilcsweep::engine::gpu::command_layout(g.info());
+            g.set_command_layout(layout);
+            Some(g)
+        }
+        None => {
+            eprintln!(
+                "{test}: skipped (no GPU adapter; set ILCSWEEP_REQUIRE_GPU=1 to fail instead)"
+            );
+            None
+        }
+    }
+}
+
+fn plan(sets: &[&str]) -> Plan {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let (cfg, _) = config::load(None, "paper", &sets).expect("config");
+    Plan::new(cfg).expect("plan")
+}
+
+fn run(e: &mut dyn Engine, plan: &Plan) -> RunResult {
+    runner::run_plan(e, plan, runner::DEFAULT_CHUNK, &Progress::hidden()).expect("run")
+}
+
+fn deviation(g: &RunResult, c: &RunResult) -> Deviation {
+    let mut d = Deviation::default();
+    for (gr, cr) in g.records.iter().zip(&c.records) {
+        assert_eq!(gr.arm, cr.arm);
+        d.add(gr.arm, &gr.outcomes, &cr.outcomes);
+    }
+    d
+}
+
+/// Runs `sets` on both engines; returns the deviation and the CPU run.
+fn both(g: &mut GpuEngine, sets: &[&str]) -> (Deviation, RunResult) {
+    let p = plan(sets);
+    let gr = run(g, &p);
+    let cr = run(&mut CpuEngine::default(), &p);
+    assert_eq!(gr.records.len() as u64, p.arms);
+    (deviation(&gr, &cr), cr)
+}
+
+fn diverged(r: &RunResult) -> usize {
+    r.records
+        .iter()
+        .flat_map(|a| &a.outcomes)
+        .filter(|o| matches!(o, TrialOutcome::Diverged))
+        .count()
+}
+
+/// Asserts GPU ≈ CPU within the tolerances of `engine::compare` and that something finished.
+fn assert_agree(g: &mut GpuEngine, name: &str, sets: &[&str]) -> RunResult {
+    let (d, cr) = both(g, sets);
+    assert!(d.ok(), "{name}: GPU differs from CPU\n{}", d.table());
+    assert!(
+        d.trials_compared > 0,
+        "{name}: every trial diverged on both"
+    );
+    cr
+}
+
+#[test]
+fn paper_preset_agrees() {
+    let Some(mut g) = gpu("paper_preset_agrees") else {
+        return;
+    };
+    assert_agree(&mut g, "paper", &["sim.arms=16", "sim.trials=3"]);
+}
+
+#[test]
+fn mismatch_disturbance_noise_agree() {
+    let Some(mut g) = gpu("mismatch_disturbance_noise_agree") else {
+        return;
+    };
+    let base = ["sim.arms=24", "sim.trials=3", "sim.t_end=2"];
+    let cases: &[(&str, &[&str])] = &[
+        ("mismatch", &["plant.mismatch=0.2", "nominal.m2=1.1"]),
+        (
+            "constant disturbance",
+            &["plant.disturbance.constant=[0.5,-0.3]"],
+        ),
+        (
+            "sine disturbance",
+            &[
+                "plant.disturbance.amplitude=[1.0,0.5]",
+                "plant.disturbance.omega=5",
+                "plant.disturbance.phase=0.3",
+            ],
+        ),
+        ("noise", &["plant.noise_q=0.001", "plant.noise_qd=0.01"]),
+        (
+            "all at once",
+            &[
+                "plant.mismatch=0.1",
+                "plant.disturbance.constant=[0.2,0.1]",
+                "plant.disturbance.amplitude=[0.3,0.3]",
+                "plant.noise_q=0.0005",
+                "plant.noise_qd=0.005",
+                "controller.ua_hat=[0.1,0.05]",
+            ],
+        ),
+    ];
+    for (name, extra) in cases {
+        let mut sets: Vec<&str> = base.to_vec();
+        sets.extend_from_slice(extra);
+        assert_agree(&mut g, name, &sets);
+    }
+}
+
+#[test]
+fn direct_controller_agrees_and_divergence_flags_match() {
+    let Some(mut g) = gpu("direct_controller_agrees_and_divergence_flags_match") else {
+        return;
+    };
+    let stable = assert_agree(
+        &mut g,
+        "direct, small gains",
+        &[
+            "sim.arms=16",
+            "sim.trials=3",
+            "sim.t_end=2",
+            "controller.kind=direct",
+            "sim.substeps=2",
+            "law.gamma_p=[20,20]",
+            "law.gamma_d=[20,20]",
+        ],
+    );
+    assert_eq!(
+        diverged(&stable),
+        0,
+        "the direct comparison config diverged"
+    );
+    // Γ = 200 without the U-model diverges by the second trial (MODEL.md §3); both engines
+    // must say so for the same (arm, trial). Its feedback is unstable (κ Γd dt ≈ 3.6 ≥ 2), so
+    // rounding differences grow until the states leave the bound: the metrics are not compared,
+    // and the bound is 1e4 so that the crossing is not within rounding of the horizon's end.
+    let (d, cr) = both(
+        &mut g,
+        &[
+            "sim.arms=32",
+            "sim.trials=3",
+            "sim.t_end=2",
+            "controller.kind=direct",
+            "sim.substeps=4",
+            "sim.divergence_bound=1e4",
+        ],
+    );
+    assert!(
+        diverged(&cr) > 0,
+        "expected the Γ = 200 direct config to diverge"
+    );
+    assert!(
+        d.flag_mismatch.is_empty(),
+        "divergence flags disagree: {:?}",
+        d.flag_mismatch
+    );
+}
+
+#[test]
+fn every_law_reading_agrees() {
+    let Some(mut g) = gpu("every_law_reading_agrees") else {
+        return;
+    };
+    // The previous-trial law with Γ = 200 (or 20) is unstable (MODEL.md §3): its error grows
+    // by orders of magnitude per trial, and so does any rounding difference, so it is compared
+    // at Γ = 5, where it is not.
+    for (kind, gain) in [("current", 200), ("previous", 5)] {
+        for rectify in ["shrinking", "fixed", "none"] {
+            for reference in ["next", "previous", "desired"] {
+                for keep in ["true", "false"] {
+                    let sets = [
+                        "sim.arms=6".to_string(),
+                        "sim.trials=3".to_string(),
+                        "sim.t_end=1".to_string(),
+                        format!("law.gamma_p=[{gain},{gain}]"),
+                        format!("law.gamma_d=[{gain},{gain}]"),
+                        format!("law.kind={kind}"),
+                        format!("law.rectify={rectify}"),
+                        format!("law.reference={reference}"),
+                        format!("law.keep_rectify={keep}"),
+                    ];
+                    let sets: Vec<&str> = sets.iter().map(String::as_str).collect();
+                    let (d, _) = both(&mut g, &sets);
+                    assert!(d.ok(), "{sets:?}: GPU differs from CPU\n{}", d.table());
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn results_do_not_depend_on_chunk_segment_or_layout() {
+    let Some(mut g) = gpu("results_do_not_depend_on_chunk_segment_or_layout") else {
+        return;
+    };
+    // 37 arms: not a multiple of the workgroup size; noise and a sine disturbance on, so every
+    // code path runs.
+    let p = plan(&[
+        "sim.arms=37",
+        "sim.trials=2",
+        "sim.t_end=1",
+        "plant.noise_q=0.001",
+        "plant.disturbance.amplitude=[0.2,0.1]",
+        "plant.mismatch=0.1",
+    ]);
+    let reference = run(&mut *g, &p);
+    let outcomes = |r: &RunResult| -> Vec<Vec<TrialOutcome>> {
+        r.records.iter().map(|a| a.outcomes.clone()).collect()
+    };
+    let want = outcomes(&reference);
+    for chunk in [1000, 64, 10, 1] {
+        g.set_chunk_arms(Some(chunk));
+        assert_eq!(outcomes(&run(&mut *g, &p)), want, "chunk {chunk}");
+    }
+    g.set_chunk_arms(Some(16));
+    for seg in [1, 7, 333] {
+        g.set_segment_steps(Some(seg));
+        assert_eq!(outcomes(&run(&mut *g, &p)), want, "segment {seg}");
+    }
+    g.set_segment_steps(None);
+    for layout in [CommandLayout::StepMajor, CommandLayout::ArmMajor] {
+        g.set_command_layout(layout);
+        assert_eq!(outcomes(&run(&mut *g, &p)), want, "{layout:?}");
+    }
+    // And the GPU is not trivially equal to itself because it does nothing: it agrees with CPU.
+    let c = run(&mut CpuEngine::default(), &p);
+    let d = deviation(&reference, &c);
+    assert!(d.ok(), "{}", d.table());
+}
+
+#[test]
+fn stored_command_larger_than_one_binding() {
+    let Some(mut g) = gpu("stored_command_larger_than_one_binding") else {
+        return;
+    };
+    // 2,000 arms × S = 10,000 steps × 8 bytes = 160 MB: more than a 128 MiB binding.
+    let p = plan(&["sim.arms=2000", "sim.trials=1"]);
+    let per_chunk = g.max_chunk_arms(p.sim.steps).expect("fits");
+    let bind = g.limits().max_storage_buffer_binding_size;
+    assert!(per_chunk * p.sim.steps as u64 * 8 <= bind, "chunk sizing");
+    if bind < 160_000_000 {
+        assert!(
+            per_chunk < 2000,
+            "expected several chunks, got {per_chunk} arms per chunk"
+        );
+    }
+    let r = run(&mut *g, &p);
+    assert_eq!(r.records.len(), 2000);
+    let v = engine::verify_sample(&*g, &p, &r, 6).expect("verify");
+    assert_eq!(v["arms"], 6, "{v}");
+    assert_eq!(v["within_tolerance"], true, "{v}");
+    // The arms of the last chunk ran too (not left at zero).
+    let last = r.records.last().unwrap().outcomes[0].metrics().copied();
+    assert!(last.is_some_and(|m| m.sup[0] > 0.0), "{last:?}");
+}
+
+#[test]
+fn verify_sample_reports_and_picks_spread_arms() {
+    assert_eq!(engine::sample_arms(100, 5), vec![0, 24, 49, 74, 99]);
+    assert_eq!(engine::sample_arms(3, 8), vec![0, 1, 2]);
+    assert!(engine::sample_arms(10, 0).is_empty());
+    let Some(g) = gpu("verify_sample_reports_and_picks_spread_arms") else {
+        return;
+    };
+    drop(g);
+    let p = plan(&["sim.arms=20", "sim.trials=2", "sim.t_end=1"]);
+    let mut g = gpu("verify").unwrap();
+    let r = run(&mut *g, &p);
+    let v = engine::verify_sample(&*g, &p, &r, 4).unwrap();
+    assert_eq!(v["sampled_arms"], serde_json::json!([0, 6, 12, 19]));
+    assert_eq!(v["within_tolerance"], true, "{v}");
+    assert!(v["max_abs"]["sup1"].as_f64().unwrap() < 1e-3, "{v}");
+}
