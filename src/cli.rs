@@ -406,9 +406,15 @@ fn cmd_check(cfg: &ConfigArgs, arms: u64, chunk_arms: Option<u64>) -> anyhow::Re
         &Progress::hidden(),
     )?;
     let c = runner::run_plan(&mut cpu, &plan, runner::DEFAULT_CHUNK, &Progress::hidden())?;
-    let mut dev = engine::compare::Deviation::default();
-    for (gr, cr) in g.records.iter().zip(&c.records) {
+    let mut c32 = engine::cpu::CpuEngine {
+        precision: engine::cpu::Precision::F32,
+    };
+    let c32 = runner::run_plan(&mut c32, &plan, runner::DEFAULT_CHUNK, &Progress::hidden())?;
+    let mut dev = engine::compare::Deviation::new(plan.sim.dt);
+    let mut dev32 = engine::compare::Deviation::new(plan.sim.dt);
+    for ((gr, cr), fr) in g.records.iter().zip(&c.records).zip(&c32.records) {
         dev.add(gr.arm, &gr.outcomes, &cr.outcomes);
+        dev32.add(fr.arm, &fr.outcomes, &cr.outcomes);
     }
     println!(
         "{} arms × {} trials × {} steps: {} on {}, f64 CPU reference",
@@ -418,16 +424,22 @@ fn cmd_check(cfg: &ConfigArgs, arms: u64, chunk_arms: Option<u64>) -> anyhow::Re
         gpu.backend(),
         gpu.describe()
     );
-    print!("{}", dev.table());
+    print!("{}", dev.table_with(Some(&dev32)));
     println!(
-        "tolerance: |gpu-cpu| <= {:e} rad + {:e}·|cpu| for error metrics, {} s for t_track",
+        "tolerance: |gpu-cpu| <= {:e} rad + {:e}·|cpu| for error metrics, {} control steps ({} s) for t_track",
         engine::compare::ERR_ABS_TOL,
         engine::compare::ERR_REL_TOL,
-        engine::compare::T_TRACK_TOL_S
+        engine::compare::T_TRACK_TOL_STEPS,
+        engine::compare::T_TRACK_TOL_STEPS * plan.sim.dt
     );
     if !dev.ok() {
+        let hint = if dev32.ok() {
+            "the f32 CPU engine is within tolerance: look for a GPU bug"
+        } else {
+            "the f32 CPU engine deviates beyond tolerance too: f32 rounding amplified by an ill-conditioned configuration (see docs/gpu.md)"
+        };
         bail!(
-            "check: {} metric values beyond tolerance and {} divergence flags disagree",
+            "check: {} metric values beyond tolerance and {} divergence flags disagree; {hint}",
             dev.beyond,
             dev.flag_mismatch.len()
         );

@@ -57,7 +57,7 @@ fn run(e: &mut dyn Engine, plan: &Plan) -> RunResult {
 }
 
 fn deviation(g: &RunResult, c: &RunResult) -> Deviation {
-    let mut d = Deviation::default();
+    let mut d = Deviation::new(0.001);
     for (gr, cr) in g.records.iter().zip(&c.records) {
         assert_eq!(gr.arm, cr.arm);
         d.add(gr.arm, &gr.outcomes, &cr.outcomes);

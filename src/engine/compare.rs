@@ -7,21 +7,24 @@ use serde_json::json;
 use crate::output::{metric_values, METRIC_NAMES};
 use crate::rollout::TrialOutcome;
 
-/// Absolute tolerance on the error metrics (sup, RMS, tail, end; rad).
-pub const ERR_ABS_TOL: f64 = 2e-4;
-/// Relative tolerance on the error metrics (of the CPU value).
-pub const ERR_REL_TOL: f64 = 2e-3;
-/// Tolerance on the tracking time t*, s: a few control periods (see `docs/gpu.md`).
-pub const T_TRACK_TOL_S: f64 = 0.005;
+/// Absolute tolerance on the error metrics (sup, RMS, tail, end; rad). Measured on lavapipe over
+/// stable configurations: at most 3e-6 rad (`docs/gpu.md`); ~15× margin.
+pub const ERR_ABS_TOL: f64 = 5e-5;
+/// Relative tolerance on the error metrics (of the CPU value). Measured: at most 1e-4 where the
+/// value is not itself at rounding level; 10× margin.
+pub const ERR_REL_TOL: f64 = 1e-3;
+/// Tolerance on the tracking time t*, in control periods: t* is the time of the last crossing
+/// of the threshold, so a rounding-size change of e moves it by whole steps. Measured: 1 step.
+pub const T_TRACK_TOL_STEPS: f64 = 5.0;
 
 /// Index of t* in [`METRIC_NAMES`].
 const T_TRACK: usize = 8;
 
-/// Whether a GPU metric value is within tolerance of the CPU's.
-pub fn within(metric: usize, gpu: f64, cpu: f64) -> bool {
+/// Whether a GPU metric value is within tolerance of the CPU's (`dt`: the control period, s).
+pub fn within(metric: usize, gpu: f64, cpu: f64, dt: f64) -> bool {
     let d = (gpu - cpu).abs();
     if metric == T_TRACK {
-        d <= T_TRACK_TOL_S
+        d <= T_TRACK_TOL_STEPS * dt * (1.0 + 1e-9)
     } else {
         d <= ERR_ABS_TOL + ERR_REL_TOL * cpu.abs()
     }
@@ -30,6 +33,8 @@ pub fn within(metric: usize, gpu: f64, cpu: f64) -> bool {
 /// The largest deviations between two runs of the same arms.
 #[derive(Clone, Debug, Default)]
 pub struct Deviation {
+    /// The control period, s (the unit of the t* tolerance).
+    pub dt: f64,
     /// Arms compared.
     pub arms: u64,
     /// Trials that finished on both engines (the metrics compared).
@@ -47,6 +52,14 @@ pub struct Deviation {
 }
 
 impl Deviation {
+    /// An empty report for a run with control period `dt`.
+    pub fn new(dt: f64) -> Self {
+        Deviation {
+            dt,
+            ..Default::default()
+        }
+    }
+
     /// Adds one arm: its outcomes on the GPU and on the CPU reference.
     pub fn add(&mut self, arm: u64, gpu: &[TrialOutcome], cpu: &[TrialOutcome]) {
         self.arms += 1;
@@ -66,7 +79,7 @@ impl Deviation {
                         if cv[k].abs() > 1e-12 {
                             self.max_rel[k] = self.max_rel[k].max(d / cv[k].abs());
                         }
-                        if !within(k, gv[k], cv[k]) {
+                        if !within(k, gv[k], cv[k], self.dt) {
                             self.beyond += 1;
                         }
                     }
@@ -103,19 +116,36 @@ impl Deviation {
             "values_beyond_tolerance": self.beyond,
             "divergence_flags_disagree": self.flag_mismatch.len(),
             "within_tolerance": self.ok(),
-            "tolerance": tolerance_json(),
+            "tolerance": tolerance_json(self.dt),
         })
     }
 
     /// One line per metric: max abs, max rel, and where.
     pub fn table(&self) -> String {
-        let mut s = String::from("metric    max |gpu-cpu|   max rel      worst (arm, trial)\n");
+        self.table_with(None)
+    }
+
+    /// The table, with the f32-CPU-vs-f64-CPU deviation beside it when given (if the GPU's
+    /// deviation is of the same size, it is f32 rounding, not a GPU bug).
+    pub fn table_with(&self, f32_cpu: Option<&Deviation>) -> String {
+        let mut s = String::from("metric    max |gpu-cpu|   max rel      worst (arm, trial)");
+        if f32_cpu.is_some() {
+            s.push_str("   | f32 CPU: max |f32-f64|   max rel");
+        }
+        s.push('\n');
         for k in 0..9 {
             let w = self.worst[k].map_or("-".to_string(), |(a, j)| format!("({a}, {j})"));
             s.push_str(&format!(
-                "{:<8}  {:>13.3e}   {:>9.3e}   {}\n",
+                "{:<8}  {:>13.3e}   {:>9.3e}   {:<18}",
                 METRIC_NAMES[k], self.max_abs[k], self.max_rel[k], w
             ));
+            if let Some(f) = f32_cpu {
+                s.push_str(&format!(
+                    "   |          {:>11.3e}   {:>9.3e}",
+                    f.max_abs[k], f.max_rel[k]
+                ));
+            }
+            s.push('\n');
         }
         s.push_str(&format!(
             "divergence flags: {} (arm, trial) disagree{}\n",
@@ -134,11 +164,12 @@ impl Deviation {
 }
 
 /// The tolerances, as JSON.
-pub fn tolerance_json() -> serde_json::Value {
+pub fn tolerance_json(dt: f64) -> serde_json::Value {
     json!({
         "err_abs_rad": ERR_ABS_TOL,
         "err_rel": ERR_REL_TOL,
-        "t_track_s": T_TRACK_TOL_S,
+        "t_track_steps": T_TRACK_TOL_STEPS,
+        "t_track_s": T_TRACK_TOL_STEPS * dt,
         "rule": "|gpu - cpu| <= err_abs + err_rel * |cpu| for sup/rms/tail/end; |gpu - cpu| <= t_track_s for t_track; divergence flags equal",
     })
 }

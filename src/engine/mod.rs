@@ -99,7 +99,7 @@ pub fn verify_sample(
     let jobs: Vec<_> = arms.iter().map(|&a| plan.job(a)).collect();
     let mut cpu = cpu::CpuEngine::default();
     let outs = cpu.run_batch(&plan.sim, &jobs, &Progress::hidden())?;
-    let mut dev = compare::Deviation::default();
+    let mut dev = compare::Deviation::new(plan.sim.dt);
     for (&a, c) in arms.iter().zip(&outs) {
         let rec = result
             .records
