@@ -155,13 +155,18 @@ fn gravity(p: ArmParams, tr: Trig) -> vec2<f32> {
     return vec2<f32>((p.m1 * p.lc1 + p.m2 * p.l1) * p.g * tr.c1 + g2, g2);
 }
 
+// m * v with fused multiply-adds (the host's nalgebra product, one rounding less per row).
+fn mat_vec(m: mat2x2<f32>, v: vec2<f32>) -> vec2<f32> {
+    return fma(m[0], vec2<f32>(v.x), m[1] * v.y);
+}
+
 // m[col][row]: the host's m[(r, c)] is m[c][r] here. One reciprocal instead of two divisions
 // (a rounding-level difference from the host's twin; divisions are slow on lavapipe).
 fn solve2(m: mat2x2<f32>, b: vec2<f32>) -> vec2<f32> {
-    let inv_det = 1.0 / (m[0][0] * m[1][1] - m[1][0] * m[0][1]);
+    let inv_det = 1.0 / fma(m[0][0], m[1][1], -m[1][0] * m[0][1]);
     return vec2<f32>(
-        (m[1][1] * b.x - m[1][0] * b.y) * inv_det,
-        (m[0][0] * b.y - m[0][1] * b.x) * inv_det,
+        fma(m[1][1], b.x, -m[1][0] * b.y) * inv_det,
+        fma(m[0][0], b.y, -m[0][1] * b.x) * inv_det,
     );
 }
 
@@ -172,7 +177,7 @@ fn arm_accel(p: ArmParams, q: vec2<f32>, qd: vec2<f32>, tau: vec2<f32>) -> vec2<
 // arm_accel with trig(q) already computed (the rollout shares it with the controller).
 fn arm_accel_at(p: ArmParams, tr: Trig, qd: vec2<f32>, tau: vec2<f32>) -> vec2<f32> {
     let m = mass_matrix(p, tr);
-    let rhs = tau - coriolis(p, tr, qd) * qd - gravity(p, tr);
+    let rhs = tau - mat_vec(coriolis(p, tr, qd), qd) - gravity(p, tr);
     return solve2(m, rhs);
 }
 
@@ -192,7 +197,7 @@ fn state_derivative_at(p: ArmParams, tr: Trig, x: vec4<f32>, tau: vec2<f32>) -> 
 // Multiplies by 1/(2 pi) where the host divides by 2 pi: the two can pick a different k only
 // when x is within rounding of an odd multiple of pi, where both results are valid angles.
 fn reduce_angle(x: f32) -> f32 {
-    return x - TWO_PI * round(x * INV_TWO_PI);
+    return fma(-TWO_PI, round(x * INV_TWO_PI), x);
 }
 
 // (sin a.x, sin a.y, cos a.x, cos a.y) of two angles, both reduced to [-pi, pi] first
@@ -204,10 +209,18 @@ fn reduce_angle(x: f32) -> f32 {
 fn sin_cos(x: vec2<f32>) -> vec4<f32> {
     let a = vec2<f32>(reduce_angle(x.x), reduce_angle(x.y));
     let k = round(a * 0.63661977236758134308);
-    let r = (a - k * 1.57079637050628662109375) + k * 4.37113900018624283e-8;
+    let r = fma(k, vec2<f32>(4.37113900018624283e-8), fma(k, vec2<f32>(-1.57079637050628662109375), a));
     let r2 = r * r;
-    let sr = r * (1.0 + r2 * (-0.16666666666666666 + r2 * (0.008333333333333333 + r2 * (-0.0001984126984126984 + r2 * 2.7557319223985893e-6))));
-    let cr = 1.0 + r2 * (-0.5 + r2 * (0.041666666666666664 + r2 * (-0.001388888888888889 + r2 * 2.48015873015873e-5)));
+    // Horner with fused multiply-adds (shorter dependency chains; lavapipe emits no FMA otherwise).
+    let one = vec2<f32>(1.0);
+    var sp = fma(r2, vec2<f32>(2.7557319223985893e-6), vec2<f32>(-0.0001984126984126984));
+    sp = fma(r2, sp, vec2<f32>(0.008333333333333333));
+    sp = fma(r2, sp, vec2<f32>(-0.16666666666666666));
+    let sr = fma(r * r2, sp, r);
+    var cp = fma(r2, vec2<f32>(2.48015873015873e-5), vec2<f32>(-0.001388888888888889));
+    cp = fma(r2, cp, vec2<f32>(0.041666666666666664));
+    cp = fma(r2, cp, vec2<f32>(-0.5));
+    let cr = fma(r2, cp, one);
     // k in {-2, ..., 2}: sin(r + k pi/2), cos(r + k pi/2).
     let q = vec2<i32>(k) & vec2<i32>(3);
     let odd = (q & vec2<i32>(1)) == vec2<i32>(1);
@@ -267,7 +280,7 @@ fn u_model_torque(nom: ArmParams, q: vec2<f32>, qd: vec2<f32>, v: vec2<f32>, ua_
 
 // u_model_torque with tr = trig(q) already computed.
 fn u_model_torque_at(nom: ArmParams, tr: Trig, qd: vec2<f32>, v: vec2<f32>, ua_hat: vec2<f32>) -> vec2<f32> {
-    return mass_matrix(nom, tr) * v + coriolis(nom, tr, qd) * qd + gravity(nom, tr) + ua_hat;
+    return mat_vec(mass_matrix(nom, tr), v) + mat_vec(coriolis(nom, tr, qd), qd) + gravity(nom, tr) + ua_hat;
 }
 
 fn control_torque(kind: u32, nom: ArmParams, q: vec2<f32>, qd: vec2<f32>, v: vec2<f32>, ua_hat: vec2<f32>) -> vec2<f32> {
@@ -310,11 +323,12 @@ fn rk4_step_at(p: ArmParams, dist: Disturbance, x: vec4<f32>, tr0: Trig, u: vec2
         ua1 = disturbance(dist, t + half);
         ua2 = disturbance(dist, t + h);
     }
+    // x + k h written as fma(k, h, x): one rounding less than the host, shorter chains.
     let k1 = state_derivative_at(p, tr0, x, u - ua0);
-    let k2 = state_derivative(p, x + k1 * half, u - ua1);
-    let k3 = state_derivative(p, x + k2 * half, u - ua1);
-    let k4 = state_derivative(p, x + k3 * h, u - ua2);
-    return x + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
+    let k2 = state_derivative(p, fma(k1, vec4<f32>(half), x), u - ua1);
+    let k3 = state_derivative(p, fma(k2, vec4<f32>(half), x), u - ua1);
+    let k4 = state_derivative(p, fma(k3, vec4<f32>(h), x), u - ua2);
+    return fma(fma(k2 + k3, vec4<f32>(2.0), k1 + k4), vec4<f32>(h / 6.0), x);
 }
 
 fn integrate_step(p: ArmParams, dist: Disturbance, x: vec4<f32>, u: vec2<f32>, t: f32, dt: f32, substeps: u32) -> vec4<f32> {
