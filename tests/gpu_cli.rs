@@ -1,0 +1,186 @@
+//! The GPU-related commands through the real binary: `devices`, `check`, `run --backend`,
+//! manifest.json's adapter/verify/backend_note, and one-line errors for bad flags.
+
+use assert_cmd::Command;
+
+fn have_gpu() -> bool {
+    let ok = ilcsweep::engine::gpu::GpuEngine::new(None, false).is_ok();
+    if !ok && std::env::var("ILCSWEEP_REQUIRE_GPU").as_deref() == Ok("1") {
+        panic!("ILCSWEEP_REQUIRE_GPU=1 but no GPU adapter");
+    }
+    if !ok {
+        eprintln!("skipped: no GPU adapter");
+    }
+    ok
+}
+
+fn bin() -> Command {
+    Command::cargo_bin("ilcsweep").unwrap()
+}
+
+fn manifest(dir: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn devices_lists_adapters() {
+    let out = bin().arg("devices").output().unwrap();
+    assert!(out.status.success());
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(s.contains("name | backend"), "{s}");
+    if have_gpu() {
+        assert!(s.contains("the GPU engine would use"), "{s}");
+    }
+}
+
+#[test]
+fn gpu_run_records_adapter_and_verify() {
+    if !have_gpu() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    bin()
+        .args([
+            "run",
+            "--arms",
+            "40",
+            "--trials",
+            "2",
+            "--set",
+            "sim.t_end=1",
+        ])
+        .args(["--backend", "gpu", "--verify", "5", "-q", "--out"])
+        .arg(dir.path())
+        .assert()
+        .success();
+    let m = manifest(dir.path());
+    assert_eq!(m["backend"], "gpu", "{m}");
+    assert!(m["adapter"]["name"].is_string(), "{m}");
+    assert_eq!(m["verify"]["arms"], 5, "{m}");
+    assert_eq!(m["verify"]["within_tolerance"], true, "{m}");
+}
+
+#[test]
+fn auto_falls_back_to_cpu_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = bin()
+        .env("WGPU_ADAPTER_NAME", "no-such-adapter-anywhere")
+        .args([
+            "run",
+            "--arms",
+            "4",
+            "--trials",
+            "1",
+            "--set",
+            "sim.t_end=0.5",
+            "-q",
+        ])
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("running on the CPU engine"), "{err}");
+    let m = manifest(dir.path());
+    assert_eq!(m["backend"], "cpu");
+    assert!(
+        m["backend_note"].as_str().unwrap().contains("CPU engine"),
+        "{m}"
+    );
+    // --backend gpu with no matching adapter: one line, naming the flag.
+    let out = bin()
+        .env("WGPU_ADAPTER_NAME", "no-such-adapter-anywhere")
+        .args(["run", "--arms", "4", "--backend", "gpu", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--backend gpu") && err.trim().lines().count() == 1,
+        "{err}"
+    );
+}
+
+#[test]
+fn bad_chunk_arms_is_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = bin()
+        .args(["run", "--arms", "4", "--chunk-arms", "0", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--chunk-arms 0") && err.trim().lines().count() == 1,
+        "{err}"
+    );
+    if have_gpu() {
+        let out = bin()
+            .args([
+                "run",
+                "--arms",
+                "4",
+                "--backend",
+                "gpu",
+                "--chunk-arms",
+                "100000000",
+            ])
+            .arg("--out")
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("--chunk-arms 100000000"), "{err}");
+    }
+}
+
+#[test]
+fn check_passes_on_a_stable_config_and_fails_on_an_unstable_one() {
+    if !have_gpu() {
+        return;
+    }
+    let out = bin()
+        .args([
+            "check",
+            "--arms",
+            "8",
+            "--trials",
+            "2",
+            "--set",
+            "sim.t_end=1",
+        ])
+        .output()
+        .unwrap();
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{s}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        s.contains("t_track") && s.contains("ok: within tolerance"),
+        "{s}"
+    );
+    // The direct controller at Γ = 200 is unstable (sampled feedback gain 3.6 ≥ 2): rounding
+    // grows until the engines disagree, and check must say so with a non-zero exit.
+    let out = bin()
+        .args([
+            "check",
+            "--arms",
+            "16",
+            "--trials",
+            "2",
+            "--set",
+            "sim.t_end=2",
+        ])
+        .args(["--set", "controller.kind=direct", "--set", "sim.substeps=4"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("beyond tolerance"), "{err}");
+}
