@@ -110,8 +110,8 @@ pub fn verify_sample(
     }
     if !dev.ok() {
         eprintln!(
-            "warning: the GPU run differs from the f64 CPU reference beyond tolerance on {} of {} sampled arms' values \
-             ({} divergence flags disagree); see manifest.json verify",
+            "warning: on {} sampled arms the GPU run differs from the f64 CPU reference beyond tolerance in {} of {} metric values and {} divergence flags; see manifest.json verify (an ill-conditioned configuration amplifies f32 rounding: `ilcsweep check` tells the two apart, docs/gpu.md)",
+            arms.len(),
             dev.beyond,
             dev.trials_compared * 9,
             dev.flag_mismatch.len()

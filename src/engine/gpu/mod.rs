@@ -454,11 +454,22 @@ impl GpuEngine {
         }
         let chunk = self.chunk_size(sim.steps)?.min(jobs.len() as u64) as usize;
         let cmd_per_chunk = chunk as u64 * sim.steps as u64 * 8;
-        let per_group = (MEMORY_BUDGET / cmd_per_chunk).max(1) as usize;
+        let mut per_group = (MEMORY_BUDGET / cmd_per_chunk).max(1) as usize;
         let mut out = Vec::with_capacity(jobs.len());
-        for group in jobs.chunks(chunk * per_group) {
+        let mut start = 0;
+        while start < jobs.len() {
+            let group = &jobs[start..(start + chunk * per_group).min(jobs.len())];
             let pipeline = self.pipeline(PipelineKey::new(sim, group))?;
-            out.extend(self.run_group(sim, group, chunk, &pipeline, progress)?);
+            match self.run_group(sim, group, chunk, &pipeline, progress) {
+                Ok(o) => out.extend(o),
+                // Less device memory than the budget: fewer chunks at once (nothing ran yet).
+                Err(GpuError::Alloc { .. }) if per_group > 1 => {
+                    per_group /= 2;
+                    continue;
+                }
+                Err(e) => return Err(e),
+            }
+            start += group.len();
         }
         Ok(out)
     }
