@@ -397,14 +397,10 @@ fn cmd_check(cfg: &ConfigArgs, arms: u64, chunk_arms: Option<u64>) -> anyhow::Re
     for w in &plan.warnings {
         eprintln!("warning: {w}");
     }
-    let (mut gpu, _) = engine::select(Backend::Gpu, chunk_arms)?;
+    let mut gpu = engine::gpu::GpuEngine::new(chunk_arms, false)
+        .map_err(|e| anyhow::anyhow!("check needs the GPU engine: {e}"))?;
     let mut cpu = engine::cpu::CpuEngine::default();
-    let g = runner::run_plan(
-        gpu.as_mut(),
-        &plan,
-        runner::DEFAULT_CHUNK,
-        &Progress::hidden(),
-    )?;
+    let g = runner::run_plan(&mut gpu, &plan, runner::DEFAULT_CHUNK, &Progress::hidden())?;
     let c = runner::run_plan(&mut cpu, &plan, runner::DEFAULT_CHUNK, &Progress::hidden())?;
     let mut c32 = engine::cpu::CpuEngine {
         precision: engine::cpu::Precision::F32,
