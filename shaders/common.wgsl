@@ -108,11 +108,12 @@ struct Segment {
 
 // One chunk of arms: how many, and the layout of its stored command (element (arm i, step n)
 // at i * arm_stride + n * step_stride); GpuChunk on the host.
+// `lanes` = ceil(n_arms / ARMS_PER_INVOCATION): invocation g runs arms g and g + lanes.
 struct Chunk {
     n_arms: u32,
     arm_stride: u32,
     step_stride: u32,
-    _pad: u32,
+    lanes: u32,
 }
 
 // ---- src/model.rs ----

@@ -1,7 +1,12 @@
-// The rollout stage: one invocation runs control steps [seg.n0, seg.n1) of one trial of one
-// arm. Twin of `rollout_trial` in src/rollout.rs (the host splits the trial into segments and
-// finishes the metrics with `metric_finish`). Concatenated after common.wgsl by the host.
+// The rollout stage: each invocation runs control steps [seg.n0, seg.n1) of one trial of
+// ARMS_PER_INVOCATION arms (arm g and arm g + chunk.lanes), in lockstep. Twin of
+// `rollout_trial` in src/rollout.rs (`arm_step` is its loop body; the host splits the trial into
+// segments and finishes the metrics with `metric_finish`). Two independent arms per invocation
+// give the compiler two dependency chains to interleave. Concatenated after common.wgsl.
 //
+// Arms per invocation (keep in sync with ARMS_PER_INVOCATION in src/engine/gpu/types.rs).
+const ARMS_PER_INVOCATION: u32 = 2u;
+
 // Bindings: keep in sync with `bind_group_layout` in src/engine/gpu/mod.rs.
 
 // Pipeline constants: the host compiles one pipeline per combination in use, so that code a
@@ -25,76 +30,107 @@ override DIST_SINE: bool = false;
 // (arm-major or step-major, as the host chose for the device); updated in place.
 @group(0) @binding(6) var<storage, read_write> stored: array<vec2<f32>>;
 
-@compute @workgroup_size(WORKGROUP_SIZE)
-fn rollout(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let i = gid.x;
-    if (i >= chunk.n_arms) {
+// Per-arm loop state of `rollout`.
+struct Lane {
+    // The arm's index in the chunk; whether it exists (the last invocation's second arm may
+    // not) and has not diverged.
+    i: u32,
+    valid: bool,
+    alive: bool,
+    x: vec4<f32>,
+    acc: MetricAcc,
+    // The stored command of the next step, read one step ahead.
+    prev_next: vec2<f32>,
+    row: u32,
+}
+
+fn lane_start(i: u32) -> Lane {
+    var l: Lane;
+    l.i = min(i, chunk.n_arms - 1u);
+    l.valid = i < chunk.n_arms;
+    let st = states[l.i];
+    // A diverged arm does no more work, in this trial or any later one.
+    l.alive = l.valid && st.status != STATUS_DIVERGED;
+    if (seg.n0 == 0u) {
+        l.x = inputs[l.i].x0;
+        l.acc = MetricAcc(vec2<f32>(0.0), vec2<f32>(0.0), vec2<f32>(0.0), -1);
+    } else {
+        l.x = st.x;
+        l.acc = MetricAcc(st.sup, st.sumsq, st.tail, st.last_bad);
+    }
+    l.row = l.i * chunk.arm_stride;
+    l.prev_next = stored[l.row + seg.n0 * chunk.step_stride];
+    return l;
+}
+
+// One control step n of one arm: the loop body of `rollout_trial`. A diverged lane keeps its
+// last state and writes nothing.
+fn arm_step(l: ptr<function, Lane>, a: ArmSetup, inp: TrialInput, n: u32) {
+    let prev = (*l).prev_next;
+    (*l).prev_next = stored[(*l).row + min(n + 1u, seg.n1 - 1u) * chunk.step_stride];
+    let t = f32(n) * sim.dt;
+    let x = (*l).x;
+    let d = desired(a.traj, t);
+    let q = x.xy;
+    let qd = x.zw;
+    let e_true = d.y - q;
+    var acc = (*l).acc;
+    metric_observe(&acc, n, e_true, sim.tail_start, sim.tol);
+    // The measurement the controller sees.
+    var qm = q;
+    var qdm = qd;
+    if (NOISY) {
+        let g0 = gauss_from_hash(noise_hash(sim.noise_key, a.sample, seg.trial, n, 0u));
+        let g1 = gauss_from_hash(noise_hash(sim.noise_key, a.sample, seg.trial, n, 1u));
+        let g2 = gauss_from_hash(noise_hash(sim.noise_key, a.sample, seg.trial, n, 2u));
+        let g3 = gauss_from_hash(noise_hash(sim.noise_key, a.sample, seg.trial, n, 3u));
+        qm = q + vec2<f32>(g0, g1) * a.noise_q;
+        qdm = qd + vec2<f32>(g2, g3) * a.noise_qd;
+    }
+    let e = d.y - qm;
+    let ed = d.yd - qdm;
+    let learn = a.gamma_p * e + a.gamma_d * ed;
+    let rect = inp.rect * rectify_phi(t, inp.window);
+    let out = control_step(LAW, KEEP_RECTIFY, prev, learn, rect);
+    // trig(q) serves the plant's first RK4 stage, and the controller too when there is
+    // no noise (then qm = q).
+    let tr = trig(q);
+    var trm = tr;
+    if (NOISY) {
+        trm = trig(qm);
+    }
+    let u = control_torque_at(CONTROLLER, a.nominal, trm, qdm, out.v, a.ua_hat);
+    let xn = integrate_step_at(a.plant, a.dist, x, tr, u, t, sim.dt, sim.substeps, DIST_SINE);
+    if ((*l).alive) {
+        stored[(*l).row + n * chunk.step_stride] = out.next;
+        (*l).acc = acc;
+        if (state_ok(xn, sim.bound)) {
+            (*l).x = xn;
+        } else {
+            (*l).alive = false;
+        }
+    }
+}
+
+// Writes a lane's state back after the segment.
+fn lane_finish(l: ptr<function, Lane>, a: ArmSetup) {
+    if (!(*l).valid) {
         return;
     }
-    var st = states[i];
-    // A diverged arm does no more work, in this trial or any later one.
+    var st = states[(*l).i];
     if (st.status == STATUS_DIVERGED) {
         return;
     }
-    let inp = inputs[i];
-    var acc: MetricAcc;
-    if (seg.n0 == 0u) {
-        st.x = inp.x0;
-        acc = MetricAcc(vec2<f32>(0.0), vec2<f32>(0.0), vec2<f32>(0.0), -1);
-        st.status = STATUS_RUNNING;
-    } else {
-        acc = MetricAcc(st.sup, st.sumsq, st.tail, st.last_bad);
+    if (!(*l).alive) {
+        st.status = STATUS_DIVERGED;
+        states[(*l).i] = st;
+        return;
     }
-    let a = arms[i];
-    let dt = sim.dt;
-    var x = st.x;
-    // The stored command is read one step ahead: on lavapipe (and any latency-bound device) the
-    // load then overlaps a whole step of arithmetic instead of stalling it.
-    let row = i * chunk.arm_stride;
-    var prev_next = stored[row + seg.n0 * chunk.step_stride];
-    for (var n = seg.n0; n < seg.n1; n++) {
-        let prev = prev_next;
-        prev_next = stored[row + min(n + 1u, seg.n1 - 1u) * chunk.step_stride];
-        let t = f32(n) * dt;
-        let d = desired(a.traj, t);
-        let q = x.xy;
-        let qd = x.zw;
-        let e_true = d.y - q;
-        metric_observe(&acc, n, e_true, sim.tail_start, sim.tol);
-        // The measurement the controller sees.
-        var qm = q;
-        var qdm = qd;
-        if (NOISY) {
-            let g0 = gauss_from_hash(noise_hash(sim.noise_key, a.sample, seg.trial, n, 0u));
-            let g1 = gauss_from_hash(noise_hash(sim.noise_key, a.sample, seg.trial, n, 1u));
-            let g2 = gauss_from_hash(noise_hash(sim.noise_key, a.sample, seg.trial, n, 2u));
-            let g3 = gauss_from_hash(noise_hash(sim.noise_key, a.sample, seg.trial, n, 3u));
-            qm = q + vec2<f32>(g0, g1) * a.noise_q;
-            qdm = qd + vec2<f32>(g2, g3) * a.noise_qd;
-        }
-        let e = d.y - qm;
-        let ed = d.yd - qdm;
-        let learn = a.gamma_p * e + a.gamma_d * ed;
-        let rect = inp.rect * rectify_phi(t, inp.window);
-        let out = control_step(LAW, KEEP_RECTIFY, prev, learn, rect);
-        stored[row + n * chunk.step_stride] = out.next;
-        // trig(q) serves the plant's first RK4 stage, and the controller too when there is
-        // no noise (then qm = q).
-        let tr = trig(q);
-        var trm = tr;
-        if (NOISY) {
-            trm = trig(qm);
-        }
-        let u = control_torque_at(CONTROLLER, a.nominal, trm, qdm, out.v, a.ua_hat);
-        x = integrate_step_at(a.plant, a.dist, x, tr, u, t, dt, sim.substeps, DIST_SINE);
-        if (!state_ok(x, sim.bound)) {
-            st.status = STATUS_DIVERGED;
-            states[i] = st;
-            return;
-        }
-    }
+    st.status = STATUS_RUNNING;
+    let x = (*l).x;
+    var acc = (*l).acc;
     if (seg.n1 == sim.steps) {
-        let t_end = f32(sim.steps) * dt;
+        let t_end = f32(sim.steps) * sim.dt;
         let d = desired(a.traj, t_end);
         let e_end = d.y - x.xy;
         metric_observe(&acc, sim.steps, e_end, sim.tail_start, sim.tol);
@@ -106,5 +142,27 @@ fn rollout(@builtin(global_invocation_id) gid: vec3<u32>) {
     st.sumsq = acc.sumsq;
     st.tail = acc.tail;
     st.last_bad = acc.last_bad;
-    states[i] = st;
+    states[(*l).i] = st;
+}
+
+@compute @workgroup_size(WORKGROUP_SIZE)
+fn rollout(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if (gid.x >= chunk.lanes) {
+        return;
+    }
+    var la = lane_start(gid.x);
+    var lb = lane_start(gid.x + chunk.lanes);
+    let aa = arms[la.i];
+    let ab = arms[lb.i];
+    let ia = inputs[la.i];
+    let ib = inputs[lb.i];
+    for (var n = seg.n0; n < seg.n1; n++) {
+        if (!la.alive && !lb.alive) {
+            break;
+        }
+        arm_step(&la, aa, ia, n);
+        arm_step(&lb, ab, ib, n);
+    }
+    lane_finish(&la, aa);
+    lane_finish(&lb, ab);
 }

@@ -628,7 +628,8 @@ impl GpuEngine {
                     pass.set_pipeline(pipeline);
                     for c in &chunks {
                         pass.set_bind_group(0, &c.bind, &[]);
-                        pass.dispatch_workgroups((c.len as u32).div_ceil(WORKGROUP_SIZE), 1, 1);
+                        let lanes = (c.len as u32).div_ceil(ARMS_PER_INVOCATION);
+                        pass.dispatch_workgroups(lanes.div_ceil(WORKGROUP_SIZE), 1, 1);
                     }
                 }
                 if n1 == steps {

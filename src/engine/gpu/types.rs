@@ -10,6 +10,9 @@ use crate::rollout::{ArmSetup, SimParams, TrialInput};
 
 /// Invocations per workgroup (keep in sync with `WORKGROUP_SIZE` in `shaders/common.wgsl`).
 pub const WORKGROUP_SIZE: u32 = 64;
+/// Arms per invocation (keep in sync with `ARMS_PER_INVOCATION` in `shaders/rollout.wgsl`):
+/// invocation `g` of a chunk runs arms `g` and `g + lanes`.
+pub const ARMS_PER_INVOCATION: u32 = 2;
 /// Arm status codes (keep in sync with `STATUS_*` in `shaders/common.wgsl`).
 pub const STATUS_RUNNING: u32 = 0;
 pub const STATUS_DONE: u32 = 1;
@@ -209,7 +212,8 @@ pub struct GpuChunk {
     pub n_arms: u32,
     pub arm_stride: u32,
     pub step_stride: u32,
-    pub _pad: u32,
+    /// Invocations: `n_arms.div_ceil(ARMS_PER_INVOCATION)`.
+    pub lanes: u32,
 }
 
 /// How the stored command of a chunk is laid out.
@@ -233,7 +237,7 @@ impl GpuChunk {
             n_arms,
             arm_stride,
             step_stride,
-            _pad: 0,
+            lanes: n_arms.div_ceil(ARMS_PER_INVOCATION),
         }
     }
 }
