@@ -108,7 +108,8 @@ struct Segment {
 
 // One chunk of arms: how many, and the layout of its stored command (element (arm i, step n)
 // at i * arm_stride + n * step_stride); GpuChunk on the host.
-// `lanes` = ceil(n_arms / ARMS_PER_INVOCATION): invocation g runs arms g and g + lanes.
+// `lanes`: invocations; n_arms, or ceil(n_arms / 2) with PAIR (invocation g runs arms g and
+// g + lanes).
 struct Chunk {
     n_arms: u32,
     arm_stride: u32,

@@ -1,12 +1,11 @@
-// The rollout stage: each invocation runs control steps [seg.n0, seg.n1) of one trial of
-// ARMS_PER_INVOCATION arms (arm g and arm g + chunk.lanes), in lockstep. Twin of
+// The rollout stage: each invocation runs control steps [seg.n0, seg.n1) of one trial of one
+// arm (arm g), or with PAIR of two arms in lockstep (arms g and g + chunk.lanes). Twin of
 // `rollout_trial` in src/rollout.rs (`arm_step` is its loop body; the host splits the trial into
 // segments and finishes the metrics with `metric_finish`). Two independent arms per invocation
-// give the compiler two dependency chains to interleave. Concatenated after common.wgsl.
+// give the compiler two dependency chains to interleave, which pays on a CPU device (lavapipe);
+// on a GPU one arm per invocation keeps more invocations in flight. Concatenated after
+// common.wgsl.
 //
-// Arms per invocation (keep in sync with ARMS_PER_INVOCATION in src/engine/gpu/types.rs).
-const ARMS_PER_INVOCATION: u32 = 2u;
-
 // Bindings: keep in sync with `bind_group_layout` in src/engine/gpu/mod.rs.
 
 // Pipeline constants: the host compiles one pipeline per combination in use, so that code a
@@ -19,6 +18,8 @@ override KEEP_RECTIFY: bool = true;
 override NOISY: bool = false;
 // Some arm of the batch has a sinusoidal disturbance (arms without it add exactly 0).
 override DIST_SINE: bool = false;
+// Two arms per invocation (the host sets chunk.lanes = ceil(n_arms / 2) then, else n_arms).
+override PAIR: bool = false;
 
 @group(0) @binding(0) var<uniform> sim: Sim;
 @group(0) @binding(1) var<uniform> seg: Segment;
@@ -151,18 +152,30 @@ fn rollout(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     var la = lane_start(gid.x);
-    var lb = lane_start(gid.x + chunk.lanes);
     let aa = arms[la.i];
-    let ab = arms[lb.i];
     let ia = inputs[la.i];
-    let ib = inputs[lb.i];
+    // Without PAIR the second lane is compiled out (and would be invalid anyway).
+    var lb = la;
+    lb.valid = false;
+    lb.alive = false;
+    var ab = aa;
+    var ib = ia;
+    if (PAIR) {
+        lb = lane_start(gid.x + chunk.lanes);
+        ab = arms[lb.i];
+        ib = inputs[lb.i];
+    }
     for (var n = seg.n0; n < seg.n1; n++) {
         if (!la.alive && !lb.alive) {
             break;
         }
         arm_step(&la, aa, ia, n);
-        arm_step(&lb, ab, ib, n);
+        if (PAIR) {
+            arm_step(&lb, ab, ib, n);
+        }
     }
     lane_finish(&la, aa);
-    lane_finish(&lb, ab);
+    if (PAIR) {
+        lane_finish(&lb, ab);
+    }
 }

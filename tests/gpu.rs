@@ -35,6 +35,8 @@ fn gpu(test: &str) -> Option<MutexGuard<'static, GpuEngine>> {
             g.set_segment_steps(None);
             let layout = ilcsweep::engine::gpu::command_layout(g.info());
             g.set_command_layout(layout);
+            let per = ilcsweep::engine::gpu::default_arms_per_invocation(g.info());
+            g.set_arms_per_invocation(per);
             Some(g)
         }
         None => {
@@ -223,8 +225,8 @@ fn every_law_reading_agrees() {
 }
 
 #[test]
-fn results_do_not_depend_on_chunk_segment_or_layout() {
-    let Some(mut g) = gpu("results_do_not_depend_on_chunk_segment_or_layout") else {
+fn results_do_not_depend_on_chunk_segment_layout_or_pairing() {
+    let Some(mut g) = gpu("results_do_not_depend_on_chunk_segment_layout_or_pairing") else {
         return;
     };
     // 37 arms: not a multiple of the workgroup size; noise and a sine disturbance on, so every
@@ -255,6 +257,17 @@ fn results_do_not_depend_on_chunk_segment_or_layout() {
     for layout in [CommandLayout::StepMajor, CommandLayout::ArmMajor] {
         g.set_command_layout(layout);
         assert_eq!(outcomes(&run(&mut *g, &p)), want, "{layout:?}");
+    }
+    for per in [1, 2] {
+        g.set_arms_per_invocation(per);
+        for chunk in [37, 8, 1] {
+            g.set_chunk_arms(Some(chunk));
+            assert_eq!(
+                outcomes(&run(&mut *g, &p)),
+                want,
+                "{per} arms per invocation, chunk {chunk}"
+            );
+        }
     }
     // And the GPU is not trivially equal to itself because it does nothing: it agrees with CPU.
     let c = run(&mut CpuEngine::default(), &p);

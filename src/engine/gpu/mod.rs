@@ -149,10 +149,12 @@ pub struct PipelineKey {
     pub noisy: bool,
     /// Some arm of the batch has a sinusoidal disturbance.
     pub dist_sine: bool,
+    /// Two arms per invocation.
+    pub pair: bool,
 }
 
 impl PipelineKey {
-    pub fn new(sim: &SimParams, jobs: &[ArmJob]) -> Self {
+    pub fn new(sim: &SimParams, jobs: &[ArmJob], arms_per_invocation: u32) -> Self {
         PipelineKey {
             controller: sim.controller.code(),
             law: sim.law.code(),
@@ -161,10 +163,11 @@ impl PipelineKey {
                 .iter()
                 .any(|j| j.setup.noise_q != 0.0 || j.setup.noise_qd != 0.0),
             dist_sine: jobs.iter().any(|j| j.setup.dist.has_sine()),
+            pair: arms_per_invocation == 2,
         }
     }
 
-    fn constants(&self) -> [(&'static str, f64); 5] {
+    fn constants(&self) -> [(&'static str, f64); 6] {
         let b = |x: bool| if x { 1.0 } else { 0.0 };
         [
             ("CONTROLLER", self.controller as f64),
@@ -172,6 +175,7 @@ impl PipelineKey {
             ("KEEP_RECTIFY", b(self.keep_rectify)),
             ("NOISY", b(self.noisy)),
             ("DIST_SINE", b(self.dist_sine)),
+            ("PAIR", b(self.pair)),
         ]
     }
 }
@@ -198,6 +202,8 @@ pub struct GpuEngine {
     cmd_layout: CommandLayout,
     /// Control steps per segment, when forced (tests); otherwise from [`SUBMIT_ARM_STEPS`].
     segment_steps: Option<u32>,
+    /// 1, or 2 on a CPU adapter (`PAIR` in `shaders/rollout.wgsl`).
+    arms_per_invocation: u32,
 }
 
 fn check_limit(adapter: &str, limit: &'static str, have: u64, need: u64) -> Result<(), GpuError> {
@@ -308,6 +314,7 @@ impl GpuEngine {
         }
         let limits = device.limits();
         let cmd_layout = command_layout(&info);
+        let arms_per_invocation = default_arms_per_invocation(&info);
         let mut eng = GpuEngine {
             device,
             queue,
@@ -323,6 +330,7 @@ impl GpuEngine {
             fell_back: None,
             cmd_layout,
             segment_steps: None,
+            arms_per_invocation,
         };
         // Compile the paper's pipeline now, so that a shader problem shows at startup.
         eng.pipeline(PipelineKey {
@@ -331,6 +339,7 @@ impl GpuEngine {
             keep_rectify: true,
             noisy: false,
             dist_sine: false,
+            pair: arms_per_invocation == 2,
         })?;
         Ok(eng)
     }
@@ -384,6 +393,11 @@ impl GpuEngine {
     /// not change.
     pub fn set_segment_steps(&mut self, n: Option<u32>) {
         self.segment_steps = n;
+    }
+
+    /// Forces one or two arms per invocation. Results do not change.
+    pub fn set_arms_per_invocation(&mut self, n: u32) {
+        self.arms_per_invocation = n.clamp(1, 2);
     }
 
     /// Forces the stored-command layout. Results do not change.
@@ -459,7 +473,7 @@ impl GpuEngine {
         let mut start = 0;
         while start < jobs.len() {
             let group = &jobs[start..(start + chunk * per_group).min(jobs.len())];
-            let pipeline = self.pipeline(PipelineKey::new(sim, group))?;
+            let pipeline = self.pipeline(PipelineKey::new(sim, group, self.arms_per_invocation))?;
             match self.run_group(sim, group, chunk, &pipeline, progress) {
                 Ok(o) => out.extend(o),
                 // Less device memory than the budget: fewer chunks at once (nothing ran yet).
@@ -530,7 +544,12 @@ impl GpuEngine {
             });
             let chunk_buf = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("chunk"),
-                contents: bytemuck::bytes_of(&GpuChunk::new(len as u32, steps, self.cmd_layout)),
+                contents: bytemuck::bytes_of(&GpuChunk::new(
+                    len as u32,
+                    steps,
+                    self.cmd_layout,
+                    self.arms_per_invocation,
+                )),
                 usage: wgpu::BufferUsages::UNIFORM,
             });
             let inputs = d.create_buffer(&wgpu::BufferDescriptor {
@@ -628,7 +647,7 @@ impl GpuEngine {
                     pass.set_pipeline(pipeline);
                     for c in &chunks {
                         pass.set_bind_group(0, &c.bind, &[]);
-                        let lanes = (c.len as u32).div_ceil(ARMS_PER_INVOCATION);
+                        let lanes = (c.len as u32).div_ceil(self.arms_per_invocation);
                         pass.dispatch_workgroups(lanes.div_ceil(WORKGROUP_SIZE), 1, 1);
                     }
                 }
@@ -699,6 +718,18 @@ pub fn command_layout(info: &wgpu::AdapterInfo) -> CommandLayout {
         Ok("step") => CommandLayout::StepMajor,
         _ if info.device_type == wgpu::DeviceType::Cpu => CommandLayout::ArmMajor,
         _ => CommandLayout::StepMajor,
+    }
+}
+
+/// Arms per invocation for an adapter: two on a CPU device (lavapipe: two independent
+/// dependency chains for the compiler to interleave, −18 % time), one on a GPU (more invocations
+/// in flight). Override with `ILCSWEEP_GPU_ARMS_PER_INVOCATION=1|2`.
+pub fn default_arms_per_invocation(info: &wgpu::AdapterInfo) -> u32 {
+    match std::env::var("ILCSWEEP_GPU_ARMS_PER_INVOCATION").as_deref() {
+        Ok("1") => 1,
+        Ok("2") => 2,
+        _ if info.device_type == wgpu::DeviceType::Cpu => 2,
+        _ => 1,
     }
 }
 

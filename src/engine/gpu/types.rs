@@ -10,9 +10,6 @@ use crate::rollout::{ArmSetup, SimParams, TrialInput};
 
 /// Invocations per workgroup (keep in sync with `WORKGROUP_SIZE` in `shaders/common.wgsl`).
 pub const WORKGROUP_SIZE: u32 = 64;
-/// Arms per invocation (keep in sync with `ARMS_PER_INVOCATION` in `shaders/rollout.wgsl`):
-/// invocation `g` of a chunk runs arms `g` and `g + lanes`.
-pub const ARMS_PER_INVOCATION: u32 = 2;
 /// Arm status codes (keep in sync with `STATUS_*` in `shaders/common.wgsl`).
 pub const STATUS_RUNNING: u32 = 0;
 pub const STATUS_DONE: u32 = 1;
@@ -212,7 +209,8 @@ pub struct GpuChunk {
     pub n_arms: u32,
     pub arm_stride: u32,
     pub step_stride: u32,
-    /// Invocations: `n_arms.div_ceil(ARMS_PER_INVOCATION)`.
+    /// Invocations: `n_arms`, or `n_arms.div_ceil(2)` with two arms per invocation (`PAIR`;
+    /// invocation `g` runs arms `g` and `g + lanes`).
     pub lanes: u32,
 }
 
@@ -228,7 +226,7 @@ pub enum CommandLayout {
 }
 
 impl GpuChunk {
-    pub fn new(n_arms: u32, steps: u32, layout: CommandLayout) -> Self {
+    pub fn new(n_arms: u32, steps: u32, layout: CommandLayout, arms_per_invocation: u32) -> Self {
         let (arm_stride, step_stride) = match layout {
             CommandLayout::ArmMajor => (steps, 1),
             CommandLayout::StepMajor => (1, n_arms),
@@ -237,7 +235,7 @@ impl GpuChunk {
             n_arms,
             arm_stride,
             step_stride,
-            lanes: n_arms.div_ceil(ARMS_PER_INVOCATION),
+            lanes: n_arms.div_ceil(arms_per_invocation),
         }
     }
 }
