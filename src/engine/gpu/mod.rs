@@ -198,6 +198,8 @@ pub struct GpuEngine {
     fallback: bool,
     /// Set once the engine fell back to the CPU.
     fell_back: Option<String>,
+    /// Arms run on the GPU so far (for the fallback note).
+    arms_on_gpu: u64,
     /// Layout of the stored command: arm-major on a CPU adapter, step-major on a GPU.
     cmd_layout: CommandLayout,
     /// Control steps per segment, when forced (tests); otherwise from [`SUBMIT_ARM_STEPS`].
@@ -328,6 +330,7 @@ impl GpuEngine {
             errors,
             fallback,
             fell_back: None,
+            arms_on_gpu: 0,
             cmd_layout,
             segment_steps: None,
             arms_per_invocation,
@@ -816,9 +819,15 @@ impl Engine for GpuEngine {
     ) -> anyhow::Result<Vec<ArmOutcomes>> {
         if self.fell_back.is_none() {
             match self.run_gpu(sim, jobs, progress) {
-                Ok(o) => return Ok(o),
+                Ok(o) => {
+                    self.arms_on_gpu += jobs.len() as u64;
+                    return Ok(o);
+                }
                 Err(e) if self.fallback => {
-                    let note = format!("GPU engine failed ({e}): running on the CPU engine");
+                    let note = format!(
+                        "--backend auto: the GPU engine failed after {} arms ({e}); running the rest on the CPU engine",
+                        self.arms_on_gpu
+                    );
                     eprintln!("{note}");
                     self.fell_back = Some(note);
                 }
