@@ -1,0 +1,392 @@
+// Shared WGSL of the ilcsweep GPU engine: the plant, the desired trajectory, the disturbance,
+// the measurement-noise hash, the controllers, the learning law and the integrator.
+//
+// Every function here has a twin of the same name in the Rust reference (src/model.rs,
+// src/trajectory.rs, src/noise.rs, src/control.rs, src/law.rs, src/rollout.rs), written to look
+// alike on purpose: change both together. Structs and constants must be kept in sync with
+// src/engine/gpu/types.rs.
+//
+// Numerics (docs/gpu.md): f32 throughout; sin/cos arguments reduced to [-pi, pi] first; time
+// computed from the integer step (t = f32(n) * dt); divergence detected by magnitude only.
+
+// Keep in sync with WORKGROUP_SIZE in src/engine/gpu/types.rs.
+const WORKGROUP_SIZE: u32 = 64u;
+// Keep in sync with ControllerKind::code() in src/control.rs.
+const CONTROLLER_U_MODEL: u32 = 0u;
+const CONTROLLER_DIRECT: u32 = 1u;
+// Keep in sync with LawKind::code() in src/law.rs.
+const LAW_CURRENT: u32 = 0u;
+const LAW_PREVIOUS: u32 = 1u;
+// Keep in sync with STATUS_* in src/engine/gpu/types.rs.
+const STATUS_RUNNING: u32 = 0u;
+const STATUS_DONE: u32 = 1u;
+const STATUS_DIVERGED: u32 = 2u;
+
+const PI: f32 = 3.14159265358979323846;
+const TWO_PI: f32 = 6.28318530717958647692;
+const INV_TWO_PI: f32 = 0.15915494309189533577;
+
+// ---- structs shared with the host (keep in sync with src/engine/gpu/types.rs) ----
+
+// Twin of ArmParams<f32> (src/model.rs); GpuArmParams on the host.
+struct ArmParams {
+    m1: f32, m2: f32, l1: f32, l2: f32, lc1: f32, lc2: f32, i1: f32, i2: f32, g: f32,
+}
+
+// Twin of Trajectory<f32> (src/trajectory.rs); GpuTrajectory on the host.
+struct Trajectory {
+    amplitude: vec2<f32>,
+    omega: vec2<f32>,
+    phase: vec2<f32>,
+    offset: vec2<f32>,
+}
+
+// Twin of Disturbance<f32> (src/trajectory.rs); GpuDisturbance on the host.
+struct Disturbance {
+    constant: vec2<f32>,
+    amplitude: vec2<f32>,
+    omega: f32,
+    phase: f32,
+}
+
+// Twin of ArmSetup<f32> (src/rollout.rs) plus the arm's global index; GpuArmSetup on the host.
+struct ArmSetup {
+    traj: Trajectory,
+    dist: Disturbance,
+    ua_hat: vec2<f32>,
+    gamma_p: vec2<f32>,
+    gamma_d: vec2<f32>,
+    noise_q: f32,
+    noise_qd: f32,
+    sample: u32,
+    _pad: u32,
+    plant: ArmParams,
+    nominal: ArmParams,
+}
+
+// Twin of TrialInput<f32> (src/rollout.rs); GpuTrialInput on the host.
+struct TrialInput {
+    x0: vec4<f32>,
+    rect: vec2<f32>,
+    window: f32,
+    _pad: u32,
+}
+
+// The per-arm state that persists between segments and trials; GpuArmState on the host.
+struct ArmState {
+    x: vec4<f32>,
+    sup: vec2<f32>,
+    sumsq: vec2<f32>,
+    tail: vec2<f32>,
+    end: vec2<f32>,
+    last_bad: i32,
+    status: u32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+// SimParams of src/rollout.rs in f32; GpuSim on the host.
+// (The controller, the law and keep_rectify are pipeline constants: see rollout.wgsl.)
+struct Sim {
+    dt: f32,
+    tol: f32,
+    bound: f32,
+    noise_key: u32,
+    steps: u32,
+    substeps: u32,
+    tail_start: u32,
+    _pad: u32,
+}
+
+// The control steps [n0, n1) of one dispatch, of trial `trial`; GpuSegment on the host.
+struct Segment {
+    n0: u32,
+    n1: u32,
+    trial: u32,
+    _pad: u32,
+}
+
+// One chunk of arms: how many, and the layout of its stored command (element (arm i, step n)
+// at i * arm_stride + n * step_stride); GpuChunk on the host.
+// `lanes`: invocations; n_arms, or ceil(n_arms / 2) with PAIR (invocation g runs arms g and
+// g + lanes).
+struct Chunk {
+    n_arms: u32,
+    arm_stride: u32,
+    step_stride: u32,
+    lanes: u32,
+}
+
+// ---- src/model.rs ----
+
+struct Trig {
+    c1: f32,
+    s2: f32,
+    c2: f32,
+    c12: f32,
+}
+
+fn trig(q: vec2<f32>) -> Trig {
+    let sc = sin_cos(q);
+    let s1 = sc.x;
+    let c1 = sc.z;
+    let s2 = sc.y;
+    let c2 = sc.w;
+    return Trig(c1, s2, c2, c1 * c2 - s1 * s2);
+}
+
+// WGSL matrices are column-major: mat2x2(col0, col1). M is symmetric.
+fn mass_matrix(p: ArmParams, tr: Trig) -> mat2x2<f32> {
+    let m22 = p.m2 * p.lc2 * p.lc2 + p.i2;
+    let m12 = m22 + p.m2 * p.l1 * p.lc2 * tr.c2;
+    let m11 = p.m1 * p.lc1 * p.lc1
+        + p.m2 * (p.l1 * p.l1 + p.lc2 * p.lc2 + 2.0 * p.l1 * p.lc2 * tr.c2)
+        + p.i1
+        + p.i2;
+    return mat2x2<f32>(vec2<f32>(m11, m12), vec2<f32>(m12, m22));
+}
+
+// C = [[h qd2, h (qd1 + qd2)], [-h qd1, 0]] (rows), stored by columns.
+fn coriolis(p: ArmParams, tr: Trig, qd: vec2<f32>) -> mat2x2<f32> {
+    let h = -p.m2 * p.l1 * p.lc2 * tr.s2;
+    return mat2x2<f32>(vec2<f32>(h * qd.y, -h * qd.x), vec2<f32>(h * (qd.x + qd.y), 0.0));
+}
+
+fn gravity(p: ArmParams, tr: Trig) -> vec2<f32> {
+    let g2 = p.m2 * p.lc2 * p.g * tr.c12;
+    return vec2<f32>((p.m1 * p.lc1 + p.m2 * p.l1) * p.g * tr.c1 + g2, g2);
+}
+
+// m * v with fused multiply-adds (the host's nalgebra product, one rounding less per row).
+fn mat_vec(m: mat2x2<f32>, v: vec2<f32>) -> vec2<f32> {
+    return fma(m[0], vec2<f32>(v.x), m[1] * v.y);
+}
+
+// m[col][row]: the host's m[(r, c)] is m[c][r] here. One reciprocal instead of two divisions
+// (a rounding-level difference from the host's twin; divisions are slow on lavapipe).
+fn solve2(m: mat2x2<f32>, b: vec2<f32>) -> vec2<f32> {
+    let inv_det = 1.0 / fma(m[0][0], m[1][1], -m[1][0] * m[0][1]);
+    return vec2<f32>(
+        fma(m[1][1], b.x, -m[1][0] * b.y) * inv_det,
+        fma(m[0][0], b.y, -m[0][1] * b.x) * inv_det,
+    );
+}
+
+fn arm_accel(p: ArmParams, q: vec2<f32>, qd: vec2<f32>, tau: vec2<f32>) -> vec2<f32> {
+    return arm_accel_at(p, trig(q), qd, tau);
+}
+
+// arm_accel with trig(q) already computed (the rollout shares it with the controller).
+fn arm_accel_at(p: ArmParams, tr: Trig, qd: vec2<f32>, tau: vec2<f32>) -> vec2<f32> {
+    let m = mass_matrix(p, tr);
+    let rhs = tau - mat_vec(coriolis(p, tr, qd), qd) - gravity(p, tr);
+    return solve2(m, rhs);
+}
+
+fn state_derivative(p: ArmParams, x: vec4<f32>, tau: vec2<f32>) -> vec4<f32> {
+    let a = arm_accel(p, x.xy, x.zw, tau);
+    return vec4<f32>(x.z, x.w, a.x, a.y);
+}
+
+// state_derivative with tr = trig(x.xy) already computed.
+fn state_derivative_at(p: ArmParams, tr: Trig, x: vec4<f32>, tau: vec2<f32>) -> vec4<f32> {
+    let a = arm_accel_at(p, tr, x.zw, tau);
+    return vec4<f32>(x.z, x.w, a.x, a.y);
+}
+
+// ---- src/trajectory.rs ----
+
+// Multiplies by 1/(2 pi) where the host divides by 2 pi: the two can pick a different k only
+// when x is within rounding of an odd multiple of pi, where both results are valid angles.
+fn reduce_angle(x: f32) -> f32 {
+    return fma(-TWO_PI, round(x * INV_TWO_PI), x);
+}
+
+// (sin a.x, sin a.y, cos a.x, cos a.y) of two angles, both reduced to [-pi, pi] first
+// (`reduce_angle`). The host calls `sin_cos` of libm; here one quadrant reduction
+// r = a - k pi/2, |r| <= pi/4 (pi/2 split in two f32 parts, Cody & Waite), and the Taylor
+// polynomials of sin r (degree 9, truncation < 2e-9) and cos r (degree 8, < 3e-8) give both
+// values, within a few f32 ulps: more accurate than WGSL's sin/cos (2^-11 absolute on
+// [-pi, pi]) and, on lavapipe, several times cheaper.
+fn sin_cos(x: vec2<f32>) -> vec4<f32> {
+    let a = vec2<f32>(reduce_angle(x.x), reduce_angle(x.y));
+    let k = round(a * 0.63661977236758134308);
+    let r = fma(k, vec2<f32>(4.37113900018624283e-8), fma(k, vec2<f32>(-1.57079637050628662109375), a));
+    let r2 = r * r;
+    // Horner with fused multiply-adds (shorter dependency chains; lavapipe emits no FMA otherwise).
+    let one = vec2<f32>(1.0);
+    var sp = fma(r2, vec2<f32>(2.7557319223985893e-6), vec2<f32>(-0.0001984126984126984));
+    sp = fma(r2, sp, vec2<f32>(0.008333333333333333));
+    sp = fma(r2, sp, vec2<f32>(-0.16666666666666666));
+    let sr = fma(r * r2, sp, r);
+    var cp = fma(r2, vec2<f32>(2.48015873015873e-5), vec2<f32>(-0.001388888888888889));
+    cp = fma(r2, cp, vec2<f32>(0.041666666666666664));
+    cp = fma(r2, cp, vec2<f32>(-0.5));
+    let cr = fma(r2, cp, one);
+    // k in {-2, ..., 2}: sin(r + k pi/2), cos(r + k pi/2).
+    let q = vec2<i32>(k) & vec2<i32>(3);
+    let odd = (q & vec2<i32>(1)) == vec2<i32>(1);
+    let sa = select(sr, cr, odd);
+    let ca = select(cr, sr, odd);
+    let sneg = q >= vec2<i32>(2);
+    let cneg = (q == vec2<i32>(1)) | (q == vec2<i32>(2));
+    return vec4<f32>(select(sa, -sa, sneg), select(ca, -ca, cneg));
+}
+
+struct Desired {
+    y: vec2<f32>,
+    yd: vec2<f32>,
+}
+
+fn desired(tr: Trajectory, t: f32) -> Desired {
+    let sc = sin_cos(tr.omega * t + tr.phase);
+    return Desired(tr.offset + tr.amplitude * sc.xy, tr.amplitude * tr.omega * sc.zw);
+}
+
+fn disturbance(d: Disturbance, t: f32) -> vec2<f32> {
+    let s = sin(reduce_angle(d.omega * t + d.phase));
+    return d.constant + d.amplitude * s;
+}
+
+fn has_sine(d: Disturbance) -> bool {
+    return d.amplitude.x != 0.0 || d.amplitude.y != 0.0;
+}
+
+// ---- src/noise.rs ----
+
+fn pcg_hash(v: u32) -> u32 {
+    let state = v * 747796405u + 2891336453u;
+    let word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
+    return (word >> 22u) ^ word;
+}
+
+fn noise_hash(key: u32, arm: u32, trial: u32, step: u32, comp: u32) -> u32 {
+    var h = pcg_hash(key ^ pcg_hash(arm));
+    h = pcg_hash(h ^ trial);
+    return pcg_hash(h ^ (step * 4u + comp));
+}
+
+fn gauss_from_hash(h: u32) -> f32 {
+    let scale = 1.0 / 16777216.0;
+    let u1 = f32((h >> 8u) + 1u) * scale;
+    let u2 = f32(pcg_hash(h) >> 8u) * scale;
+    let r = sqrt(-2.0 * log(u1));
+    return -r * cos(TWO_PI * u2 - PI);
+}
+
+// ---- src/control.rs ----
+
+fn u_model_torque(nom: ArmParams, q: vec2<f32>, qd: vec2<f32>, v: vec2<f32>, ua_hat: vec2<f32>) -> vec2<f32> {
+    return u_model_torque_at(nom, trig(q), qd, v, ua_hat);
+}
+
+// u_model_torque with tr = trig(q) already computed.
+fn u_model_torque_at(nom: ArmParams, tr: Trig, qd: vec2<f32>, v: vec2<f32>, ua_hat: vec2<f32>) -> vec2<f32> {
+    return mat_vec(mass_matrix(nom, tr), v) + mat_vec(coriolis(nom, tr, qd), qd) + gravity(nom, tr) + ua_hat;
+}
+
+fn control_torque(kind: u32, nom: ArmParams, q: vec2<f32>, qd: vec2<f32>, v: vec2<f32>, ua_hat: vec2<f32>) -> vec2<f32> {
+    return control_torque_at(kind, nom, trig(q), qd, v, ua_hat);
+}
+
+// control_torque with tr = trig(q) of the measured q already computed.
+fn control_torque_at(kind: u32, nom: ArmParams, tr: Trig, qd: vec2<f32>, v: vec2<f32>, ua_hat: vec2<f32>) -> vec2<f32> {
+    if (kind == CONTROLLER_U_MODEL) {
+        return u_model_torque_at(nom, tr, qd, v, ua_hat);
+    }
+    return v;
+}
+
+// ---- src/law.rs ----
+
+fn rectify_phi(t: f32, window: f32) -> f32 {
+    if (window > 0.0 && t < window) {
+        return 2.0 / window * (1.0 - t / window);
+    }
+    return 0.0;
+}
+
+// ---- src/rollout.rs ----
+
+fn rk4_step(p: ArmParams, dist: Disturbance, x: vec4<f32>, u: vec2<f32>, t: f32, h: f32) -> vec4<f32> {
+    return rk4_step_at(p, dist, x, trig(x.xy), u, t, h, has_sine(dist));
+}
+
+// rk4_step with tr0 = trig(x.xy) already computed (for k1) and `sine` in place of
+// has_sine(dist) (the rollout passes a pipeline constant; with a zero amplitude the sinusoid
+// adds exactly 0, so the result is the same either way).
+fn rk4_step_at(p: ArmParams, dist: Disturbance, x: vec4<f32>, tr0: Trig, u: vec2<f32>, t: f32, h: f32, sine: bool) -> vec4<f32> {
+    let half = 0.5 * h;
+    var ua0 = dist.constant;
+    var ua1 = dist.constant;
+    var ua2 = dist.constant;
+    if (sine) {
+        ua0 = disturbance(dist, t);
+        ua1 = disturbance(dist, t + half);
+        ua2 = disturbance(dist, t + h);
+    }
+    // x + k h written as fma(k, h, x): one rounding less than the host, shorter chains.
+    let k1 = state_derivative_at(p, tr0, x, u - ua0);
+    let k2 = state_derivative(p, fma(k1, vec4<f32>(half), x), u - ua1);
+    let k3 = state_derivative(p, fma(k2, vec4<f32>(half), x), u - ua1);
+    let k4 = state_derivative(p, fma(k3, vec4<f32>(h), x), u - ua2);
+    return fma(fma(k2 + k3, vec4<f32>(2.0), k1 + k4), vec4<f32>(h / 6.0), x);
+}
+
+fn integrate_step(p: ArmParams, dist: Disturbance, x: vec4<f32>, u: vec2<f32>, t: f32, dt: f32, substeps: u32) -> vec4<f32> {
+    return integrate_step_at(p, dist, x, trig(x.xy), u, t, dt, substeps, has_sine(dist));
+}
+
+// integrate_step with tr0 = trig(x.xy) already computed (for the first substep's k1) and
+// `sine` in place of has_sine(dist).
+fn integrate_step_at(p: ArmParams, dist: Disturbance, x: vec4<f32>, tr0: Trig, u: vec2<f32>, t: f32, dt: f32, substeps: u32, sine: bool) -> vec4<f32> {
+    let h = dt / f32(substeps);
+    var y = rk4_step_at(p, dist, x, tr0, u, t, h, sine);
+    for (var s = 1u; s < substeps; s++) {
+        y = rk4_step_at(p, dist, y, trig(y.xy), u, t + f32(s) * h, h, sine);
+    }
+    return y;
+}
+
+// abs(x) <= bound is false for NaN in IEEE arithmetic; the magnitude test is what a compiler
+// that assumes no NaN still keeps.
+fn state_ok(x: vec4<f32>, bound: f32) -> bool {
+    return all(abs(x) <= vec4<f32>(bound));
+}
+
+struct MetricAcc {
+    sup: vec2<f32>,
+    sumsq: vec2<f32>,
+    tail: vec2<f32>,
+    last_bad: i32,
+}
+
+fn metric_observe(acc: ptr<function, MetricAcc>, n: u32, e: vec2<f32>, tail_start: u32, tol: f32) {
+    let ae = abs(e);
+    (*acc).sup = max((*acc).sup, ae);
+    (*acc).sumsq += e * e;
+    if (n >= tail_start) {
+        (*acc).tail = max((*acc).tail, ae);
+    }
+    if (ae.x > tol || ae.y > tol) {
+        (*acc).last_bad = i32(n);
+    }
+}
+
+struct StepOut {
+    v: vec2<f32>,
+    next: vec2<f32>,
+}
+
+fn control_step(law: u32, keep_rectify: bool, prev: vec2<f32>, learn: vec2<f32>, rect: vec2<f32>) -> StepOut {
+    var kept = vec2<f32>(0.0);
+    if (keep_rectify) {
+        kept = rect;
+    }
+    if (law == LAW_CURRENT) {
+        let v = prev + learn + rect;
+        return StepOut(v, prev + learn + kept);
+    }
+    let v = prev + rect;
+    return StepOut(v, prev + kept + learn);
+}
