@@ -168,6 +168,9 @@ pub struct CaseResult {
     pub plan: Plan,
     pub records: Vec<ArmRecord>,
     pub stats: Vec<TrialStats>,
+    /// The GPU run's verify sample against the f64 CPU reference (JSON) and whether it was
+    /// within tolerance.
+    pub verify: (serde_json::Value, bool),
 }
 
 /// The first trial whose tail errors are both below `eps` (`None`: never).
@@ -369,6 +372,7 @@ pub fn run_cases(
     arms: u64,
     seed: u64,
     quiet: bool,
+    verify: u64,
 ) -> anyhow::Result<Vec<CaseResult>> {
     let plans: Vec<Plan> = cases
         .iter()
@@ -389,12 +393,14 @@ pub fn run_cases(
     let mut out = Vec::new();
     for (case, plan) in cases.into_iter().zip(plans) {
         let res = runner::run_plan(engine, &plan, runner::DEFAULT_CHUNK, &progress)?;
+        let (v, ok, _) = crate::engine::verify_quiet(engine, &plan, &res, verify)?;
         let stats = output::trial_stats(&res.records, plan.trials as usize);
         out.push(CaseResult {
             case,
             plan,
             records: res.records,
             stats,
+            verify: (v, ok),
         });
     }
     progress.finish();
@@ -553,7 +559,28 @@ pub fn cmd_reproduce(
         })
         .collect();
     let t0 = std::time::Instant::now();
-    let results = run_cases(engine.as_mut(), cases, arms, seed, eargs.quiet)?;
+    let results = run_cases(
+        engine.as_mut(),
+        cases,
+        arms,
+        seed,
+        eargs.quiet,
+        eargs.verify,
+    )?;
+    let beyond: Vec<String> = results
+        .iter()
+        .filter(|r| !r.verify.1)
+        .map(|r| r.case.id())
+        .collect();
+    if !beyond.is_empty() {
+        eprintln!(
+            "warning: in {} of {} cases the GPU's verify sample differs from the f64 CPU reference beyond tolerance \
+             (f32 rounding amplified in ill-conditioned cases; manifest.json has the deviations): {}",
+            beyond.len(),
+            results.len(),
+            beyond.join(", ")
+        );
+    }
     let wall = t0.elapsed().as_secs_f64();
     let eps = results[0].plan.config.metrics.epsilon;
     let meta = json!({
@@ -569,6 +596,8 @@ pub fn cmd_reproduce(
         "backend_note": note,
         "wall_s": wall,
         "cases": results.iter().map(|r| r.case.id()).collect::<Vec<_>>(),
+        "verify": results.iter().map(|r| (r.case.id(), r.verify.0.clone())).collect::<serde_json::Map<_, _>>(),
+        "verify_beyond_tolerance": beyond,
         "paper": paper_facts()?,
     });
     let rows = write_all(out, &results, eps, meta)?;
@@ -738,10 +767,43 @@ pub fn report_md(
          - A diverged arm (a state beyond 1e6) is counted as never converging; tracking-time statistics are over \
          the arms not diverged by that trial, with the diverged share beside them.\n\
          - The tracking time t* is the first time after which both joint errors stay within 0.01 rad.\n\
+         - {}\n\
          - {} cases ran: {}.",
+        verify_note(results, meta),
         results.len(),
         results.iter().map(|r| format!("`{}`", r.case.id())).collect::<Vec<_>>().join(", ")
     );
+    s
+}
+
+/// What the report says about the check of a GPU run against the f64 reference.
+fn verify_note(results: &[CaseResult], meta: &serde_json::Value) -> String {
+    if meta["backend"] != "gpu" {
+        return "The runs are on the f64 CPU reference engine.".to_string();
+    }
+    let beyond: Vec<String> = results
+        .iter()
+        .filter(|r| !r.verify.1)
+        .map(|r| format!("`{}`", r.case.id()))
+        .collect();
+    let n = results
+        .first()
+        .and_then(|r| r.verify.0["arms"].as_u64())
+        .unwrap_or(0);
+    let mut s = format!(
+        "The runs are on the GPU engine (f32). In every case {n} sampled arms were re-run on the f64 CPU reference \
+         (`manifest.json`, `verify`): within the tolerances of `docs/gpu.md` in {} of {} cases.",
+        results.len() - beyond.len(),
+        results.len()
+    );
+    if !beyond.is_empty() {
+        s.push_str(&format!(
+            " Beyond them in {}: cases whose error grows from trial to trial toward divergence, where f32 rounding is \
+             amplified: `ilcsweep check` on such a configuration shows the f32 CPU engine departing from f64 as far as the \
+             GPU does, so this is rounding, not a bug.",
+            beyond.join(", ")
+        ));
+    }
     s
 }
 

@@ -385,28 +385,25 @@ fn gpu_and_cpu_sweeps_agree() {
     let gs = read_csv(&gout.join("summary.csv"));
     let cs = read_csv(&cout.join("summary.csv"));
     assert_eq!(gs.len(), cs.len());
-    // Tolerances of this test's own (f32 GPU against f64 CPU): medians of the tail errors within
-    // 2% + 1e-5 rad, of the tracking time within 10 control steps (dt = 1 ms); to be aligned with
-    // the GPU engine's documented tolerances.
+    // The engine's documented tolerances (src/engine/compare.rs, docs/gpu.md) hold per arm, so
+    // they hold for medians over arms too (a median moves no more than its inputs).
+    let dt = 0.001;
     for (g, c) in gs.iter().zip(&cs) {
         assert_eq!(
             g["diverged"], c["diverged"],
             "point {} trial {}",
             c["point"], c["trial"]
         );
-        for m in ["tail1_p50", "tail2_p50", "sup1_p50", "sup2_p50"] {
-            if let (Some(a), Some(b)) = (num(g, m), num(c, m)) {
+        for (i, m) in ilcsweep::output::METRIC_NAMES.iter().enumerate() {
+            let col = format!("{m}_p50");
+            if let (Some(a), Some(b)) = (num(g, &col), num(c, &col)) {
                 assert!(
-                    (a - b).abs() <= 0.02 * b.abs() + 1e-5,
-                    "{m}: gpu {a} cpu {b}"
+                    ilcsweep::engine::compare::within(i, a, b, dt),
+                    "{col}: gpu {a} cpu {b}, point {} trial {}",
+                    c["point"],
+                    c["trial"]
                 );
             }
-        }
-        if let (Some(a), Some(b)) = (num(g, "t_track_p50"), num(c, "t_track_p50")) {
-            assert!(
-                (a - b).abs() <= 0.010 + 1e-9,
-                "t_track_p50: gpu {a} cpu {b}"
-            );
         }
     }
 }

@@ -87,13 +87,33 @@ pub fn verify_sample(
     result: &RunResult,
     n: u64,
 ) -> anyhow::Result<serde_json::Value> {
+    let (v, ok, arms) = verify_quiet(engine, plan, result, n)?;
+    if !ok {
+        eprintln!(
+            "warning: on {arms} sampled arms the GPU run differs from the f64 CPU reference beyond tolerance in {} of {} metric values and {} divergence flags; see manifest.json verify (an ill-conditioned configuration amplifies f32 rounding: `ilcsweep check` tells the two apart, docs/gpu.md)",
+            v["values_beyond_tolerance"],
+            v["trials_compared"].as_u64().unwrap_or(0) * 9,
+            v["divergence_flags_disagree"]
+        );
+    }
+    Ok(v)
+}
+
+/// [`verify_sample`] without the warning: the JSON report, whether it is within tolerance, and
+/// how many arms were compared.
+pub fn verify_quiet(
+    engine: &dyn Engine,
+    plan: &Plan,
+    result: &RunResult,
+    n: u64,
+) -> anyhow::Result<(serde_json::Value, bool, usize)> {
     if engine.backend() == "cpu" || n == 0 {
         let note = if n == 0 {
             "skipped (--verify 0)"
         } else {
             "not needed: the run is on the CPU reference"
         };
-        return Ok(serde_json::json!({"arms": 0, "note": note}));
+        return Ok((serde_json::json!({"arms": 0, "note": note}), true, 0));
     }
     let arms = sample_arms(plan.arms, n);
     let jobs: Vec<_> = arms.iter().map(|&a| plan.job(a)).collect();
@@ -108,16 +128,7 @@ pub fn verify_sample(
             .ok_or_else(|| anyhow::anyhow!("verify: arm {a} missing from the run's records"))?;
         dev.add(a, &rec.outcomes, c);
     }
-    if !dev.ok() {
-        eprintln!(
-            "warning: on {} sampled arms the GPU run differs from the f64 CPU reference beyond tolerance in {} of {} metric values and {} divergence flags; see manifest.json verify (an ill-conditioned configuration amplifies f32 rounding: `ilcsweep check` tells the two apart, docs/gpu.md)",
-            arms.len(),
-            dev.beyond,
-            dev.trials_compared * 9,
-            dev.flag_mismatch.len()
-        );
-    }
     let mut v = dev.to_json();
     v["sampled_arms"] = serde_json::json!(arms);
-    Ok(v)
+    Ok((v, dev.ok(), arms.len()))
 }
