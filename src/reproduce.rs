@@ -985,7 +985,7 @@ pub fn write_plots(out: &Path, results: &[CaseResult]) -> anyhow::Result<Vec<(St
         let file = "readings_tracking_time_per_trial.svg";
         plot::band_plot(
             &out.join(file),
-            "Proposed law under each reading (law current): median t* over arms",
+            "Proposed law under each reading: median t*",
             TRIAL_AXIS,
             false,
             &[BandPanel {
