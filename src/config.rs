@@ -423,7 +423,7 @@ pub fn preset(name: &str) -> Result<Config, ConfigError> {
 
 /// The key schema: every known key path, as a TOML table of the default values (with every
 /// optional `nominal` key present).
-fn schema() -> toml::Table {
+pub fn schema() -> toml::Table {
     let mut c = Config::default();
     let a = c.arm.params();
     c.nominal = NominalConfig {

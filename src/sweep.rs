@@ -11,7 +11,7 @@
 
 use std::collections::BTreeMap;
 
-use crate::config::{self, Config, ConfigError, NominalConfig};
+use crate::config::{self, Config, ConfigError};
 use crate::engine::Engine;
 use crate::output::{self, TrialStats, METRIC_NAMES};
 use crate::plan::Plan;
@@ -102,24 +102,6 @@ pub const ALIASES: [(&str, &[&str]); 13] = [
     ("dt", &["sim.dt"]),
 ];
 
-/// Every known key with a value (the defaults, with every optional `nominal` key present).
-fn schema() -> toml::Table {
-    let mut c = Config::default();
-    let a = c.arm.params();
-    c.nominal = NominalConfig {
-        m1: Some(a.m1),
-        m2: Some(a.m2),
-        l1: Some(a.l1),
-        l2: Some(a.l2),
-        lc1: Some(a.lc1),
-        lc2: Some(a.lc2),
-        i1: Some(a.i1),
-        i2: Some(a.i2),
-        g: Some(a.g),
-    };
-    c.to_table()
-}
-
 fn is_number(v: &toml::Value) -> bool {
     matches!(v, toml::Value::Integer(_) | toml::Value::Float(_))
 }
@@ -178,7 +160,7 @@ fn resolve_path(schema: &toml::Table, key: &str) -> Result<Target, String> {
 
 /// The targets of an axis name: an alias, or a key path.
 pub fn resolve_key(key: &str) -> Result<Vec<Target>, String> {
-    let schema = schema();
+    let schema = config::schema();
     match ALIASES.iter().find(|(a, _)| *a == key) {
         Some((_, paths)) => paths.iter().map(|p| resolve_path(&schema, p)).collect(),
         None => Ok(vec![resolve_path(&schema, key)?]),
