@@ -172,26 +172,20 @@ fn solve2(m: mat2x2<f32>, b: vec2<f32>) -> vec2<f32> {
     );
 }
 
-fn arm_accel(p: ArmParams, q: vec2<f32>, qd: vec2<f32>, tau: vec2<f32>) -> vec2<f32> {
-    return arm_accel_at(p, trig(q), qd, tau);
-}
-
-// arm_accel with trig(q) already computed (the rollout shares it with the controller).
-fn arm_accel_at(p: ArmParams, tr: Trig, qd: vec2<f32>, tau: vec2<f32>) -> vec2<f32> {
+// The Rust twin takes tr = trig(q) too (the rollout shares it with the controller).
+fn arm_accel(p: ArmParams, tr: Trig, qd: vec2<f32>, tau: vec2<f32>) -> vec2<f32> {
     let m = mass_matrix(p, tr);
     let rhs = tau - mat_vec(coriolis(p, tr, qd), qd) - gravity(p, tr);
     return solve2(m, rhs);
 }
 
-fn state_derivative(p: ArmParams, x: vec4<f32>, tau: vec2<f32>) -> vec4<f32> {
-    let a = arm_accel(p, x.xy, x.zw, tau);
+fn state_derivative(p: ArmParams, x: vec4<f32>, tr: Trig, tau: vec2<f32>) -> vec4<f32> {
+    let a = arm_accel(p, tr, x.zw, tau);
     return vec4<f32>(x.z, x.w, a.x, a.y);
 }
 
-// state_derivative with tr = trig(x.xy) already computed.
-fn state_derivative_at(p: ArmParams, tr: Trig, x: vec4<f32>, tau: vec2<f32>) -> vec4<f32> {
-    let a = arm_accel_at(p, tr, x.zw, tau);
-    return vec4<f32>(x.z, x.w, a.x, a.y);
+fn state_trig(x: vec4<f32>) -> Trig {
+    return trig(x.xy);
 }
 
 // ---- src/trajectory.rs ----
@@ -276,23 +270,14 @@ fn gauss_from_hash(h: u32) -> f32 {
 
 // ---- src/control.rs ----
 
-fn u_model_torque(nom: ArmParams, q: vec2<f32>, qd: vec2<f32>, v: vec2<f32>, ua_hat: vec2<f32>) -> vec2<f32> {
-    return u_model_torque_at(nom, trig(q), qd, v, ua_hat);
-}
-
-// u_model_torque with tr = trig(q) already computed.
-fn u_model_torque_at(nom: ArmParams, tr: Trig, qd: vec2<f32>, v: vec2<f32>, ua_hat: vec2<f32>) -> vec2<f32> {
+fn u_model_torque(nom: ArmParams, tr: Trig, qd: vec2<f32>, v: vec2<f32>, ua_hat: vec2<f32>) -> vec2<f32> {
     return mat_vec(mass_matrix(nom, tr), v) + mat_vec(coriolis(nom, tr, qd), qd) + gravity(nom, tr) + ua_hat;
 }
 
-fn control_torque(kind: u32, nom: ArmParams, q: vec2<f32>, qd: vec2<f32>, v: vec2<f32>, ua_hat: vec2<f32>) -> vec2<f32> {
-    return control_torque_at(kind, nom, trig(q), qd, v, ua_hat);
-}
-
-// control_torque with tr = trig(q) of the measured q already computed.
-fn control_torque_at(kind: u32, nom: ArmParams, tr: Trig, qd: vec2<f32>, v: vec2<f32>, ua_hat: vec2<f32>) -> vec2<f32> {
+// tr = trig(q) of the measured q.
+fn control_torque(kind: u32, nom: ArmParams, tr: Trig, qd: vec2<f32>, v: vec2<f32>, ua_hat: vec2<f32>) -> vec2<f32> {
     if (kind == CONTROLLER_U_MODEL) {
-        return u_model_torque_at(nom, tr, qd, v, ua_hat);
+        return u_model_torque(nom, tr, qd, v, ua_hat);
     }
     return v;
 }
@@ -308,14 +293,10 @@ fn rectify_phi(t: f32, window: f32) -> f32 {
 
 // ---- src/rollout.rs ----
 
-fn rk4_step(p: ArmParams, dist: Disturbance, x: vec4<f32>, u: vec2<f32>, t: f32, h: f32) -> vec4<f32> {
-    return rk4_step_at(p, dist, x, trig(x.xy), u, t, h, has_sine(dist));
-}
-
-// rk4_step with tr0 = trig(x.xy) already computed (for k1) and `sine` in place of
-// has_sine(dist) (the rollout passes a pipeline constant; with a zero amplitude the sinusoid
-// adds exactly 0, so the result is the same either way).
-fn rk4_step_at(p: ArmParams, dist: Disturbance, x: vec4<f32>, tr0: Trig, u: vec2<f32>, t: f32, h: f32, sine: bool) -> vec4<f32> {
+// tr0 = trig(x.xy) (for k1). `sine` stands in for the host's has_sine(dist): the rollout passes
+// a pipeline constant; with a zero amplitude the sinusoid adds exactly 0, so the result is the
+// same either way.
+fn rk4_step(p: ArmParams, dist: Disturbance, x: vec4<f32>, tr0: Trig, u: vec2<f32>, t: f32, h: f32, sine: bool) -> vec4<f32> {
     let half = 0.5 * h;
     var ua0 = dist.constant;
     var ua1 = dist.constant;
@@ -326,24 +307,22 @@ fn rk4_step_at(p: ArmParams, dist: Disturbance, x: vec4<f32>, tr0: Trig, u: vec2
         ua2 = disturbance(dist, t + h);
     }
     // x + k h written as fma(k, h, x): one rounding less than the host, shorter chains.
-    let k1 = state_derivative_at(p, tr0, x, u - ua0);
-    let k2 = state_derivative(p, fma(k1, vec4<f32>(half), x), u - ua1);
-    let k3 = state_derivative(p, fma(k2, vec4<f32>(half), x), u - ua1);
-    let k4 = state_derivative(p, fma(k3, vec4<f32>(h), x), u - ua2);
+    let k1 = state_derivative(p, x, tr0, u - ua0);
+    let x2 = fma(k1, vec4<f32>(half), x);
+    let k2 = state_derivative(p, x2, state_trig(x2), u - ua1);
+    let x3 = fma(k2, vec4<f32>(half), x);
+    let k3 = state_derivative(p, x3, state_trig(x3), u - ua1);
+    let x4 = fma(k3, vec4<f32>(h), x);
+    let k4 = state_derivative(p, x4, state_trig(x4), u - ua2);
     return fma(fma(k2 + k3, vec4<f32>(2.0), k1 + k4), vec4<f32>(h / 6.0), x);
 }
 
-fn integrate_step(p: ArmParams, dist: Disturbance, x: vec4<f32>, u: vec2<f32>, t: f32, dt: f32, substeps: u32) -> vec4<f32> {
-    return integrate_step_at(p, dist, x, trig(x.xy), u, t, dt, substeps, has_sine(dist));
-}
-
-// integrate_step with tr0 = trig(x.xy) already computed (for the first substep's k1) and
-// `sine` in place of has_sine(dist).
-fn integrate_step_at(p: ArmParams, dist: Disturbance, x: vec4<f32>, tr0: Trig, u: vec2<f32>, t: f32, dt: f32, substeps: u32, sine: bool) -> vec4<f32> {
+// tr0 = trig(x.xy) (for the first substep's k1); `sine` as in rk4_step.
+fn integrate_step(p: ArmParams, dist: Disturbance, x: vec4<f32>, tr0: Trig, u: vec2<f32>, t: f32, dt: f32, substeps: u32, sine: bool) -> vec4<f32> {
     let h = dt / f32(substeps);
-    var y = rk4_step_at(p, dist, x, tr0, u, t, h, sine);
+    var y = rk4_step(p, dist, x, tr0, u, t, h, sine);
     for (var s = 1u; s < substeps; s++) {
-        y = rk4_step_at(p, dist, y, trig(y.xy), u, t + f32(s) * h, h, sine);
+        y = rk4_step(p, dist, y, state_trig(y), u, t + f32(s) * h, h, sine);
     }
     return y;
 }

@@ -100,8 +100,8 @@ fn arm_step(l: ptr<function, Lane>, a: ArmSetup, inp: TrialInput, n: u32) {
     if (NOISY) {
         trm = trig(qm);
     }
-    let u = control_torque_at(CONTROLLER, a.nominal, trm, qdm, out.v, a.ua_hat);
-    let xn = integrate_step_at(a.plant, a.dist, x, tr, u, t, sim.dt, sim.substeps, DIST_SINE);
+    let u = control_torque(CONTROLLER, a.nominal, trm, qdm, out.v, a.ua_hat);
+    let xn = integrate_step(a.plant, a.dist, x, tr, u, t, sim.dt, sim.substeps, DIST_SINE);
     if ((*l).alive) {
         stored[(*l).row + n * chunk.step_stride] = out.next;
         (*l).acc = acc;
