@@ -750,6 +750,7 @@ pub fn report_md(
             count(c, "not reproduced")
         );
     }
+    let _ = writeln!(s, "{}", trend_note(results));
 
     if !plots.is_empty() {
         let _ = writeln!(s, "\n## Plots\n");
@@ -1000,4 +1001,52 @@ pub fn write_plots(out: &Path, results: &[CaseResult]) -> anyhow::Result<Vec<(St
         ));
     }
     Ok(plots)
+}
+
+/// What happens trial after trial under the literal reading, from the summary numbers.
+fn trend_note(results: &[CaseResult]) -> String {
+    let lit = Reading::LITERAL.id();
+    let find = |id: String| results.iter().find(|r| r.case.id() == id);
+    let (Some(p), Some(f)) = (
+        find(format!("proposed-{lit}")),
+        find(format!("fixed-{lit}")),
+    ) else {
+        return String::new();
+    };
+    let med = |r: &CaseResult, j: usize| r.stats.get(j).and_then(|s| s.metrics[8].p50);
+    let div = |r: &CaseResult, j: usize| {
+        r.stats
+            .get(j)
+            .map_or(0.0, |s| 100.0 * s.diverged as f64 / s.arms.max(1) as f64)
+    };
+    let last = p.stats.len().saturating_sub(1);
+    let dt = p.plan.sim.dt;
+    // The first trial whose pulse window is shorter than one control period.
+    let unresolved = (0..p.plan.trials).find(|&j| p.plan.window(j) < dt);
+    let sampling = match unresolved {
+        Some(j) => format!(
+            " From trial {} on, the window h/a^k ({:.2} ms) is shorter than the control period ({} ms): the pulse is \
+             sampled once, at t = 0, and held for a whole period, so it acts with 2·dt/w times the unit area of \
+             eq. 14 ({:.1}× in trial {}). This is what a sampled controller does with eq. 14; the paper does not say \
+             how it discretised the pulse.",
+            j + 1,
+            1e3 * p.plan.window(j),
+            1e3 * dt,
+            2.0 * dt / p.plan.window(p.plan.trials - 1),
+            p.plan.trials
+        ),
+        None => String::new(),
+    };
+    match (med(p, 1), med(p, last), med(f, 1), med(f, last)) {
+        (Some(p1), Some(pl), Some(f1), Some(fl)) => format!(
+            "\nTrial after trial (literal reading): with the shrinking window the median t* goes from {p1:.2} s in \
+             trial 2 to {pl:.2} s in trial {}, and {:.0}% of the arms have diverged by then; with the window fixed \
+             it goes from {f1:.2} s to {fl:.2} s ({:.0}% diverged). Under this reading every trial's rectifying \
+             term stays in the stored command, so they add up.{sampling}",
+            last + 1,
+            div(p, last),
+            div(f, last)
+        ),
+        _ => String::new(),
+    }
 }

@@ -318,3 +318,30 @@ fn verify_sample_reports_and_picks_spread_arms() {
     assert_eq!(v["within_tolerance"], true, "{v}");
     assert!(v["max_abs"]["sup1"].as_f64().unwrap() < 1e-3, "{v}");
 }
+
+/// Few arms make long segments: llvmpipe stops a shader loop after 65,535 iterations counted
+/// over nested loops, so a segment of a whole long trial (or of many RK4 substeps) would end
+/// early and silently. The engine caps segments (`max_segment_steps`); these must agree.
+#[test]
+fn long_trials_and_many_substeps_with_few_arms_agree() {
+    let Some(mut g) = gpu("long_trials_and_many_substeps_with_few_arms_agree") else {
+        return;
+    };
+    assert_agree(
+        &mut g,
+        "S = 30000, 3 arms",
+        &["sim.arms=3", "sim.trials=1", "sim.t_end=30"],
+    );
+    assert_agree(
+        &mut g,
+        "direct, 4 substeps, 3 arms",
+        &[
+            "sim.arms=3",
+            "sim.trials=2",
+            "controller.kind=direct",
+            "sim.substeps=4",
+            "law.gamma_p=[20, 20]",
+            "law.gamma_d=[20, 20]",
+        ],
+    );
+}

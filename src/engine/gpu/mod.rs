@@ -38,6 +38,17 @@ pub const MEMORY_BUDGET: u64 = 2 << 30;
 /// Arm-steps per submission at most (all chunks of a group together), so that no submission
 /// runs long enough for a desktop driver's watchdog (about 2 s) even on a slow adapter.
 pub const SUBMIT_ARM_STEPS: u64 = 1 << 24;
+/// Loop iterations one invocation may run in a dispatch, counted over nested loops. llvmpipe
+/// (lavapipe) ends any shader loop after 65,535 iterations (gallivm's loop limiter) and the
+/// count includes inner loops: a longer segment silently stops early. Half of it, for margin.
+pub const LOOP_ITERATIONS: u64 = 1 << 15;
+
+/// The most control steps one segment may run: each step is one iteration of the step loop and
+/// `substeps` of the RK4 loop per arm of the invocation (see [`LOOP_ITERATIONS`]).
+pub fn max_segment_steps(substeps: u32, arms_per_invocation: u32) -> u32 {
+    let per_step = 1 + arms_per_invocation as u64 * substeps as u64;
+    (LOOP_ITERATIONS / per_step).max(1) as u32
+}
 /// Storage buffers the shader binds (`shaders/rollout.wgsl`).
 const STORAGE_BINDINGS: u32 = 4;
 /// Uniform buffers the shader binds.
@@ -606,9 +617,10 @@ impl GpuEngine {
         }
         self.take_errors()?;
 
+        let seg_max = max_segment_steps(sim.substeps, self.arms_per_invocation).min(steps);
         let seg_len = match self.segment_steps {
-            Some(s) => s.clamp(1, steps),
-            None => (SUBMIT_ARM_STEPS / n as u64).clamp(1, steps as u64) as u32,
+            Some(s) => s.clamp(1, seg_max),
+            None => (SUBMIT_ARM_STEPS / n as u64).clamp(1, seg_max as u64) as u32,
         };
         let mut outcomes: Vec<ArmOutcomes> = vec![Vec::with_capacity(trials); n];
         let mut diverged = vec![false; n];
