@@ -113,15 +113,30 @@ impl Variant {
 pub struct Case {
     pub reading: Reading,
     pub variant: Variant,
+    /// A control period other than the paper preset's 1 ms (the sensitivity cases), s.
+    pub dt: Option<f64>,
 }
+
+/// The control periods of the sensitivity cases (literal reading), s: the paper gives none.
+pub const SENSITIVITY_DT: [(f64, &[Variant]); 2] = [
+    (
+        0.000_25,
+        &[Variant::Proposed, Variant::Fixed, Variant::NoRectify],
+    ),
+    (0.000_1, &[Variant::Proposed]),
+];
 
 impl Case {
     pub fn id(&self) -> String {
-        if self.variant == Variant::NoRectify {
+        let base = if self.variant == Variant::NoRectify {
             // Without a rectifying term the reference and keep choices do not matter.
             format!("none-{}", kebab(&self.reading.law))
         } else {
             format!("{}-{}", self.variant.id(), self.reading.id())
+        };
+        match self.dt {
+            Some(dt) => format!("{base}-dt{}ms", dt * 1e3),
+            None => base,
         }
     }
 
@@ -137,6 +152,9 @@ impl Case {
                 s.push(format!("sim.substeps={DIRECT_SUBSTEPS}"));
             }
         }
+        if let Some(dt) = self.dt {
+            s.push(format!("sim.dt={dt}"));
+        }
         s
     }
 }
@@ -146,7 +164,11 @@ pub fn all_cases() -> Vec<Case> {
     let mut v = Vec::new();
     for reading in Reading::all() {
         for variant in [Variant::Proposed, Variant::Fixed, Variant::Direct] {
-            v.push(Case { reading, variant });
+            v.push(Case {
+                reading,
+                variant,
+                dt: None,
+            });
         }
     }
     for law in [LawKind::Current, LawKind::Previous] {
@@ -157,7 +179,17 @@ pub fn all_cases() -> Vec<Case> {
                 keep: true,
             },
             variant: Variant::NoRectify,
+            dt: None,
         });
+    }
+    for (dt, variants) in SENSITIVITY_DT {
+        for &variant in variants {
+            v.push(Case {
+                reading: Reading::LITERAL,
+                variant,
+                dt: Some(dt),
+            });
+        }
     }
     v
 }
@@ -554,8 +586,9 @@ pub fn cmd_reproduce(
         .into_iter()
         .filter(|c| {
             !literal_only
-                || c.reading == Reading::LITERAL
-                || c.variant == Variant::NoRectify && c.reading.law == LawKind::Current
+                || c.dt.is_none()
+                    && (c.reading == Reading::LITERAL
+                        || c.variant == Variant::NoRectify && c.reading.law == LawKind::Current)
         })
         .collect();
     let t0 = std::time::Instant::now();
@@ -751,6 +784,7 @@ pub fn report_md(
         );
     }
     let _ = writeln!(s, "{}", trend_note(results));
+    let _ = write!(s, "{}", sensitivity_md(results));
 
     if !plots.is_empty() {
         let _ = writeln!(s, "\n## Plots\n");
@@ -969,6 +1003,40 @@ pub fn write_plots(out: &Path, results: &[CaseResult]) -> anyhow::Result<Vec<(St
             ));
         }
     }
+    // The control period: median tracking time per trial of the literal cases at each period.
+    let cases = dt_cases(results);
+    if cases.iter().any(|r| r.case.dt.is_some()) {
+        let bands: Vec<_> = cases
+            .iter()
+            .map(|r| {
+                let mut b = band(
+                    r,
+                    8,
+                    &format!("{} at {} ms", r.case.variant.id(), r.plan.sim.dt * 1e3),
+                );
+                b.lo = vec![f64::NAN; b.x.len()];
+                b.hi = vec![f64::NAN; b.x.len()];
+                b
+            })
+            .collect();
+        let file = "control_period_tracking_time_per_trial.svg";
+        plot::band_plot(
+            &out.join(file),
+            "Tracking time per trial at each control period",
+            TRIAL_AXIS,
+            false,
+            &[BandPanel {
+                title: "median t* over arms, literal reading".into(),
+                y_label: "tracking time t* (s)".into(),
+                bands,
+            }],
+        )?;
+        plots.push((
+            "Tracking time per trial at each control period (the paper gives none)".to_string(),
+            file.to_string(),
+        ));
+    }
+
     // The readings: the proposed law's median tracking time per trial under each reading.
     let mut bands = Vec::new();
     for reading in Reading::all()
@@ -1049,4 +1117,97 @@ fn trend_note(results: &[CaseResult]) -> String {
         ),
         _ => String::new(),
     }
+}
+
+/// The literal-reading cases at every control period, base (1 ms) first.
+fn dt_cases(results: &[CaseResult]) -> Vec<&CaseResult> {
+    let lit = Reading::LITERAL.id();
+    let base = [
+        format!("proposed-{lit}"),
+        format!("fixed-{lit}"),
+        "none-current".to_string(),
+    ];
+    let mut v: Vec<&CaseResult> = base
+        .iter()
+        .filter_map(|id| results.iter().find(|r| &r.case.id() == id))
+        .collect();
+    v.extend(results.iter().filter(|r| r.case.dt.is_some()));
+    v
+}
+
+/// The section on the control period: the paper gives none, and eq. 14's pulse is sampled.
+fn sensitivity_md(results: &[CaseResult]) -> String {
+    use std::fmt::Write;
+    let cases = dt_cases(results);
+    if !cases.iter().any(|r| r.case.dt.is_some()) {
+        return String::new();
+    }
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "\n## Sensitivity to the control period\n\nThe paper gives no control period. The verdicts above use 1 ms. \
+         The same arms and initial states under a shorter period (literal reading), t* median [p5, p95] over arms:\n"
+    );
+    let _ = writeln!(s, "| case | control period | t* in trial 2 | t* in trial 5 | t* in trial 10 | diverged by trial 10 |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    for r in &cases {
+        let last = r.stats.len() - 1;
+        let (_, d) = t_track_at(r, last);
+        let _ = writeln!(
+            s,
+            "| {} | {} ms | {} | {} | {} | {:.0}% |",
+            r.case.variant.id(),
+            r.plan.sim.dt * 1e3,
+            fmt_s(&t_track_at(r, 1).0),
+            fmt_s(&t_track_at(r, TRIAL_K5).0),
+            fmt_s(&t_track_at(r, TRIAL_K10.min(last)).0),
+            100.0 * d
+        );
+    }
+    // How much the median t* of trial 5 moves between the longest and the shortest period.
+    let spread = |v: Variant| -> Option<(f64, f64, f64, f64)> {
+        let mut xs: Vec<(f64, f64)> = cases
+            .iter()
+            .filter(|r| r.case.variant == v)
+            .filter_map(|r| t_track_at(r, TRIAL_K5).0.p50.map(|m| (r.plan.sim.dt, m)))
+            .collect();
+        xs.sort_by(|a, b| b.0.total_cmp(&a.0));
+        match (xs.first(), xs.last()) {
+            (Some(a), Some(b)) if xs.len() > 1 => Some((a.0, a.1, b.0, b.1)),
+            _ => None,
+        }
+    };
+    let mut lines = Vec::new();
+    let mut proposed_ratio = None;
+    let mut others_max_ratio: f64 = 1.0;
+    for v in [Variant::Proposed, Variant::Fixed, Variant::NoRectify] {
+        if let Some((d0, m0, d1, m1)) = spread(v) {
+            lines.push(format!(
+                "{}: {m0:.2} s at {} ms, {m1:.2} s at {} ms",
+                v.id(),
+                d0 * 1e3,
+                d1 * 1e3
+            ));
+            let ratio = (m0.max(m1) / m0.min(m1).max(1e-9)).max(1.0);
+            if v == Variant::Proposed {
+                proposed_ratio = Some(ratio);
+            } else {
+                others_max_ratio = others_max_ratio.max(ratio);
+            }
+        }
+    }
+    let _ = writeln!(s, "\nMedian t* in trial 5: {}.", lines.join("; "));
+    if let Some(r) = proposed_ratio {
+        if r >= 2.0 && others_max_ratio < 1.5 {
+            let _ = writeln!(
+                s,
+                "The proposed law's tracking time changes {r:.1}-fold with the control period, the comparison laws' by \
+                 at most {:.0}%: how close the 1 ms run comes to the paper's 2.5 s in trial 5 is a property of that period, \
+                 not of the law alone. A claim about tracking times under this law needs the control period it was \
+                 measured with.",
+                100.0 * (others_max_ratio - 1.0)
+            );
+        }
+    }
+    s
 }
