@@ -50,7 +50,8 @@ pub struct ConfigArgs {
 
 impl ConfigArgs {
     /// The validated plan, with `extra` overrides (e.g. sim.arms) applied last.
-    pub fn plan(&self, extra: &[String]) -> anyhow::Result<Plan> {
+    /// The `--set` overrides followed by those of `--trials` and `--seed`.
+    pub fn overrides(&self) -> Vec<String> {
         let mut sets = self.sets.clone();
         if let Some(k) = self.trials {
             sets.push(format!("sim.trials={k}"));
@@ -58,6 +59,11 @@ impl ConfigArgs {
         if let Some(s) = self.seed {
             sets.push(format!("sim.seed={s}"));
         }
+        sets
+    }
+
+    pub fn plan(&self, extra: &[String]) -> anyhow::Result<Plan> {
+        let mut sets = self.overrides();
         sets.extend_from_slice(extra);
         let (cfg, _) = config::load(self.config.as_deref(), &self.preset, &sets)?;
         Ok(Plan::new(cfg)?)
@@ -430,13 +436,7 @@ pub struct SweepArgs {
 fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     use crate::report;
     use crate::sweep;
-    let mut sets = a.cfg.sets.clone();
-    if let Some(k) = a.cfg.trials {
-        sets.push(format!("sim.trials={k}"));
-    }
-    if let Some(s) = a.cfg.seed {
-        sets.push(format!("sim.seed={s}"));
-    }
+    let sets = a.cfg.overrides();
     let (base, _) = config::load(a.cfg.config.as_deref(), &a.cfg.preset, &sets)?;
     let file_axes = sweep::axes_from_config(&base.sweep.grid)?;
     let cli_axes = a

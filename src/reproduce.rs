@@ -849,6 +849,14 @@ fn band(r: &CaseResult, metric: usize, label: &str) -> crate::plot::Band {
     b
 }
 
+/// The median of metric `metric` per trial, as a band without its p5-p95 range.
+fn median_line(r: &CaseResult, metric: usize, label: &str) -> crate::plot::Band {
+    let mut b = band(r, metric, label);
+    b.lo = vec![f64::NAN; b.x.len()];
+    b.hi = vec![f64::NAN; b.x.len()];
+    b
+}
+
 /// The x-axis label of per-trial plots.
 const TRIAL_AXIS: &str = "trial (1 = the first, from v = 0)";
 
@@ -1009,14 +1017,8 @@ pub fn write_plots(out: &Path, results: &[CaseResult]) -> anyhow::Result<Vec<(St
         let bands: Vec<_> = cases
             .iter()
             .map(|r| {
-                let mut b = band(
-                    r,
-                    8,
-                    &format!("{} at {} ms", r.case.variant.id(), r.plan.sim.dt * 1e3),
-                );
-                b.lo = vec![f64::NAN; b.x.len()];
-                b.hi = vec![f64::NAN; b.x.len()];
-                b
+                let label = format!("{} at {} ms", r.case.variant.id(), r.plan.sim.dt * 1e3);
+                median_line(r, 8, &label)
             })
             .collect();
         let file = "control_period_tracking_time_per_trial.svg";
@@ -1044,10 +1046,7 @@ pub fn write_plots(out: &Path, results: &[CaseResult]) -> anyhow::Result<Vec<(St
         .filter(|r| r.law == LawKind::Current)
     {
         if let Some(r) = find(format!("proposed-{}", reading.id())) {
-            let mut b = band(r, 8, &reading.id());
-            b.lo = vec![f64::NAN; b.x.len()];
-            b.hi = vec![f64::NAN; b.x.len()];
-            bands.push(b);
+            bands.push(median_line(r, 8, &reading.id()));
         }
     }
     if bands.len() > 1 {
