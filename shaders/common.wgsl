@@ -106,14 +106,14 @@ struct Segment {
     _pad: u32,
 }
 
-// One chunk of arms: how many, and the layout of its stored command (element (arm i, step n)
-// at i * arm_stride + n * step_stride); GpuChunk on the host.
+// One chunk of arms: how many, and the layout of its stored command (the element of arm i
+// holding steps 2p and 2p + 1 at i * arm_stride + p * pair_stride); GpuChunk on the host.
 // `lanes`: invocations; n_arms, or ceil(n_arms / 2) with PAIR (invocation g runs arms g and
 // g + lanes).
 struct Chunk {
     n_arms: u32,
     arm_stride: u32,
-    step_stride: u32,
+    pair_stride: u32,
     lanes: u32,
 }
 
@@ -196,35 +196,38 @@ fn reduce_angle(x: f32) -> f32 {
     return fma(-TWO_PI, round(x * INV_TWO_PI), x);
 }
 
-// (sin a.x, sin a.y, cos a.x, cos a.y) of two angles, both reduced to [-pi, pi] first
-// (`reduce_angle`). The host calls `sin_cos` of libm; here one quadrant reduction
-// r = a - k pi/2, |r| <= pi/4 (pi/2 split in two f32 parts, Cody & Waite), and the Taylor
-// polynomials of sin r (degree 9, truncation < 2e-9) and cos r (degree 8, < 3e-8) give both
-// values, within a few f32 ulps: more accurate than WGSL's sin/cos (2^-11 absolute on
-// [-pi, pi]) and, on lavapipe, several times cheaper.
+// (sin x.x, sin x.y, cos x.x, cos x.y) of two angles. The host calls an fdlibm `sin_cos`
+// (src/real.rs) of the angle reduced to [-pi, pi] (`reduce_angle`); here one Cody-Waite
+// reduction r = x - k pi/2 (pi/2 split in two f32 parts) brings the angle straight to
+// |r| <= pi/4 (plus rounding for |x| near the divergence bound), which includes the reduction
+// to [-pi, pi] that WGSL's trig needs, and the minimax polynomials of Cephes' sinf (degree 7)
+// and cosf (degree 8) give both values within one f32 ulp for |x| <= 1e6 (measured: 1e-7
+// absolute): more accurate than WGSL's sin/cos (2^-11 absolute on [-pi, pi]) and, on lavapipe,
+// several times cheaper. The quadrant k mod 4 picks and signs the results by bit operations.
 fn sin_cos(x: vec2<f32>) -> vec4<f32> {
-    let a = vec2<f32>(reduce_angle(x.x), reduce_angle(x.y));
-    let k = round(a * 0.63661977236758134308);
-    let r = fma(k, vec2<f32>(4.37113900018624283e-8), fma(k, vec2<f32>(-1.57079637050628662109375), a));
+    let k = round(x * 0.63661977236758134308);
+    let r = fma(k, vec2<f32>(4.37113900018624283e-8), fma(k, vec2<f32>(-1.57079637050628662109375), x));
     let r2 = r * r;
-    // Horner with fused multiply-adds (shorter dependency chains; lavapipe emits no FMA otherwise).
-    let one = vec2<f32>(1.0);
-    var sp = fma(r2, vec2<f32>(2.7557319223985893e-6), vec2<f32>(-0.0001984126984126984));
-    sp = fma(r2, sp, vec2<f32>(0.008333333333333333));
-    sp = fma(r2, sp, vec2<f32>(-0.16666666666666666));
+    // Horner in fused multiply-adds (lavapipe splits them into a multiply and an add).
+    var sp = fma(r2, vec2<f32>(-1.9515295891e-4), vec2<f32>(8.3321608736e-3));
+    sp = fma(r2, sp, vec2<f32>(-1.6666654611e-1));
     let sr = fma(r * r2, sp, r);
-    var cp = fma(r2, vec2<f32>(2.48015873015873e-5), vec2<f32>(-0.001388888888888889));
-    cp = fma(r2, cp, vec2<f32>(0.041666666666666664));
-    cp = fma(r2, cp, vec2<f32>(-0.5));
-    let cr = fma(r2, cp, one);
-    // k in {-2, ..., 2}: sin(r + k pi/2), cos(r + k pi/2).
-    let q = vec2<i32>(k) & vec2<i32>(3);
-    let odd = (q & vec2<i32>(1)) == vec2<i32>(1);
+    var cp = fma(r2, vec2<f32>(2.443315711809948e-5), vec2<f32>(-1.388731625493765e-3));
+    cp = fma(r2, cp, vec2<f32>(4.166664568298827e-2));
+    let cr = fma(r2 * r2, cp, fma(r2, vec2<f32>(-0.5), vec2<f32>(1.0)));
+    // sin(r + k pi/2) = (sin r, cos r, -sin r, -cos r)[k mod 4], cos(r + k pi/2) =
+    // (cos r, -sin r, -cos r, sin r)[k mod 4]: swap on odd k, flip the sign bit by bit 1 of k
+    // (of k + 1 for cos). Two's complement makes this right for negative k too.
+    let q = vec2<u32>(vec2<i32>(k));
+    let odd = (q & vec2<u32>(1u)) != vec2<u32>(0u);
     let sa = select(sr, cr, odd);
     let ca = select(cr, sr, odd);
-    let sneg = q >= vec2<i32>(2);
-    let cneg = (q == vec2<i32>(1)) | (q == vec2<i32>(2));
-    return vec4<f32>(select(sa, -sa, sneg), select(ca, -ca, cneg));
+    let s_sign = (q & vec2<u32>(2u)) << vec2<u32>(30u);
+    let c_sign = ((q + vec2<u32>(1u)) & vec2<u32>(2u)) << vec2<u32>(30u);
+    return vec4<f32>(
+        bitcast<vec2<f32>>(bitcast<vec2<u32>>(sa) ^ s_sign),
+        bitcast<vec2<f32>>(bitcast<vec2<u32>>(ca) ^ c_sign),
+    );
 }
 
 struct Desired {
@@ -317,7 +320,9 @@ fn rk4_step(p: ArmParams, dist: Disturbance, x: vec4<f32>, tr0: Trig, u: vec2<f3
     return fma(fma(k2 + k3, vec4<f32>(2.0), k1 + k4), vec4<f32>(h / 6.0), x);
 }
 
-// tr0 = trig(x.xy) (for the first substep's k1); `sine` as in rk4_step.
+// tr0 = trig(x.xy) (for the first substep's k1); `sine` as in rk4_step. The rollout passes
+// `substeps` as a pipeline constant: a loop whose trip count is unknown at compile time makes
+// lavapipe keep the whole loop state in memory, which cost a third of the step.
 fn integrate_step(p: ArmParams, dist: Disturbance, x: vec4<f32>, tr0: Trig, u: vec2<f32>, t: f32, dt: f32, substeps: u32, sine: bool) -> vec4<f32> {
     let h = dt / f32(substeps);
     var y = rk4_step(p, dist, x, tr0, u, t, h, sine);

@@ -1,10 +1,11 @@
 // The rollout stage: each invocation runs control steps [seg.n0, seg.n1) of one trial of one
 // arm (arm g), or with PAIR of two arms in lockstep (arms g and g + chunk.lanes). Twin of
 // `rollout_trial` in src/rollout.rs (`arm_step` is its loop body; the host splits the trial into
-// segments and finishes the metrics with `metric_finish`). Two independent arms per invocation
-// give the compiler two dependency chains to interleave, which pays on a CPU device (lavapipe);
-// on a GPU one arm per invocation keeps more invocations in flight. Concatenated after
-// common.wgsl.
+// segments and finishes the metrics with `metric_finish`). The loop runs two control steps per
+// iteration, which share one load and one store of the stored command (see `stored`). One arm
+// per invocation is the default everywhere (src/engine/gpu/mod.rs,
+// `default_arms_per_invocation`); PAIR gives the compiler two independent dependency chains to
+// interleave, which may pay on some CPU adapter. Concatenated after common.wgsl.
 //
 // Bindings: keep in sync with `bind_group_layout` in src/engine/gpu/mod.rs.
 
@@ -20,6 +21,9 @@ override NOISY: bool = false;
 override DIST_SINE: bool = false;
 // Two arms per invocation (the host sets chunk.lanes = ceil(n_arms / 2) then, else n_arms).
 override PAIR: bool = false;
+// RK4 substeps per control step (sim.substeps): a compile-time trip count for
+// `integrate_step`'s loop.
+override SUBSTEPS: u32 = 1u;
 
 @group(0) @binding(0) var<uniform> sim: Sim;
 @group(0) @binding(1) var<uniform> seg: Segment;
@@ -27,9 +31,25 @@ override PAIR: bool = false;
 @group(0) @binding(3) var<storage, read> arms: array<ArmSetup>;
 @group(0) @binding(4) var<storage, read> inputs: array<TrialInput>;
 @group(0) @binding(5) var<storage, read_write> states: array<ArmState>;
-// The stored command v_{j-1}(t_n) of arm i at stored[i * chunk.arm_stride + n * chunk.step_stride]
-// (arm-major or step-major, as the host chose for the device); updated in place.
-@group(0) @binding(6) var<storage, read_write> stored: array<vec2<f32>>;
+// The stored command, updated in place: element p of arm i, at
+// stored[i * chunk.arm_stride + p * chunk.pair_stride], holds v_{j-1} at steps 2p (xy) and
+// 2p + 1 (zw). Two steps per element halve the loads and stores, which lavapipe performs lane
+// by lane. Segments start at even steps (the host keeps them so).
+@group(0) @binding(6) var<storage, read_write> stored: array<vec4<f32>>;
+
+// The uniforms the step loop reads, copied once per invocation: read inside a loop that also
+// writes a storage buffer, lavapipe gathers a uniform lane by lane at every use.
+struct Uniforms {
+    dt: f32,
+    tol: f32,
+    bound: f32,
+    noise_key: u32,
+    tail_start: u32,
+    n1: u32,
+    trial: u32,
+    pair_stride: u32,
+}
+var<private> un: Uniforms;
 
 // Per-arm loop state of `rollout`.
 struct Lane {
@@ -40,8 +60,7 @@ struct Lane {
     alive: bool,
     x: vec4<f32>,
     acc: MetricAcc,
-    // The stored command of the next step, read one step ahead.
-    prev_next: vec2<f32>,
+    // Index of the arm's element 0 in `stored`.
     row: u32,
 }
 
@@ -60,31 +79,30 @@ fn lane_start(i: u32) -> Lane {
         l.acc = MetricAcc(st.sup, st.sumsq, st.tail, st.last_bad);
     }
     l.row = l.i * chunk.arm_stride;
-    l.prev_next = stored[l.row + seg.n0 * chunk.step_stride];
     return l;
 }
 
-// One control step n of one arm: the loop body of `rollout_trial`. A diverged lane keeps its
-// last state and writes nothing.
-fn arm_step(l: ptr<function, Lane>, a: ArmSetup, inp: TrialInput, n: u32) {
-    let prev = (*l).prev_next;
-    (*l).prev_next = stored[(*l).row + min(n + 1u, seg.n1 - 1u) * chunk.step_stride];
-    let t = f32(n) * sim.dt;
+// One control step n of one arm, from its stored command `prev` = v_{j-1}(t_n): the loop body
+// of `rollout_trial`. Returns the command to store, v_j(t_n). With `on` false (the step past
+// the segment's end when it is odd) or a diverged lane, the lane keeps its state and `prev`
+// is returned unchanged.
+fn arm_step(l: ptr<function, Lane>, a: ArmSetup, inp: TrialInput, n: u32, prev: vec2<f32>, on: bool) -> vec2<f32> {
+    let t = f32(n) * un.dt;
     let x = (*l).x;
     let d = desired(a.traj, t);
     let q = x.xy;
     let qd = x.zw;
     let e_true = d.y - q;
     var acc = (*l).acc;
-    metric_observe(&acc, n, e_true, sim.tail_start, sim.tol);
+    metric_observe(&acc, n, e_true, un.tail_start, un.tol);
     // The measurement the controller sees.
     var qm = q;
     var qdm = qd;
     if (NOISY) {
-        let g0 = gauss_from_hash(noise_hash(sim.noise_key, a.sample, seg.trial, n, 0u));
-        let g1 = gauss_from_hash(noise_hash(sim.noise_key, a.sample, seg.trial, n, 1u));
-        let g2 = gauss_from_hash(noise_hash(sim.noise_key, a.sample, seg.trial, n, 2u));
-        let g3 = gauss_from_hash(noise_hash(sim.noise_key, a.sample, seg.trial, n, 3u));
+        let g0 = gauss_from_hash(noise_hash(un.noise_key, a.sample, un.trial, n, 0u));
+        let g1 = gauss_from_hash(noise_hash(un.noise_key, a.sample, un.trial, n, 1u));
+        let g2 = gauss_from_hash(noise_hash(un.noise_key, a.sample, un.trial, n, 2u));
+        let g3 = gauss_from_hash(noise_hash(un.noise_key, a.sample, un.trial, n, 3u));
         qm = q + vec2<f32>(g0, g1) * a.noise_q;
         qdm = qd + vec2<f32>(g2, g3) * a.noise_qd;
     }
@@ -101,16 +119,18 @@ fn arm_step(l: ptr<function, Lane>, a: ArmSetup, inp: TrialInput, n: u32) {
         trm = trig(qm);
     }
     let u = control_torque(CONTROLLER, a.nominal, trm, qdm, out.v, a.ua_hat);
-    let xn = integrate_step(a.plant, a.dist, x, tr, u, t, sim.dt, sim.substeps, DIST_SINE);
-    if ((*l).alive) {
-        stored[(*l).row + n * chunk.step_stride] = out.next;
+    let xn = integrate_step(a.plant, a.dist, x, tr, u, t, un.dt, SUBSTEPS, DIST_SINE);
+    var next = prev;
+    if ((*l).alive && on) {
+        next = out.next;
         (*l).acc = acc;
-        if (state_ok(xn, sim.bound)) {
+        if (state_ok(xn, un.bound)) {
             (*l).x = xn;
         } else {
             (*l).alive = false;
         }
     }
+    return next;
 }
 
 // Writes a lane's state back after the segment.
@@ -151,6 +171,7 @@ fn rollout(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (gid.x >= chunk.lanes) {
         return;
     }
+    un = Uniforms(sim.dt, sim.tol, sim.bound, sim.noise_key, sim.tail_start, seg.n1, seg.trial, chunk.pair_stride);
     var la = lane_start(gid.x);
     let aa = arms[la.i];
     let ia = inputs[la.i];
@@ -165,13 +186,41 @@ fn rollout(@builtin(global_invocation_id) gid: vec3<u32>) {
         ab = arms[lb.i];
         ib = inputs[lb.i];
     }
-    for (var n = seg.n0; n < seg.n1; n++) {
+    // Steps n and n + 1 per iteration (seg.n0 is even); the second is off past an odd end.
+    for (var n = seg.n0; n < un.n1; n += 2u) {
         if (!la.alive && !lb.alive) {
             break;
         }
-        arm_step(&la, aa, ia, n);
+        let second = n + 1u < un.n1;
+        let p = n / 2u;
+        // A lane that has diverged writes nothing.
+        let write_a = la.alive;
+        let ja = la.row + p * un.pair_stride;
+        let va = stored[ja];
+        var write_b = false;
+        var jb = ja;
+        var vb = va;
         if (PAIR) {
-            arm_step(&lb, ab, ib, n);
+            write_b = lb.alive;
+            jb = lb.row + p * un.pair_stride;
+            vb = stored[jb];
+        }
+        // Steps interleaved across the two arms: two independent dependency chains.
+        let na0 = arm_step(&la, aa, ia, n, va.xy, true);
+        var nb0 = vb.xy;
+        if (PAIR) {
+            nb0 = arm_step(&lb, ab, ib, n, vb.xy, true);
+        }
+        let na1 = arm_step(&la, aa, ia, n + 1u, va.zw, second);
+        var nb1 = vb.zw;
+        if (PAIR) {
+            nb1 = arm_step(&lb, ab, ib, n + 1u, vb.zw, second);
+        }
+        if (write_a) {
+            stored[ja] = vec4<f32>(na0, na1);
+        }
+        if (PAIR && write_b) {
+            stored[jb] = vec4<f32>(nb0, nb1);
         }
     }
     lane_finish(&la, aa);

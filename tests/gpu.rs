@@ -7,7 +7,7 @@ use std::sync::{Mutex, MutexGuard, OnceLock};
 use ilcsweep::config;
 use ilcsweep::engine::compare::Deviation;
 use ilcsweep::engine::cpu::CpuEngine;
-use ilcsweep::engine::gpu::types::CommandLayout;
+use ilcsweep::engine::gpu::types::{command_bytes_per_arm, CommandLayout};
 use ilcsweep::engine::gpu::GpuEngine;
 use ilcsweep::engine::{self, Engine};
 use ilcsweep::plan::Plan;
@@ -275,6 +275,42 @@ fn results_do_not_depend_on_chunk_segment_layout_or_pairing() {
     assert!(d.ok(), "{}", d.table());
 }
 
+/// The shader runs two control steps per iteration and per stored element: an odd number of
+/// steps leaves the last element half used and the last segment one step short.
+#[test]
+fn odd_step_counts_agree_and_do_not_depend_on_segments() {
+    let Some(mut g) = gpu("odd_step_counts_agree_and_do_not_depend_on_segments") else {
+        return;
+    };
+    // S = 999 (and 3 below): t_end / dt is whole but odd.
+    let sets = ["sim.arms=5", "sim.trials=3", "sim.t_end=0.999"];
+    let want = assert_agree(&mut g, "S = 999", &sets);
+    let outcomes = |r: &RunResult| -> Vec<Vec<TrialOutcome>> {
+        r.records.iter().map(|a| a.outcomes.clone()).collect()
+    };
+    let gpu_want = outcomes(&run(&mut *g, &plan(&sets)));
+    for seg in [2, 6, 998] {
+        g.set_segment_steps(Some(seg));
+        assert_eq!(
+            outcomes(&run(&mut *g, &plan(&sets))),
+            gpu_want,
+            "segment {seg}"
+        );
+    }
+    g.set_segment_steps(None);
+    assert_eq!(want.records.len(), 5);
+    assert_agree(
+        &mut g,
+        "S = 3",
+        &[
+            "sim.arms=3",
+            "sim.trials=2",
+            "sim.t_end=0.003",
+            "law.h=0.002",
+        ],
+    );
+}
+
 #[test]
 fn stored_command_larger_than_one_binding() {
     let Some(mut g) = gpu("stored_command_larger_than_one_binding") else {
@@ -284,7 +320,11 @@ fn stored_command_larger_than_one_binding() {
     let p = plan(&["sim.arms=2000", "sim.trials=1"]);
     let per_chunk = g.max_chunk_arms(p.sim.steps).expect("fits");
     let bind = g.limits().max_storage_buffer_binding_size;
-    assert!(per_chunk * p.sim.steps as u64 * 8 <= bind, "chunk sizing");
+    assert_eq!(command_bytes_per_arm(p.sim.steps), 80_000);
+    assert!(
+        per_chunk * command_bytes_per_arm(p.sim.steps) <= bind,
+        "chunk sizing"
+    );
     if bind < 160_000_000 {
         assert!(
             per_chunk < 2000,

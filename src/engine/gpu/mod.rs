@@ -43,12 +43,26 @@ pub const SUBMIT_ARM_STEPS: u64 = 1 << 24;
 /// count includes inner loops: a longer segment silently stops early. Half of it, for margin.
 pub const LOOP_ITERATIONS: u64 = 1 << 15;
 
-/// The most control steps one segment may run: each step is one iteration of the step loop and
-/// `substeps` of the RK4 loop per arm of the invocation (see [`LOOP_ITERATIONS`]).
+/// The most control steps one segment may run, counting for each step one iteration of the
+/// step loop and `substeps` of the RK4 loop per arm of the invocation (see
+/// [`LOOP_ITERATIONS`]); an upper bound, since the step loop runs two steps per iteration and
+/// the RK4 loop, with its trip count a pipeline constant, may be unrolled.
 pub fn max_segment_steps(substeps: u32, arms_per_invocation: u32) -> u32 {
     let per_step = 1 + arms_per_invocation as u64 * substeps as u64;
     (LOOP_ITERATIONS / per_step).max(1) as u32
 }
+
+/// A segment length that keeps every segment's first step even (the shader handles two steps
+/// per stored element, `stored` in `shaders/rollout.wgsl`): `len` rounded down to an even
+/// number (at least 2), or the whole trial if `len` covers it.
+pub fn even_segment(len: u32, steps: u32) -> u32 {
+    if len >= steps {
+        steps
+    } else {
+        (len & !1).max(2)
+    }
+}
+
 /// Storage buffers the shader binds (`shaders/rollout.wgsl`).
 const STORAGE_BINDINGS: u32 = 4;
 /// Uniform buffers the shader binds.
@@ -162,6 +176,8 @@ pub struct PipelineKey {
     pub dist_sine: bool,
     /// Two arms per invocation.
     pub pair: bool,
+    /// RK4 substeps per control step (`SUBSTEPS`: a compile-time trip count).
+    pub substeps: u32,
 }
 
 impl PipelineKey {
@@ -175,10 +191,11 @@ impl PipelineKey {
                 .any(|j| j.setup.noise_q != 0.0 || j.setup.noise_qd != 0.0),
             dist_sine: jobs.iter().any(|j| j.setup.dist.has_sine()),
             pair: arms_per_invocation == 2,
+            substeps: sim.substeps,
         }
     }
 
-    fn constants(&self) -> [(&'static str, f64); 6] {
+    fn constants(&self) -> [(&'static str, f64); 7] {
         let b = |x: bool| if x { 1.0 } else { 0.0 };
         [
             ("CONTROLLER", self.controller as f64),
@@ -187,6 +204,7 @@ impl PipelineKey {
             ("NOISY", b(self.noisy)),
             ("DIST_SINE", b(self.dist_sine)),
             ("PAIR", b(self.pair)),
+            ("SUBSTEPS", self.substeps as f64),
         ]
     }
 }
@@ -354,6 +372,7 @@ impl GpuEngine {
             noisy: false,
             dist_sine: false,
             pair: arms_per_invocation == 2,
+            substeps: 1,
         })?;
         Ok(eng)
     }
@@ -403,8 +422,8 @@ impl GpuEngine {
         self.chunk_arms = n;
     }
 
-    /// Forces the control steps per segment (`None`: from [`SUBMIT_ARM_STEPS`]). Results do
-    /// not change.
+    /// Forces the control steps per segment (`None`: from [`SUBMIT_ARM_STEPS`]), rounded down to
+    /// an even number of at least 2 ([`even_segment`]). Results do not change.
     pub fn set_segment_steps(&mut self, n: Option<u32>) {
         self.segment_steps = n;
     }
@@ -424,7 +443,7 @@ impl GpuEngine {
     pub fn max_chunk_arms(&self, steps: u32) -> Result<u64, GpuError> {
         let l = &self.limits;
         let bind = l.max_storage_buffer_binding_size.min(l.max_buffer_size);
-        let per_arm_cmd = steps as u64 * 8;
+        let per_arm_cmd = command_bytes_per_arm(steps);
         if per_arm_cmd > bind {
             return Err(GpuError::HorizonTooLong {
                 steps,
@@ -481,7 +500,7 @@ impl GpuEngine {
             return Ok(Vec::new());
         }
         let chunk = self.chunk_size(sim.steps)?.min(jobs.len() as u64) as usize;
-        let cmd_per_chunk = chunk as u64 * sim.steps as u64 * 8;
+        let cmd_per_chunk = chunk as u64 * command_bytes_per_arm(sim.steps);
         let mut per_group = (MEMORY_BUDGET / cmd_per_chunk).max(1) as usize;
         let mut out = Vec::with_capacity(jobs.len());
         let mut start = 0;
@@ -516,7 +535,7 @@ impl GpuEngine {
         let steps = sim.steps;
         let trials = jobs[0].inputs.len();
         let state_size = std::mem::size_of::<GpuArmState>() as u64;
-        let cmd_bytes = n as u64 * steps as u64 * 8;
+        let cmd_bytes = n as u64 * command_bytes_per_arm(steps);
 
         let oom = d.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let val = d.push_error_scope(wgpu::ErrorFilter::Validation);
@@ -581,7 +600,7 @@ impl GpuEngine {
             });
             let stored = d.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("stored command"),
-                size: len as u64 * steps as u64 * 8,
+                size: len as u64 * command_bytes_per_arm(steps),
                 usage: wgpu::BufferUsages::STORAGE,
                 mapped_at_creation: false,
             });
@@ -622,6 +641,7 @@ impl GpuEngine {
             Some(s) => s.clamp(1, seg_max),
             None => (SUBMIT_ARM_STEPS / n as u64).clamp(1, seg_max as u64) as u32,
         };
+        let seg_len = even_segment(seg_len, steps);
         let mut outcomes: Vec<ArmOutcomes> = vec![Vec::with_capacity(trials); n];
         let mut diverged = vec![false; n];
         for trial in 0..trials {
@@ -736,14 +756,14 @@ pub fn command_layout(info: &wgpu::AdapterInfo) -> CommandLayout {
     }
 }
 
-/// Arms per invocation for an adapter: two on a CPU device (lavapipe: two independent
-/// dependency chains for the compiler to interleave, −18 % time), one on a GPU (more invocations
-/// in flight). Override with `ILCSWEEP_GPU_ARMS_PER_INVOCATION=1|2`.
-pub fn default_arms_per_invocation(info: &wgpu::AdapterInfo) -> u32 {
+/// Arms per invocation for an adapter: one. Two arms in lockstep (`PAIR`) gave the compiler two
+/// independent dependency chains and paid on lavapipe while the RK4 substep loop had a runtime
+/// trip count; with it a pipeline constant, one arm per invocation is as fast or faster there
+/// (+1 % to +18 % measured, docs/gpu.md) and a GPU keeps more invocations in flight. Override with
+/// `ILCSWEEP_GPU_ARMS_PER_INVOCATION=1|2`.
+pub fn default_arms_per_invocation(_info: &wgpu::AdapterInfo) -> u32 {
     match std::env::var("ILCSWEEP_GPU_ARMS_PER_INVOCATION").as_deref() {
-        Ok("1") => 1,
         Ok("2") => 2,
-        _ if info.device_type == wgpu::DeviceType::Cpu => 2,
         _ => 1,
     }
 }

@@ -201,14 +201,15 @@ pub struct GpuSegment {
     pub _pad: u32,
 }
 
-/// One chunk's size and the layout of its stored command: element (arm `i`, step `n`) at
-/// `i * arm_stride + n * step_stride` (keep in sync with `Chunk` in `shaders/common.wgsl`).
+/// One chunk's size and the layout of its stored command: the `vec4<f32>` of arm `i` holding
+/// steps `2p` and `2p + 1` at `i * arm_stride + p * pair_stride` (keep in sync with `Chunk` in
+/// `shaders/common.wgsl`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
 pub struct GpuChunk {
     pub n_arms: u32,
     pub arm_stride: u32,
-    pub step_stride: u32,
+    pub pair_stride: u32,
     /// Invocations: `n_arms`, or `n_arms.div_ceil(2)` with two arms per invocation (`PAIR`;
     /// invocation `g` runs arms `g` and `g + lanes`).
     pub lanes: u32,
@@ -225,16 +226,27 @@ pub enum CommandLayout {
     StepMajor,
 }
 
+/// Elements of the stored command per arm: each `vec4<f32>` holds two control steps
+/// (`stored` in `shaders/rollout.wgsl`).
+pub fn command_pairs(steps: u32) -> u32 {
+    steps.div_ceil(2)
+}
+
+/// Bytes of stored command per arm (16 per pair of steps).
+pub fn command_bytes_per_arm(steps: u32) -> u64 {
+    command_pairs(steps) as u64 * 16
+}
+
 impl GpuChunk {
     pub fn new(n_arms: u32, steps: u32, layout: CommandLayout, arms_per_invocation: u32) -> Self {
-        let (arm_stride, step_stride) = match layout {
-            CommandLayout::ArmMajor => (steps, 1),
+        let (arm_stride, pair_stride) = match layout {
+            CommandLayout::ArmMajor => (command_pairs(steps), 1),
             CommandLayout::StepMajor => (1, n_arms),
         };
         GpuChunk {
             n_arms,
             arm_stride,
-            step_stride,
+            pair_stride,
             lanes: n_arms.div_ceil(arms_per_invocation),
         }
     }
