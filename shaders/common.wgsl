@@ -86,16 +86,17 @@ struct ArmState {
 }
 
 // SimParams of src/rollout.rs in f32; GpuSim on the host.
-// (The controller, the law and keep_rectify are pipeline constants: see rollout.wgsl.)
+// (The controller, the law, keep_rectify and the substeps are pipeline constants: see
+// rollout.wgsl.)
 struct Sim {
     dt: f32,
     tol: f32,
     bound: f32,
     noise_key: u32,
     steps: u32,
-    substeps: u32,
     tail_start: u32,
-    _pad: u32,
+    _pad0: u32,
+    _pad1: u32,
 }
 
 // The control steps [n0, n1) of one dispatch, of trial `trial`; GpuSegment on the host.

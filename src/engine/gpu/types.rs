@@ -161,7 +161,7 @@ pub struct GpuArmState {
 }
 
 /// `SimParams` in f32 (keep in sync with `Sim` in `shaders/common.wgsl`). The controller, the
-/// law and `keep_rectify` are pipeline constants instead (`PipelineKey`).
+/// law, `keep_rectify` and the substeps are pipeline constants instead (`PipelineKey`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
 pub struct GpuSim {
@@ -170,9 +170,9 @@ pub struct GpuSim {
     pub bound: f32,
     pub noise_key: u32,
     pub steps: u32,
-    pub substeps: u32,
     pub tail_start: u32,
-    pub _pad: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
 }
 
 impl From<&SimParams> for GpuSim {
@@ -183,9 +183,9 @@ impl From<&SimParams> for GpuSim {
             bound: s.bound as f32,
             noise_key: s.noise_key,
             steps: s.steps,
-            substeps: s.substeps,
             tail_start: s.tail_start,
-            _pad: 0,
+            _pad0: 0,
+            _pad1: 0,
         }
     }
 }
