@@ -35,7 +35,7 @@ fn gpu(test: &str) -> Option<MutexGuard<'static, GpuEngine>> {
             g.set_segment_steps(None);
             let layout = ilcsweep::engine::gpu::command_layout(g.info());
             g.set_command_layout(layout);
-            let per = ilcsweep::engine::gpu::default_arms_per_invocation(g.info());
+            let per = ilcsweep::engine::gpu::default_arms_per_invocation();
             g.set_arms_per_invocation(per);
             Some(g)
         }
@@ -74,6 +74,11 @@ fn both(g: &mut GpuEngine, sets: &[&str]) -> (Deviation, RunResult) {
     let cr = run(&mut CpuEngine::default(), &p);
     assert_eq!(gr.records.len() as u64, p.arms);
     (deviation(&gr, &cr), cr)
+}
+
+/// Every arm's trial outcomes, for bitwise comparisons of two GPU runs.
+fn outcomes(r: &RunResult) -> Vec<Vec<TrialOutcome>> {
+    r.records.iter().map(|a| a.outcomes.clone()).collect()
 }
 
 fn diverged(r: &RunResult) -> usize {
@@ -240,9 +245,6 @@ fn results_do_not_depend_on_chunk_segment_layout_or_pairing() {
         "plant.mismatch=0.1",
     ]);
     let reference = run(&mut *g, &p);
-    let outcomes = |r: &RunResult| -> Vec<Vec<TrialOutcome>> {
-        r.records.iter().map(|a| a.outcomes.clone()).collect()
-    };
     let want = outcomes(&reference);
     for chunk in [1000, 64, 10, 1] {
         g.set_chunk_arms(Some(chunk));
@@ -284,10 +286,7 @@ fn odd_step_counts_agree_and_do_not_depend_on_segments() {
     };
     // S = 999 (and 3 below): t_end / dt is whole but odd.
     let sets = ["sim.arms=5", "sim.trials=3", "sim.t_end=0.999"];
-    let want = assert_agree(&mut g, "S = 999", &sets);
-    let outcomes = |r: &RunResult| -> Vec<Vec<TrialOutcome>> {
-        r.records.iter().map(|a| a.outcomes.clone()).collect()
-    };
+    assert_agree(&mut g, "S = 999", &sets);
     let gpu_want = outcomes(&run(&mut *g, &plan(&sets)));
     for seg in [2, 6, 998] {
         g.set_segment_steps(Some(seg));
@@ -298,7 +297,6 @@ fn odd_step_counts_agree_and_do_not_depend_on_segments() {
         );
     }
     g.set_segment_steps(None);
-    assert_eq!(want.records.len(), 5);
     assert_agree(
         &mut g,
         "S = 3",

@@ -345,7 +345,7 @@ impl GpuEngine {
         }
         let limits = device.limits();
         let cmd_layout = command_layout(&info);
-        let arms_per_invocation = default_arms_per_invocation(&info);
+        let arms_per_invocation = default_arms_per_invocation();
         let mut eng = GpuEngine {
             device,
             queue,
@@ -756,12 +756,12 @@ pub fn command_layout(info: &wgpu::AdapterInfo) -> CommandLayout {
     }
 }
 
-/// Arms per invocation for an adapter: one. Two arms in lockstep (`PAIR`) gave the compiler two
+/// Arms per invocation, on any adapter: one. Two arms in lockstep (`PAIR`) gave the compiler two
 /// independent dependency chains and paid on lavapipe while the RK4 substep loop had a runtime
 /// trip count; with it a pipeline constant, one arm per invocation is as fast or faster there
 /// (+1 % to +18 % measured, docs/gpu.md) and a GPU keeps more invocations in flight. Override with
 /// `ILCSWEEP_GPU_ARMS_PER_INVOCATION=1|2`.
-pub fn default_arms_per_invocation(_info: &wgpu::AdapterInfo) -> u32 {
+pub fn default_arms_per_invocation() -> u32 {
     match std::env::var("ILCSWEEP_GPU_ARMS_PER_INVOCATION").as_deref() {
         Ok("2") => 2,
         _ => 1,
