@@ -184,3 +184,49 @@ fn check_passes_on_a_stable_config_and_fails_on_an_unstable_one() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("beyond tolerance"), "{err}");
 }
+
+/// Lines of stderr that start with `error:` (what libwayland, reached through Mesa's
+/// device-select layer, printed when `XDG_RUNTIME_DIR` is unset).
+fn error_lines(stderr: &[u8]) -> Vec<String> {
+    String::from_utf8_lossy(stderr)
+        .lines()
+        .filter(|l| l.trim_start().starts_with("error:"))
+        .map(str::to_string)
+        .collect()
+}
+
+#[test]
+fn no_error_lines_without_xdg_runtime_dir() {
+    let dir = tempfile::tempdir().unwrap();
+    // `devices` probes every adapter; `run` opens the GPU engine when there is one, else falls
+    // back to the CPU. Neither may print an `error:` line on success, in a shell without
+    // XDG_RUNTIME_DIR (a container, `ssh host cmd`, cron, a Slurm batch step).
+    let out = bin()
+        .env_remove("XDG_RUNTIME_DIR")
+        .arg("devices")
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert_eq!(error_lines(&out.stderr), Vec::<String>::new());
+    let backend = if have_gpu() { "gpu" } else { "auto" };
+    let out = bin()
+        .env_remove("XDG_RUNTIME_DIR")
+        .args(["run", "--arms", "4", "--trials", "1"])
+        .args([
+            "--set",
+            "sim.t_end=0.2",
+            "-q",
+            "--backend",
+            backend,
+            "--out",
+        ])
+        .arg(dir.path().join("r"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(error_lines(&out.stderr), Vec::<String>::new());
+}

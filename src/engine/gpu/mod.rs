@@ -93,12 +93,36 @@ pub enum GpuError {
 }
 
 /// A wgpu instance on the backends of `WGPU_BACKEND` (default: Vulkan, Metal, DX12).
+///
+/// Before the first instance of the process, this turns off Mesa's implicit Vulkan layer
+/// `VK_LAYER_MESA_device_select` (by its own switch, `NODEVICE_SELECT=1`) unless the user
+/// steers it (`NODEVICE_SELECT`, `MESA_VK_DEVICE_SELECT` or `DRI_PRIME` set). The layer only
+/// reorders adapters, which [`choose_adapter`] ranks itself, but to find "the default GPU" it
+/// connects to a Wayland display, and libwayland prints `error: XDG_RUNTIME_DIR is invalid or
+/// not set in the environment.` to stderr whenever that variable is unset (containers, ssh,
+/// cron, Slurm batch steps). See docs/gpu.md, "Adapter probing".
 pub fn instance() -> wgpu::Instance {
+    quiet_device_select();
     let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
     if std::env::var_os("WGPU_BACKEND").is_none() {
         desc.backends = wgpu::Backends::PRIMARY;
     }
     wgpu::Instance::new(desc)
+}
+
+/// Sets `NODEVICE_SELECT=1` once per process, before the Vulkan loader first reads the
+/// environment (see [`instance`]). It runs under a `Once`, so no other thread of ours is inside
+/// the loader while the environment changes.
+fn quiet_device_select() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let steered = ["NODEVICE_SELECT", "MESA_VK_DEVICE_SELECT", "DRI_PRIME"]
+            .iter()
+            .any(|k| std::env::var_os(k).is_some());
+        if !steered {
+            std::env::set_var("NODEVICE_SELECT", "1");
+        }
+    });
 }
 
 /// Every adapter the instance sees.
