@@ -4,10 +4,11 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 
-use ilcsweep::config;
-use ilcsweep::engine::{cpu::CpuEngine, Engine};
-use ilcsweep::plan::Plan;
-use ilcsweep::progress::Progress;
+use ilcsweep::engine::cpu::CpuEngine;
+use ilcsweep::engine::progress::Progress;
+use ilcsweep::engine::Engine;
+use ilcsweep::setup::config;
+use ilcsweep::setup::plan::Plan;
 
 fn paper_plan(arms: u64) -> Plan {
     // The paper preset as it is (10 trials per arm, 10,000 steps per trial).

@@ -4,9 +4,9 @@
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 
 use ilcsweep::engine::gpu::GpuEngine;
+use ilcsweep::engine::progress::Progress;
 use ilcsweep::engine::Engine;
-use ilcsweep::plan::Plan;
-use ilcsweep::progress::Progress;
+use ilcsweep::setup::plan::Plan;
 
 fn bench(c: &mut Criterion) {
     let Ok(mut gpu) = GpuEngine::new(None, false) else {
@@ -17,7 +17,7 @@ fn bench(c: &mut Criterion) {
     g.sample_size(10);
     for arms in [1024u64, 16_384] {
         let sets = vec![format!("sim.arms={arms}"), "sim.trials=1".to_string()];
-        let (cfg, _) = ilcsweep::config::load(None, "paper", &sets).unwrap();
+        let (cfg, _) = ilcsweep::setup::config::load(None, "paper", &sets).unwrap();
         let plan = Plan::new(cfg).unwrap();
         let jobs: Vec<_> = (0..arms).map(|i| plan.job(i)).collect();
         g.throughput(Throughput::Elements(arms * plan.sim.steps as u64));

@@ -1,10 +1,11 @@
 //! The CPU engine as a library: chunking does not change results; f32 follows f64.
 
-use ilcsweep::config;
-use ilcsweep::engine::cpu::{CpuEngine, Precision};
-use ilcsweep::plan::Plan;
-use ilcsweep::progress::Progress;
-use ilcsweep::runner::run_plan;
+use ilcsweep::engine::cpu::CpuEngine;
+use ilcsweep::engine::cpu::Precision;
+use ilcsweep::engine::progress::Progress;
+use ilcsweep::setup::config;
+use ilcsweep::setup::plan::Plan;
+use ilcsweep::study::runner::run_plan;
 
 fn plan(sets: &[&str]) -> Plan {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();

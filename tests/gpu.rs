@@ -4,16 +4,18 @@
 
 use std::sync::{Mutex, MutexGuard, OnceLock};
 
-use ilcsweep::config;
 use ilcsweep::engine::compare::Deviation;
 use ilcsweep::engine::cpu::CpuEngine;
 use ilcsweep::engine::gpu::types::{command_bytes_per_arm, CommandLayout};
 use ilcsweep::engine::gpu::GpuEngine;
-use ilcsweep::engine::{self, Engine};
-use ilcsweep::plan::Plan;
-use ilcsweep::progress::Progress;
-use ilcsweep::rollout::TrialOutcome;
-use ilcsweep::runner::{self, RunResult};
+use ilcsweep::engine::progress::Progress;
+use ilcsweep::engine::Engine;
+use ilcsweep::physics::rollout::TrialOutcome;
+use ilcsweep::setup::config;
+use ilcsweep::setup::plan::Plan;
+use ilcsweep::study::runner;
+use ilcsweep::study::runner::RunResult;
+use ilcsweep::study::verify;
 
 /// The one GPU engine of this test binary (tests take turns on it), or `None` when there is no
 /// adapter and `ILCSWEEP_REQUIRE_GPU` is not set.
@@ -331,7 +333,7 @@ fn stored_command_larger_than_one_binding() {
     }
     let r = run(&mut *g, &p);
     assert_eq!(r.records.len(), 2000);
-    let v = engine::verify_sample(&*g, &p, &r, 6).expect("verify");
+    let v = verify::verify_sample(&*g, &p, &r, 6).expect("verify");
     assert_eq!(v["arms"], 6, "{v}");
     assert_eq!(v["within_tolerance"], true, "{v}");
     // The arms of the last chunk ran too (not left at zero).
@@ -341,9 +343,9 @@ fn stored_command_larger_than_one_binding() {
 
 #[test]
 fn verify_sample_reports_and_picks_spread_arms() {
-    assert_eq!(engine::sample_arms(100, 5), vec![0, 24, 49, 74, 99]);
-    assert_eq!(engine::sample_arms(3, 8), vec![0, 1, 2]);
-    assert!(engine::sample_arms(10, 0).is_empty());
+    assert_eq!(verify::sample_arms(100, 5), vec![0, 24, 49, 74, 99]);
+    assert_eq!(verify::sample_arms(3, 8), vec![0, 1, 2]);
+    assert!(verify::sample_arms(10, 0).is_empty());
     let Some(g) = gpu("verify_sample_reports_and_picks_spread_arms") else {
         return;
     };
@@ -351,7 +353,7 @@ fn verify_sample_reports_and_picks_spread_arms() {
     let p = plan(&["sim.arms=20", "sim.trials=2", "sim.t_end=1"]);
     let mut g = gpu("verify").unwrap();
     let r = run(&mut *g, &p);
-    let v = engine::verify_sample(&*g, &p, &r, 4).unwrap();
+    let v = verify::verify_sample(&*g, &p, &r, 4).unwrap();
     assert_eq!(v["sampled_arms"], serde_json::json!([0, 6, 12, 19]));
     assert_eq!(v["within_tolerance"], true, "{v}");
     assert!(v["max_abs"]["sup1"].as_f64().unwrap() < 1e-3, "{v}");

@@ -5,12 +5,19 @@ use approx::assert_relative_eq;
 use nalgebra::{Matrix2, Vector2, Vector4};
 use proptest::prelude::*;
 
-use ilcsweep::control::u_model_torque;
-use ilcsweep::law::{rectify_phi, rectify_window, rectifying_vector, Rectify, Reference};
-use ilcsweep::model::*;
-use ilcsweep::real::fast_sincos;
-use ilcsweep::rollout::{control_step, rk4_step};
-use ilcsweep::trajectory::{desired, Disturbance, Trajectory};
+use ilcsweep::physics::control::u_model_torque;
+use ilcsweep::physics::law::rectify_phi;
+use ilcsweep::physics::law::rectify_window;
+use ilcsweep::physics::law::rectifying_vector;
+use ilcsweep::physics::law::Rectify;
+use ilcsweep::physics::law::Reference;
+use ilcsweep::physics::model::*;
+use ilcsweep::physics::real::fast_sincos;
+use ilcsweep::physics::rollout::control_step;
+use ilcsweep::physics::rollout::rk4_step;
+use ilcsweep::physics::trajectory::desired;
+use ilcsweep::physics::trajectory::Disturbance;
+use ilcsweep::physics::trajectory::Trajectory;
 
 const P: ArmParams<f64> = ArmParams::PAPER;
 
@@ -236,7 +243,7 @@ fn rectifying_pulse_has_unit_area_and_vanishes_after_window() {
 
 #[test]
 fn rectifying_vector_readings() {
-    use ilcsweep::control::ControllerKind::{Direct, UModel};
+    use ilcsweep::physics::control::ControllerKind::{Direct, UModel};
     let traj = Trajectory {
         amplitude: Vector2::new(1.0, 1.0),
         omega: Vector2::new(3.0, 3.0),
@@ -276,7 +283,7 @@ fn rectifying_vector_readings() {
 
 #[test]
 fn learning_law_step_semantics() {
-    use ilcsweep::law::LawKind::{Current, Previous};
+    use ilcsweep::physics::law::LawKind::{Current, Previous};
     let prev = Vector2::new(1.0, 2.0);
     let learn = Vector2::new(10.0, 20.0);
     let rect = Vector2::new(100.0, 200.0);

@@ -25,9 +25,12 @@ use wgpu::util::DeviceExt;
 
 use self::types::*;
 use super::{ArmOutcomes, Engine};
-use crate::plan::ArmJob;
-use crate::progress::Progress;
-use crate::rollout::{metric_finish, MetricAcc, SimParams, TrialOutcome};
+use crate::engine::progress::Progress;
+use crate::physics::rollout::metric_finish;
+use crate::physics::rollout::MetricAcc;
+use crate::physics::rollout::SimParams;
+use crate::physics::rollout::TrialOutcome;
+use crate::setup::plan::ArmJob;
 
 /// The WGSL of the engine: the shared file, then the entry point.
 pub const SHADER_COMMON: &str = include_str!("../../../shaders/common.wgsl");
@@ -794,7 +797,7 @@ pub fn default_arms_per_invocation() -> u32 {
 
 /// The metrics of a finished trial from the read-back state (the CPU's `metric_finish`, fed
 /// the shader's f32 accumulators).
-pub fn finish(s: &GpuArmState, sim: &SimParams) -> crate::rollout::TrialMetrics {
+pub fn finish(s: &GpuArmState, sim: &SimParams) -> crate::physics::rollout::TrialMetrics {
     let v = |a: [f32; 2]| nalgebra::Vector2::new(a[0], a[1]);
     let acc = MetricAcc::<f32> {
         sup: v(s.sup),

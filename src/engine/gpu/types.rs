@@ -5,8 +5,10 @@
 
 use bytemuck::{Pod, Zeroable};
 
-use crate::model::ArmParams;
-use crate::rollout::{ArmSetup, SimParams, TrialInput};
+use crate::physics::model::ArmParams;
+use crate::physics::rollout::ArmSetup;
+use crate::physics::rollout::SimParams;
+use crate::physics::rollout::TrialInput;
 
 /// Invocations per workgroup (keep in sync with `WORKGROUP_SIZE` in `shaders/common.wgsl`).
 pub const WORKGROUP_SIZE: u32 = 64;

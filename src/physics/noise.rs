@@ -4,7 +4,7 @@
 //!
 //! Twins in `shaders/common.wgsl`: `pcg_hash`, `noise_hash`, `gauss_from_hash`.
 
-use crate::real::Real;
+use crate::physics::real::Real;
 
 /// PCG-RXS-M-XS 32-bit output permutation (Jarzynski & Olano, "Hash Functions for GPU
 /// Rendering", JCGT 2020).

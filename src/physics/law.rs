@@ -14,9 +14,11 @@
 use nalgebra::{Vector2, Vector4};
 use serde::{Deserialize, Serialize};
 
-use crate::control::ControllerKind;
-use crate::model::{mass_matrix, trig, ArmParams};
-use crate::real::Real;
+use crate::physics::control::ControllerKind;
+use crate::physics::model::mass_matrix;
+use crate::physics::model::trig;
+use crate::physics::model::ArmParams;
+use crate::physics::real::Real;
 
 /// Whose error the learning term uses (MODEL.md §3 a).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

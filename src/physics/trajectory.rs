@@ -5,7 +5,7 @@
 
 use nalgebra::Vector2;
 
-use crate::real::Real;
+use crate::physics::real::Real;
 
 /// Per joint `y_d(t) = offset + amplitude · sin(omega · t + phase)`.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -5,12 +5,22 @@
 
 use nalgebra::{Vector2, Vector4};
 
-use crate::control::{control_torque, ControllerKind};
-use crate::law::{rectify_phi, LawKind};
-use crate::model::{state_derivative, state_trig, trig, ArmParams, Trig};
-use crate::noise::{gauss_from_hash, noise_hash};
-use crate::real::Real;
-use crate::trajectory::{desired, disturbance, Disturbance, Trajectory};
+use crate::physics::control::control_torque;
+use crate::physics::control::ControllerKind;
+use crate::physics::law::rectify_phi;
+use crate::physics::law::LawKind;
+use crate::physics::model::state_derivative;
+use crate::physics::model::state_trig;
+use crate::physics::model::trig;
+use crate::physics::model::ArmParams;
+use crate::physics::model::Trig;
+use crate::physics::noise::gauss_from_hash;
+use crate::physics::noise::noise_hash;
+use crate::physics::real::Real;
+use crate::physics::trajectory::desired;
+use crate::physics::trajectory::disturbance;
+use crate::physics::trajectory::Disturbance;
+use crate::physics::trajectory::Trajectory;
 
 /// Everything numeric that may differ from arm to arm (a sweep's grid point, a Monte Carlo
 /// sample's perturbed plant).
@@ -400,4 +410,16 @@ pub fn control_step<T: Real>(
             (v, prev + kept + learn)
         }
     }
+}
+
+/// Metric columns of trials.csv, in order.
+pub const METRIC_NAMES: [&str; 9] = [
+    "sup1", "sup2", "rms1", "rms2", "tail1", "tail2", "end1", "end2", "t_track",
+];
+
+/// The metric values in the order of [`METRIC_NAMES`].
+pub fn metric_values(m: &TrialMetrics) -> [f64; 9] {
+    [
+        m.sup[0], m.sup[1], m.rms[0], m.rms[1], m.tail[0], m.tail[1], m.end[0], m.end[1], m.t_track,
+    ]
 }

@@ -1,56 +1,16 @@
-//! Output files: `trials.csv` (one row per arm and trial), `summary.json` (per-trial
-//! statistics over arms), `manifest.json` (what was run, by what, how fast), `trace.csv`.
-//! Files are written whole to a temporary name and renamed into place, so an error never
-//! leaves a half-written file.
+//! The files of `run`: `trials.csv` (one row per arm and trial), `summary.json` (per-trial
+//! statistics over arms) and the parts of `manifest.json` every command shares.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use serde_json::{json, Value};
 
-use crate::rollout::{TrialMetrics, TrialOutcome};
-use crate::runner::ArmRecord;
-use crate::stats::Summary;
-
-/// Metric columns of trials.csv, in order.
-pub const METRIC_NAMES: [&str; 9] = [
-    "sup1", "sup2", "rms1", "rms2", "tail1", "tail2", "end1", "end2", "t_track",
-];
-
-/// The metric values in the order of [`METRIC_NAMES`].
-pub fn metric_values(m: &TrialMetrics) -> [f64; 9] {
-    [
-        m.sup[0], m.sup[1], m.rms[0], m.rms[1], m.tail[0], m.tail[1], m.end[0], m.end[1], m.t_track,
-    ]
-}
-
-/// Writes `bytes` to `path` atomically (temporary file, then rename).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let tmp: PathBuf = {
-        let mut s = path.as_os_str().to_owned();
-        s.push(".partial");
-        s.into()
-    };
-    let mut f =
-        std::fs::File::create(&tmp).with_context(|| format!("cannot write {}", tmp.display()))?;
-    f.write_all(bytes)
-        .and_then(|_| f.sync_all())
-        .with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(())
-}
-
-/// Creates the output directory (and its parents).
-pub fn prepare_dir(dir: &Path) -> anyhow::Result<()> {
-    std::fs::create_dir_all(dir)
-        .with_context(|| format!("--out {}: cannot create directory", dir.display()))
-}
-
-/// Formats a float for CSV: shortest round-trip representation.
-pub fn fmt_f(x: f64) -> String {
-    format!("{x}")
-}
+use crate::output::files::fmt_f;
+use crate::physics::rollout::metric_values;
+use crate::physics::rollout::TrialOutcome;
+use crate::physics::rollout::METRIC_NAMES;
+use crate::stats::trial::TrialStats;
+use crate::study::runner::ArmRecord;
 
 /// The header of trials.csv (with a leading `point` column for sweeps).
 pub fn trials_header(with_point: bool) -> Vec<String> {
@@ -107,47 +67,6 @@ pub fn trials_csv(records: &[ArmRecord]) -> anyhow::Result<Vec<u8>> {
     Ok(w.into_inner()?)
 }
 
-/// The per-trial statistics of a set of arms.
-#[derive(Clone, Debug)]
-pub struct TrialStats {
-    pub trial: usize,
-    pub arms: usize,
-    pub diverged: usize,
-    /// One summary per metric of [`METRIC_NAMES`], over the non-diverged arms.
-    pub metrics: Vec<Summary>,
-}
-
-/// Statistics per trial over `records`.
-pub fn trial_stats<'a>(
-    records: impl IntoIterator<Item = &'a ArmRecord> + Clone,
-    trials: usize,
-) -> Vec<TrialStats> {
-    (0..trials)
-        .map(|j| {
-            let mut cols: Vec<Vec<f64>> = vec![Vec::new(); METRIC_NAMES.len()];
-            let mut arms = 0;
-            let mut diverged = 0;
-            for r in records.clone() {
-                arms += 1;
-                match r.outcomes[j].metrics() {
-                    Some(m) => {
-                        for (c, v) in cols.iter_mut().zip(metric_values(m)) {
-                            c.push(v);
-                        }
-                    }
-                    None => diverged += 1,
-                }
-            }
-            TrialStats {
-                trial: j,
-                arms,
-                diverged,
-                metrics: cols.iter().map(|c| Summary::of(c)).collect(),
-            }
-        })
-        .collect()
-}
-
 /// summary.json of a run.
 pub fn summary_json(stats: &[TrialStats]) -> Value {
     let trials: Vec<Value> = stats
@@ -176,16 +95,12 @@ pub fn summary_json(stats: &[TrialStats]) -> Value {
     })
 }
 
-/// Writes a JSON value pretty-printed, atomically.
-pub fn write_json(path: &Path, v: &Value) -> anyhow::Result<()> {
-    let mut s = serde_json::to_string_pretty(v)?;
-    s.push('\n');
-    write_atomic(path, s.as_bytes())
-}
-
 /// The parts of manifest.json every command shares: tool, version, seed, resolved config and
 /// the plan's checks.
-pub fn manifest_base(plan: &crate::plan::Plan, command: &str) -> serde_json::Map<String, Value> {
+pub fn manifest_base(
+    plan: &crate::setup::plan::Plan,
+    command: &str,
+) -> serde_json::Map<String, Value> {
     let mut m = serde_json::Map::new();
     m.insert("tool".into(), json!("ilcsweep"));
     m.insert("version".into(), json!(env!("CARGO_PKG_VERSION")));

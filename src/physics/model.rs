@@ -8,7 +8,7 @@
 
 use nalgebra::{Matrix2, Vector2, Vector4};
 
-use crate::real::Real;
+use crate::physics::real::Real;
 
 /// Physical parameters of the arm (eq. 33 by default). SI units throughout.
 #[derive(Clone, Copy, Debug, PartialEq)]

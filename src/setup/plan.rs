@@ -8,13 +8,28 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::Serialize;
 
-use crate::config::{as_printed_error, ArmModel, Config, ConfigError, InitKind};
-use crate::control::ControllerKind;
-use crate::law::{rectify_window, rectifying_vector, LawKind, Reference};
-use crate::model::{mass_matrix, max_inv_mass_eig, min_det_mass, trig, ArmParams};
-use crate::noise::noise_key;
-use crate::rollout::{ArmSetup, SimParams, TrialInput};
-use crate::trajectory::{desired_state0, Disturbance, Trajectory};
+use crate::physics::control::ControllerKind;
+use crate::physics::law::rectify_window;
+use crate::physics::law::rectifying_vector;
+use crate::physics::law::LawKind;
+use crate::physics::law::Reference;
+use crate::physics::model::mass_matrix;
+use crate::physics::model::max_inv_mass_eig;
+use crate::physics::model::min_det_mass;
+use crate::physics::model::trig;
+use crate::physics::model::ArmParams;
+use crate::physics::noise::noise_key;
+use crate::physics::rollout::ArmSetup;
+use crate::physics::rollout::SimParams;
+use crate::physics::rollout::TrialInput;
+use crate::physics::trajectory::desired_state0;
+use crate::physics::trajectory::Disturbance;
+use crate::physics::trajectory::Trajectory;
+use crate::setup::config::as_printed_error;
+use crate::setup::config::ArmModel;
+use crate::setup::config::Config;
+use crate::setup::config::ConfigError;
+use crate::setup::config::InitKind;
 
 /// RK4's stability bound on the negative real axis: |λ h| < 2.785.
 pub const RK4_REAL_BOUND: f64 = 2.785_293_563_405_282;

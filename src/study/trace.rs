@@ -3,8 +3,11 @@
 use nalgebra::{Vector2, Vector4};
 
 use crate::engine::cpu::cast_input;
-use crate::plan::Plan;
-use crate::rollout::{desired_table, rollout_trial, TraceRow, TrialOutcome};
+use crate::physics::rollout::desired_table;
+use crate::physics::rollout::rollout_trial;
+use crate::physics::rollout::TraceRow;
+use crate::physics::rollout::TrialOutcome;
+use crate::setup::plan::Plan;
 
 /// One recorded sample of a trace.
 #[derive(Clone, Copy, Debug)]

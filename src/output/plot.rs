@@ -11,7 +11,7 @@ use plotters::coord::ranged1d::SegmentValue;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
-use crate::output::write_atomic;
+use crate::output::files::write_atomic;
 
 /// Colours of successive series (Tableau 10).
 pub const PALETTE: [RGBColor; 10] = [

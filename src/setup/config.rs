@@ -8,9 +8,12 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::control::ControllerKind;
-use crate::law::{LawKind, Rectify, Reference};
-use crate::model::{mass_matrix_as_printed, ArmParams};
+use crate::physics::control::ControllerKind;
+use crate::physics::law::LawKind;
+use crate::physics::law::Rectify;
+use crate::physics::law::Reference;
+use crate::physics::model::mass_matrix_as_printed;
+use crate::physics::model::ArmParams;
 
 /// The whole configuration, as written in TOML. Defaults are the paper's setup (`--preset paper`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -1,0 +1,98 @@
+//! `ilcsweep reproduce`: runs the paper's cases, verifies GPU cases against the f64 reference,
+//! judges the claims and writes `results/paper/`.
+
+use std::path::Path;
+
+use serde_json::json;
+
+use crate::output::paper::paper_facts;
+use crate::output::paper::write_all;
+use crate::physics::law::LawKind;
+use crate::study::cases::all_cases;
+use crate::study::cases::run_cases;
+use crate::study::cases::Case;
+use crate::study::cases::Reading;
+use crate::study::cases::Variant;
+use crate::study::cases::TRIALS;
+
+/// `ilcsweep reproduce`.
+pub fn cmd_reproduce(
+    out: &Path,
+    arms: u64,
+    seed: u64,
+    literal_only: bool,
+    eargs: &crate::cli::EngineArgs,
+) -> anyhow::Result<()> {
+    if arms == 0 {
+        anyhow::bail!("--arms 0: need at least one arm per case");
+    }
+    let (mut engine, note) = crate::cli::select_engine(eargs)?;
+    if let Some(n) = &note {
+        eprintln!("{n}");
+    }
+    let cases: Vec<Case> = all_cases()
+        .into_iter()
+        .filter(|c| {
+            !literal_only
+                || c.dt.is_none()
+                    && (c.reading == Reading::LITERAL
+                        || c.variant == Variant::NoRectify && c.reading.law == LawKind::Current)
+        })
+        .collect();
+    let t0 = std::time::Instant::now();
+    let results = run_cases(
+        engine.as_mut(),
+        cases,
+        arms,
+        seed,
+        eargs.quiet,
+        eargs.verify,
+    )?;
+    let beyond: Vec<String> = results
+        .iter()
+        .filter(|r| !r.verify.1)
+        .map(|r| r.case.id())
+        .collect();
+    if !beyond.is_empty() {
+        eprintln!(
+            "warning: in {} of {} cases the GPU's verify sample differs from the f64 CPU reference beyond tolerance \
+             (f32 rounding amplified in ill-conditioned cases; manifest.json has the deviations): {}",
+            beyond.len(),
+            results.len(),
+            beyond.join(", ")
+        );
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    let eps = results[0].plan.config.metrics.epsilon;
+    let meta = json!({
+        "tool": "ilcsweep",
+        "version": env!("CARGO_PKG_VERSION"),
+        "command": "reproduce",
+        "argv": std::env::args().collect::<Vec<_>>(),
+        "seed": seed,
+        "arms_per_case": arms,
+        "trials": TRIALS,
+        "backend": engine.backend(),
+        "engine": engine.describe(),
+        "backend_note": note,
+        "wall_s": wall,
+        "cases": results.iter().map(|r| r.case.id()).collect::<Vec<_>>(),
+        "verify": results.iter().map(|r| (r.case.id(), r.verify.0.clone())).collect::<serde_json::Map<_, _>>(),
+        "verify_beyond_tolerance": beyond,
+        "paper": paper_facts()?,
+    });
+    let rows = write_all(out, &results, eps, meta)?;
+    for r in rows.iter().filter(|r| r.reading == Reading::LITERAL.id()) {
+        println!(
+            "claim {} vs {}: {}\n    {}",
+            r.claim, r.comparison, r.verdict, r.measured
+        );
+    }
+    println!(
+        "{} cases × {arms} arms in {wall:.1} s on {}; wrote {}",
+        results.len(),
+        engine.describe(),
+        out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,95 @@
+//! `ilcsweep run`: a Monte Carlo run of one configuration.
+
+use std::path::Path;
+use std::time::Instant;
+
+use serde_json::json;
+
+
+use crate::cli::select_engine;
+use crate::cli::ConfigArgs;
+use crate::cli::EngineArgs;
+use crate::engine::progress::Progress;
+use crate::output::files;
+use crate::output::run;
+use crate::stats::trial;
+use crate::study::runner;
+use crate::study::verify;
+
+pub fn cmd_run(
+    cfg: &ConfigArgs,
+    arms: Option<u64>,
+    eargs: &EngineArgs,
+    out: &Path,
+) -> anyhow::Result<()> {
+    let extra: Vec<String> = arms.map(|a| format!("sim.arms={a}")).into_iter().collect();
+    let plan = cfg.plan(&extra)?;
+    for w in &plan.warnings {
+        eprintln!("warning: {w}");
+    }
+    let (mut eng, note) = select_engine(eargs)?;
+    if let Some(n) = &note {
+        eprintln!("{n}");
+    }
+    let total = plan.arms * plan.trials as u64 * plan.sim.steps as u64;
+    let progress = Progress::new(total, !eargs.quiet, "run");
+    let t0 = Instant::now();
+    let result = runner::run_plan(eng.as_mut(), &plan, runner::DEFAULT_CHUNK, &progress)?;
+    progress.finish();
+    let verify = verify::verify_sample(eng.as_ref(), &plan, &result, eargs.verify)?;
+    let wall = t0.elapsed().as_secs_f64();
+    let note = eng.note().or(note);
+
+    let stats = trial::trial_stats(&result.records, plan.trials as usize);
+    let trials_csv = run::trials_csv(&result.records)?;
+    let mut man = run::manifest_base(&plan, "run");
+    man.insert("backend".into(), json!(eng.backend()));
+    man.insert("engine".into(), json!(eng.describe()));
+    man.insert("backend_note".into(), json!(note));
+    man.insert("adapter".into(), json!(eng.adapter_info()));
+    man.insert(
+        "timings".into(),
+        json!({
+            "wall_s": wall,
+            "engine_s": result.engine_seconds,
+            "arm_steps": result.arm_steps,
+            "arm_steps_per_s": result.arm_steps as f64 / result.engine_seconds.max(1e-12),
+        }),
+    );
+    man.insert("verify".into(), verify);
+    files::prepare_dir(out)?;
+    files::write_atomic(&out.join("trials.csv"), &trials_csv)?;
+    files::write_json(&out.join("summary.json"), &run::summary_json(&stats))?;
+    files::write_json(&out.join("manifest.json"), &serde_json::Value::Object(man))?;
+    print_run_table(&stats);
+    println!(
+        "{} arms × {} trials × {} steps on {} in {:.2} s ({:.3e} arm-steps/s); wrote {}",
+        plan.arms,
+        plan.trials,
+        plan.sim.steps,
+        eng.describe(),
+        result.engine_seconds,
+        result.arm_steps as f64 / result.engine_seconds.max(1e-12),
+        out.display()
+    );
+    Ok(())
+}
+
+/// Prints the per-trial table of a run: diverged share, tracking time and tail errors.
+pub fn print_run_table(stats: &[trial::TrialStats]) {
+    let f = |v: Option<f64>, p: usize| v.map_or("-".to_string(), |x| format!("{x:.p$}"));
+    println!("trial  diverged  t_track p50 [p5, p95] (s)   tail1 p50 (rad)  tail2 p50 (rad)");
+    for s in stats {
+        let t = &s.metrics[8];
+        println!(
+            "{:>5}  {:>7.1}%  {:>6} [{:>6}, {:>6}]        {:>10}       {:>10}",
+            s.trial,
+            100.0 * s.diverged as f64 / s.arms.max(1) as f64,
+            f(t.p50, 3),
+            f(t.p5, 3),
+            f(t.p95, 3),
+            s.metrics[4].p50.map_or("-".into(), |x| format!("{x:.2e}")),
+            s.metrics[5].p50.map_or("-".into(), |x| format!("{x:.2e}")),
+        );
+    }
+}

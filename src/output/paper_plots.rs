@@ -1,0 +1,246 @@
+//! The reproduction's figures (Figs. 3–8 under every reading, the readings compared, the control
+//! period's effect).
+
+use std::path::Path;
+
+use crate::physics::law::LawKind;
+use crate::stats::trial::t_track_values;
+use crate::study::cases::CaseResult;
+
+/// A per-trial band (p5, median, p95) of metric `metric`, trials counted from 1.
+fn band(r: &CaseResult, metric: usize, label: &str) -> crate::output::plot::Band {
+    let mut b = crate::output::figures::metric_band(label, &r.stats, metric);
+    b.x.iter_mut().for_each(|x| *x += 1.0);
+    b
+}
+
+/// The median of metric `metric` per trial, as a band without its p5-p95 range.
+fn median_line(r: &CaseResult, metric: usize, label: &str) -> crate::output::plot::Band {
+    let mut b = band(r, metric, label);
+    b.lo = vec![f64::NAN; b.x.len()];
+    b.hi = vec![f64::NAN; b.x.len()];
+    b
+}
+
+/// The x-axis label of per-trial plots.
+const TRIAL_AXIS: &str = "trial (1 = the first, from v = 0)";
+
+/// The plots of the literal reading; returns (title, file name) pairs for the report.
+pub fn write_plots(out: &Path, results: &[CaseResult]) -> anyhow::Result<Vec<(String, String)>> {
+    use crate::output::paper::dt_cases;
+    use crate::output::plot;
+    use crate::output::plot::BandPanel;
+    use crate::output::plot::HistSeries;
+    use crate::output::plot::Line;
+    use crate::output::plot::LinePanel;
+    use crate::stats::claims::typical_arm;
+    use crate::study::cases::typical_series;
+    use crate::study::cases::Reading;
+    use crate::study::cases::TRIAL_K10;
+    use crate::study::cases::TRIAL_K5;
+    let lit = Reading::LITERAL.id();
+    let find = |id: String| results.iter().find(|r| r.case.id() == id);
+    let mut plots = Vec::new();
+    let (Some(p), Some(f), Some(d)) = (
+        find(format!("proposed-{lit}")),
+        find(format!("fixed-{lit}")),
+        find(format!("direct-{lit}")),
+    ) else {
+        return Ok(plots);
+    };
+    let n = find("none-current".to_string());
+
+    // Figs. 3-4: the tail error per trial, with and without the U-model.
+    let panels: Vec<BandPanel> = (0..2)
+        .map(|j| BandPanel {
+            title: format!("joint {}", j + 1),
+            y_label: format!("sup |e{}| over the last 5 s (rad)", j + 1),
+            bands: vec![
+                band(p, 4 + j, "with U-model"),
+                band(d, 4 + j, "without U-model (direct torque)"),
+            ],
+        })
+        .collect();
+    let file = "fig3-4_error_per_trial.svg";
+    plot::band_plot(
+        &out.join(file),
+        "Displacement error per trial (Figs. 3-4): median and p5-p95 over arms",
+        TRIAL_AXIS,
+        true,
+        &panels,
+    )?;
+    plots.push((
+        "Figs. 3-4: displacement error per trial, with and without the U-model".to_string(),
+        file.to_string(),
+    ));
+
+    // Figs. 5-8: tracking time per trial, proposed against the comparison laws.
+    let mut bands = vec![
+        band(p, 8, "proposed (shrinking window)"),
+        band(f, 8, "fixed window (a = 1)"),
+    ];
+    if let Some(n) = n {
+        bands.push(band(n, 8, "no rectifying term"));
+    }
+    let file = "fig5-8_tracking_time_per_trial.svg";
+    plot::band_plot(
+        &out.join(file),
+        "Tracking time t* per trial: median and p5-p95 over arms",
+        TRIAL_AXIS,
+        false,
+        &[BandPanel {
+            title: "t*: both joints within 0.01 rad from then on".into(),
+            y_label: "tracking time t* (s)".into(),
+            bands,
+        }],
+    )?;
+    plots.push((
+        "Figs. 5-8: tracking time per trial, proposed law against the comparison laws".to_string(),
+        file.to_string(),
+    ));
+
+    for (trial, tag) in [(TRIAL_K5, "5"), (TRIAL_K10, "10")] {
+        let mut series = vec![
+            HistSeries {
+                label: "proposed (shrinking window)".into(),
+                values: t_track_values(&p.records, trial),
+            },
+            HistSeries {
+                label: "fixed window (a = 1)".into(),
+                values: t_track_values(&f.records, trial),
+            },
+        ];
+        if let Some(n) = n {
+            series.push(HistSeries {
+                label: "no rectifying term".into(),
+                values: t_track_values(&n.records, trial),
+            });
+        }
+        let file = format!("fig5-8_tracking_time_trial{tag}.svg");
+        plot::histogram(
+            &out.join(&file),
+            &format!("Tracking time over arms in trial {tag}"),
+            "tracking time t* (s)",
+            &series,
+            40,
+        )?;
+        plots.push((format!("Tracking time over arms in trial {tag}"), file));
+
+        // The typical arm: median tracking time of the proposed law in trial 5.
+        if let Some(arm) = typical_arm(p, TRIAL_K5) {
+            let mut cases = vec![(p, "proposed"), (f, "fixed window")];
+            if let Some(n) = n {
+                cases.push((n, "no rectifying term"));
+            }
+            // The first 5 s, where the laws differ; every 10th sample.
+            let series: Vec<_> = cases
+                .iter()
+                .map(|(c, l)| {
+                    let mut s = typical_series(c, arm, &[trial], 10);
+                    s.retain(|r| r.2[0] <= 5.0);
+                    (*l, s)
+                })
+                .collect();
+            let panels: Vec<LinePanel> = (0..2)
+                .map(|j| {
+                    let mut lines: Vec<Line> = series
+                        .iter()
+                        .enumerate()
+                        .map(|(i, (l, s))| Line {
+                            label: format!("q{} {l}", j + 1),
+                            x: s.iter().map(|r| r.2[0]).collect(),
+                            y: s.iter().map(|r| r.2[1 + j]).collect(),
+                            dashed: false,
+                            colour: i + 1,
+                        })
+                        .collect();
+                    if let Some((_, s)) = series.first() {
+                        lines.insert(
+                            0,
+                            Line {
+                                label: format!("desired y{}d", j + 1),
+                                x: s.iter().map(|r| r.2[0]).collect(),
+                                y: s.iter().map(|r| r.2[3 + j]).collect(),
+                                dashed: true,
+                                colour: 0,
+                            },
+                        );
+                    }
+                    LinePanel {
+                        title: format!("joint {}", j + 1),
+                        x_label: "t (s)".into(),
+                        y_label: format!("q{} (rad)", j + 1),
+                        lines,
+                    }
+                })
+                .collect();
+            let file = format!("fig5-8_typical_arm_trial{tag}.svg");
+            plot::lines(
+                &out.join(&file),
+                &format!("Typical arm ({arm}) in trial {tag}: actual against desired"),
+                &panels,
+            )?;
+            plots.push((
+                format!("Typical arm in trial {tag} (the form of Figs. 5-8)"),
+                file,
+            ));
+        }
+    }
+    // The control period: median tracking time per trial of the literal cases at each period.
+    let cases = dt_cases(results);
+    if cases.iter().any(|r| r.case.dt.is_some()) {
+        let bands: Vec<_> = cases
+            .iter()
+            .map(|r| {
+                let label = format!("{} at {} ms", r.case.variant.id(), r.plan.sim.dt * 1e3);
+                median_line(r, 8, &label)
+            })
+            .collect();
+        let file = "control_period_tracking_time_per_trial.svg";
+        plot::band_plot(
+            &out.join(file),
+            "Tracking time per trial at each control period",
+            TRIAL_AXIS,
+            false,
+            &[BandPanel {
+                title: "median t* over arms, literal reading".into(),
+                y_label: "tracking time t* (s)".into(),
+                bands,
+            }],
+        )?;
+        plots.push((
+            "Tracking time per trial at each control period (the paper gives none)".to_string(),
+            file.to_string(),
+        ));
+    }
+
+    // The readings: the proposed law's median tracking time per trial under each reading.
+    let mut bands = Vec::new();
+    for reading in Reading::all()
+        .into_iter()
+        .filter(|r| r.law == LawKind::Current)
+    {
+        if let Some(r) = find(format!("proposed-{}", reading.id())) {
+            bands.push(median_line(r, 8, &reading.id()));
+        }
+    }
+    if bands.len() > 1 {
+        let file = "readings_tracking_time_per_trial.svg";
+        plot::band_plot(
+            &out.join(file),
+            "Proposed law under each reading: median t*",
+            TRIAL_AXIS,
+            false,
+            &[BandPanel {
+                title: "reading: law - reference of X - rectifying term kept or not".into(),
+                y_label: "tracking time t* (s)".into(),
+                bands,
+            }],
+        )?;
+        plots.push((
+            "The proposed law's tracking time under each reading of eq. 13-15".to_string(),
+            file.to_string(),
+        ));
+    }
+    Ok(plots)
+}

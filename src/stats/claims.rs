@@ -1,0 +1,218 @@
+//! The paper's claims judged on the cases' results: one [`ClaimRow`] per claim and reading, each
+//! with a plain verdict, and the statistics they rest on.
+
+use crate::physics::rollout::TrialOutcome;
+use crate::stats::convergence::iterations_to_converge;
+use crate::stats::summary::Summary;
+use crate::study::cases::kebab;
+use crate::study::cases::CaseResult;
+use crate::study::cases::Reading;
+use crate::study::cases::TRIAL_K10;
+use crate::study::cases::TRIAL_K5;
+
+/// The first trial whose tail errors are both below `eps` (`None`: never).
+pub fn first_below(outcomes: &[TrialOutcome], eps: f64) -> Option<usize> {
+    outcomes.iter().position(|o| {
+        o.metrics()
+            .is_some_and(|m| m.tail[0] < eps && m.tail[1] < eps)
+    })
+}
+
+/// Median of per-arm counts where `None` is +∞ (so the median is `None` when at least half never).
+pub fn median_count(v: &[Option<usize>]) -> Option<f64> {
+    let mut x: Vec<f64> = v
+        .iter()
+        .map(|c| c.map_or(f64::INFINITY, |c| c as f64))
+        .collect();
+    x.sort_by(f64::total_cmp);
+    let s = crate::stats::summary::percentile_sorted(&x, 50.0)?;
+    s.is_finite().then_some(s)
+}
+
+/// Tracking-time statistics at one trial, over the arms not diverged by then.
+pub fn t_track_at(r: &CaseResult, trial: usize) -> (Summary, f64) {
+    let s = &r.stats[trial];
+    (
+        s.metrics[8].clone(),
+        s.diverged as f64 / s.arms.max(1) as f64,
+    )
+}
+
+/// One row of the claims table.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ClaimRow {
+    pub claim: String,
+    pub reading: String,
+    pub comparison: String,
+    pub paper: String,
+    pub measured: String,
+    /// `reproduced`, `partly` or `not reproduced`.
+    pub verdict: String,
+    /// Why, when the verdict is not `reproduced`.
+    pub note: String,
+}
+
+pub fn fmt_s(s: &Summary) -> String {
+    match (s.p50, s.p5, s.p95) {
+        (Some(m), Some(a), Some(b)) => format!("{m:.2} s [{a:.2}, {b:.2}]"),
+        _ => "no arm left".into(),
+    }
+}
+
+fn fmt_iters(v: &[Option<usize>]) -> String {
+    let never = v.iter().filter(|c| c.is_none()).count() as f64 / v.len().max(1) as f64;
+    let med = median_count(v).map_or("never".to_string(), |m| format!("{m}"));
+    format!("median {med}, never {:.0}%", 100.0 * never)
+}
+
+/// The verdicts of every claim under every reading.
+pub fn claims(results: &[CaseResult], eps: f64) -> Vec<ClaimRow> {
+    let find = |id: &str| results.iter().find(|r| r.case.id() == id);
+    let mut rows = Vec::new();
+    for reading in Reading::all() {
+        let rid = reading.id();
+        let (Some(p), Some(f), Some(d)) = (
+            find(&format!("proposed-{rid}")),
+            find(&format!("fixed-{rid}")),
+            find(&format!("direct-{rid}")),
+        ) else {
+            continue;
+        };
+        let none = find(&format!("none-{}", kebab(&reading.law)));
+
+        // Claim 1: Figs. 3–4.
+        let iu: Vec<_> = p
+            .records
+            .iter()
+            .map(|r| iterations_to_converge(r, eps))
+            .collect();
+        let idr: Vec<_> = d
+            .records
+            .iter()
+            .map(|r| iterations_to_converge(r, eps))
+            .collect();
+        let fu: Vec<_> = p
+            .records
+            .iter()
+            .map(|r| first_below(&r.outcomes, eps))
+            .collect();
+        let fd: Vec<_> = d
+            .records
+            .iter()
+            .map(|r| first_below(&r.outcomes, eps))
+            .collect();
+        let u_stays = median_count(&iu).is_some_and(|m| m <= 1.0);
+        let u_once = median_count(&fu).is_some_and(|m| m <= 1.0);
+        let d_ok = median_count(&idr).is_some_and(|m| (2.0..=3.0).contains(&m));
+        rows.push(ClaimRow {
+            claim: "1 (Figs. 3-4)".into(),
+            reading: rid.clone(),
+            comparison: "direct torque, same law".into(),
+            paper: "U-model: error within a boundary after 1 iteration; without: 2-3 iterations".into(),
+            measured: format!(
+                "trials until the tail error is < {eps} rad (first time / for good): U-model {} / {}; direct {} / {}",
+                fmt_iters(&fu),
+                fmt_iters(&iu),
+                fmt_iters(&fd),
+                fmt_iters(&idr)
+            ),
+            verdict: if u_stays && d_ok {
+                "reproduced"
+            } else if u_once || d_ok {
+                "partly"
+            } else {
+                "not reproduced"
+            }
+            .into(),
+            note: match (u_stays, u_once, d_ok) {
+                (true, _, true) => "",
+                (true, _, false) => "U-model holds; direct torque does not converge in 2-3 iterations",
+                (false, true, true) => "U-model within the bound after 1 iteration, but it does not stay there",
+                (false, true, false) => {
+                    "U-model within the bound after 1 iteration, but it does not stay there; \
+                     direct torque does not converge in 2-3 iterations"
+                }
+                (false, false, true) => "direct torque holds; the U-model does not",
+                _ => "neither holds",
+            }
+            .into(),
+        });
+
+        // Claims 2 and 3: Figs. 5–8, against each reading of the comparison law.
+        let mut comps = vec![("fixed window (a = 1)", f)];
+        if let Some(n) = none {
+            comps.push(("no rectifying term", n));
+        }
+        for (cname, c) in comps {
+            for (claim, trial, paper_p, paper_c) in [
+                ("2 (Figs. 5-6)", TRIAL_K5, 2.5, 4.5),
+                ("3 (Figs. 7-8)", TRIAL_K10, 0.0, 0.5),
+            ] {
+                let (sp, dp) = t_track_at(p, trial);
+                let (sc, dc) = t_track_at(c, trial);
+                let (verdict, note) = match (sp.p50, sc.p50) {
+                    (Some(mp), Some(mc)) if dp <= 0.5 && dc <= 0.5 => {
+                        let p_ok = if paper_p == 0.0 {
+                            mp <= 0.1
+                        } else {
+                            (mp / paper_p - 1.0).abs() <= 0.25
+                        };
+                        let c_tol = if paper_p == 0.0 { 0.5 } else { 0.25 };
+                        let c_ok = (mc / paper_c - 1.0).abs() <= c_tol;
+                        if p_ok && c_ok {
+                            ("reproduced", "")
+                        } else if mp < mc {
+                            (
+                                "partly",
+                                "the proposed law is faster, but the times differ from the paper's",
+                            )
+                        } else {
+                            (
+                                "not reproduced",
+                                "the proposed law is not faster than the comparison",
+                            )
+                        }
+                    }
+                    _ => ("not reproduced", "more than half of the arms diverged"),
+                };
+                let paper = if paper_p == 0.0 {
+                    format!("{} iterations: proposed tracks from the start, comparison after {paper_c} s", trial + 1)
+                } else {
+                    format!("{} iterations: proposed tracks after {paper_p} s, comparison after {paper_c} s", trial + 1)
+                };
+                rows.push(ClaimRow {
+                    claim: claim.into(),
+                    reading: rid.clone(),
+                    comparison: cname.into(),
+                    paper,
+                    measured: format!(
+                        "t* in trial {}: proposed {} ({:.0}% diverged); comparison {} ({:.0}% diverged)",
+                        trial + 1,
+                        fmt_s(&sp),
+                        100.0 * dp,
+                        fmt_s(&sc),
+                        100.0 * dc
+                    ),
+                    verdict: verdict.into(),
+                    note: note.into(),
+                });
+            }
+        }
+    }
+    rows
+}
+
+/// The typical arm of a case at a trial: the non-diverged arm whose tracking time is closest
+/// to the median (lowest index on ties).
+pub fn typical_arm(r: &CaseResult, trial: usize) -> Option<u64> {
+    let med = r.stats[trial].metrics[8].p50?;
+    r.records
+        .iter()
+        .filter_map(|a| {
+            a.outcomes[trial]
+                .metrics()
+                .map(|m| (a.arm, (m.t_track - med).abs()))
+        })
+        .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)))
+        .map(|(a, _)| a)
+}

@@ -1,0 +1,275 @@
+//! The paper's experiments (Figs. 3–8) as cases: every reading of its law (MODEL.md §3 a, c, d)
+//! and the controller variants, each a Monte Carlo run of the same sampled arms; and the
+//! typical arms replayed step by step for the figures. The claims over them are in
+//! `stats::claims`, the files in `output::paper`.
+
+use anyhow::Context;
+
+use crate::engine::progress::Progress;
+use crate::engine::Engine;
+use crate::physics::law::LawKind;
+use crate::physics::law::Reference;
+use crate::setup::config;
+use crate::setup::plan::Plan;
+use crate::stats::trial;
+use crate::stats::trial::TrialStats;
+use crate::study::runner;
+use crate::study::runner::ArmRecord;
+
+/// The trial indices (0-based) read as "after 5 iterations" and "after 10 iterations": the
+/// 5th and the 10th trial.
+pub const TRIAL_K5: usize = 4;
+
+pub const TRIAL_K10: usize = 9;
+
+/// Trials per case.
+pub const TRIALS: u32 = 10;
+
+/// Substeps for direct torque (the smallest stable count is 2 at Γ = 200; MODEL.md used 4).
+pub const DIRECT_SUBSTEPS: u32 = 4;
+
+/// A reading of the law: (a) whose error, (c) which reference states, (d) kept or not.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Reading {
+    pub law: LawKind,
+    pub reference: Reference,
+    pub keep: bool,
+}
+
+impl Reading {
+    /// The paper's literal reading: eq. 13 with eq. 15 as printed.
+    pub const LITERAL: Reading = Reading {
+        law: LawKind::Current,
+        reference: Reference::Next,
+        keep: true,
+    };
+
+    pub fn all() -> Vec<Reading> {
+        let mut v = Vec::new();
+        for law in [LawKind::Current, LawKind::Previous] {
+            for reference in [Reference::Next, Reference::Previous, Reference::Desired] {
+                for keep in [true, false] {
+                    v.push(Reading {
+                        law,
+                        reference,
+                        keep,
+                    });
+                }
+            }
+        }
+        v
+    }
+
+    pub fn id(&self) -> String {
+        format!(
+            "{}-{}-{}",
+            kebab(&self.law),
+            kebab(&self.reference),
+            if self.keep { "kept" } else { "not-kept" }
+        )
+    }
+
+    fn sets(&self) -> Vec<String> {
+        vec![
+            format!("law.kind={}", kebab(&self.law)),
+            format!("law.reference={}", kebab(&self.reference)),
+            format!("law.keep_rectify={}", self.keep),
+        ]
+    }
+}
+
+pub fn kebab<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_value(v)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default()
+}
+
+/// Which variant of the experiment a case is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Variant {
+    /// The proposed law (shrinking window), U-model.
+    Proposed,
+    /// The comparison law read as a fixed window (a = 1), U-model.
+    Fixed,
+    /// The comparison law read as no rectifying term, U-model.
+    NoRectify,
+    /// The proposed law with direct torque ("without U-model").
+    Direct,
+}
+
+impl Variant {
+    pub fn id(&self) -> &'static str {
+        match self {
+            Variant::Proposed => "proposed",
+            Variant::Fixed => "fixed",
+            Variant::NoRectify => "none",
+            Variant::Direct => "direct",
+        }
+    }
+}
+
+/// One Monte Carlo case.
+#[derive(Clone, Debug)]
+pub struct Case {
+    pub reading: Reading,
+    pub variant: Variant,
+    /// A control period other than the paper preset's 1 ms (the sensitivity cases), s.
+    pub dt: Option<f64>,
+}
+
+/// The control periods of the sensitivity cases (literal reading), s: the paper gives none.
+pub const SENSITIVITY_DT: [(f64, &[Variant]); 2] = [
+    (
+        0.000_25,
+        &[Variant::Proposed, Variant::Fixed, Variant::NoRectify],
+    ),
+    (0.000_1, &[Variant::Proposed]),
+];
+
+impl Case {
+    pub fn id(&self) -> String {
+        let base = if self.variant == Variant::NoRectify {
+            // Without a rectifying term the reference and keep choices do not matter.
+            format!("none-{}", kebab(&self.reading.law))
+        } else {
+            format!("{}-{}", self.variant.id(), self.reading.id())
+        };
+        match self.dt {
+            Some(dt) => format!("{base}-dt{}ms", dt * 1e3),
+            None => base,
+        }
+    }
+
+    fn sets(&self) -> Vec<String> {
+        let mut s = self.reading.sets();
+        match self.variant {
+            Variant::Proposed => s.push("law.rectify=shrinking".into()),
+            Variant::Fixed => s.push("law.rectify=fixed".into()),
+            Variant::NoRectify => s.push("law.rectify=none".into()),
+            Variant::Direct => {
+                s.push("law.rectify=shrinking".into());
+                s.push("controller.kind=direct".into());
+                s.push(format!("sim.substeps={DIRECT_SUBSTEPS}"));
+            }
+        }
+        if let Some(dt) = self.dt {
+            s.push(format!("sim.dt={dt}"));
+        }
+        s
+    }
+}
+
+/// Every case: each reading × {proposed, fixed, direct}, and no-rectify per law kind.
+pub fn all_cases() -> Vec<Case> {
+    let mut v = Vec::new();
+    for reading in Reading::all() {
+        for variant in [Variant::Proposed, Variant::Fixed, Variant::Direct] {
+            v.push(Case {
+                reading,
+                variant,
+                dt: None,
+            });
+        }
+    }
+    for law in [LawKind::Current, LawKind::Previous] {
+        v.push(Case {
+            reading: Reading {
+                law,
+                reference: Reference::Next,
+                keep: true,
+            },
+            variant: Variant::NoRectify,
+            dt: None,
+        });
+    }
+    for (dt, variants) in SENSITIVITY_DT {
+        for &variant in variants {
+            v.push(Case {
+                reading: Reading::LITERAL,
+                variant,
+                dt: Some(dt),
+            });
+        }
+    }
+    v
+}
+
+/// A finished case.
+pub struct CaseResult {
+    pub case: Case,
+    pub plan: Plan,
+    pub records: Vec<ArmRecord>,
+    pub stats: Vec<TrialStats>,
+    /// The GPU run's verify sample against the f64 CPU reference (JSON) and whether it was
+    /// within tolerance.
+    pub verify: (serde_json::Value, bool),
+}
+
+/// Runs every case on `engine` with `arms` arms each.
+pub fn run_cases(
+    engine: &mut dyn Engine,
+    cases: Vec<Case>,
+    arms: u64,
+    seed: u64,
+    quiet: bool,
+    verify: u64,
+) -> anyhow::Result<Vec<CaseResult>> {
+    let plans: Vec<Plan> = cases
+        .iter()
+        .map(|c| {
+            let mut sets = c.sets();
+            sets.push(format!("sim.arms={arms}"));
+            sets.push(format!("sim.trials={TRIALS}"));
+            sets.push(format!("sim.seed={seed}"));
+            let (cfg, _) = config::load(None, "paper", &sets)?;
+            Plan::new(cfg).with_context(|| format!("case {}", c.id()))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let total: u64 = plans
+        .iter()
+        .map(|p| p.arms * p.trials as u64 * p.sim.steps as u64)
+        .sum();
+    let progress = Progress::new(total, !quiet, "reproduce");
+    let mut out = Vec::new();
+    for (case, plan) in cases.into_iter().zip(plans) {
+        let res = runner::run_plan(engine, &plan, runner::DEFAULT_CHUNK, &progress)?;
+        let (v, ok, _) = crate::study::verify::verify_quiet(engine, &plan, &res, verify)?;
+        let stats = trial::trial_stats(&res.records, plan.trials as usize);
+        out.push(CaseResult {
+            case,
+            plan,
+            records: res.records,
+            stats,
+            verify: (v, ok),
+        });
+    }
+    progress.finish();
+    Ok(out)
+}
+
+/// A decimated time series of one arm: `(case, trial, t, q1, q2, yd1, yd2)` rows.
+pub fn typical_series(
+    r: &CaseResult,
+    arm: u64,
+    trials: &[usize],
+    every: usize,
+) -> Vec<(String, usize, [f64; 5])> {
+    let states: Vec<_> = (0..r.plan.states_per_arm() as u32)
+        .map(|j| r.plan.initial_state(arm, j))
+        .collect();
+    let tr = crate::study::trace::trace_arm(&r.plan, arm, &states);
+    tr.samples
+        .iter()
+        .filter(|s| {
+            trials.contains(&(s.trial as usize)) && (s.row.n as usize).is_multiple_of(every)
+        })
+        .map(|s| {
+            (
+                r.case.id(),
+                s.trial as usize,
+                [s.row.t, s.row.x[0], s.row.x[1], s.row.yd[0], s.row.yd[1]],
+            )
+        })
+        .collect()
+}

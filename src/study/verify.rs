@@ -1,0 +1,131 @@
+//! Verification of GPU results against the f64 CPU reference: a sample of a run's or a sweep's
+//! arms re-run on the CPU engine, with the deviations and a verdict for manifest.json.
+
+use crate::engine::{compare, cpu};
+
+use crate::engine::progress::Progress;
+use crate::engine::Engine;
+use crate::physics::rollout;
+use crate::physics::rollout::METRIC_NAMES;
+use crate::setup::plan::Plan;
+use crate::study::runner::ArmRecord;
+use crate::study::runner::RunResult;
+use crate::study::sweep::Point;
+
+/// Re-runs up to `n` arms of a sweep (spread over the points) on the f64 CPU engine and reports
+/// the largest deviation of every metric from what `backend` produced (JSON for manifest.json).
+/// Nothing to do when the sweep ran on the CPU.
+pub fn verify_on_cpu(
+    backend: &str,
+    points: &[Point],
+    records: &[Vec<ArmRecord>],
+    n: u64,
+) -> anyhow::Result<serde_json::Value> {
+    use serde_json::json;
+    if backend == "cpu" || n == 0 || points.is_empty() {
+        return Ok(json!({"arms": 0, "note": "not needed: the sweep ran on the CPU reference"}));
+    }
+    let mut cpu = crate::engine::cpu::CpuEngine::default();
+    let mut max_dev = [0.0f64; METRIC_NAMES.len()];
+    let mut diverged_mismatch = 0usize;
+    let mut checked = Vec::new();
+    for k in 0..n as usize {
+        let p = k * points.len() / n as usize;
+        let recs = &records[p];
+        if recs.is_empty() {
+            continue;
+        }
+        let r = &recs[k % recs.len()];
+        let plan = &points[p].plan;
+        let out = cpu.run_batch(&plan.sim, &[plan.job(r.arm)], &Progress::hidden())?;
+        for (a, b) in r.outcomes.iter().zip(&out[0]) {
+            match (a.metrics(), b.metrics()) {
+                (Some(a), Some(b)) => {
+                    let (va, vb) = (rollout::metric_values(a), rollout::metric_values(b));
+                    for i in 0..max_dev.len() {
+                        max_dev[i] = max_dev[i].max((va[i] - vb[i]).abs());
+                    }
+                }
+                (None, None) => {}
+                _ => diverged_mismatch += 1,
+            }
+        }
+        checked.push(json!([p, r.arm]));
+    }
+    let dev: serde_json::Map<String, serde_json::Value> = METRIC_NAMES
+        .iter()
+        .zip(max_dev)
+        .map(|(m, d)| (m.to_string(), json!(d)))
+        .collect();
+    Ok(json!({
+        "arms": checked.len(),
+        "checked": checked,
+        "max_abs_deviation": dev,
+        "diverged_mismatches": diverged_mismatch,
+        "note": "[point, arm] pairs re-run on the f64 CPU engine; deviations in the units of trials.csv",
+    }))
+}
+
+/// The arms a verify sample of `n` re-runs: `n` (at most all) evenly spaced over `0..arms`.
+pub fn sample_arms(arms: u64, n: u64) -> Vec<u64> {
+    let m = n.min(arms);
+    match m {
+        0 => Vec::new(),
+        1 => vec![0],
+        _ => (0..m).map(|k| k * (arms - 1) / (m - 1)).collect(),
+    }
+}
+
+/// Re-runs up to `n` arms of a GPU run on the f64 CPU engine and reports the largest deviation
+/// (JSON for manifest.json), warning on stderr beyond tolerance. Nothing to do for a CPU run.
+pub fn verify_sample(
+    engine: &dyn Engine,
+    plan: &Plan,
+    result: &RunResult,
+    n: u64,
+) -> anyhow::Result<serde_json::Value> {
+    let (v, ok, arms) = verify_quiet(engine, plan, result, n)?;
+    if !ok {
+        eprintln!(
+            "warning: on {arms} sampled arms the GPU run differs from the f64 CPU reference beyond tolerance in {} of {} metric values and {} divergence flags; see manifest.json verify (an ill-conditioned configuration amplifies f32 rounding: `ilcsweep check` tells the two apart, docs/gpu.md)",
+            v["values_beyond_tolerance"],
+            v["trials_compared"].as_u64().unwrap_or(0) * 9,
+            v["divergence_flags_disagree"]
+        );
+    }
+    Ok(v)
+}
+
+/// [`verify_sample`] without the warning: the JSON report, whether it is within tolerance, and
+/// how many arms were compared.
+pub fn verify_quiet(
+    engine: &dyn Engine,
+    plan: &Plan,
+    result: &RunResult,
+    n: u64,
+) -> anyhow::Result<(serde_json::Value, bool, usize)> {
+    if engine.backend() == "cpu" || n == 0 {
+        let note = if n == 0 {
+            "skipped (--verify 0)"
+        } else {
+            "not needed: the run is on the CPU reference"
+        };
+        return Ok((serde_json::json!({"arms": 0, "note": note}), true, 0));
+    }
+    let arms = sample_arms(plan.arms, n);
+    let jobs: Vec<_> = arms.iter().map(|&a| plan.job(a)).collect();
+    let mut cpu = cpu::CpuEngine::default();
+    let outs = cpu.run_batch(&plan.sim, &jobs, &Progress::hidden())?;
+    let mut dev = compare::Deviation::new(plan.sim.dt);
+    for (&a, c) in arms.iter().zip(&outs) {
+        let rec = result
+            .records
+            .iter()
+            .find(|r| r.arm == a)
+            .ok_or_else(|| anyhow::anyhow!("verify: arm {a} missing from the run's records"))?;
+        dev.add(a, &rec.outcomes, c);
+    }
+    let mut v = dev.to_json();
+    v["sampled_arms"] = serde_json::json!(arms);
+    Ok((v, dev.ok(), arms.len()))
+}
