@@ -1,7 +1,6 @@
 //! The CPU engine as a library: chunking does not change results; f32 follows f64.
 
-use ilcsweep::engine::cpu::CpuEngine;
-use ilcsweep::engine::cpu::Precision;
+use ilcsweep::engine::cpu::{CpuEngine, Precision};
 use ilcsweep::engine::progress::Progress;
 use ilcsweep::setup::config;
 use ilcsweep::setup::plan::Plan;

@@ -13,8 +13,7 @@ use ilcsweep::engine::Engine;
 use ilcsweep::physics::rollout::TrialOutcome;
 use ilcsweep::setup::config;
 use ilcsweep::setup::plan::Plan;
-use ilcsweep::study::runner;
-use ilcsweep::study::runner::RunResult;
+use ilcsweep::study::runner::{self, RunResult};
 use ilcsweep::study::verify;
 
 /// The one GPU engine of this test binary (tests take turns on it), or `None` when there is no

@@ -3,8 +3,7 @@
 
 use anyhow::bail;
 
-use crate::engine;
-use crate::engine::Engine;
+use crate::engine::{self, Engine};
 
 use crate::cli::ConfigArgs;
 use crate::engine::progress::Progress;

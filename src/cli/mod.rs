@@ -20,15 +20,12 @@ use nalgebra::Vector4;
 
 use crate::engine::Engine;
 
-use crate::cli::devices::cmd_check;
-use crate::cli::devices::cmd_devices;
+use crate::cli::devices::{cmd_check, cmd_devices};
 use crate::cli::run::cmd_run;
-use crate::cli::sweep::cmd_sweep;
-use crate::cli::sweep::SweepArgs;
+use crate::cli::sweep::{cmd_sweep, SweepArgs};
 use crate::cli::trace::cmd_trace;
 use crate::cli::validate::cmd_validate;
-use crate::engine;
-use crate::engine::Backend;
+use crate::engine::{self, Backend};
 use crate::setup::config;
 use crate::setup::plan::Plan;
 

@@ -5,15 +5,9 @@ use std::path::Path;
 
 use serde_json::json;
 
-use crate::output::paper::paper_facts;
-use crate::output::paper::write_all;
+use crate::output::paper::{paper_facts, write_all};
 use crate::physics::law::LawKind;
-use crate::study::cases::all_cases;
-use crate::study::cases::run_cases;
-use crate::study::cases::Case;
-use crate::study::cases::Reading;
-use crate::study::cases::Variant;
-use crate::study::cases::TRIALS;
+use crate::study::cases::{all_cases, run_cases, Case, Reading, Variant, TRIALS};
 
 /// `ilcsweep reproduce`.
 pub fn cmd_reproduce(

@@ -5,16 +5,11 @@ use std::time::Instant;
 
 use serde_json::json;
 
-
-use crate::cli::select_engine;
-use crate::cli::ConfigArgs;
-use crate::cli::EngineArgs;
+use crate::cli::{select_engine, ConfigArgs, EngineArgs};
 use crate::engine::progress::Progress;
-use crate::output::files;
-use crate::output::run;
+use crate::output::{files, run};
 use crate::stats::trial;
-use crate::study::runner;
-use crate::study::verify;
+use crate::study::{runner, verify};
 
 pub fn cmd_run(
     cfg: &ConfigArgs,

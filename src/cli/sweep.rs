@@ -1,29 +1,23 @@
 //! `ilcsweep sweep`: a grid of configurations over the same sampled arms.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::bail;
 use clap::Args;
 use serde_json::json;
 
-
-use crate::cli::select_engine;
-use crate::cli::ConfigArgs;
-use crate::cli::EngineArgs;
+use crate::cli::{select_engine, ConfigArgs, EngineArgs};
 use crate::engine::progress::Progress;
-use crate::output::figures;
-use crate::output::files;
-use crate::output::run;
 use crate::output::sweep as sweep_files;
 use crate::output::sweep_report;
-use crate::setup::config;
-use crate::stats::convergence;
-use crate::stats::objective;
-use crate::study::grid;
-use crate::study::runner;
-use crate::study::sweep;
-use crate::study::verify;
+use crate::output::{figures, files, run};
+use crate::setup::config::{self, Config};
+use crate::stats::convergence::{self, PointStats};
+use crate::stats::objective::{self, Objective};
+use crate::study::grid::{self, Axis};
+use crate::study::sweep::{self, Point, SweepRun};
+use crate::study::{runner, verify};
 
 /// Options of `sweep`.
 #[derive(Args, Debug)]
@@ -54,6 +48,8 @@ pub struct SweepArgs {
     pub out: PathBuf,
 }
 
+/// `ilcsweep sweep`: grid → validated points → one engine batch per group → statistics →
+/// files and the ranking on stdout.
 pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     let sets = a.cfg.overrides();
     let (base, _) = config::load(a.cfg.config.as_deref(), &a.cfg.preset, &sets)?;
@@ -66,9 +62,84 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     let axes = grid::combine_axes(file_axes, cli_axes)?;
     let arms = a.arms_per_point.unwrap_or(base.sweep.arms_per_point);
     let obj_name = a.objective.clone().unwrap_or(base.sweep.objective.clone());
-    let objective = objective::Objective::parse(&obj_name)?;
-    let heat_value = match &a.heatmap {
-        Some(h) => objective::Objective::parse(h).map_err(|e| {
+    let objective = Objective::parse(&obj_name)?;
+    let heat = heatmap_spec(a, &axes, &objective)?;
+    let points = sweep::build_points(&base, &axes, arms)?;
+    let warned = warn_once(&axes, &points);
+    let (mut eng, note) = select_engine(&a.engine)?;
+    if let Some(n) = &note {
+        eprintln!("{n}");
+    }
+    let progress = sweep_progress(&points, arms, a.engine.quiet);
+    let t0 = Instant::now();
+    let run = sweep::run_points(
+        eng.as_mut(),
+        &points,
+        arms,
+        runner::DEFAULT_CHUNK,
+        &progress,
+    )?;
+    progress.finish();
+    let verify = verify::verify_on_cpu(eng.backend(), &points, &run.records, a.engine.verify)?;
+    let stats: Vec<PointStats> = points
+        .iter()
+        .zip(&run.records)
+        .map(|(p, r)| convergence::point_stats(&p.plan, r))
+        .collect();
+    let order = objective::rank(&objective, &stats);
+    let done = Finished {
+        base: &base,
+        axes: &axes,
+        points: &points,
+        run: &run,
+        stats: &stats,
+        order: &order,
+        objective: &objective,
+        backend: eng.backend(),
+        engine: eng.describe(),
+        note,
+        warned,
+        arms,
+        t0,
+    };
+    write_outputs(&a.out, &done, verify, heat.as_ref())?;
+    print_ranking(&done, &a.out);
+    Ok(())
+}
+
+/// A finished sweep: everything its outputs are made of.
+struct Finished<'a> {
+    base: &'a Config,
+    axes: &'a [Axis],
+    points: &'a [Point],
+    run: &'a SweepRun,
+    stats: &'a [PointStats],
+    order: &'a [usize],
+    objective: &'a Objective,
+    backend: &'static str,
+    engine: String,
+    note: Option<String>,
+    warned: Vec<String>,
+    arms: u64,
+    /// When the engine started (the wall time runs to the writing of the files).
+    t0: Instant,
+}
+
+impl Finished<'_> {
+    fn rate(&self) -> f64 {
+        self.run.arm_steps as f64 / self.run.engine_seconds.max(1e-12)
+    }
+}
+
+/// `--heatmap` and `--heatmap-axes`: the summary drawn in heatmap.svg and its two axes (none
+/// with a single axis).
+fn heatmap_spec(
+    a: &SweepArgs,
+    axes: &[Axis],
+    objective: &Objective,
+) -> anyhow::Result<Option<figures::HeatmapSpec>> {
+    let value = match &a.heatmap {
+        Some(h) => Objective::parse(h).map_err(|e| {
             anyhow::anyhow!("{}", e.to_string().replace("--objective", "--heatmap"))
         })?,
         None => objective.clone(),
@@ -93,24 +164,33 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         }
         None => (axes.len() >= 2).then_some((0, 1)),
     };
-    let points = sweep::build_points(&base, &axes, arms)?;
+    Ok(heat_axes.map(|(x, y)| figures::HeatmapSpec {
+        value,
+        x_axis: x,
+        y_axis: y,
+    }))
+}
+
+/// Prints each distinct plan warning once (naming the first point that has it) and returns them.
+fn warn_once(axes: &[Axis], points: &[Point]) -> Vec<String> {
     let mut warned: Vec<String> = Vec::new();
-    for p in &points {
+    for p in points {
         for w in &p.plan.warnings {
             if !warned.contains(w) {
                 eprintln!(
                     "warning: grid point {} ({}): {w}",
                     p.index,
-                    grid::point_label(&axes, &p.values)
+                    grid::point_label(axes, &p.values)
                 );
                 warned.push(w.clone());
             }
         }
     }
-    let (mut eng, note) = select_engine(&a.engine)?;
-    if let Some(n) = &note {
-        eprintln!("{n}");
-    }
+    warned
+}
+
+/// The progress bar over every point's arm-steps (counting arms when all points are alike).
+fn sweep_progress(points: &[Point], arms: u64, quiet: bool) -> Progress {
     let total: u64 = points
         .iter()
         .map(|p| arms * p.plan.trials as u64 * p.plan.sim.steps as u64)
@@ -119,141 +199,140 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         .iter()
         .map(|p| p.plan.trials as u64 * p.plan.sim.steps as u64)
         .collect();
-    let mut progress = Progress::new(total, !a.engine.quiet, "sweep");
+    let mut progress = Progress::new(total, !quiet, "sweep");
     if sizes.iter().all(|s| *s == sizes[0]) {
         progress = progress.with_arm_size(sizes[0]);
     }
-    let t0 = Instant::now();
-    let run = sweep::run_points(
-        eng.as_mut(),
-        &points,
-        arms,
-        runner::DEFAULT_CHUNK,
-        &progress,
+    progress
+}
+
+/// Writes points.csv, trials.csv, summary.csv, convergence.csv, best.json, the plots,
+/// report.md and manifest.json.
+fn write_outputs(
+    out: &Path,
+    d: &Finished,
+    verify: serde_json::Value,
+    heat: Option<&figures::HeatmapSpec>,
+) -> anyhow::Result<()> {
+    let trials_csv = sweep_files::trials_csv(&d.run.records)?;
+    let points_csv = sweep_files::points_csv(d.axes, d.points)?;
+    let summary_csv = sweep_files::summary_csv(d.axes, d.points, d.stats)?;
+    let conv_csv = sweep_files::convergence_csv(d.axes, d.points, d.stats)?;
+    let best = sweep_files::best_json(d.axes, d.points, d.stats, d.objective, d.order, 10);
+    let wall = d.t0.elapsed().as_secs_f64();
+    let man = manifest(d, verify, wall);
+    files::prepare_dir(out)?;
+    files::write_atomic(&out.join("points.csv"), &points_csv)?;
+    files::write_atomic(&out.join("trials.csv"), &trials_csv)?;
+    files::write_atomic(&out.join("summary.csv"), &summary_csv)?;
+    files::write_atomic(&out.join("convergence.csv"), &conv_csv)?;
+    files::write_json(&out.join("best.json"), &best)?;
+    let figs = figures::write_plots(
+        out,
+        d.axes,
+        d.points,
+        d.stats,
+        &d.run.records,
+        d.order,
+        d.objective,
+        heat,
     )?;
-    progress.finish();
-    let verify = verify::verify_on_cpu(eng.backend(), &points, &run.records, a.engine.verify)?;
-    let stats: Vec<convergence::PointStats> = points
-        .iter()
-        .zip(&run.records)
-        .map(|(p, r)| convergence::point_stats(&p.plan, r))
-        .collect();
-    let order = objective::rank(&objective, &stats);
+    let argv: Vec<String> = std::env::args().collect();
+    let toml_text = toml::to_string(d.base).unwrap_or_default();
+    let info = sweep_report::ReportInfo {
+        backend: d.backend,
+        engine: &d.engine,
+        seed: d.base.sim.seed,
+        arms_per_point: d.arms,
+        trials: d.base.sim.trials,
+        wall_s: wall,
+        arm_steps_per_s: d.rate(),
+        config_toml: &toml_text,
+        argv: &argv,
+    };
+    let md = sweep_report::report_md(
+        &info,
+        d.axes,
+        d.points,
+        d.stats,
+        d.objective,
+        d.order,
+        &figs,
+        10,
+    );
+    files::write_atomic(&out.join("report.md"), md.as_bytes())?;
+    files::write_json(&out.join("manifest.json"), &serde_json::Value::Object(man))
+}
 
-    let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(run::trials_header(true))?;
-    for (p, recs) in run.records.iter().enumerate() {
-        for r in recs {
-            run::write_arm_rows(&mut w, Some(p as u64), r.arm, r)?;
-        }
-    }
-    let trials_csv = w.into_inner()?;
-    let points_csv = sweep_files::points_csv(&axes, &points)?;
-    let summary_csv = sweep_files::summary_csv(&axes, &points, &stats)?;
-    let conv_csv = sweep_files::convergence_csv(&axes, &points, &stats)?;
-    let best = sweep_files::best_json(&axes, &points, &stats, &objective, &order, 10);
-    let wall = t0.elapsed().as_secs_f64();
-    let rate = run.arm_steps as f64 / run.engine_seconds.max(1e-12);
-
-    let mut man = run::manifest_base(&points[0].plan, "sweep");
-    man.insert("arms".into(), json!(arms * points.len() as u64));
-    man.insert("arms_per_point".into(), json!(arms));
-    man.insert("points".into(), json!(points.len()));
+/// manifest.json of a sweep.
+fn manifest(
+    d: &Finished,
+    verify: serde_json::Value,
+    wall: f64,
+) -> serde_json::Map<String, serde_json::Value> {
+    let mut man = run::manifest_base(&d.points[0].plan, "sweep");
+    man.insert("arms".into(), json!(d.arms * d.points.len() as u64));
+    man.insert("arms_per_point".into(), json!(d.arms));
+    man.insert("points".into(), json!(d.points.len()));
     man.insert(
         "axes".into(),
-        json!(axes
+        json!(d
+            .axes
             .iter()
             .map(|x| json!({"name": x.name, "keys": x.targets.iter().map(|t| t.display()).collect::<Vec<_>>(), "values": x.values}))
             .collect::<Vec<_>>()),
     );
     man.insert(
         "config".into(),
-        serde_json::to_value(&base).unwrap_or_default(),
+        serde_json::to_value(d.base).unwrap_or_default(),
     );
-    man.insert("objective".into(), json!(objective.name()));
-    man.insert("backend".into(), json!(eng.backend()));
-    man.insert("engine".into(), json!(eng.describe()));
-    man.insert("backend_note".into(), json!(note));
-    man.insert("warnings".into(), json!(warned));
+    man.insert("objective".into(), json!(d.objective.name()));
+    man.insert("backend".into(), json!(d.backend));
+    man.insert("engine".into(), json!(d.engine));
+    man.insert("backend_note".into(), json!(d.note));
+    man.insert("warnings".into(), json!(d.warned));
     man.insert("verify".into(), verify);
     man.insert(
         "timings".into(),
         json!({
             "wall_s": wall,
-            "engine_s": run.engine_seconds,
-            "arm_steps": run.arm_steps,
-            "arm_steps_per_s": rate,
-            "batches": run.batches,
+            "engine_s": d.run.engine_seconds,
+            "arm_steps": d.run.arm_steps,
+            "arm_steps_per_s": d.rate(),
+            "batches": d.run.batches,
         }),
     );
-    files::prepare_dir(&a.out)?;
-    files::write_atomic(&a.out.join("points.csv"), &points_csv)?;
-    files::write_atomic(&a.out.join("trials.csv"), &trials_csv)?;
-    files::write_atomic(&a.out.join("summary.csv"), &summary_csv)?;
-    files::write_atomic(&a.out.join("convergence.csv"), &conv_csv)?;
-    files::write_json(&a.out.join("best.json"), &best)?;
-    let heat = heat_axes.map(|(x, y)| figures::HeatmapSpec {
-        value: heat_value.clone(),
-        x_axis: x,
-        y_axis: y,
-    });
-    let figs = figures::write_plots(
-        &a.out,
-        &axes,
-        &points,
-        &stats,
-        &run.records,
-        &order,
-        &objective,
-        heat.as_ref(),
-    )?;
-    let argv: Vec<String> = std::env::args().collect();
-    let toml_text = toml::to_string(&base).unwrap_or_default();
-    let info = sweep_report::ReportInfo {
-        backend: eng.backend(),
-        engine: &eng.describe(),
-        seed: base.sim.seed,
-        arms_per_point: arms,
-        trials: base.sim.trials,
-        wall_s: wall,
-        arm_steps_per_s: rate,
-        config_toml: &toml_text,
-        argv: &argv,
-    };
-    let md = sweep_report::report_md(&info, &axes, &points, &stats, &objective, &order, &figs, 10);
-    files::write_atomic(&a.out.join("report.md"), md.as_bytes())?;
-    files::write_json(
-        &a.out.join("manifest.json"),
-        &serde_json::Value::Object(man),
-    )?;
+    man
+}
 
+/// The top five points and the one-line summary, on stdout.
+fn print_ranking(d: &Finished, out: &Path) {
     println!(
         "rank  point  objective {} ({})  params",
-        objective.name(),
-        objective.unit()
+        d.objective.name(),
+        d.objective.unit()
     );
-    for (r, &i) in order.iter().take(5).enumerate() {
+    for (r, &i) in d.order.iter().take(5).enumerate() {
         println!(
             "{:>4}  {:>5}  {:>12}  {}",
             r + 1,
             i,
-            stats[i]
+            d.stats[i]
                 .trials
                 .last()
-                .and_then(|_| objective.value(&stats[i]))
+                .and_then(|_| d.objective.value(&d.stats[i]))
                 .map_or("-".to_string(), crate::output::plot::fmt_num),
-            grid::point_label(&axes, &points[i].values)
+            grid::point_label(d.axes, &d.points[i].values)
         );
     }
     println!(
         "{} points × {} arms × {} trials on {} in {:.2} s ({:.3e} arm-steps/s); wrote {}",
-        points.len(),
-        arms,
-        base.sim.trials,
-        eng.describe(),
-        run.engine_seconds,
-        rate,
-        a.out.display()
+        d.points.len(),
+        d.arms,
+        d.base.sim.trials,
+        d.engine,
+        d.run.engine_seconds,
+        d.rate(),
+        out.display()
     );
-    Ok(())
 }

@@ -6,10 +6,8 @@ use anyhow::bail;
 use nalgebra::Vector4;
 use serde_json::json;
 
-use crate::cli::parse_state;
-use crate::cli::ConfigArgs;
-use crate::output::files;
-use crate::output::run;
+use crate::cli::{parse_state, ConfigArgs};
+use crate::output::{files, run};
 use crate::study::trace;
 
 pub fn cmd_trace(cfg: &ConfigArgs, x0: &[String], out: &Path) -> anyhow::Result<()> {

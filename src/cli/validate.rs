@@ -18,7 +18,7 @@ pub fn cmd_validate(cfg: &ConfigArgs) -> anyhow::Result<()> {
         "stiffest closed-loop mode |λ| = {:.2} 1/s; λ·h = {:.4} (RK4 bound {:.3}); smallest stable sim.substeps = {}",
         s.lambda,
         s.lambda_h,
-        crate::setup::plan::RK4_REAL_BOUND,
+        crate::setup::stability::RK4_REAL_BOUND,
         s.min_substeps
     );
     println!(

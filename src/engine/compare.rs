@@ -4,9 +4,7 @@
 
 use serde_json::json;
 
-use crate::physics::rollout::metric_values;
-use crate::physics::rollout::TrialOutcome;
-use crate::physics::rollout::METRIC_NAMES;
+use crate::physics::rollout::{metric_values, TrialOutcome, METRIC_NAMES};
 
 /// Absolute tolerance on the error metrics (sup, RMS, tail, end; rad). Measured on lavapipe over
 /// stable configurations: at most 3e-6 rad (`docs/gpu.md`); ~15× margin.

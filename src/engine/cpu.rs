@@ -8,11 +8,7 @@ use rayon::prelude::*;
 use super::{ArmOutcomes, Engine};
 use crate::engine::progress::Progress;
 use crate::physics::real::Real;
-use crate::physics::rollout::desired_table;
-use crate::physics::rollout::rollout_trial;
-use crate::physics::rollout::SimParams;
-use crate::physics::rollout::TrialInput;
-use crate::physics::rollout::TrialOutcome;
+use crate::physics::rollout::{desired_table, rollout_trial, SimParams, TrialInput, TrialOutcome};
 use crate::setup::plan::ArmJob;
 
 /// Runs all trials of one arm, reusing `stored` for its command (reset to `v_{−1} = 0`).

@@ -5,19 +5,13 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use crate::output::plot;
-use crate::output::plot::Band;
-use crate::output::plot::BandPanel;
-use crate::output::plot::Heatmap;
-use crate::output::plot::HistSeries;
+use crate::output::plot::{self, Band, BandPanel, Heatmap, HistSeries};
 use crate::physics::rollout::METRIC_NAMES;
 use crate::stats::convergence::PointStats;
 use crate::stats::objective::Objective;
 use crate::stats::summary::Summary;
-use crate::stats::trial::t_track_values;
-use crate::stats::trial::TrialStats;
-use crate::study::grid;
-use crate::study::grid::Axis;
+use crate::stats::trial::{t_track_values, TrialStats};
+use crate::study::grid::{self, Axis};
 use crate::study::runner::ArmRecord;
 use crate::study::sweep::Point;
 
@@ -192,68 +186,15 @@ pub fn write_plots(
     objective: &Objective,
     heat: Option<&HeatmapSpec>,
 ) -> anyhow::Result<Vec<Figure>> {
-    let mut figs = Vec::new();
-    let shown = shown_points(order);
-    let label = |i: usize, tag: &str| {
-        let all_diverged = stats[i].trials.last().is_some_and(|t| t.diverged == t.arms);
-        format!(
-            "{tag}: #{i} {}{}",
-            grid::point_label(axes, &points[i].values),
-            if all_diverged { " (all diverged)" } else { "" }
-        )
-    };
-    let cases: Vec<(String, &[TrialStats])> = shown
-        .iter()
-        .map(|&(i, tag)| (label(i, tag), stats[i].trials.as_slice()))
+    let shown: Vec<(usize, String)> = shown_points(order)
+        .into_iter()
+        .map(|(i, tag)| (i, shown_label(axes, points, stats, i, tag)))
         .collect();
-    let panels = tail_panels(&cases);
-    plot::band_plot(
-        &dir.join("convergence.svg"),
-        "Tail error over trials: median and p5–p95 over arms",
-        "trial j",
-        true,
-        &panels,
-    )?;
-    figs.push(Figure {
-        file: "convergence.svg".into(),
-        caption: "Convergence: the sup |e| over the tail window per joint, median and p5–p95 band \
-                  over each point's non-diverged arms (best, median-ranked and worst points)"
-            .into(),
-    });
-    let hist: Vec<HistSeries> = shown
-        .iter()
-        .map(|&(i, tag)| HistSeries {
-            label: label(i, tag),
-            values: t_track_values(&records[i], stats[i].trials.len().saturating_sub(1)),
-        })
-        .collect();
-    plot::histogram(
-        &dir.join("hist_t_track.svg"),
-        "Tracking time at the last trial",
-        "tracking time t* (s)",
-        &hist,
-        30,
-    )?;
-    figs.push(Figure {
-        file: "hist_t_track.svg".into(),
-        caption: "Histogram of the tracking time t* at the last trial (non-diverged arms)".into(),
-    });
-    plot::lines(
-        &dir.join("profile.svg"),
-        &format!(
-            "{} ({}) along each axis, best over the other axes",
-            objective.name(),
-            objective.unit()
-        ),
-        &profile_panels(axes, points, stats, objective),
-    )?;
-    figs.push(Figure {
-        file: "profile.svg".into(),
-        caption: format!(
-            "The objective {} at the last trial along each axis: at each value, the best (lowest) over the other axes",
-            objective.name()
-        ),
-    });
+    let mut figs = vec![
+        convergence_figure(dir, stats, &shown)?,
+        histogram_figure(dir, stats, records, &shown)?,
+        profile_figure(dir, axes, points, stats, objective)?,
+    ];
     if let Some(spec) = heat {
         let hm = heatmap_grid(axes, points, stats, spec);
         plot::heatmap(&dir.join("heatmap.svg"), &hm)?;
@@ -269,6 +210,101 @@ pub fn write_plots(
         });
     }
     Ok(figs)
+}
+
+/// The legend label of a shown point: its role, index and parameters.
+fn shown_label(
+    axes: &[Axis],
+    points: &[Point],
+    stats: &[PointStats],
+    i: usize,
+    tag: &str,
+) -> String {
+    let all_diverged = stats[i].trials.last().is_some_and(|t| t.diverged == t.arms);
+    format!(
+        "{tag}: #{i} {}{}",
+        grid::point_label(axes, &points[i].values),
+        if all_diverged { " (all diverged)" } else { "" }
+    )
+}
+
+/// convergence.svg: the tail error's band over trials of the shown points.
+fn convergence_figure(
+    dir: &Path,
+    stats: &[PointStats],
+    shown: &[(usize, String)],
+) -> anyhow::Result<Figure> {
+    let cases: Vec<(String, &[TrialStats])> = shown
+        .iter()
+        .map(|(i, label)| (label.clone(), stats[*i].trials.as_slice()))
+        .collect();
+    let panels = tail_panels(&cases);
+    plot::band_plot(
+        &dir.join("convergence.svg"),
+        "Tail error over trials: median and p5–p95 over arms",
+        "trial j",
+        true,
+        &panels,
+    )?;
+    Ok(Figure {
+        file: "convergence.svg".into(),
+        caption: "Convergence: the sup |e| over the tail window per joint, median and p5–p95 band \
+                  over each point's non-diverged arms (best, median-ranked and worst points)"
+            .into(),
+    })
+}
+
+/// hist_t_track.svg: the shown points' tracking times at the last trial.
+fn histogram_figure(
+    dir: &Path,
+    stats: &[PointStats],
+    records: &[Vec<ArmRecord>],
+    shown: &[(usize, String)],
+) -> anyhow::Result<Figure> {
+    let hist: Vec<HistSeries> = shown
+        .iter()
+        .map(|(i, label)| HistSeries {
+            label: label.clone(),
+            values: t_track_values(&records[*i], stats[*i].trials.len().saturating_sub(1)),
+        })
+        .collect();
+    plot::histogram(
+        &dir.join("hist_t_track.svg"),
+        "Tracking time at the last trial",
+        "tracking time t* (s)",
+        &hist,
+        30,
+    )?;
+    Ok(Figure {
+        file: "hist_t_track.svg".into(),
+        caption: "Histogram of the tracking time t* at the last trial (non-diverged arms)".into(),
+    })
+}
+
+/// profile.svg: the objective along each axis, best over the other axes.
+fn profile_figure(
+    dir: &Path,
+    axes: &[Axis],
+    points: &[Point],
+    stats: &[PointStats],
+    objective: &Objective,
+) -> anyhow::Result<Figure> {
+    plot::lines(
+        &dir.join("profile.svg"),
+        &format!(
+            "{} ({}) along each axis, best over the other axes",
+            objective.name(),
+            objective.unit()
+        ),
+        &profile_panels(axes, points, stats, objective),
+    )?;
+    Ok(Figure {
+        file: "profile.svg".into(),
+        caption: format!(
+            "The objective {} at the last trial along each axis: at each value, the best (lowest) over the other axes",
+            objective.name()
+        ),
+    })
 }
 
 /// The trials a trace plot shows: all when there are at most four, else the first two, the

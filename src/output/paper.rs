@@ -9,17 +9,10 @@ use crate::physics::law::Rectify;
 use crate::physics::rollout::METRIC_NAMES;
 use crate::setup::config;
 use crate::setup::plan::Plan;
-use crate::stats::claims::claims;
-use crate::stats::claims::fmt_s;
-use crate::stats::claims::t_track_at;
-use crate::stats::claims::ClaimRow;
-use crate::study::cases::kebab;
-use crate::study::cases::CaseResult;
-use crate::study::cases::Reading;
-use crate::study::cases::Variant;
-use crate::study::cases::DIRECT_SUBSTEPS;
-use crate::study::cases::TRIAL_K10;
-use crate::study::cases::TRIAL_K5;
+use crate::stats::claims::{claims, fmt_s, t_track_at, ClaimRow};
+use crate::study::cases::{
+    kebab, CaseResult, Reading, Variant, DIRECT_SUBSTEPS, TRIAL_K10, TRIAL_K5,
+};
 
 /// summary.csv: one row per case and trial.
 pub fn summary_csv(results: &[CaseResult]) -> anyhow::Result<Vec<u8>> {

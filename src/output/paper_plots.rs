@@ -3,19 +3,23 @@
 
 use std::path::Path;
 
+use crate::output::figures::metric_band;
+use crate::output::paper::dt_cases;
+use crate::output::plot::{self, Band, BandPanel, HistSeries, Line, LinePanel};
 use crate::physics::law::LawKind;
+use crate::stats::claims::typical_arm;
 use crate::stats::trial::t_track_values;
-use crate::study::cases::CaseResult;
+use crate::study::cases::{typical_series, CaseResult, Reading, TRIAL_K10, TRIAL_K5};
 
 /// A per-trial band (p5, median, p95) of metric `metric`, trials counted from 1.
-fn band(r: &CaseResult, metric: usize, label: &str) -> crate::output::plot::Band {
-    let mut b = crate::output::figures::metric_band(label, &r.stats, metric);
+fn band(r: &CaseResult, metric: usize, label: &str) -> Band {
+    let mut b = metric_band(label, &r.stats, metric);
     b.x.iter_mut().for_each(|x| *x += 1.0);
     b
 }
 
 /// The median of metric `metric` per trial, as a band without its p5-p95 range.
-fn median_line(r: &CaseResult, metric: usize, label: &str) -> crate::output::plot::Band {
+fn median_line(r: &CaseResult, metric: usize, label: &str) -> Band {
     let mut b = band(r, metric, label);
     b.lo = vec![f64::NAN; b.x.len()];
     b.hi = vec![f64::NAN; b.x.len()];
@@ -25,19 +29,11 @@ fn median_line(r: &CaseResult, metric: usize, label: &str) -> crate::output::plo
 /// The x-axis label of per-trial plots.
 const TRIAL_AXIS: &str = "trial (1 = the first, from v = 0)";
 
+/// A plot written for the report: (title, file name).
+type Plot = (String, String);
+
 /// The plots of the literal reading; returns (title, file name) pairs for the report.
-pub fn write_plots(out: &Path, results: &[CaseResult]) -> anyhow::Result<Vec<(String, String)>> {
-    use crate::output::paper::dt_cases;
-    use crate::output::plot;
-    use crate::output::plot::BandPanel;
-    use crate::output::plot::HistSeries;
-    use crate::output::plot::Line;
-    use crate::output::plot::LinePanel;
-    use crate::stats::claims::typical_arm;
-    use crate::study::cases::typical_series;
-    use crate::study::cases::Reading;
-    use crate::study::cases::TRIAL_K10;
-    use crate::study::cases::TRIAL_K5;
+pub fn write_plots(out: &Path, results: &[CaseResult]) -> anyhow::Result<Vec<Plot>> {
     let lit = Reading::LITERAL.id();
     let find = |id: String| results.iter().find(|r| r.case.id() == id);
     let mut plots = Vec::new();
@@ -49,8 +45,22 @@ pub fn write_plots(out: &Path, results: &[CaseResult]) -> anyhow::Result<Vec<(St
         return Ok(plots);
     };
     let n = find("none-current".to_string());
+    plots.push(error_per_trial(out, p, d)?);
+    plots.push(tracking_time_per_trial(out, p, f, n)?);
+    for (trial, tag) in [(TRIAL_K5, "5"), (TRIAL_K10, "10")] {
+        plots.push(tracking_time_histogram(out, [p, f], n, trial, tag)?);
+        // The typical arm: median tracking time of the proposed law in trial 5.
+        if let Some(arm) = typical_arm(p, TRIAL_K5) {
+            plots.push(typical_arm_plot(out, [p, f], n, arm, trial, tag)?);
+        }
+    }
+    plots.extend(control_period_plot(out, results)?);
+    plots.extend(readings_plot(out, results)?);
+    Ok(plots)
+}
 
-    // Figs. 3-4: the tail error per trial, with and without the U-model.
+/// Figs. 3-4: the tail error per trial, with (`p`) and without (`d`) the U-model.
+fn error_per_trial(out: &Path, p: &CaseResult, d: &CaseResult) -> anyhow::Result<Plot> {
     let panels: Vec<BandPanel> = (0..2)
         .map(|j| BandPanel {
             title: format!("joint {}", j + 1),
@@ -69,12 +79,20 @@ pub fn write_plots(out: &Path, results: &[CaseResult]) -> anyhow::Result<Vec<(St
         true,
         &panels,
     )?;
-    plots.push((
+    Ok((
         "Figs. 3-4: displacement error per trial, with and without the U-model".to_string(),
         file.to_string(),
-    ));
+    ))
+}
 
-    // Figs. 5-8: tracking time per trial, proposed against the comparison laws.
+/// Figs. 5-8: tracking time per trial, proposed (`p`) against the fixed window (`f`) and no
+/// rectifying term (`n`).
+fn tracking_time_per_trial(
+    out: &Path,
+    p: &CaseResult,
+    f: &CaseResult,
+    n: Option<&CaseResult>,
+) -> anyhow::Result<Plot> {
     let mut bands = vec![
         band(p, 8, "proposed (shrinking window)"),
         band(f, 8, "fixed window (a = 1)"),
@@ -94,153 +112,182 @@ pub fn write_plots(out: &Path, results: &[CaseResult]) -> anyhow::Result<Vec<(St
             bands,
         }],
     )?;
-    plots.push((
+    Ok((
         "Figs. 5-8: tracking time per trial, proposed law against the comparison laws".to_string(),
         file.to_string(),
-    ));
+    ))
+}
 
-    for (trial, tag) in [(TRIAL_K5, "5"), (TRIAL_K10, "10")] {
-        let mut series = vec![
-            HistSeries {
-                label: "proposed (shrinking window)".into(),
-                values: t_track_values(&p.records, trial),
-            },
-            HistSeries {
-                label: "fixed window (a = 1)".into(),
-                values: t_track_values(&f.records, trial),
-            },
-        ];
-        if let Some(n) = n {
-            series.push(HistSeries {
-                label: "no rectifying term".into(),
-                values: t_track_values(&n.records, trial),
-            });
-        }
-        let file = format!("fig5-8_tracking_time_trial{tag}.svg");
-        plot::histogram(
-            &out.join(&file),
-            &format!("Tracking time over arms in trial {tag}"),
-            "tracking time t* (s)",
-            &series,
-            40,
-        )?;
-        plots.push((format!("Tracking time over arms in trial {tag}"), file));
-
-        // The typical arm: median tracking time of the proposed law in trial 5.
-        if let Some(arm) = typical_arm(p, TRIAL_K5) {
-            let mut cases = vec![(p, "proposed"), (f, "fixed window")];
-            if let Some(n) = n {
-                cases.push((n, "no rectifying term"));
-            }
-            // The first 5 s, where the laws differ; every 10th sample.
-            let series: Vec<_> = cases
-                .iter()
-                .map(|(c, l)| {
-                    let mut s = typical_series(c, arm, &[trial], 10);
-                    s.retain(|r| r.2[0] <= 5.0);
-                    (*l, s)
-                })
-                .collect();
-            let panels: Vec<LinePanel> = (0..2)
-                .map(|j| {
-                    let mut lines: Vec<Line> = series
-                        .iter()
-                        .enumerate()
-                        .map(|(i, (l, s))| Line {
-                            label: format!("q{} {l}", j + 1),
-                            x: s.iter().map(|r| r.2[0]).collect(),
-                            y: s.iter().map(|r| r.2[1 + j]).collect(),
-                            dashed: false,
-                            colour: i + 1,
-                        })
-                        .collect();
-                    if let Some((_, s)) = series.first() {
-                        lines.insert(
-                            0,
-                            Line {
-                                label: format!("desired y{}d", j + 1),
-                                x: s.iter().map(|r| r.2[0]).collect(),
-                                y: s.iter().map(|r| r.2[3 + j]).collect(),
-                                dashed: true,
-                                colour: 0,
-                            },
-                        );
-                    }
-                    LinePanel {
-                        title: format!("joint {}", j + 1),
-                        x_label: "t (s)".into(),
-                        y_label: format!("q{} (rad)", j + 1),
-                        lines,
-                    }
-                })
-                .collect();
-            let file = format!("fig5-8_typical_arm_trial{tag}.svg");
-            plot::lines(
-                &out.join(&file),
-                &format!("Typical arm ({arm}) in trial {tag}: actual against desired"),
-                &panels,
-            )?;
-            plots.push((
-                format!("Typical arm in trial {tag} (the form of Figs. 5-8)"),
-                file,
-            ));
-        }
+/// The tracking time over arms in one trial: proposed and fixed window (`pf`), and no
+/// rectifying term (`n`).
+fn tracking_time_histogram(
+    out: &Path,
+    pf: [&CaseResult; 2],
+    n: Option<&CaseResult>,
+    trial: usize,
+    tag: &str,
+) -> anyhow::Result<Plot> {
+    let [p, f] = pf;
+    let mut series = vec![
+        HistSeries {
+            label: "proposed (shrinking window)".into(),
+            values: t_track_values(&p.records, trial),
+        },
+        HistSeries {
+            label: "fixed window (a = 1)".into(),
+            values: t_track_values(&f.records, trial),
+        },
+    ];
+    if let Some(n) = n {
+        series.push(HistSeries {
+            label: "no rectifying term".into(),
+            values: t_track_values(&n.records, trial),
+        });
     }
-    // The control period: median tracking time per trial of the literal cases at each period.
+    let file = format!("fig5-8_tracking_time_trial{tag}.svg");
+    plot::histogram(
+        &out.join(&file),
+        &format!("Tracking time over arms in trial {tag}"),
+        "tracking time t* (s)",
+        &series,
+        40,
+    )?;
+    Ok((format!("Tracking time over arms in trial {tag}"), file))
+}
+
+/// One arm's q against the desired trajectory in one trial, under each law (the form of
+/// Figs. 5-8).
+fn typical_arm_plot(
+    out: &Path,
+    pf: [&CaseResult; 2],
+    n: Option<&CaseResult>,
+    arm: u64,
+    trial: usize,
+    tag: &str,
+) -> anyhow::Result<Plot> {
+    let mut cases = vec![(pf[0], "proposed"), (pf[1], "fixed window")];
+    if let Some(n) = n {
+        cases.push((n, "no rectifying term"));
+    }
+    // The first 5 s, where the laws differ; every 10th sample.
+    let series: Vec<_> = cases
+        .iter()
+        .map(|(c, l)| {
+            let mut s = typical_series(c, arm, &[trial], 10);
+            s.retain(|r| r.2[0] <= 5.0);
+            (*l, s)
+        })
+        .collect();
+    let panels: Vec<LinePanel> = (0..2).map(|j| typical_panel(&series, j)).collect();
+    let file = format!("fig5-8_typical_arm_trial{tag}.svg");
+    plot::lines(
+        &out.join(&file),
+        &format!("Typical arm ({arm}) in trial {tag}: actual against desired"),
+        &panels,
+    )?;
+    Ok((
+        format!("Typical arm in trial {tag} (the form of Figs. 5-8)"),
+        file,
+    ))
+}
+
+/// One law's samples of the typical arm: its label and the rows of [`typical_series`] (the
+/// array holds t, q1, q2, y1d, y2d).
+type LawSeries<'a> = (&'a str, Vec<(String, usize, [f64; 5])>);
+
+/// Joint `j`'s panel of the typical arm: the desired trajectory dashed, then each law's q.
+fn typical_panel(series: &[LawSeries], j: usize) -> LinePanel {
+    let mut lines: Vec<Line> = series
+        .iter()
+        .enumerate()
+        .map(|(i, (l, s))| Line {
+            label: format!("q{} {l}", j + 1),
+            x: s.iter().map(|r| r.2[0]).collect(),
+            y: s.iter().map(|r| r.2[1 + j]).collect(),
+            dashed: false,
+            colour: i + 1,
+        })
+        .collect();
+    if let Some((_, s)) = series.first() {
+        lines.insert(
+            0,
+            Line {
+                label: format!("desired y{}d", j + 1),
+                x: s.iter().map(|r| r.2[0]).collect(),
+                y: s.iter().map(|r| r.2[3 + j]).collect(),
+                dashed: true,
+                colour: 0,
+            },
+        );
+    }
+    LinePanel {
+        title: format!("joint {}", j + 1),
+        x_label: "t (s)".into(),
+        y_label: format!("q{} (rad)", j + 1),
+        lines,
+    }
+}
+
+/// The control period: median tracking time per trial of the literal cases at each period.
+fn control_period_plot(out: &Path, results: &[CaseResult]) -> anyhow::Result<Option<Plot>> {
     let cases = dt_cases(results);
-    if cases.iter().any(|r| r.case.dt.is_some()) {
-        let bands: Vec<_> = cases
-            .iter()
-            .map(|r| {
-                let label = format!("{} at {} ms", r.case.variant.id(), r.plan.sim.dt * 1e3);
-                median_line(r, 8, &label)
-            })
-            .collect();
-        let file = "control_period_tracking_time_per_trial.svg";
-        plot::band_plot(
-            &out.join(file),
-            "Tracking time per trial at each control period",
-            TRIAL_AXIS,
-            false,
-            &[BandPanel {
-                title: "median t* over arms, literal reading".into(),
-                y_label: "tracking time t* (s)".into(),
-                bands,
-            }],
-        )?;
-        plots.push((
-            "Tracking time per trial at each control period (the paper gives none)".to_string(),
-            file.to_string(),
-        ));
+    if !cases.iter().any(|r| r.case.dt.is_some()) {
+        return Ok(None);
     }
+    let bands: Vec<_> = cases
+        .iter()
+        .map(|r| {
+            let label = format!("{} at {} ms", r.case.variant.id(), r.plan.sim.dt * 1e3);
+            median_line(r, 8, &label)
+        })
+        .collect();
+    let file = "control_period_tracking_time_per_trial.svg";
+    plot::band_plot(
+        &out.join(file),
+        "Tracking time per trial at each control period",
+        TRIAL_AXIS,
+        false,
+        &[BandPanel {
+            title: "median t* over arms, literal reading".into(),
+            y_label: "tracking time t* (s)".into(),
+            bands,
+        }],
+    )?;
+    Ok(Some((
+        "Tracking time per trial at each control period (the paper gives none)".to_string(),
+        file.to_string(),
+    )))
+}
 
-    // The readings: the proposed law's median tracking time per trial under each reading.
+/// The readings: the proposed law's median tracking time per trial under each reading.
+fn readings_plot(out: &Path, results: &[CaseResult]) -> anyhow::Result<Option<Plot>> {
     let mut bands = Vec::new();
     for reading in Reading::all()
         .into_iter()
         .filter(|r| r.law == LawKind::Current)
     {
-        if let Some(r) = find(format!("proposed-{}", reading.id())) {
+        let id = format!("proposed-{}", reading.id());
+        if let Some(r) = results.iter().find(|r| r.case.id() == id) {
             bands.push(median_line(r, 8, &reading.id()));
         }
     }
-    if bands.len() > 1 {
-        let file = "readings_tracking_time_per_trial.svg";
-        plot::band_plot(
-            &out.join(file),
-            "Proposed law under each reading: median t*",
-            TRIAL_AXIS,
-            false,
-            &[BandPanel {
-                title: "reading: law - reference of X - rectifying term kept or not".into(),
-                y_label: "tracking time t* (s)".into(),
-                bands,
-            }],
-        )?;
-        plots.push((
-            "The proposed law's tracking time under each reading of eq. 13-15".to_string(),
-            file.to_string(),
-        ));
+    if bands.len() <= 1 {
+        return Ok(None);
     }
-    Ok(plots)
+    let file = "readings_tracking_time_per_trial.svg";
+    plot::band_plot(
+        &out.join(file),
+        "Proposed law under each reading: median t*",
+        TRIAL_AXIS,
+        false,
+        &[BandPanel {
+            title: "reading: law - reference of X - rectifying term kept or not".into(),
+            y_label: "tracking time t* (s)".into(),
+            bands,
+        }],
+    )?;
+    Ok(Some((
+        "The proposed law's tracking time under each reading of eq. 13-15".to_string(),
+        file.to_string(),
+    )))
 }

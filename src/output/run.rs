@@ -6,9 +6,7 @@ use std::io::Write;
 use serde_json::{json, Value};
 
 use crate::output::files::fmt_f;
-use crate::physics::rollout::metric_values;
-use crate::physics::rollout::TrialOutcome;
-use crate::physics::rollout::METRIC_NAMES;
+use crate::physics::rollout::{metric_values, TrialOutcome, METRIC_NAMES};
 use crate::stats::trial::TrialStats;
 use crate::study::runner::ArmRecord;
 

@@ -1,14 +1,11 @@
 //! The sweep's files: points.csv, summary.csv, convergence.csv and best.json.
 
-use crate::output::files;
+use crate::output::{files, run};
 use crate::physics::rollout::METRIC_NAMES;
 use crate::stats::convergence::PointStats;
-use crate::stats::objective::diverged_fraction;
-use crate::stats::objective::metric_stat;
-use crate::stats::objective::stat_of;
-use crate::stats::objective::Objective;
-use crate::stats::objective::STAT_NAMES;
+use crate::stats::objective::{diverged_fraction, metric_stat, stat_of, Objective, STAT_NAMES};
 use crate::study::grid::Axis;
+use crate::study::runner::ArmRecord;
 use crate::study::sweep::Point;
 
 fn opt(x: Option<f64>) -> String {
@@ -194,4 +191,16 @@ pub fn best_json(
         "best": best,
         "ranking": ranking,
     })
+}
+
+/// trials.csv of a sweep: a leading `point` column, then the run's columns.
+pub fn trials_csv(records: &[Vec<ArmRecord>]) -> anyhow::Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(run::trials_header(true))?;
+    for (p, recs) in records.iter().enumerate() {
+        for r in recs {
+            run::write_arm_rows(&mut w, Some(p as u64), r.arm, r)?;
+        }
+    }
+    Ok(w.into_inner()?)
 }

@@ -5,8 +5,7 @@ use std::fmt::Write as _;
 use crate::output::figures::Figure;
 use crate::output::plot;
 use crate::stats::convergence::PointStats;
-use crate::stats::objective;
-use crate::stats::objective::Objective;
+use crate::stats::objective::{self, Objective};
 use crate::study::grid::Axis;
 use crate::study::sweep::Point;
 

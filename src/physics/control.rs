@@ -11,11 +11,7 @@
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
-use crate::physics::model::coriolis;
-use crate::physics::model::gravity;
-use crate::physics::model::mass_matrix;
-use crate::physics::model::ArmParams;
-use crate::physics::model::Trig;
+use crate::physics::model::{coriolis, gravity, mass_matrix, ArmParams, Trig};
 use crate::physics::real::Real;
 
 /// Which controller turns the learning output `v` into torque.

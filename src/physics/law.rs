@@ -15,9 +15,7 @@ use nalgebra::{Vector2, Vector4};
 use serde::{Deserialize, Serialize};
 
 use crate::physics::control::ControllerKind;
-use crate::physics::model::mass_matrix;
-use crate::physics::model::trig;
-use crate::physics::model::ArmParams;
+use crate::physics::model::{mass_matrix, trig, ArmParams};
 use crate::physics::real::Real;
 
 /// Whose error the learning term uses (MODEL.md §3 a).

@@ -5,22 +5,12 @@
 
 use nalgebra::{Vector2, Vector4};
 
-use crate::physics::control::control_torque;
-use crate::physics::control::ControllerKind;
-use crate::physics::law::rectify_phi;
-use crate::physics::law::LawKind;
-use crate::physics::model::state_derivative;
-use crate::physics::model::state_trig;
-use crate::physics::model::trig;
-use crate::physics::model::ArmParams;
-use crate::physics::model::Trig;
-use crate::physics::noise::gauss_from_hash;
-use crate::physics::noise::noise_hash;
+use crate::physics::control::{control_torque, ControllerKind};
+use crate::physics::law::{rectify_phi, LawKind};
+use crate::physics::model::{state_derivative, state_trig, trig, ArmParams, Trig};
+use crate::physics::noise::{gauss_from_hash, noise_hash};
 use crate::physics::real::Real;
-use crate::physics::trajectory::desired;
-use crate::physics::trajectory::disturbance;
-use crate::physics::trajectory::Disturbance;
-use crate::physics::trajectory::Trajectory;
+use crate::physics::trajectory::{desired, disturbance, Disturbance, Trajectory};
 
 /// Everything numeric that may differ from arm to arm (a sweep's grid point, a Monte Carlo
 /// sample's perturbed plant).

@@ -9,11 +9,8 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::physics::control::ControllerKind;
-use crate::physics::law::LawKind;
-use crate::physics::law::Rectify;
-use crate::physics::law::Reference;
-use crate::physics::model::mass_matrix_as_printed;
-use crate::physics::model::ArmParams;
+use crate::physics::law::{LawKind, Rectify, Reference};
+use crate::physics::model::{mass_matrix_as_printed, ArmParams};
 
 /// The whole configuration, as written in TOML. Defaults are the paper's setup (`--preset paper`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -6,3 +6,5 @@
 
 pub mod config;
 pub mod plan;
+pub mod stability;
+pub mod validate;

@@ -4,11 +4,7 @@
 use crate::physics::rollout::TrialOutcome;
 use crate::stats::convergence::iterations_to_converge;
 use crate::stats::summary::Summary;
-use crate::study::cases::kebab;
-use crate::study::cases::CaseResult;
-use crate::study::cases::Reading;
-use crate::study::cases::TRIAL_K10;
-use crate::study::cases::TRIAL_K5;
+use crate::study::cases::{kebab, CaseResult, Reading, TRIAL_K10, TRIAL_K5};
 
 /// The first trial whose tail errors are both below `eps` (`None`: never).
 pub fn first_below(outcomes: &[TrialOutcome], eps: f64) -> Option<usize> {
@@ -79,65 +75,8 @@ pub fn claims(results: &[CaseResult], eps: f64) -> Vec<ClaimRow> {
             continue;
         };
         let none = find(&format!("none-{}", kebab(&reading.law)));
-
         // Claim 1: Figs. 3–4.
-        let iu: Vec<_> = p
-            .records
-            .iter()
-            .map(|r| iterations_to_converge(r, eps))
-            .collect();
-        let idr: Vec<_> = d
-            .records
-            .iter()
-            .map(|r| iterations_to_converge(r, eps))
-            .collect();
-        let fu: Vec<_> = p
-            .records
-            .iter()
-            .map(|r| first_below(&r.outcomes, eps))
-            .collect();
-        let fd: Vec<_> = d
-            .records
-            .iter()
-            .map(|r| first_below(&r.outcomes, eps))
-            .collect();
-        let u_stays = median_count(&iu).is_some_and(|m| m <= 1.0);
-        let u_once = median_count(&fu).is_some_and(|m| m <= 1.0);
-        let d_ok = median_count(&idr).is_some_and(|m| (2.0..=3.0).contains(&m));
-        rows.push(ClaimRow {
-            claim: "1 (Figs. 3-4)".into(),
-            reading: rid.clone(),
-            comparison: "direct torque, same law".into(),
-            paper: "U-model: error within a boundary after 1 iteration; without: 2-3 iterations".into(),
-            measured: format!(
-                "trials until the tail error is < {eps} rad (first time / for good): U-model {} / {}; direct {} / {}",
-                fmt_iters(&fu),
-                fmt_iters(&iu),
-                fmt_iters(&fd),
-                fmt_iters(&idr)
-            ),
-            verdict: if u_stays && d_ok {
-                "reproduced"
-            } else if u_once || d_ok {
-                "partly"
-            } else {
-                "not reproduced"
-            }
-            .into(),
-            note: match (u_stays, u_once, d_ok) {
-                (true, _, true) => "",
-                (true, _, false) => "U-model holds; direct torque does not converge in 2-3 iterations",
-                (false, true, true) => "U-model within the bound after 1 iteration, but it does not stay there",
-                (false, true, false) => {
-                    "U-model within the bound after 1 iteration, but it does not stay there; \
-                     direct torque does not converge in 2-3 iterations"
-                }
-                (false, false, true) => "direct torque holds; the U-model does not",
-                _ => "neither holds",
-            }
-            .into(),
-        });
-
+        rows.push(claim1(&rid, p, d, eps));
         // Claims 2 and 3: Figs. 5–8, against each reading of the comparison law.
         let mut comps = vec![("fixed window (a = 1)", f)];
         if let Some(n) = none {
@@ -148,58 +87,142 @@ pub fn claims(results: &[CaseResult], eps: f64) -> Vec<ClaimRow> {
                 ("2 (Figs. 5-6)", TRIAL_K5, 2.5, 4.5),
                 ("3 (Figs. 7-8)", TRIAL_K10, 0.0, 0.5),
             ] {
-                let (sp, dp) = t_track_at(p, trial);
-                let (sc, dc) = t_track_at(c, trial);
-                let (verdict, note) = match (sp.p50, sc.p50) {
-                    (Some(mp), Some(mc)) if dp <= 0.5 && dc <= 0.5 => {
-                        let p_ok = if paper_p == 0.0 {
-                            mp <= 0.1
-                        } else {
-                            (mp / paper_p - 1.0).abs() <= 0.25
-                        };
-                        let c_tol = if paper_p == 0.0 { 0.5 } else { 0.25 };
-                        let c_ok = (mc / paper_c - 1.0).abs() <= c_tol;
-                        if p_ok && c_ok {
-                            ("reproduced", "")
-                        } else if mp < mc {
-                            (
-                                "partly",
-                                "the proposed law is faster, but the times differ from the paper's",
-                            )
-                        } else {
-                            (
-                                "not reproduced",
-                                "the proposed law is not faster than the comparison",
-                            )
-                        }
-                    }
-                    _ => ("not reproduced", "more than half of the arms diverged"),
-                };
-                let paper = if paper_p == 0.0 {
-                    format!("{} iterations: proposed tracks from the start, comparison after {paper_c} s", trial + 1)
-                } else {
-                    format!("{} iterations: proposed tracks after {paper_p} s, comparison after {paper_c} s", trial + 1)
-                };
-                rows.push(ClaimRow {
-                    claim: claim.into(),
-                    reading: rid.clone(),
-                    comparison: cname.into(),
-                    paper,
-                    measured: format!(
-                        "t* in trial {}: proposed {} ({:.0}% diverged); comparison {} ({:.0}% diverged)",
-                        trial + 1,
-                        fmt_s(&sp),
-                        100.0 * dp,
-                        fmt_s(&sc),
-                        100.0 * dc
-                    ),
-                    verdict: verdict.into(),
-                    note: note.into(),
-                });
+                let paper = (paper_p, paper_c);
+                rows.push(claim_t_track(claim, &rid, cname, p, c, trial, paper));
             }
         }
     }
     rows
+}
+
+/// Claim 1 (Figs. 3–4) under one reading: the U-model's tail error (`p`) within the bound after
+/// one iteration, direct torque (`d`) after 2–3.
+fn claim1(rid: &str, p: &CaseResult, d: &CaseResult, eps: f64) -> ClaimRow {
+    let rid = rid.to_string();
+    let iu: Vec<_> = p
+        .records
+        .iter()
+        .map(|r| iterations_to_converge(r, eps))
+        .collect();
+    let idr: Vec<_> = d
+        .records
+        .iter()
+        .map(|r| iterations_to_converge(r, eps))
+        .collect();
+    let fu: Vec<_> = p
+        .records
+        .iter()
+        .map(|r| first_below(&r.outcomes, eps))
+        .collect();
+    let fd: Vec<_> = d
+        .records
+        .iter()
+        .map(|r| first_below(&r.outcomes, eps))
+        .collect();
+    let u_stays = median_count(&iu).is_some_and(|m| m <= 1.0);
+    let u_once = median_count(&fu).is_some_and(|m| m <= 1.0);
+    let d_ok = median_count(&idr).is_some_and(|m| (2.0..=3.0).contains(&m));
+    ClaimRow {
+        claim: "1 (Figs. 3-4)".into(),
+        reading: rid.clone(),
+        comparison: "direct torque, same law".into(),
+        paper: "U-model: error within a boundary after 1 iteration; without: 2-3 iterations".into(),
+        measured: format!(
+            "trials until the tail error is < {eps} rad (first time / for good): U-model {} / {}; direct {} / {}",
+            fmt_iters(&fu),
+            fmt_iters(&iu),
+            fmt_iters(&fd),
+            fmt_iters(&idr)
+        ),
+        verdict: if u_stays && d_ok {
+            "reproduced"
+        } else if u_once || d_ok {
+            "partly"
+        } else {
+            "not reproduced"
+        }
+        .into(),
+        note: match (u_stays, u_once, d_ok) {
+            (true, _, true) => "",
+            (true, _, false) => "U-model holds; direct torque does not converge in 2-3 iterations",
+            (false, true, true) => "U-model within the bound after 1 iteration, but it does not stay there",
+            (false, true, false) => {
+                "U-model within the bound after 1 iteration, but it does not stay there; \
+                 direct torque does not converge in 2-3 iterations"
+            }
+            (false, false, true) => "direct torque holds; the U-model does not",
+            _ => "neither holds",
+        }
+        .into(),
+    }
+}
+
+/// Claims 2 and 3 (Figs. 5–8): the proposed law's (`p`) tracking time in `trial` against a
+/// comparison law's (`c`), and the paper's (proposed, comparison) times in seconds.
+fn claim_t_track(
+    claim: &str,
+    rid: &str,
+    cname: &str,
+    p: &CaseResult,
+    c: &CaseResult,
+    trial: usize,
+    (paper_p, paper_c): (f64, f64),
+) -> ClaimRow {
+    let rid = rid.to_string();
+    let (sp, dp) = t_track_at(p, trial);
+    let (sc, dc) = t_track_at(c, trial);
+    let (verdict, note) = match (sp.p50, sc.p50) {
+        (Some(mp), Some(mc)) if dp <= 0.5 && dc <= 0.5 => {
+            let p_ok = if paper_p == 0.0 {
+                mp <= 0.1
+            } else {
+                (mp / paper_p - 1.0).abs() <= 0.25
+            };
+            let c_tol = if paper_p == 0.0 { 0.5 } else { 0.25 };
+            let c_ok = (mc / paper_c - 1.0).abs() <= c_tol;
+            if p_ok && c_ok {
+                ("reproduced", "")
+            } else if mp < mc {
+                (
+                    "partly",
+                    "the proposed law is faster, but the times differ from the paper's",
+                )
+            } else {
+                (
+                    "not reproduced",
+                    "the proposed law is not faster than the comparison",
+                )
+            }
+        }
+        _ => ("not reproduced", "more than half of the arms diverged"),
+    };
+    let paper = if paper_p == 0.0 {
+        format!(
+            "{} iterations: proposed tracks from the start, comparison after {paper_c} s",
+            trial + 1
+        )
+    } else {
+        format!(
+            "{} iterations: proposed tracks after {paper_p} s, comparison after {paper_c} s",
+            trial + 1
+        )
+    };
+    ClaimRow {
+        claim: claim.into(),
+        reading: rid.clone(),
+        comparison: cname.into(),
+        paper,
+        measured: format!(
+            "t* in trial {}: proposed {} ({:.0}% diverged); comparison {} ({:.0}% diverged)",
+            trial + 1,
+            fmt_s(&sp),
+            100.0 * dp,
+            fmt_s(&sc),
+            100.0 * dc
+        ),
+        verdict: verdict.into(),
+        note: note.into(),
+    }
 }
 
 /// The typical arm of a case at a trial: the non-diverged arm whose tracking time is closest

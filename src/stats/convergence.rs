@@ -3,8 +3,7 @@
 
 use crate::setup::plan::Plan;
 use crate::stats::summary::Summary;
-use crate::stats::trial;
-use crate::stats::trial::TrialStats;
+use crate::stats::trial::{self, TrialStats};
 use crate::study::runner::ArmRecord;
 
 /// The tail error of a trial: the larger joint's tail sup |e|, rad (`None` if diverged).

@@ -3,8 +3,7 @@
 
 use crate::physics::rollout::METRIC_NAMES;
 use crate::stats::convergence::PointStats;
-use crate::stats::summary::wilson95;
-use crate::stats::summary::Summary;
+use crate::stats::summary::{wilson95, Summary};
 use crate::stats::trial::TrialStats;
 use crate::study::grid::SweepError;
 

@@ -1,7 +1,6 @@
 //! Per-trial statistics over arms.
 
-use crate::physics::rollout::metric_values;
-use crate::physics::rollout::METRIC_NAMES;
+use crate::physics::rollout::{metric_values, METRIC_NAMES};
 use crate::stats::summary::Summary;
 use crate::study::runner::ArmRecord;
 

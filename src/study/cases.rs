@@ -7,14 +7,11 @@ use anyhow::Context;
 
 use crate::engine::progress::Progress;
 use crate::engine::Engine;
-use crate::physics::law::LawKind;
-use crate::physics::law::Reference;
+use crate::physics::law::{LawKind, Reference};
 use crate::setup::config;
 use crate::setup::plan::Plan;
-use crate::stats::trial;
-use crate::stats::trial::TrialStats;
-use crate::study::runner;
-use crate::study::runner::ArmRecord;
+use crate::stats::trial::{self, TrialStats};
+use crate::study::runner::{self, ArmRecord};
 
 /// The trial indices (0-based) read as "after 5 iterations" and "after 10 iterations": the
 /// 5th and the 10th trial.

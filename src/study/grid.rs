@@ -4,8 +4,7 @@
 
 use std::collections::BTreeMap;
 
-use crate::setup::config;
-use crate::setup::config::ConfigError;
+use crate::setup::config::{self, ConfigError};
 
 /// Most grid points a sweep may have.
 pub const MAX_POINTS: usize = 100_000;

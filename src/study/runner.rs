@@ -7,10 +7,8 @@ use std::time::Instant;
 use nalgebra::Vector4;
 
 use crate::engine::progress::Progress;
-use crate::engine::ArmOutcomes;
-use crate::engine::Engine;
-use crate::setup::plan::ArmJob;
-use crate::setup::plan::Plan;
+use crate::engine::{ArmOutcomes, Engine};
+use crate::setup::plan::{ArmJob, Plan};
 
 /// What one arm produced: its initial states and its outcome in every trial.
 #[derive(Clone, Debug)]

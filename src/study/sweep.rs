@@ -11,17 +11,10 @@
 use crate::engine::progress::Progress;
 use crate::engine::Engine;
 use crate::physics::rollout::SimParams;
-use crate::setup::config;
-use crate::setup::config::Config;
-use crate::setup::config::ConfigError;
+use crate::setup::config::{self, Config, ConfigError};
 use crate::setup::plan::Plan;
-use crate::study::grid::apply;
-use crate::study::grid::grid_points;
-use crate::study::grid::point_label;
-use crate::study::grid::Axis;
-use crate::study::grid::SweepError;
-use crate::study::runner;
-use crate::study::runner::ArmRecord;
+use crate::study::grid::{apply, grid_points, point_label, Axis, SweepError};
+use crate::study::runner::{self, ArmRecord};
 
 /// One grid point: its axis values and its validated plan.
 #[derive(Clone, Debug)]

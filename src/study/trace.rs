@@ -3,10 +3,7 @@
 use nalgebra::{Vector2, Vector4};
 
 use crate::engine::cpu::cast_input;
-use crate::physics::rollout::desired_table;
-use crate::physics::rollout::rollout_trial;
-use crate::physics::rollout::TraceRow;
-use crate::physics::rollout::TrialOutcome;
+use crate::physics::rollout::{desired_table, rollout_trial, TraceRow, TrialOutcome};
 use crate::setup::plan::Plan;
 
 /// One recorded sample of a trace.

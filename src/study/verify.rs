@@ -5,11 +5,9 @@ use crate::engine::{compare, cpu};
 
 use crate::engine::progress::Progress;
 use crate::engine::Engine;
-use crate::physics::rollout;
-use crate::physics::rollout::METRIC_NAMES;
+use crate::physics::rollout::{self, METRIC_NAMES};
 use crate::setup::plan::Plan;
-use crate::study::runner::ArmRecord;
-use crate::study::runner::RunResult;
+use crate::study::runner::{ArmRecord, RunResult};
 use crate::study::sweep::Point;
 
 /// Re-runs up to `n` arms of a sweep (spread over the points) on the f64 CPU engine and reports

@@ -26,10 +26,7 @@ use wgpu::util::DeviceExt;
 use self::types::*;
 use super::{ArmOutcomes, Engine};
 use crate::engine::progress::Progress;
-use crate::physics::rollout::metric_finish;
-use crate::physics::rollout::MetricAcc;
-use crate::physics::rollout::SimParams;
-use crate::physics::rollout::TrialOutcome;
+use crate::physics::rollout::{metric_finish, MetricAcc, SimParams, TrialOutcome};
 use crate::setup::plan::ArmJob;
 
 /// The WGSL of the engine: the shared file, then the entry point.

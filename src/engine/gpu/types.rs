@@ -6,9 +6,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use crate::physics::model::ArmParams;
-use crate::physics::rollout::ArmSetup;
-use crate::physics::rollout::SimParams;
-use crate::physics::rollout::TrialInput;
+use crate::physics::rollout::{ArmSetup, SimParams, TrialInput};
 
 /// Invocations per workgroup (keep in sync with `WORKGROUP_SIZE` in `shaders/common.wgsl`).
 pub const WORKGROUP_SIZE: u32 = 64;
