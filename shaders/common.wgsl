@@ -1,8 +1,8 @@
 // Shared WGSL of the ilcsweep GPU engine: the plant, the desired trajectory, the disturbance,
 // the measurement-noise hash, the controllers, the learning law and the integrator.
 //
-// Every function here has a twin of the same name in the Rust reference (src/model.rs,
-// src/trajectory.rs, src/noise.rs, src/control.rs, src/law.rs, src/rollout.rs), written to look
+// Every function here has a twin of the same name in the Rust reference (src/physics/model.rs,
+// src/physics/trajectory.rs, src/physics/noise.rs, src/physics/control.rs, src/physics/law.rs, src/physics/rollout.rs), written to look
 // alike on purpose: change both together. Structs and constants must be kept in sync with
 // src/engine/gpu/types.rs.
 //
@@ -11,10 +11,10 @@
 
 // Keep in sync with WORKGROUP_SIZE in src/engine/gpu/types.rs.
 const WORKGROUP_SIZE: u32 = 64u;
-// Keep in sync with ControllerKind::code() in src/control.rs.
+// Keep in sync with ControllerKind::code() in src/physics/control.rs.
 const CONTROLLER_U_MODEL: u32 = 0u;
 const CONTROLLER_DIRECT: u32 = 1u;
-// Keep in sync with LawKind::code() in src/law.rs.
+// Keep in sync with LawKind::code() in src/physics/law.rs.
 const LAW_CURRENT: u32 = 0u;
 const LAW_PREVIOUS: u32 = 1u;
 // Keep in sync with STATUS_* in src/engine/gpu/types.rs.
@@ -28,12 +28,12 @@ const INV_TWO_PI: f32 = 0.15915494309189533577;
 
 // ---- structs shared with the host (keep in sync with src/engine/gpu/types.rs) ----
 
-// Twin of ArmParams<f32> (src/model.rs); GpuArmParams on the host.
+// Twin of ArmParams<f32> (src/physics/model.rs); GpuArmParams on the host.
 struct ArmParams {
     m1: f32, m2: f32, l1: f32, l2: f32, lc1: f32, lc2: f32, i1: f32, i2: f32, g: f32,
 }
 
-// Twin of Trajectory<f32> (src/trajectory.rs); GpuTrajectory on the host.
+// Twin of Trajectory<f32> (src/physics/trajectory.rs); GpuTrajectory on the host.
 struct Trajectory {
     amplitude: vec2<f32>,
     omega: vec2<f32>,
@@ -41,7 +41,7 @@ struct Trajectory {
     offset: vec2<f32>,
 }
 
-// Twin of Disturbance<f32> (src/trajectory.rs); GpuDisturbance on the host.
+// Twin of Disturbance<f32> (src/physics/trajectory.rs); GpuDisturbance on the host.
 struct Disturbance {
     constant: vec2<f32>,
     amplitude: vec2<f32>,
@@ -49,7 +49,7 @@ struct Disturbance {
     phase: f32,
 }
 
-// Twin of ArmSetup<f32> (src/rollout.rs) plus the arm's global index; GpuArmSetup on the host.
+// Twin of ArmSetup<f32> (src/physics/rollout.rs) plus the arm's global index; GpuArmSetup on the host.
 struct ArmSetup {
     traj: Trajectory,
     dist: Disturbance,
@@ -64,7 +64,7 @@ struct ArmSetup {
     nominal: ArmParams,
 }
 
-// Twin of TrialInput<f32> (src/rollout.rs); GpuTrialInput on the host.
+// Twin of TrialInput<f32> (src/physics/rollout.rs); GpuTrialInput on the host.
 struct TrialInput {
     x0: vec4<f32>,
     rect: vec2<f32>,
@@ -85,7 +85,7 @@ struct ArmState {
     _pad1: u32,
 }
 
-// SimParams of src/rollout.rs in f32; GpuSim on the host.
+// SimParams of src/physics/rollout.rs in f32; GpuSim on the host.
 // (The controller, the law, keep_rectify and the substeps are pipeline constants: see
 // rollout.wgsl.)
 struct Sim {
@@ -118,7 +118,7 @@ struct Chunk {
     lanes: u32,
 }
 
-// ---- src/model.rs ----
+// ---- src/physics/model.rs ----
 
 struct Trig {
     c1: f32,
@@ -189,7 +189,7 @@ fn state_trig(x: vec4<f32>) -> Trig {
     return trig(x.xy);
 }
 
-// ---- src/trajectory.rs ----
+// ---- src/physics/trajectory.rs ----
 
 // Multiplies by 1/(2 pi) where the host divides by 2 pi: the two can pick a different k only
 // when x is within rounding of an odd multiple of pi, where both results are valid angles.
@@ -198,7 +198,7 @@ fn reduce_angle(x: f32) -> f32 {
 }
 
 // (sin x.x, sin x.y, cos x.x, cos x.y) of two angles. The host calls an fdlibm `sin_cos`
-// (src/real.rs) of the angle reduced to [-pi, pi] (`reduce_angle`); here one Cody-Waite
+// (src/physics/real.rs) of the angle reduced to [-pi, pi] (`reduce_angle`); here one Cody-Waite
 // reduction r = x - k pi/2 (pi/2 split in two f32 parts) brings the angle straight to
 // |r| <= pi/4 (plus rounding for |x| near the divergence bound), which includes the reduction
 // to [-pi, pi] that WGSL's trig needs, and the minimax polynomials of Cephes' sinf (degree 7)
@@ -250,7 +250,7 @@ fn has_sine(d: Disturbance) -> bool {
     return d.amplitude.x != 0.0 || d.amplitude.y != 0.0;
 }
 
-// ---- src/noise.rs ----
+// ---- src/physics/noise.rs ----
 
 fn pcg_hash(v: u32) -> u32 {
     let state = v * 747796405u + 2891336453u;
@@ -272,7 +272,7 @@ fn gauss_from_hash(h: u32) -> f32 {
     return -r * cos(TWO_PI * u2 - PI);
 }
 
-// ---- src/control.rs ----
+// ---- src/physics/control.rs ----
 
 fn u_model_torque(nom: ArmParams, tr: Trig, qd: vec2<f32>, v: vec2<f32>, ua_hat: vec2<f32>) -> vec2<f32> {
     return mat_vec(mass_matrix(nom, tr), v) + mat_vec(coriolis(nom, tr, qd), qd) + gravity(nom, tr) + ua_hat;
@@ -286,7 +286,7 @@ fn control_torque(kind: u32, nom: ArmParams, tr: Trig, qd: vec2<f32>, v: vec2<f3
     return v;
 }
 
-// ---- src/law.rs ----
+// ---- src/physics/law.rs ----
 
 fn rectify_phi(t: f32, window: f32) -> f32 {
     if (window > 0.0 && t < window) {
@@ -295,7 +295,7 @@ fn rectify_phi(t: f32, window: f32) -> f32 {
     return 0.0;
 }
 
-// ---- src/rollout.rs ----
+// ---- src/physics/rollout.rs ----
 
 // tr0 = trig(x.xy) (for k1). `sine` stands in for the host's has_sine(dist): the rollout passes
 // a pipeline constant; with a zero amplitude the sinusoid adds exactly 0, so the result is the

@@ -1,6 +1,6 @@
 // The rollout stage: each invocation runs control steps [seg.n0, seg.n1) of one trial of one
 // arm (arm g), or with PAIR of two arms in lockstep (arms g and g + chunk.lanes). Twin of
-// `rollout_trial` in src/rollout.rs (`arm_step` is its loop body; the host splits the trial into
+// `rollout_trial` in src/physics/rollout.rs (`arm_step` is its loop body; the host splits the trial into
 // segments and finishes the metrics with `metric_finish`). The loop runs two control steps per
 // iteration, which share one load and one store of the stored command (see `stored`). One arm
 // per invocation is the default everywhere (src/engine/gpu/mod.rs,

@@ -5,7 +5,7 @@ use anyhow::bail;
 
 use crate::engine::{self, Engine};
 
-use crate::cli::ConfigArgs;
+use crate::cli::args::ConfigArgs;
 use crate::engine::progress::Progress;
 use crate::study::runner;
 

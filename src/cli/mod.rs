@@ -4,6 +4,7 @@
 //! This is the top layer: the argument structs live here, and each command is a short
 //! orchestration in a file of its own (arguments → plan → study → statistics → outputs).
 
+mod args;
 mod devices;
 mod reproduce;
 mod run;
@@ -14,20 +15,14 @@ mod validate;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::bail;
-use clap::{Args, Parser, Subcommand};
-use nalgebra::Vector4;
+use clap::{Parser, Subcommand};
 
-use crate::engine::Engine;
-
+use crate::cli::args::{ConfigArgs, EngineArgs};
 use crate::cli::devices::{cmd_check, cmd_devices};
 use crate::cli::run::cmd_run;
 use crate::cli::sweep::{cmd_sweep, SweepArgs};
 use crate::cli::trace::cmd_trace;
 use crate::cli::validate::cmd_validate;
-use crate::engine::{self, Backend};
-use crate::setup::config;
-use crate::setup::plan::Plan;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -38,64 +33,6 @@ use crate::setup::plan::Plan;
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
-}
-
-/// Where the configuration comes from.
-#[derive(Args, Debug, Clone)]
-pub struct ConfigArgs {
-    /// A TOML configuration file (keys in docs/config.md); unset keys take the preset's values.
-    pub config: Option<PathBuf>,
-    /// The base configuration.
-    #[arg(long, default_value = "paper")]
-    pub preset: String,
-    /// Sets one key, e.g. --set law.rectify=fixed (repeatable; applied in order, after the file).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub sets: Vec<String>,
-    /// Number of trials K (sets sim.trials).
-    #[arg(long)]
-    pub trials: Option<u32>,
-    /// Seed of every random draw (sets sim.seed).
-    #[arg(long)]
-    pub seed: Option<u64>,
-}
-
-impl ConfigArgs {
-    /// The validated plan, with `extra` overrides (e.g. sim.arms) applied last.
-    /// The `--set` overrides followed by those of `--trials` and `--seed`.
-    pub fn overrides(&self) -> Vec<String> {
-        let mut sets = self.sets.clone();
-        if let Some(k) = self.trials {
-            sets.push(format!("sim.trials={k}"));
-        }
-        if let Some(s) = self.seed {
-            sets.push(format!("sim.seed={s}"));
-        }
-        sets
-    }
-
-    pub fn plan(&self, extra: &[String]) -> anyhow::Result<Plan> {
-        let mut sets = self.overrides();
-        sets.extend_from_slice(extra);
-        let (cfg, _) = config::load(self.config.as_deref(), &self.preset, &sets)?;
-        Ok(Plan::new(cfg)?)
-    }
-}
-
-/// Options of the engine.
-#[derive(Args, Debug, Clone)]
-pub struct EngineArgs {
-    /// Engine to run on.
-    #[arg(long, value_enum, default_value = "auto")]
-    pub backend: Backend,
-    /// Arms per GPU chunk (default: as many as the adapter's limits allow).
-    #[arg(long, value_name = "N")]
-    pub chunk_arms: Option<u64>,
-    /// Arms of a GPU run re-run on the f64 CPU engine to check it (0 to skip).
-    #[arg(long, value_name = "N", default_value_t = 8)]
-    pub verify: u64,
-    /// No progress bar.
-    #[arg(long, short)]
-    pub quiet: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -212,22 +149,4 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             chunk_arms,
         } => cmd_check(&cfg, arms, chunk_arms),
     }
-}
-
-/// Picks the engine; returns it with a note to print (and record) when `auto` fell back.
-pub fn select_engine(args: &EngineArgs) -> anyhow::Result<(Box<dyn Engine>, Option<String>)> {
-    engine::select(args.backend, args.chunk_arms)
-}
-
-/// Parses `q1,q2,qd1,qd2`.
-pub fn parse_state(flag: &str, s: &str) -> anyhow::Result<Vector4<f64>> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|p| p.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| anyhow::anyhow!("{flag} {s}: expected four numbers q1,q2,qd1,qd2"))?;
-    if v.len() != 4 || !v.iter().all(|x| x.is_finite()) {
-        bail!("{flag} {s}: expected four finite numbers q1,q2,qd1,qd2");
-    }
-    Ok(Vector4::new(v[0], v[1], v[2], v[3]))
 }

@@ -7,6 +7,7 @@ use serde_json::json;
 
 use crate::output::paper::{paper_facts, write_all};
 use crate::physics::law::LawKind;
+use crate::stats::claims::CaseResult;
 use crate::study::cases::{all_cases, run_cases, Case, Reading, Variant, TRIALS};
 
 /// `ilcsweep reproduce`.
@@ -15,12 +16,12 @@ pub fn cmd_reproduce(
     arms: u64,
     seed: u64,
     literal_only: bool,
-    eargs: &crate::cli::EngineArgs,
+    eargs: &crate::cli::args::EngineArgs,
 ) -> anyhow::Result<()> {
     if arms == 0 {
         anyhow::bail!("--arms 0: need at least one arm per case");
     }
-    let (mut engine, note) = crate::cli::select_engine(eargs)?;
+    let (mut engine, note) = crate::cli::args::select_engine(eargs)?;
     if let Some(n) = &note {
         eprintln!("{n}");
     }
@@ -42,20 +43,8 @@ pub fn cmd_reproduce(
         eargs.quiet,
         eargs.verify,
     )?;
-    let beyond: Vec<String> = results
-        .iter()
-        .filter(|r| !r.verify.1)
-        .map(|r| r.case.id())
-        .collect();
-    if !beyond.is_empty() {
-        eprintln!(
-            "warning: in {} of {} cases the GPU's verify sample differs from the f64 CPU reference beyond tolerance \
-             (f32 rounding amplified in ill-conditioned cases; manifest.json has the deviations): {}",
-            beyond.len(),
-            results.len(),
-            beyond.join(", ")
-        );
-    }
+    let results: Vec<CaseResult> = results.into_iter().map(CaseResult::from).collect();
+    let beyond = warn_beyond_tolerance(&results);
     let wall = t0.elapsed().as_secs_f64();
     let eps = results[0].plan.config.metrics.epsilon;
     let meta = json!({
@@ -89,4 +78,23 @@ pub fn cmd_reproduce(
         out.display()
     );
     Ok(())
+}
+
+/// The cases whose GPU verify sample is beyond tolerance, with one warning line naming them.
+fn warn_beyond_tolerance(results: &[CaseResult]) -> Vec<String> {
+    let beyond: Vec<String> = results
+        .iter()
+        .filter(|r| !r.verify.1)
+        .map(|r| r.case.id())
+        .collect();
+    if !beyond.is_empty() {
+        eprintln!(
+            "warning: in {} of {} cases the GPU's verify sample differs from the f64 CPU reference beyond tolerance \
+             (f32 rounding amplified in ill-conditioned cases; manifest.json has the deviations): {}",
+            beyond.len(),
+            results.len(),
+            beyond.join(", ")
+        );
+    }
+    beyond
 }

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use serde_json::json;
 
-use crate::cli::{select_engine, ConfigArgs, EngineArgs};
+use crate::cli::args::{select_engine, ConfigArgs, EngineArgs};
 use crate::engine::progress::Progress;
 use crate::output::{files, run};
 use crate::stats::trial;

@@ -7,11 +7,10 @@ use anyhow::bail;
 use clap::Args;
 use serde_json::json;
 
-use crate::cli::{select_engine, ConfigArgs, EngineArgs};
+use crate::cli::args::{select_engine, ConfigArgs, EngineArgs};
 use crate::engine::progress::Progress;
 use crate::output::sweep as sweep_files;
-use crate::output::sweep_report;
-use crate::output::{figures, files, run};
+use crate::output::{figures, files, run, sweep_report};
 use crate::setup::config::{self, Config};
 use crate::stats::convergence::{self, PointStats};
 use crate::stats::objective::{self, Objective};

@@ -6,7 +6,7 @@ use anyhow::bail;
 use nalgebra::Vector4;
 use serde_json::json;
 
-use crate::cli::{parse_state, ConfigArgs};
+use crate::cli::args::{parse_state, ConfigArgs};
 use crate::output::{files, run};
 use crate::study::trace;
 

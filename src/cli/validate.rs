@@ -2,7 +2,7 @@
 
 use anyhow::Context;
 
-use crate::cli::ConfigArgs;
+use crate::cli::args::ConfigArgs;
 
 pub fn cmd_validate(cfg: &ConfigArgs) -> anyhow::Result<()> {
     let plan = cfg.plan(&[])?;

@@ -9,10 +9,8 @@ use crate::physics::law::Rectify;
 use crate::physics::rollout::METRIC_NAMES;
 use crate::setup::config;
 use crate::setup::plan::Plan;
-use crate::stats::claims::{claims, fmt_s, t_track_at, ClaimRow};
-use crate::study::cases::{
-    kebab, CaseResult, Reading, Variant, DIRECT_SUBSTEPS, TRIAL_K10, TRIAL_K5,
-};
+use crate::stats::claims::{claims, dt_cases, fmt_s, t_track_at, CaseResult, ClaimRow};
+use crate::study::cases::{kebab, Reading, Variant, DIRECT_SUBSTEPS, TRIAL_K10, TRIAL_K5};
 
 /// summary.csv: one row per case and trial.
 pub fn summary_csv(results: &[CaseResult]) -> anyhow::Result<Vec<u8>> {
@@ -102,6 +100,7 @@ pub fn paper_facts() -> anyhow::Result<serde_json::Value> {
 }
 
 /// REPORT.md: the paper's statements, what was measured, under which reading, and a verdict.
+// layout: report template
 pub fn report_md(
     results: &[CaseResult],
     rows: &[ClaimRow],
@@ -340,22 +339,6 @@ fn trend_note(results: &[CaseResult]) -> String {
         ),
         _ => String::new(),
     }
-}
-
-/// The literal-reading cases at every control period, base (1 ms) first.
-pub fn dt_cases(results: &[CaseResult]) -> Vec<&CaseResult> {
-    let lit = Reading::LITERAL.id();
-    let base = [
-        format!("proposed-{lit}"),
-        format!("fixed-{lit}"),
-        "none-current".to_string(),
-    ];
-    let mut v: Vec<&CaseResult> = base
-        .iter()
-        .filter_map(|id| results.iter().find(|r| &r.case.id() == id))
-        .collect();
-    v.extend(results.iter().filter(|r| r.case.dt.is_some()));
-    v
 }
 
 /// The section on the control period: the paper gives none, and eq. 14's pulse is sampled.

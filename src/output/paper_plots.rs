@@ -4,12 +4,13 @@
 use std::path::Path;
 
 use crate::output::figures::metric_band;
-use crate::output::paper::dt_cases;
 use crate::output::plot::{self, Band, BandPanel, HistSeries, Line, LinePanel};
 use crate::physics::law::LawKind;
+use crate::stats::claims::dt_cases;
 use crate::stats::claims::typical_arm;
+use crate::stats::claims::CaseResult;
 use crate::stats::trial::t_track_values;
-use crate::study::cases::{typical_series, CaseResult, Reading, TRIAL_K10, TRIAL_K5};
+use crate::study::cases::{typical_series, Reading, TRIAL_K10, TRIAL_K5};
 
 /// A per-trial band (p5, median, p95) of metric `metric`, trials counted from 1.
 fn band(r: &CaseResult, metric: usize, label: &str) -> Band {
@@ -173,7 +174,7 @@ fn typical_arm_plot(
     let series: Vec<_> = cases
         .iter()
         .map(|(c, l)| {
-            let mut s = typical_series(c, arm, &[trial], 10);
+            let mut s = typical_series(&c.case, &c.plan, arm, &[trial], 10);
             s.retain(|r| r.2[0] <= 5.0);
             (*l, s)
         })

@@ -27,6 +27,7 @@ pub struct ReportInfo<'a> {
 }
 
 /// report.md.
+// layout: report template
 pub fn report_md(
     info: &ReportInfo,
     axes: &[Axis],

@@ -1,6 +1,8 @@
-//! Setup: the TOML schema and presets ([`config`]), `--set`, and validation into a [`plan::Plan`]
-//! with its stability checks, from which every arm's [`plan::ArmJob`] (sampled initial states,
-//! perturbed plant, noise key, learning parameters) is drawn.
+//! Setup: the TOML schema and presets ([`config`]), `--set`, validation key by key
+//! ([`validate`]), the checks made before anything runs ([`stability`]: RK4's stability, the
+//! sampled feedback gain, ρ of eq. 16), and the validated [`plan::Plan`] from which every arm's
+//! [`plan::ArmJob`] (sampled initial states, perturbed plant, noise key, learning parameters) is
+//! drawn.
 //!
 //! May use: `physics`.
 

@@ -2,9 +2,15 @@
 //! with a plain verdict, and the statistics they rest on.
 
 use crate::physics::rollout::TrialOutcome;
+use crate::setup::plan::Plan;
 use crate::stats::convergence::iterations_to_converge;
 use crate::stats::summary::Summary;
-use crate::study::cases::{kebab, CaseResult, Reading, TRIAL_K10, TRIAL_K5};
+use crate::stats::trial::trial_stats;
+use crate::stats::trial::TrialStats;
+use crate::study::cases::Case;
+use crate::study::cases::CaseRun;
+use crate::study::cases::{kebab, Reading, TRIAL_K10, TRIAL_K5};
+use crate::study::runner::ArmRecord;
 
 /// The first trial whose tail errors are both below `eps` (`None`: never).
 pub fn first_below(outcomes: &[TrialOutcome], eps: f64) -> Option<usize> {
@@ -238,4 +244,44 @@ pub fn typical_arm(r: &CaseResult, trial: usize) -> Option<u64> {
         })
         .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)))
         .map(|(a, _)| a)
+}
+
+/// A finished case with its per-trial statistics over arms.
+pub struct CaseResult {
+    pub case: Case,
+    pub plan: Plan,
+    pub records: Vec<ArmRecord>,
+    pub stats: Vec<TrialStats>,
+    /// The GPU run's verify sample against the f64 CPU reference (JSON) and whether it was
+    /// within tolerance.
+    pub verify: (serde_json::Value, bool),
+}
+
+impl From<CaseRun> for CaseResult {
+    fn from(r: CaseRun) -> CaseResult {
+        let stats = trial_stats(&r.records, r.plan.trials as usize);
+        CaseResult {
+            case: r.case,
+            plan: r.plan,
+            records: r.records,
+            stats,
+            verify: r.verify,
+        }
+    }
+}
+
+/// The literal-reading cases at every control period, base (1 ms) first.
+pub fn dt_cases(results: &[CaseResult]) -> Vec<&CaseResult> {
+    let lit = Reading::LITERAL.id();
+    let base = [
+        format!("proposed-{lit}"),
+        format!("fixed-{lit}"),
+        "none-current".to_string(),
+    ];
+    let mut v: Vec<&CaseResult> = base
+        .iter()
+        .filter_map(|id| results.iter().find(|r| &r.case.id() == id))
+        .collect();
+    v.extend(results.iter().filter(|r| r.case.dt.is_some()));
+    v
 }

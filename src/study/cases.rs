@@ -10,7 +10,6 @@ use crate::engine::Engine;
 use crate::physics::law::{LawKind, Reference};
 use crate::setup::config;
 use crate::setup::plan::Plan;
-use crate::stats::trial::{self, TrialStats};
 use crate::study::runner::{self, ArmRecord};
 
 /// The trial indices (0-based) read as "after 5 iterations" and "after 10 iterations": the
@@ -192,12 +191,12 @@ pub fn all_cases() -> Vec<Case> {
     v
 }
 
-/// A finished case.
-pub struct CaseResult {
+/// A finished case: its plan and every arm's records. `stats::claims::CaseResult` adds the
+/// per-trial statistics.
+pub struct CaseRun {
     pub case: Case,
     pub plan: Plan,
     pub records: Vec<ArmRecord>,
-    pub stats: Vec<TrialStats>,
     /// The GPU run's verify sample against the f64 CPU reference (JSON) and whether it was
     /// within tolerance.
     pub verify: (serde_json::Value, bool),
@@ -211,7 +210,7 @@ pub fn run_cases(
     seed: u64,
     quiet: bool,
     verify: u64,
-) -> anyhow::Result<Vec<CaseResult>> {
+) -> anyhow::Result<Vec<CaseRun>> {
     let plans: Vec<Plan> = cases
         .iter()
         .map(|c| {
@@ -232,12 +231,10 @@ pub fn run_cases(
     for (case, plan) in cases.into_iter().zip(plans) {
         let res = runner::run_plan(engine, &plan, runner::DEFAULT_CHUNK, &progress)?;
         let (v, ok, _) = crate::study::verify::verify_quiet(engine, &plan, &res, verify)?;
-        let stats = trial::trial_stats(&res.records, plan.trials as usize);
-        out.push(CaseResult {
+        out.push(CaseRun {
             case,
             plan,
             records: res.records,
-            stats,
             verify: (v, ok),
         });
     }
@@ -247,15 +244,16 @@ pub fn run_cases(
 
 /// A decimated time series of one arm: `(case, trial, t, q1, q2, yd1, yd2)` rows.
 pub fn typical_series(
-    r: &CaseResult,
+    case: &Case,
+    plan: &Plan,
     arm: u64,
     trials: &[usize],
     every: usize,
 ) -> Vec<(String, usize, [f64; 5])> {
-    let states: Vec<_> = (0..r.plan.states_per_arm() as u32)
-        .map(|j| r.plan.initial_state(arm, j))
+    let states: Vec<_> = (0..plan.states_per_arm() as u32)
+        .map(|j| plan.initial_state(arm, j))
         .collect();
-    let tr = crate::study::trace::trace_arm(&r.plan, arm, &states);
+    let tr = crate::study::trace::trace_arm(plan, arm, &states);
     tr.samples
         .iter()
         .filter(|s| {
@@ -263,7 +261,7 @@ pub fn typical_series(
         })
         .map(|s| {
             (
-                r.case.id(),
+                case.id(),
                 s.trial as usize,
                 [s.row.t, s.row.x[0], s.row.x[1], s.row.yd[0], s.row.yd[1]],
             )
