@@ -1,0 +1,127 @@
+//! Time series: one panel per [`LinePanel`], stacked vertically, each with its solid or dashed
+//! [`Line`]s and a legend.
+
+use std::path::Path;
+
+use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
+use plotters::prelude::*;
+
+use super::{
+    colour, draw_legend, finite_range, fmt_num, padded, perr, Line, LinePanel, XyChart, FONT,
+    MARKER_MAX,
+};
+use crate::output::files::write_atomic;
+
+/// Time series as SVG text: panels stacked vertically, each with its lines and a legend.
+pub fn lines_svg(title: &str, panels: &[LinePanel]) -> anyhow::Result<String> {
+    let mut s = String::new();
+    {
+        let n = panels.len().max(1);
+        let root = SVGBackend::with_string(&mut s, (900, 60 + 320 * n as u32)).into_drawing_area();
+        root.fill(&WHITE).map_err(perr)?;
+        let root = root.titled(title, (FONT, 22)).map_err(perr)?;
+        let areas = root.split_evenly((n, 1));
+        for (area, panel) in areas.iter().zip(panels) {
+            draw_panel(area, panel)?;
+        }
+        root.present().map_err(perr)?;
+    }
+    Ok(s)
+}
+
+/// Writes [`lines_svg`] to `path`.
+pub fn lines(path: &Path, title: &str, panels: &[LinePanel]) -> anyhow::Result<()> {
+    write_atomic(path, lines_svg(title, panels)?.as_bytes())
+}
+
+/// The x and y axis ranges of `panel`: y padded, x the data's range (padded only if it is a
+/// single value).
+fn axes(panel: &LinePanel) -> ((f64, f64), (f64, f64)) {
+    let xs =
+        finite_range(panel.lines.iter().flat_map(|l| l.x.iter().copied())).unwrap_or((0.0, 1.0));
+    let ys =
+        finite_range(panel.lines.iter().flat_map(|l| l.y.iter().copied())).unwrap_or((0.0, 1.0));
+    let y = padded(ys.0, ys.1);
+    let x = if xs.1 > xs.0 { xs } else { padded(xs.0, xs.1) };
+    (x, y)
+}
+
+/// Draws one panel on `area`: its chart, mesh, every line and the legend.
+fn draw_panel(area: &DrawingArea<SVGBackend<'_>, Shift>, panel: &LinePanel) -> anyhow::Result<()> {
+    let ((x0, x1), (y0, y1)) = axes(panel);
+    let mut chart = ChartBuilder::on(area)
+        .caption(&panel.title, (FONT, 17))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(64)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(perr)?;
+    draw_mesh(&mut chart, panel, (x0, x1), (y0, y1))?;
+    for l in &panel.lines {
+        draw_line(&mut chart, l)?;
+    }
+    if !panel.lines.is_empty() {
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
+    }
+    Ok(())
+}
+
+/// Draws the mesh and axes over `(x0, x1)` × `(y0, y1)`; ticks within a billionth of the span
+/// from zero read "0".
+fn draw_mesh(
+    chart: &mut XyChart<'_, '_>,
+    panel: &LinePanel,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+) -> anyhow::Result<()> {
+    let tiny = 1e-9 * (y1 - y0);
+    let yfmt = |v: &f64| fmt_num(if v.abs() < tiny { 0.0 } else { *v });
+    let tiny_x = 1e-9 * (x1 - x0);
+    let xfmt = |v: &f64| fmt_num(if v.abs() < tiny_x { 0.0 } else { *v });
+    chart
+        .configure_mesh()
+        .x_desc(&panel.x_label)
+        .y_desc(&panel.y_label)
+        .x_label_formatter(&xfmt)
+        .y_label_formatter(&yfmt)
+        .label_style((FONT, 13))
+        .axis_desc_style((FONT, 15))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(perr)?;
+    Ok(())
+}
+
+/// Draws one line at its finite points: dots first if it has at most [`MARKER_MAX`] points,
+/// then the solid or dashed line with its legend entry.
+fn draw_line(chart: &mut XyChart<'_, '_>, l: &Line) -> anyhow::Result<()> {
+    let c = colour(l.colour);
+    let pts: Vec<(f64, f64)> =
+        l.x.iter()
+            .zip(&l.y)
+            .filter(|(x, y)| x.is_finite() && y.is_finite())
+            .map(|(x, y)| (*x, *y))
+            .collect();
+    if pts.len() <= MARKER_MAX {
+        chart
+            .draw_series(pts.iter().map(|p| Circle::new(*p, 4, c.filled())))
+            .map_err(perr)?;
+    }
+    if l.dashed {
+        chart
+            .draw_series(DashedLineSeries::new(pts, 8, 5, c.stroke_width(2)))
+            .map_err(perr)?
+            .label(l.label.clone())
+            .legend(move |(x, y)| {
+                DashedPathElement::new(vec![(x, y), (x + 24, y)], 6, 3, c.stroke_width(2))
+            });
+    } else {
+        chart
+            .draw_series(LineSeries::new(pts, c.stroke_width(2)))
+            .map_err(perr)?
+            .label(l.label.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(2)));
+    }
+    Ok(())
+}
