@@ -162,6 +162,33 @@ fn referenced_paths(module: &[String], code: &str) -> Vec<ModPath> {
         .collect()
 }
 
+/// `use child::x` (a path relative to the current module, as Rust 2018 allows) for every child
+/// module the file declares with `mod child;`.
+fn relative_uses(module: &[String], code: &str) -> Vec<ModPath> {
+    let children: Vec<&str> = code
+        .lines()
+        .filter_map(|l| {
+            let t = l.trim();
+            let t = t.strip_prefix("pub ").unwrap_or(t);
+            let t = t.strip_prefix("pub(crate) ").unwrap_or(t);
+            t.strip_prefix("mod ")?.strip_suffix(';')
+        })
+        .collect();
+    let mut out = Vec::new();
+    for stmt in code.split(';') {
+        let Some(i) = stmt.find("use ") else { continue };
+        for p in expand_use(&stmt[i + 4..]) {
+            let first = p.split("::").next().unwrap_or("");
+            if children.contains(&first) {
+                let mut m = module.to_vec();
+                m.extend(p.split("::").map(str::to_string));
+                out.push(m);
+            }
+        }
+    }
+    out
+}
+
 /// Resolves `crate::…`, `super::…` and `self::…` against the module the file defines.
 fn resolve(module: &[String], path: &str) -> Option<ModPath> {
     let segs: Vec<&str> = path.split("::").filter(|s| !s.is_empty()).collect();
@@ -208,7 +235,10 @@ fn import_graph(sources: &[Source]) -> BTreeMap<ModPath, BTreeSet<ModPath>> {
     sources
         .iter()
         .map(|s| {
-            let targets = referenced_paths(&s.module, &code_of(&s.text))
+            let code = code_of(&s.text);
+            let mut paths = referenced_paths(&s.module, &code);
+            paths.extend(relative_uses(&s.module, &code));
+            let targets = paths
                 .iter()
                 .filter_map(|p| target_module(&known, p))
                 .filter(|t| *t != s.module && !t.is_empty())
@@ -416,6 +446,14 @@ fn checker_finds_a_circle_but_not_a_child_declaration() {
         src("output/paper_plots.rs", "use super::paper::dt_cases;\n"),
     ];
     assert_eq!(cycles(&s).len(), 1);
+    let facade = [
+        src(
+            "output/plot/mod.rs",
+            "mod band;\npub use band::{band_plot, band_plot_svg};\n",
+        ),
+        src("output/plot/band.rs", "use super::Band;\n"),
+    ];
+    assert_eq!(cycles(&facade).len(), 1);
     let ok = [
         src(
             "engine/mod.rs",

@@ -6,7 +6,7 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::{
+use super::common::{
     colour, decade, draw_legend, finite_range, fmt_num, padded, perr, Band, BandPanel, XyChart,
     FONT,
 };

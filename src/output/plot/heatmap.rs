@@ -9,7 +9,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::{finite_range, fmt_num, perr, Heatmap, FONT};
+use super::common::{finite_range, fmt_num, perr, Heatmap, FONT};
 use crate::output::files::write_atomic;
 
 /// The cell grid's chart: one segment per x value and per y value.

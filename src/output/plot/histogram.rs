@@ -5,7 +5,7 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::{colour, draw_legend, finite_range, fmt_num, perr, HistSeries, XyChart, FONT};
+use super::common::{colour, draw_legend, finite_range, fmt_num, perr, HistSeries, XyChart, FONT};
 use crate::output::files::write_atomic;
 
 /// Histogram as SVG text: every series over the same `bins` bins, as the percentage of its

@@ -7,7 +7,7 @@ use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
-use super::{
+use super::common::{
     colour, draw_legend, finite_range, fmt_num, padded, perr, Line, LinePanel, XyChart, FONT,
     MARKER_MAX,
 };

@@ -1,0 +1,182 @@
+//! What every chart shares: the palette, the font, the series types, number formatting,
+//! ranges and the legend.
+
+use plotters::coord::types::RangedCoordf64;
+use plotters::prelude::*;
+
+/// Colours of successive series (Tableau 10).
+pub const PALETTE: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+
+/// The colour of series `i`.
+pub fn colour(i: usize) -> RGBColor {
+    PALETTE[i % PALETTE.len()]
+}
+
+pub(super) const FONT: &str = "sans-serif";
+
+pub(super) fn perr<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow::anyhow!("plot: {e:?}")
+}
+
+/// A median with its p5–p95 band, e.g. over the arms of one case, per trial.
+#[derive(Clone, Debug, Default)]
+pub struct Band {
+    /// Legend text of the case.
+    pub label: String,
+    /// Abscissae (e.g. trial numbers).
+    pub x: Vec<f64>,
+    /// Lower edge of the band (e.g. p5); NaN where missing.
+    pub lo: Vec<f64>,
+    /// The line (e.g. the median); NaN where missing.
+    pub mid: Vec<f64>,
+    /// Upper edge of the band (e.g. p95); NaN where missing.
+    pub hi: Vec<f64>,
+}
+
+/// One panel of a band plot (e.g. one joint), overlaying any number of cases.
+#[derive(Clone, Debug, Default)]
+pub struct BandPanel {
+    pub title: String,
+    /// y-axis label with its unit, e.g. "tail sup |e1| (rad)".
+    pub y_label: String,
+    pub bands: Vec<Band>,
+}
+
+/// One case's values for a histogram.
+#[derive(Clone, Debug, Default)]
+pub struct HistSeries {
+    pub label: String,
+    /// The values; non-finite ones are left out.
+    pub values: Vec<f64>,
+}
+
+/// A summary over two grid axes: `z[iy][ix]` at `(x_values[ix], y_values[iy])`.
+#[derive(Clone, Debug, Default)]
+pub struct Heatmap {
+    pub title: String,
+    /// A line under the title (e.g. "best over h; lower is better").
+    pub note: String,
+    /// Axis labels with units.
+    pub x_label: String,
+    pub y_label: String,
+    /// The colour scale's label with its unit.
+    pub z_label: String,
+    pub x_values: Vec<f64>,
+    pub y_values: Vec<f64>,
+    /// `None` (or NaN) where undefined, drawn grey.
+    pub z: Vec<Vec<Option<f64>>>,
+}
+
+/// One line of a time-series panel.
+#[derive(Clone, Debug, Default)]
+pub struct Line {
+    pub label: String,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    /// Dashed (e.g. the desired trajectory).
+    pub dashed: bool,
+    /// Colour index into [`PALETTE`]. A line of at most [`MARKER_MAX`] points also gets a dot
+    /// at each point (e.g. grid values).
+    pub colour: usize,
+}
+
+/// Lines with at most this many points are drawn with a dot at each point.
+pub const MARKER_MAX: usize = 40;
+
+/// One panel of a time-series plot.
+#[derive(Clone, Debug, Default)]
+pub struct LinePanel {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub lines: Vec<Line>,
+}
+
+pub(super) fn finite_range(vals: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+    vals.filter(|v| v.is_finite())
+        .fold(None, |acc, v| match acc {
+            None => Some((v, v)),
+            Some((a, b)) => Some((a.min(v), b.max(v))),
+        })
+}
+
+pub(super) fn padded(lo: f64, hi: f64) -> (f64, f64) {
+    if hi > lo {
+        let p = 0.05 * (hi - lo);
+        (lo - p, hi + p)
+    } else {
+        let p = if lo == 0.0 { 1.0 } else { 0.1 * lo.abs() };
+        (lo - p, hi + p)
+    }
+}
+
+/// Formats a tick or cell value with at most three significant digits (trailing zeros dropped).
+pub fn fmt_num(v: f64) -> String {
+    if v == 0.0 {
+        return "0".into();
+    }
+    if !v.is_finite() {
+        return format!("{v}");
+    }
+    let a = v.abs();
+    if !(1e-3..1e5).contains(&a) {
+        let s = format!("{v:.2e}");
+        return match s.split_once('e') {
+            Some((m, e)) if m.contains('.') => {
+                format!("{}e{e}", m.trim_end_matches('0').trim_end_matches('.'))
+            }
+            _ => s,
+        };
+    }
+    let decimals = (2 - a.log10().floor() as i32).max(0) as usize;
+    let s = format!("{v:.decimals$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
+/// `10^k` with a superscript exponent (a log axis's decade label).
+pub fn decade(k: i32) -> String {
+    const SUP: [char; 10] = ['⁰', '¹', '²', '³', '⁴', '⁵', '⁶', '⁷', '⁸', '⁹'];
+    let mut s = String::from("10");
+    if k < 0 {
+        s.push('⁻');
+    }
+    for c in k.unsigned_abs().to_string().chars() {
+        s.push(SUP[c.to_digit(10).unwrap_or(0) as usize]);
+    }
+    s
+}
+
+/// A chart with `f64` axes on an SVG backend, as the band, histogram and line plots draw.
+pub(super) type XyChart<'a, 'b> =
+    ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// Draws the chart's legend at `pos`: a grey-bordered box on translucent white.
+pub(super) fn draw_legend<'a, 'b: 'a>(
+    chart: &mut XyChart<'a, 'b>,
+    pos: SeriesLabelPosition,
+) -> anyhow::Result<()> {
+    chart
+        .configure_series_labels()
+        .position(pos)
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(160, 160, 160))
+        .label_font((FONT, 13))
+        .draw()
+        .map_err(perr)?;
+    Ok(())
+}
