@@ -1,0 +1,181 @@
+//! The shader and its pipelines: the WGSL source (`shaders/common.wgsl` + `shaders/rollout.wgsl`),
+//! its bind group layout, the pipeline constants ([`PipelineKey`]) and the pipelines compiled
+//! from them, one per key in use.
+
+use std::borrow::Cow;
+
+use super::adapter::one_line;
+use super::{GpuEngine, GpuError};
+use crate::physics::rollout::SimParams;
+use crate::setup::plan::ArmJob;
+
+/// The WGSL of the engine: the shared file, then the entry point.
+pub const SHADER_COMMON: &str = include_str!("../../../shaders/common.wgsl");
+pub const SHADER_ROLLOUT: &str = include_str!("../../../shaders/rollout.wgsl");
+
+/// The pipeline constants of `shaders/rollout.wgsl` (keep in sync with its `override`s).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct PipelineKey {
+    pub controller: u32,
+    pub law: u32,
+    pub keep_rectify: bool,
+    /// Some arm of the batch has measurement noise.
+    pub noisy: bool,
+    /// Some arm of the batch has a sinusoidal disturbance.
+    pub dist_sine: bool,
+    /// Two arms per invocation.
+    pub pair: bool,
+    /// RK4 substeps per control step (`SUBSTEPS`: a compile-time trip count).
+    pub substeps: u32,
+}
+
+impl PipelineKey {
+    pub fn new(sim: &SimParams, jobs: &[ArmJob], arms_per_invocation: u32) -> Self {
+        PipelineKey {
+            controller: sim.controller.code(),
+            law: sim.law.code(),
+            keep_rectify: sim.keep_rectify,
+            noisy: jobs
+                .iter()
+                .any(|j| j.setup.noise_q != 0.0 || j.setup.noise_qd != 0.0),
+            dist_sine: jobs.iter().any(|j| j.setup.dist.has_sine()),
+            pair: arms_per_invocation == 2,
+            substeps: sim.substeps,
+        }
+    }
+
+    fn constants(&self) -> [(&'static str, f64); 7] {
+        let b = |x: bool| if x { 1.0 } else { 0.0 };
+        [
+            ("CONTROLLER", self.controller as f64),
+            ("LAW", self.law as f64),
+            ("KEEP_RECTIFY", b(self.keep_rectify)),
+            ("NOISY", b(self.noisy)),
+            ("DIST_SINE", b(self.dist_sine)),
+            ("PAIR", b(self.pair)),
+            ("SUBSTEPS", self.substeps as f64),
+        ]
+    }
+
+    /// The key of the paper's pipeline, which [`GpuEngine::new`] compiles at startup.
+    pub(super) fn startup(arms_per_invocation: u32) -> Self {
+        PipelineKey {
+            controller: 0,
+            law: 0,
+            keep_rectify: true,
+            noisy: false,
+            dist_sine: false,
+            pair: arms_per_invocation == 2,
+            substeps: 1,
+        }
+    }
+}
+
+/// The compiled shader: its module, its bind group layout and the pipeline layout on it.
+pub(super) struct Shader {
+    pub module: wgpu::ShaderModule,
+    pub layout: wgpu::BindGroupLayout,
+    pub pipeline_layout: wgpu::PipelineLayout,
+}
+
+/// Compiles the shader on `device` (of adapter `name`), or says why it does not compile.
+pub(super) fn compile_shader(device: &wgpu::Device, name: &str) -> Result<Shader, GpuError> {
+    let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+    let source = format!("{SHADER_COMMON}\n{SHADER_ROLLOUT}");
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("rollout.wgsl"),
+        source: wgpu::ShaderSource::Wgsl(Cow::Owned(source)),
+    });
+    let layout = bind_group_layout(device);
+    let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some("rollout"),
+        bind_group_layouts: &[Some(&layout)],
+        immediate_size: 0,
+    });
+    if let Some(e) = pollster::block_on(scope.pop()) {
+        return Err(GpuError::Device {
+            adapter: name.to_string(),
+            msg: format!("the shader does not compile: {}", one_line(&e.to_string())),
+        });
+    }
+    Ok(Shader {
+        module,
+        layout,
+        pipeline_layout: pl,
+    })
+}
+
+impl GpuEngine {
+    /// The pipeline for `key`, compiled on first use.
+    pub(super) fn pipeline(&mut self, key: PipelineKey) -> Result<wgpu::ComputePipeline, GpuError> {
+        if let Some(p) = self.pipelines.get(&key) {
+            return Ok(p.clone());
+        }
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let constants = key.constants();
+        let p = self
+            .device
+            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some("rollout"),
+                layout: Some(&self.pipeline_layout),
+                module: &self.module,
+                entry_point: Some("rollout"),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &constants,
+                    zero_initialize_workgroup_memory: false,
+                },
+                cache: None,
+            });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Device {
+                adapter: self.info.name.clone(),
+                msg: format!("the shader does not compile: {}", one_line(&e.to_string())),
+            });
+        }
+        self.pipelines.insert(key, p.clone());
+        Ok(p)
+    }
+}
+
+pub(super) fn entry(binding: u32, buf: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry {
+        binding,
+        resource: buf.as_entire_binding(),
+    }
+}
+
+/// The bind group layout of `shaders/rollout.wgsl` (keep in sync with its bindings).
+fn bind_group_layout(d: &wgpu::Device) -> wgpu::BindGroupLayout {
+    let uniform = |b: u32| wgpu::BindGroupLayoutEntry {
+        binding: b,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Uniform,
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    };
+    let storage = |b: u32, read_only: bool| wgpu::BindGroupLayoutEntry {
+        binding: b,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    };
+    d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("rollout"),
+        entries: &[
+            uniform(0),
+            uniform(1),
+            uniform(2),
+            storage(3, true),
+            storage(4, true),
+            storage(5, false),
+            storage(6, false),
+        ],
+    })
+}
