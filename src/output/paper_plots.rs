@@ -6,9 +6,7 @@ use std::path::Path;
 use crate::output::figures::metric_band;
 use crate::output::plot::{self, Band, BandPanel, HistSeries, Line, LinePanel};
 use crate::physics::law::LawKind;
-use crate::stats::claims::dt_cases;
-use crate::stats::claims::typical_arm;
-use crate::stats::claims::CaseResult;
+use crate::stats::claims::{dt_cases, typical_arm, CaseResult};
 use crate::stats::trial::t_track_values;
 use crate::study::cases::{typical_series, Reading, TRIAL_K10, TRIAL_K5};
 

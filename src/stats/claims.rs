@@ -5,11 +5,8 @@ use crate::physics::rollout::TrialOutcome;
 use crate::setup::plan::Plan;
 use crate::stats::convergence::iterations_to_converge;
 use crate::stats::summary::Summary;
-use crate::stats::trial::trial_stats;
-use crate::stats::trial::TrialStats;
-use crate::study::cases::Case;
-use crate::study::cases::CaseRun;
-use crate::study::cases::{kebab, Reading, TRIAL_K10, TRIAL_K5};
+use crate::stats::trial::{trial_stats, TrialStats};
+use crate::study::cases::{kebab, Case, CaseRun, Reading, TRIAL_K10, TRIAL_K5};
 use crate::study::runner::ArmRecord;
 
 /// The first trial whose tail errors are both below `eps` (`None`: never).
