@@ -365,7 +365,7 @@ pub enum ConfigError {
     },
     #[error("config file {path}: {msg}")]
     Parse { path: String, msg: String },
-    #[error("unknown config key `{0}`")]
+    #[error("unknown config key `{0}`{hint}", hint = did_you_mean(.0))]
     UnknownKey(String),
     #[error("`{key}`: {msg}")]
     BadType { key: String, msg: String },
@@ -466,6 +466,65 @@ fn check_keys(user: &toml::Table, schema: &toml::Table, prefix: &str) -> Result<
     Ok(())
 }
 
+/// Every leaf key path of the schema (`law.gamma_p`, `sim.dt`, ...), tables left out.
+pub fn key_paths() -> Vec<String> {
+    fn walk(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+        for (k, v) in t {
+            let path = if prefix.is_empty() {
+                k.clone()
+            } else {
+                format!("{prefix}.{k}")
+            };
+            match v {
+                toml::Value::Table(sub) => walk(sub, &path, out),
+                _ => out.push(path),
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(&schema(), "", &mut out);
+    out
+}
+
+/// The known name closest to `given` when it is close enough to be a typo (at most a third
+/// of its characters edited, or the same last segment under another table).
+pub fn closest<'a>(given: &str, known: impl IntoIterator<Item = &'a str>) -> Option<&'a str> {
+    let last = |s: &str| s.rsplit('.').next().unwrap_or(s).to_string();
+    let mut best: Option<(usize, &str)> = None;
+    for k in known {
+        let d = if last(k) == last(given) && k != given {
+            1
+        } else {
+            strsim::levenshtein(given, k)
+        };
+        if d * 3 <= given.chars().count().max(3) && best.is_none_or(|(bd, _)| d < bd) {
+            best = Some((d, k));
+        }
+    }
+    best.map(|(_, k)| k)
+}
+
+/// ` (did you mean `law.gamma_p`?)` for a key path close to a known one, else nothing.
+fn did_you_mean(given: &str) -> String {
+    let keys = key_paths();
+    match closest(given, keys.iter().map(String::as_str)) {
+        Some(k) => format!(" (did you mean `{k}`?)"),
+        None => String::new(),
+    }
+}
+
+/// A number given for an array-of-numbers key (`--set law.gamma_p=300`) stands for every
+/// element, as a grid axis on that key does; anything else is left as given.
+fn broadcast(path: &str, value: toml::Value) -> toml::Value {
+    let is_num = |v: &toml::Value| matches!(v, toml::Value::Integer(_) | toml::Value::Float(_));
+    match get_path(&schema(), path) {
+        Some(toml::Value::Array(a)) if is_num(&value) && !a.is_empty() && a.iter().all(is_num) => {
+            toml::Value::Array(vec![value; a.len()])
+        }
+        _ => value,
+    }
+}
+
 /// Parses a `--set` value as a TOML value; a bare word that is not TOML is taken as a string.
 pub fn parse_value(raw: &str) -> toml::Value {
     let doc = format!("v = {raw}");
@@ -564,7 +623,7 @@ pub fn load(
     };
     for s in sets {
         let (k, v) = split_set(s)?;
-        set_path(&mut table, k, parse_value(v))?;
+        set_path(&mut table, k, broadcast(k, parse_value(v)))?;
     }
     let base = toml::Table::try_from(preset(preset_name)?).expect("preset serialises");
     let merged = merge(base, &table);

@@ -34,7 +34,7 @@ pub struct Plan {
 }
 
 /// One arm's work: its setup and the inputs of each of its trials.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct ArmJob {
     /// The arm's sample index: the stream of its random draws and of its noise.
     pub sample: u64,

@@ -39,6 +39,8 @@ pub enum SweepError {
     },
     #[error("--objective {0}: {1}")]
     BadObjective(String, String),
+    #[error("grid axis `{axis}`: {reason}; drop the axis or change the configuration")]
+    InertAxis { axis: String, reason: String },
 }
 
 /// Where an axis writes its value: a key path, and for an array key one element (0-based) or
@@ -141,7 +143,16 @@ fn resolve_path(schema: &toml::Table, key: &str) -> Result<Target, String> {
             });
         }
     }
-    Err(format!("unknown config key `{key}`"))
+    let keys = config::key_paths();
+    let names = ALIASES
+        .iter()
+        .map(|(a, _)| *a)
+        .chain(keys.iter().map(String::as_str));
+    let hint = match config::closest(key, names) {
+        Some(k) => format!(" (did you mean `{k}`?)"),
+        None => String::new(),
+    };
+    Err(format!("unknown config key `{key}`{hint}"))
 }
 
 /// The targets of an axis name: an alias, or a key path.
@@ -384,6 +395,32 @@ pub fn point_label(axes: &[Axis], values: &[f64]) -> String {
         .map(|(a, v)| format!("{}={}", a.name, v))
         .collect::<Vec<_>>()
         .join(", ")
+}
+
+/// Where a point sits on the edge of the grid: for each axis of two or more values on which
+/// `values` is the lowest or highest, a sentence naming the axis and the way to extend it. A
+/// best point on the edge says the optimum may lie outside the grid.
+pub fn edge_notes(axes: &[Axis], values: &[f64]) -> Vec<String> {
+    let mut notes = Vec::new();
+    for (a, &v) in axes.iter().zip(values) {
+        if a.values.len() < 2 {
+            continue;
+        }
+        let lo = a.values.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = a.values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if v == lo {
+            notes.push(format!(
+                "`{}` is at its lowest value ({v}): extend the axis below it",
+                a.name
+            ));
+        } else if v == hi {
+            notes.push(format!(
+                "`{}` is at its highest value ({v}): extend the axis above it",
+                a.name
+            ));
+        }
+    }
+    notes
 }
 
 #[cfg(test)]

@@ -42,7 +42,8 @@ pub fn build_points(
         toml::Value::Integer(arms_per_point as i64),
     )
     .expect("sim.arms is a key");
-    pts.into_iter()
+    let points = pts
+        .into_iter()
         .enumerate()
         .map(|(index, values)| {
             let bad = |err: ConfigError| SweepError::BadPoint {
@@ -64,7 +65,70 @@ pub fn build_points(
                 plan,
             })
         })
-        .collect()
+        .collect::<Result<Vec<_>, _>>()?;
+    check_axes_matter(axes, &points)?;
+    Ok(points)
+}
+
+/// What a point simulates and measures: its shared parameters, trial count, metric settings and
+/// the jobs of its first and last arm (initial states, perturbed plant, gains, windows).
+fn fingerprint(p: &Point) -> impl PartialEq + '_ {
+    let m = &p.plan.config.metrics;
+    (
+        p.plan.sim,
+        p.plan.trials,
+        [m.tol, m.tail, m.epsilon],
+        p.plan.job(0),
+        p.plan.job(p.plan.arms - 1),
+    )
+}
+
+/// Refuses an axis along which every point simulates and measures the same thing, whatever the
+/// other axes' values (`a` with `law.rectify = "fixed"`, say): it would only multiply the work
+/// and make ties look like findings.
+pub fn check_axes_matter(axes: &[Axis], points: &[Point]) -> Result<(), SweepError> {
+    // Points are in row-major order, the last axis fastest: axis k has stride Π n_{k+1..}.
+    let sizes: Vec<usize> = axes.iter().map(|a| a.values.len()).collect();
+    for (k, axis) in axes.iter().enumerate() {
+        if sizes[k] < 2 {
+            continue;
+        }
+        let stride: usize = sizes[k + 1..].iter().product();
+        let inert = points
+            .iter()
+            .filter(|p| (p.index / stride).is_multiple_of(sizes[k]))
+            .all(|p0| {
+                let f0 = fingerprint(p0);
+                (1..sizes[k]).all(|v| fingerprint(&points[p0.index + v * stride]) == f0)
+            });
+        if inert {
+            return Err(SweepError::InertAxis {
+                axis: axis.name.clone(),
+                reason: inert_reason(axis, &points[0].plan.config),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Why an axis changes nothing, in the terms of the configuration where a rule is known.
+fn inert_reason(axis: &Axis, c: &Config) -> String {
+    use crate::physics::law::Rectify;
+    use crate::setup::config::InitKind;
+    let sets = |key: &str| axis.targets.iter().any(|t| t.path == key);
+    if sets("law.a") && c.law.rectify == Rectify::Fixed {
+        return "law.rectify = \"fixed\" holds the window at h in every trial, so law.a changes nothing".into();
+    }
+    if (sets("law.a") || sets("law.h")) && c.law.rectify == Rectify::None {
+        return "law.rectify = \"none\" has no rectifying term, so its window (law.a, law.h) changes nothing".into();
+    }
+    if sets("init.half_width") && c.init.kind != InitKind::Box {
+        return "init.half_width is read only with init.kind = \"box\"".into();
+    }
+    if sets("init.sigma") && c.init.kind != InitKind::Gaussian {
+        return "init.sigma is read only with init.kind = \"gaussian\"".into();
+    }
+    "every value gives the same simulated arms and metrics under this configuration".into()
 }
 
 /// The records of every point (arm = sample index within the point) and the engine's totals.
