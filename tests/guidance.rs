@@ -138,3 +138,52 @@ fn edge_notes_name_the_axis_and_the_way_to_extend_it() {
     assert!(notes.iter().all(|n| n.contains("below")));
     assert!(edge_notes(&axes, &[100.0, 0.1, 2.0]).is_empty());
 }
+
+#[test]
+fn categorical_axes_set_words_and_booleans_and_split_batches() {
+    use ilcsweep::physics::law::Rectify;
+    use ilcsweep::setup::config::Config;
+    use ilcsweep::study::grid::axes_from_config;
+    use ilcsweep::study::sweep::{batch_groups, build_points};
+    let mut c = Config::default();
+    c.sim.t_end = 0.2;
+    c.sim.trials = 2;
+    let axes = vec![
+        parse_grid_arg("law.rectify=shrinking,fixed,none").unwrap(),
+        parse_grid_arg("law.keep_rectify=true,false").unwrap(),
+    ];
+    assert!(axes.iter().all(|a| a.is_categorical()));
+    let points = build_points(&c, &axes, 2).unwrap();
+    assert_eq!(points.len(), 6);
+    let got: Vec<(Rectify, bool)> = points
+        .iter()
+        .map(|p| (p.plan.config.law.rectify, p.plan.config.law.keep_rectify))
+        .collect();
+    assert_eq!(got[0], (Rectify::Shrinking, true));
+    assert_eq!(got[3], (Rectify::Fixed, false));
+    assert_eq!(got[4], (Rectify::None, true));
+    assert_eq!(axes[0].value_text(1.0), "fixed");
+    assert_eq!(axes[1].value_json(1.0), serde_json::json!(false));
+    // keep_rectify changes the pipeline's parameters: two batches; rectify only the windows.
+    assert_eq!(batch_groups(&points).len(), 2);
+    // The same axes from a configuration file.
+    let t: toml::Table = r#"
+        "law.rectify" = ["shrinking", "fixed"]
+        "controller.kind" = "u-model,direct"
+    "#
+    .parse()
+    .unwrap();
+    let file_axes = axes_from_config(&t.into_iter().collect()).unwrap();
+    assert_eq!(file_axes.len(), 2);
+    assert_eq!(file_axes[0].labels, ["u-model", "direct"]);
+    assert_eq!(file_axes[1].labels, ["shrinking", "fixed"]);
+    // A misspelt word is refused at parse time, naming the key and the known words.
+    let e = parse_grid_arg("law.rectify=shrinking,fixd")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("fixd") && e.contains("shrinking"), "{e}");
+    let e = parse_grid_arg("law.rectify=fixed,fixed")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("twice"), "{e}");
+}

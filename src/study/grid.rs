@@ -52,6 +52,9 @@ pub struct Target {
     pub index: Option<usize>,
     /// The key holds whole numbers (e.g. `sim.substeps`).
     pub integer: bool,
+    /// The key holds a word or a boolean (`law.rectify`, `law.keep_rectify`): the axis's values
+    /// are indices into its labels.
+    pub categorical: bool,
 }
 
 impl Target {
@@ -69,7 +72,61 @@ impl Target {
 pub struct Axis {
     pub name: String,
     pub targets: Vec<Target>,
+    /// The values; for a categorical axis the indices 0, 1, … of `labels`.
     pub values: Vec<f64>,
+    /// A categorical axis's values as given (`shrinking`, `fixed`, `true`); empty for a numeric
+    /// axis.
+    pub labels: Vec<String>,
+}
+
+impl Axis {
+    /// Whether the axis sets a word or boolean key (`--grid law.rectify=shrinking,fixed,none`).
+    pub fn is_categorical(&self) -> bool {
+        !self.labels.is_empty()
+    }
+
+    /// A value as people read it: the label of a categorical axis, else the number (shortest
+    /// round-trip form, as in the CSV files).
+    pub fn value_text(&self, v: f64) -> String {
+        match self.labels.get(v as usize) {
+            Some(l) if self.is_categorical() => l.clone(),
+            _ => format!("{v}"),
+        }
+    }
+
+    /// A value for JSON: the label (a string or boolean) or the number.
+    pub fn value_json(&self, v: f64) -> serde_json::Value {
+        if self.is_categorical() {
+            match self.value_toml(v) {
+                toml::Value::Boolean(b) => serde_json::Value::Bool(b),
+                other => serde_json::Value::String(other.as_str().unwrap_or_default().into()),
+            }
+        } else {
+            serde_json::json!(v)
+        }
+    }
+
+    /// A value as the TOML the configuration takes.
+    fn value_toml(&self, v: f64) -> toml::Value {
+        let label = &self.labels[v as usize];
+        match label.as_str() {
+            "true" => toml::Value::Boolean(true),
+            "false" => toml::Value::Boolean(false),
+            _ => toml::Value::String(label.clone()),
+        }
+    }
+
+    /// Writes the axis's value `v` into a config table, at every key the axis sets.
+    pub fn apply(&self, table: &mut toml::Table, v: f64) -> Result<(), ConfigError> {
+        for t in &self.targets {
+            if t.categorical {
+                apply_value(table, t, self.value_toml(v))?;
+            } else {
+                apply(table, t, v)?;
+            }
+        }
+        Ok(())
+    }
 }
 
 /// The short names of `--grid` (see `docs/sweep.md`): name → key paths (a trailing `.N` is
@@ -108,16 +165,25 @@ fn resolve_path(schema: &toml::Table, key: &str) -> Result<Target, String> {
                 path: key.into(),
                 index: None,
                 integer: true,
+                categorical: false,
             }),
             toml::Value::Float(_) => Ok(Target {
                 path: key.into(),
                 index: None,
                 integer: false,
+                categorical: false,
             }),
             toml::Value::Array(a) if a.iter().all(is_number) => Ok(Target {
                 path: key.into(),
                 index: None,
                 integer: false,
+                categorical: false,
+            }),
+            toml::Value::String(_) | toml::Value::Boolean(_) => Ok(Target {
+                path: key.into(),
+                index: None,
+                integer: false,
+                categorical: true,
             }),
             toml::Value::Table(_) => Err(format!("`{key}` is a table, not a numeric key")),
             _ => Err(format!("`{key}` is not a numeric key")),
@@ -140,6 +206,7 @@ fn resolve_path(schema: &toml::Table, key: &str) -> Result<Target, String> {
                 path: parent.into(),
                 index: Some(n - 1),
                 integer: false,
+                categorical: false,
             });
         }
     }
@@ -241,6 +308,47 @@ fn values_of_toml(v: &toml::Value) -> Result<Vec<f64>, String> {
     }
 }
 
+/// The words of a categorical axis in `[sweep.grid]`: an array of strings or booleans, or one
+/// string in the `--grid` syntax (`"shrinking,fixed"`).
+fn words_of_toml(v: &toml::Value) -> Result<Vec<String>, String> {
+    let word = |x: &toml::Value| match x {
+        toml::Value::String(s) => Ok(s.trim().to_string()),
+        toml::Value::Boolean(b) => Ok(b.to_string()),
+        other => Err(format!("`{other}` is not a word or a boolean")),
+    };
+    match v {
+        toml::Value::Array(a) => a.iter().map(word).collect(),
+        toml::Value::String(s) => Ok(s.split(',').map(|w| w.trim().to_string()).collect()),
+        other => Ok(vec![word(other)?]),
+    }
+}
+
+/// A categorical axis from its words, each checked against the configuration (so that a
+/// misspelt variant is refused here, naming the key and the known variants).
+fn categorical_axis(key: &str, targets: Vec<Target>, words: Vec<String>) -> Result<Axis, String> {
+    if words.is_empty() || words.iter().any(String::is_empty) {
+        return Err("empty value (give the words separated by commas)".into());
+    }
+    for (i, w) in words.iter().enumerate() {
+        if words[..i].contains(w) {
+            return Err(format!("`{w}` is given twice"));
+        }
+    }
+    let axis = Axis {
+        name: key.into(),
+        targets,
+        values: (0..words.len()).map(|i| i as f64).collect(),
+        labels: words,
+    };
+    let base = toml::Table::try_from(config::Config::default()).expect("config serialises");
+    for v in &axis.values {
+        let mut t = base.clone();
+        axis.apply(&mut t, *v).map_err(|e| e.to_string())?;
+        config::from_table(&t).map_err(|e| e.to_string())?;
+    }
+    Ok(axis)
+}
+
 fn check_integer(axis: &Axis) -> Result<(), String> {
     if axis.targets.iter().any(|t| t.integer) {
         for v in &axis.values {
@@ -268,11 +376,16 @@ pub fn parse_grid_arg(arg: &str) -> Result<Axis, SweepError> {
         msg,
     };
     let targets = resolve_key(key).map_err(bad)?;
-    let values = parse_values(raw).map_err(bad)?;
-    let axis = Axis {
-        name: key.into(),
-        targets,
-        values,
+    let axis = if targets.iter().any(|t| t.categorical) {
+        let words: Vec<String> = raw.split(',').map(|w| w.trim().to_string()).collect();
+        categorical_axis(key, targets, words).map_err(bad)?
+    } else {
+        Axis {
+            name: key.into(),
+            targets,
+            values: parse_values(raw).map_err(bad)?,
+            labels: Vec::new(),
+        }
     };
     check_integer(&axis).map_err(bad)?;
     Ok(axis)
@@ -289,11 +402,15 @@ pub fn axes_from_config(grid: &BTreeMap<String, toml::Value>) -> Result<Vec<Axis
                 msg,
             };
             let targets = resolve_key(key).map_err(bad)?;
-            let values = values_of_toml(v).map_err(bad)?;
-            let axis = Axis {
-                name: key.clone(),
-                targets,
-                values,
+            let axis = if targets.iter().any(|t| t.categorical) {
+                categorical_axis(key, targets, words_of_toml(v).map_err(bad)?).map_err(bad)?
+            } else {
+                Axis {
+                    name: key.clone(),
+                    targets,
+                    values: values_of_toml(v).map_err(bad)?,
+                    labels: Vec::new(),
+                }
             };
             check_integer(&axis).map_err(bad)?;
             Ok(axis)
@@ -369,13 +486,22 @@ fn get_path_mut<'a>(table: &'a mut toml::Table, path: &str) -> Option<&'a mut to
     Some(cur)
 }
 
-/// Writes `v` at `target` in a config table.
+/// Writes the number `v` at `target` in a config table.
 pub fn apply(table: &mut toml::Table, target: &Target, v: f64) -> Result<(), ConfigError> {
     let value = if target.integer {
         toml::Value::Integer(v as i64)
     } else {
         toml::Value::Float(v)
     };
+    apply_value(table, target, value)
+}
+
+/// Writes `value` at `target` in a config table (every element of an array key without index).
+fn apply_value(
+    table: &mut toml::Table,
+    target: &Target,
+    value: toml::Value,
+) -> Result<(), ConfigError> {
     match get_path_mut(table, &target.path) {
         Some(toml::Value::Array(a)) => match target.index {
             Some(i) if i < a.len() => a[i] = value,
@@ -392,7 +518,7 @@ pub fn apply(table: &mut toml::Table, target: &Target, v: f64) -> Result<(), Con
 pub fn point_label(axes: &[Axis], values: &[f64]) -> String {
     axes.iter()
         .zip(values)
-        .map(|(a, v)| format!("{}={}", a.name, v))
+        .map(|(a, v)| format!("{}={}", a.name, a.value_text(*v)))
         .collect::<Vec<_>>()
         .join(", ")
 }
@@ -403,7 +529,7 @@ pub fn point_label(axes: &[Axis], values: &[f64]) -> String {
 pub fn edge_notes(axes: &[Axis], values: &[f64]) -> Vec<String> {
     let mut notes = Vec::new();
     for (a, &v) in axes.iter().zip(values) {
-        if a.values.len() < 2 {
+        if a.values.len() < 2 || a.is_categorical() {
             continue;
         }
         let lo = a.values.iter().copied().fold(f64::INFINITY, f64::min);
@@ -474,6 +600,7 @@ mod tests {
     #[test]
     fn points_last_axis_fastest() {
         let ax = |n: &str, v: &[f64]| Axis {
+            labels: Vec::new(),
             name: n.into(),
             targets: vec![],
             values: v.to_vec(),

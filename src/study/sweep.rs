@@ -13,7 +13,7 @@ use crate::engine::Engine;
 use crate::physics::rollout::SimParams;
 use crate::setup::config::{self, Config, ConfigError};
 use crate::setup::plan::Plan;
-use crate::study::grid::{apply, grid_points, point_label, Axis, SweepError};
+use crate::study::grid::{grid_points, point_label, Axis, SweepError};
 use crate::study::runner::{self, ArmRecord};
 
 /// One grid point: its axis values and its validated plan.
@@ -53,9 +53,7 @@ pub fn build_points(
             };
             let mut t = table.clone();
             for (a, v) in axes.iter().zip(&values) {
-                for target in &a.targets {
-                    apply(&mut t, target, *v).map_err(bad)?;
-                }
+                a.apply(&mut t, *v).map_err(bad)?;
             }
             let cfg = config::from_table(&t).map_err(bad)?;
             let plan = Plan::new(cfg).map_err(bad)?;
