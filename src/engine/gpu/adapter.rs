@@ -1,6 +1,7 @@
 //! Adapters and devices: the [`GpuError`] every GPU step reports, the wgpu instance and adapter
-//! choice, the limits the engine needs, opening the device (with its error sinks), and the
-//! per-adapter defaults (stored-command layout, arms per invocation).
+//! choice, the limits the engine needs, opening the device (with its error sinks, and taking
+//! what they collected), and the per-adapter defaults (stored-command layout, arms per
+//! invocation).
 
 use std::sync::{Arc, Mutex};
 
@@ -223,6 +224,21 @@ pub(super) fn error_sink(device: &wgpu::Device) -> Arc<Mutex<Vec<String>>> {
         });
     }
     errors
+}
+
+/// Takes the errors [`error_sink`] collected since the last call: none is `Ok`, any is one
+/// [`GpuError::Lost`] with their messages joined.
+pub(super) fn take_errors(errors: &Mutex<Vec<String>>) -> Result<(), GpuError> {
+    let mut v = errors
+        .lock()
+        .map_err(|_| GpuError::Lost("poisoned".into()))?;
+    if v.is_empty() {
+        Ok(())
+    } else {
+        let msg = v.join("; ");
+        v.clear();
+        Err(GpuError::Lost(msg))
+    }
 }
 
 /// The stored-command layout for an adapter: arm-major on a CPU device (lavapipe: each

@@ -1,11 +1,11 @@
 //! The shader and its pipelines: the WGSL source (`shaders/common.wgsl` + `shaders/rollout.wgsl`),
 //! its bind group layout, the pipeline constants ([`PipelineKey`]) and the pipelines compiled
-//! from them, one per key in use.
+//! from them, one per key in use ([`Pipelines`]).
 
 use std::borrow::Cow;
+use std::collections::HashMap;
 
-use super::adapter::one_line;
-use super::{GpuEngine, GpuError};
+use super::adapter::{one_line, GpuError};
 use crate::physics::rollout::SimParams;
 use crate::setup::plan::ArmJob;
 
@@ -57,7 +57,8 @@ impl PipelineKey {
         ]
     }
 
-    /// The key of the paper's pipeline, which [`GpuEngine::new`] compiles at startup.
+    /// The key of the paper's pipeline, which [`GpuEngine::new`](super::GpuEngine::new) compiles
+    /// at startup.
     pub(super) fn startup(arms_per_invocation: u32) -> Self {
         PipelineKey {
             controller: 0,
@@ -71,68 +72,82 @@ impl PipelineKey {
     }
 }
 
-/// The compiled shader: its module, its bind group layout and the pipeline layout on it.
-pub(super) struct Shader {
-    pub module: wgpu::ShaderModule,
-    pub layout: wgpu::BindGroupLayout,
-    pub pipeline_layout: wgpu::PipelineLayout,
+/// The compiled shader (its module, its bind group layout and the pipeline layout on it) and
+/// the pipelines compiled from it, one per [`PipelineKey`] in use.
+pub(super) struct Pipelines {
+    module: wgpu::ShaderModule,
+    pipeline_layout: wgpu::PipelineLayout,
+    cache: HashMap<PipelineKey, wgpu::ComputePipeline>,
+    layout: wgpu::BindGroupLayout,
+    /// The adapter's name, for the error messages.
+    adapter: String,
 }
 
-/// Compiles the shader on `device` (of adapter `name`), or says why it does not compile.
-pub(super) fn compile_shader(device: &wgpu::Device, name: &str) -> Result<Shader, GpuError> {
-    let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-    let source = format!("{SHADER_COMMON}\n{SHADER_ROLLOUT}");
-    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some("rollout.wgsl"),
-        source: wgpu::ShaderSource::Wgsl(Cow::Owned(source)),
-    });
-    let layout = bind_group_layout(device);
-    let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some("rollout"),
-        bind_group_layouts: &[Some(&layout)],
-        immediate_size: 0,
-    });
-    if let Some(e) = pollster::block_on(scope.pop()) {
-        return Err(GpuError::Device {
-            adapter: name.to_string(),
-            msg: format!("the shader does not compile: {}", one_line(&e.to_string())),
+impl Pipelines {
+    /// Compiles the shader on `device` (of adapter `name`), or says why it does not compile.
+    pub(super) fn new(device: &wgpu::Device, name: &str) -> Result<Pipelines, GpuError> {
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let source = format!("{SHADER_COMMON}\n{SHADER_ROLLOUT}");
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("rollout.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(Cow::Owned(source)),
         });
-    }
-    Ok(Shader {
-        module,
-        layout,
-        pipeline_layout: pl,
-    })
-}
-
-impl GpuEngine {
-    /// The pipeline for `key`, compiled on first use.
-    pub(super) fn pipeline(&mut self, key: PipelineKey) -> Result<wgpu::ComputePipeline, GpuError> {
-        if let Some(p) = self.pipelines.get(&key) {
-            return Ok(p.clone());
-        }
-        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let constants = key.constants();
-        let p = self
-            .device
-            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some("rollout"),
-                layout: Some(&self.pipeline_layout),
-                module: &self.module,
-                entry_point: Some("rollout"),
-                compilation_options: wgpu::PipelineCompilationOptions {
-                    constants: &constants,
-                    zero_initialize_workgroup_memory: false,
-                },
-                cache: None,
-            });
+        let layout = bind_group_layout(device);
+        let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("rollout"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Device {
-                adapter: self.info.name.clone(),
+                adapter: name.to_string(),
                 msg: format!("the shader does not compile: {}", one_line(&e.to_string())),
             });
         }
-        self.pipelines.insert(key, p.clone());
+        Ok(Pipelines {
+            module,
+            pipeline_layout: pl,
+            cache: HashMap::new(),
+            layout,
+            adapter: name.to_string(),
+        })
+    }
+
+    /// The bind group layout of `shaders/rollout.wgsl`, which every chunk's bind group uses.
+    pub(super) fn bind_group_layout(&self) -> &wgpu::BindGroupLayout {
+        &self.layout
+    }
+
+    /// The pipeline for `key` on `device` (the one [`Pipelines::new`] compiled the shader on),
+    /// compiled on first use.
+    pub(super) fn pipeline(
+        &mut self,
+        device: &wgpu::Device,
+        key: PipelineKey,
+    ) -> Result<wgpu::ComputePipeline, GpuError> {
+        if let Some(p) = self.cache.get(&key) {
+            return Ok(p.clone());
+        }
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let constants = key.constants();
+        let p = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("rollout"),
+            layout: Some(&self.pipeline_layout),
+            module: &self.module,
+            entry_point: Some("rollout"),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                constants: &constants,
+                zero_initialize_workgroup_memory: false,
+            },
+            cache: None,
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Device {
+                adapter: self.adapter.clone(),
+                msg: format!("the shader does not compile: {}", one_line(&e.to_string())),
+            });
+        }
+        self.cache.insert(key, p.clone());
         Ok(p)
     }
 }

@@ -3,13 +3,14 @@
 //! trial's segments (one submission each, all chunks dispatched in order), and the readback of
 //! the per-arm state into outcomes.
 
+use std::sync::Mutex;
+
 use wgpu::util::DeviceExt;
 
-use super::adapter::one_line;
-use super::pipeline::entry;
+use super::adapter::{one_line, take_errors, GpuError};
+use super::pipeline::{entry, PipelineKey, Pipelines};
+use super::sizing::{even_segment, max_segment_steps, MEMORY_BUDGET, SUBMIT_ARM_STEPS};
 use super::types::*;
-use super::{even_segment, max_segment_steps, GpuEngine, GpuError, PipelineKey};
-use super::{MEMORY_BUDGET, SUBMIT_ARM_STEPS};
 use crate::engine::progress::Progress;
 use crate::engine::ArmOutcomes;
 use crate::physics::rollout::{metric_finish, MetricAcc, SimParams, TrialOutcome};
@@ -39,25 +40,39 @@ struct GroupBufs {
     _sim: wgpu::Buffer,
 }
 
-impl GpuEngine {
-    /// Runs every trial of `jobs` on the GPU.
-    pub fn run_gpu(
+/// What a batch runs with: the engine's device, queue, error sink and pipelines, and its
+/// settings.
+pub(super) struct Runner<'a> {
+    pub device: &'a wgpu::Device,
+    pub queue: &'a wgpu::Queue,
+    /// Errors reported outside an error scope ([`super::adapter::error_sink`]).
+    pub errors: &'a Mutex<Vec<String>>,
+    pub pipelines: &'a mut Pipelines,
+    /// Layout of the stored command.
+    pub cmd_layout: CommandLayout,
+    /// Control steps per segment, when forced; otherwise from [`SUBMIT_ARM_STEPS`].
+    pub segment_steps: Option<u32>,
+    /// 1 or 2 (`PAIR` in `shaders/rollout.wgsl`).
+    pub arms_per_invocation: u32,
+}
+
+impl Runner<'_> {
+    /// Runs every trial of `jobs` (not empty) on the GPU, in chunks of `chunk` arms.
+    pub(super) fn run(
         &mut self,
         sim: &SimParams,
         jobs: &[ArmJob],
+        chunk: usize,
         progress: &Progress,
     ) -> Result<Vec<ArmOutcomes>, GpuError> {
-        if jobs.is_empty() {
-            return Ok(Vec::new());
-        }
-        let chunk = self.chunk_size(sim.steps)?.min(jobs.len() as u64) as usize;
         let cmd_per_chunk = chunk as u64 * command_bytes_per_arm(sim.steps);
         let mut per_group = (MEMORY_BUDGET / cmd_per_chunk).max(1) as usize;
         let mut out = Vec::with_capacity(jobs.len());
         let mut start = 0;
         while start < jobs.len() {
             let group = &jobs[start..(start + chunk * per_group).min(jobs.len())];
-            let pipeline = self.pipeline(PipelineKey::new(sim, group, self.arms_per_invocation))?;
+            let key = PipelineKey::new(sim, group, self.arms_per_invocation);
+            let pipeline = self.pipelines.pipeline(self.device, key)?;
             match self.run_group(sim, group, chunk, &pipeline, progress) {
                 Ok(o) => out.extend(o),
                 // Less device memory than the budget: fewer chunks at once (nothing ran yet).
@@ -118,14 +133,14 @@ impl GpuEngine {
 
     /// Creates the buffers and bind groups of a group (chunks of `chunk` arms of `jobs`) inside
     /// out-of-memory and validation error scopes: a failure is [`GpuError::Alloc`], which
-    /// [`GpuEngine::run_gpu`] answers with fewer chunks at once.
+    /// [`Runner::run`] answers with fewer chunks at once.
     fn group_buffers(
         &self,
         sim: &SimParams,
         jobs: &[ArmJob],
         chunk: usize,
     ) -> Result<GroupBufs, GpuError> {
-        let d = &self.device;
+        let d = self.device;
         let n = jobs.len();
         let cmd_bytes = n as u64 * command_bytes_per_arm(sim.steps);
 
@@ -162,7 +177,7 @@ impl GpuEngine {
                 msg: one_line(&e.to_string()),
             });
         }
-        self.take_errors()?;
+        take_errors(self.errors)?;
         Ok(GroupBufs {
             chunks,
             readback,
@@ -180,7 +195,7 @@ impl GpuEngine {
         sim_buf: &wgpu::Buffer,
         seg_buf: &wgpu::Buffer,
     ) -> ChunkBufs {
-        let d = &self.device;
+        let d = self.device;
         let len = jobs.len();
         let setups: Vec<GpuArmSetup> = jobs
             .iter()
@@ -222,7 +237,7 @@ impl GpuEngine {
         });
         let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("rollout"),
-            layout: &self.layout,
+            layout: self.pipelines.bind_group_layout(),
             entries: &[
                 entry(0, sim_buf),
                 entry(1, seg_buf),
@@ -274,7 +289,7 @@ impl GpuEngine {
         seg: &GpuSegment,
         last: bool,
     ) {
-        let d = &self.device;
+        let d = self.device;
         self.queue
             .write_buffer(&bufs.seg, 0, bytemuck::bytes_of(seg));
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
@@ -316,7 +331,7 @@ impl GpuEngine {
         self.device
             .poll(wgpu::PollType::wait_indefinitely())
             .map_err(|e| GpuError::Lost(one_line(&e.to_string())))?;
-        self.take_errors()?;
+        take_errors(self.errors)?;
         rx.recv()
             .map_err(|e| GpuError::Lost(e.to_string()))?
             .map_err(|e| GpuError::Lost(format!("readback failed: {e}")))?;
