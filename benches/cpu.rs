@@ -7,13 +7,13 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use ilcsweep::engine::cpu::CpuEngine;
 use ilcsweep::engine::progress::Progress;
 use ilcsweep::engine::Engine;
-use ilcsweep::setup::config;
 use ilcsweep::setup::plan::Plan;
+use ilcsweep::setup::table;
 
 fn paper_plan(arms: u64) -> Plan {
     // The paper preset as it is (10 trials per arm, 10,000 steps per trial).
     let sets = vec![format!("sim.arms={arms}")];
-    let (cfg, _) = config::load(None, "paper", &sets).expect("paper preset");
+    let (cfg, _) = table::load(None, "paper", &sets).expect("paper preset");
     Plan::new(cfg).expect("valid plan")
 }
 

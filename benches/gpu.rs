@@ -17,7 +17,7 @@ fn bench(c: &mut Criterion) {
     g.sample_size(10);
     for arms in [1024u64, 16_384] {
         let sets = vec![format!("sim.arms={arms}"), "sim.trials=1".to_string()];
-        let (cfg, _) = ilcsweep::setup::config::load(None, "paper", &sets).unwrap();
+        let (cfg, _) = ilcsweep::setup::table::load(None, "paper", &sets).unwrap();
         let plan = Plan::new(cfg).unwrap();
         let jobs: Vec<_> = (0..arms).map(|i| plan.job(i)).collect();
         g.throughput(Throughput::Elements(arms * plan.sim.steps as u64));

@@ -2,13 +2,13 @@
 
 use ilcsweep::engine::cpu::{CpuEngine, Precision};
 use ilcsweep::engine::progress::Progress;
-use ilcsweep::setup::config;
 use ilcsweep::setup::plan::Plan;
+use ilcsweep::setup::table;
 use ilcsweep::study::runner::run_plan;
 
 fn plan(sets: &[&str]) -> Plan {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    let (cfg, _) = config::load(None, "paper", &sets).unwrap();
+    let (cfg, _) = table::load(None, "paper", &sets).unwrap();
     Plan::new(cfg).unwrap()
 }
 

@@ -11,8 +11,8 @@ use ilcsweep::engine::gpu::GpuEngine;
 use ilcsweep::engine::progress::Progress;
 use ilcsweep::engine::Engine;
 use ilcsweep::physics::rollout::TrialOutcome;
-use ilcsweep::setup::config;
 use ilcsweep::setup::plan::Plan;
+use ilcsweep::setup::table;
 use ilcsweep::study::runner::{self, RunResult};
 use ilcsweep::study::verify;
 
@@ -51,7 +51,7 @@ fn gpu(test: &str) -> Option<MutexGuard<'static, GpuEngine>> {
 
 fn plan(sets: &[&str]) -> Plan {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    let (cfg, _) = config::load(None, "paper", &sets).expect("config");
+    let (cfg, _) = table::load(None, "paper", &sets).expect("config");
     Plan::new(cfg).expect("plan")
 }
 

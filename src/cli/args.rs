@@ -3,8 +3,8 @@
 
 use crate::engine::backend::{self, Backend};
 use crate::engine::Engine;
-use crate::setup::config;
 use crate::setup::plan::Plan;
+use crate::setup::table;
 use anyhow::bail;
 use clap::Args;
 use nalgebra::Vector4;
@@ -46,7 +46,7 @@ impl ConfigArgs {
     pub fn plan(&self, extra: &[String]) -> anyhow::Result<Plan> {
         let mut sets = self.overrides();
         sets.extend_from_slice(extra);
-        let (cfg, _) = config::load(self.config.as_deref(), &self.preset, &sets)?;
+        let (cfg, _) = table::load(self.config.as_deref(), &self.preset, &sets)?;
         Ok(Plan::new(cfg)?)
     }
 }

@@ -11,7 +11,8 @@ use crate::cli::args::{select_engine, ConfigArgs, EngineArgs};
 use crate::engine::progress::Progress;
 use crate::output::sweep as sweep_files;
 use crate::output::{figures, files, run, sweep_report};
-use crate::setup::config::{self, Config};
+use crate::setup::config::Config;
+use crate::setup::table;
 use crate::stats::convergence::{self, PointStats};
 use crate::stats::objective::{self, Objective};
 use crate::study::grid::{self, Axis};
@@ -51,7 +52,7 @@ pub struct SweepArgs {
 /// files and the ranking on stdout.
 pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     let sets = a.cfg.overrides();
-    let (base, _) = config::load(a.cfg.config.as_deref(), &a.cfg.preset, &sets)?;
+    let (base, _) = table::load(a.cfg.config.as_deref(), &a.cfg.preset, &sets)?;
     let file_axes = grid::axes_from_config(&base.sweep.grid)?;
     let cli_axes = a
         .grid

@@ -7,8 +7,8 @@ use serde_json::json;
 use crate::output::files;
 use crate::physics::law::Rectify;
 use crate::physics::rollout::METRIC_NAMES;
-use crate::setup::config;
 use crate::setup::plan::Plan;
+use crate::setup::table;
 use crate::stats::claims::{claims, dt_cases, fmt_s, t_track_at, CaseResult, ClaimRow};
 use crate::study::cases::{kebab, Reading, Variant, DIRECT_SUBSTEPS, TRIAL_K10, TRIAL_K5};
 
@@ -87,7 +87,7 @@ pub fn write_all(
 
 /// ρ of eq. 16 and the stability numbers of the paper's preset, for the report.
 pub fn paper_facts() -> anyhow::Result<serde_json::Value> {
-    let (cfg, _) = config::load(None, "paper", &[])?;
+    let (cfg, _) = table::load(None, "paper", &[])?;
     let plan = Plan::new(cfg)?;
     let printed = crate::physics::model::mass_matrix_as_printed(&plan.base.plant, 0.0);
     Ok(json!({

@@ -9,4 +9,5 @@
 pub mod config;
 pub mod plan;
 pub mod stability;
+pub mod table;
 pub mod validate;

@@ -8,8 +8,8 @@ use anyhow::Context;
 use crate::engine::progress::Progress;
 use crate::engine::Engine;
 use crate::physics::law::{LawKind, Reference};
-use crate::setup::config;
 use crate::setup::plan::Plan;
+use crate::setup::table;
 use crate::study::runner::{self, ArmRecord};
 
 /// The trial indices (0-based) read as "after 5 iterations" and "after 10 iterations": the
@@ -218,7 +218,7 @@ pub fn run_cases(
             sets.push(format!("sim.arms={arms}"));
             sets.push(format!("sim.trials={TRIALS}"));
             sets.push(format!("sim.seed={seed}"));
-            let (cfg, _) = config::load(None, "paper", &sets)?;
+            let (cfg, _) = table::load(None, "paper", &sets)?;
             Plan::new(cfg).with_context(|| format!("case {}", c.id()))
         })
         .collect::<anyhow::Result<_>>()?;

@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 
 use crate::setup::config::{self, ConfigError};
+use crate::setup::table;
 
 /// Most grid points a sweep may have.
 pub const MAX_POINTS: usize = 100_000;
@@ -159,7 +160,7 @@ fn resolve_path(schema: &toml::Table, key: &str) -> Result<Target, String> {
     if key == "sim.arms" {
         return Err("`sim.arms` cannot be a grid axis (use --arms-per-point)".into());
     }
-    if let Some(v) = config::get_path(schema, key) {
+    if let Some(v) = table::get_path(schema, key) {
         return match v {
             toml::Value::Integer(_) => Ok(Target {
                 path: key.into(),
@@ -191,7 +192,7 @@ fn resolve_path(schema: &toml::Table, key: &str) -> Result<Target, String> {
     }
     if let Some((parent, last)) = key.rsplit_once('.') {
         if let (Ok(n), Some(toml::Value::Array(a))) =
-            (last.parse::<usize>(), config::get_path(schema, parent))
+            (last.parse::<usize>(), table::get_path(schema, parent))
         {
             if !a.iter().all(is_number) {
                 return Err(format!("`{parent}` is not a numeric key"));
@@ -210,12 +211,12 @@ fn resolve_path(schema: &toml::Table, key: &str) -> Result<Target, String> {
             });
         }
     }
-    let keys = config::key_paths();
+    let keys = table::key_paths();
     let names = ALIASES
         .iter()
         .map(|(a, _)| *a)
         .chain(keys.iter().map(String::as_str));
-    let hint = match config::closest(key, names) {
+    let hint = match table::closest(key, names) {
         Some(k) => format!(" (did you mean `{k}`?)"),
         None => String::new(),
     };
@@ -224,7 +225,7 @@ fn resolve_path(schema: &toml::Table, key: &str) -> Result<Target, String> {
 
 /// The targets of an axis name: an alias, or a key path.
 pub fn resolve_key(key: &str) -> Result<Vec<Target>, String> {
-    let schema = config::schema();
+    let schema = table::schema();
     match ALIASES.iter().find(|(a, _)| *a == key) {
         Some((_, paths)) => paths.iter().map(|p| resolve_path(&schema, p)).collect(),
         None => Ok(vec![resolve_path(&schema, key)?]),
@@ -344,7 +345,7 @@ fn categorical_axis(key: &str, targets: Vec<Target>, words: Vec<String>) -> Resu
     for v in &axis.values {
         let mut t = base.clone();
         axis.apply(&mut t, *v).map_err(|e| e.to_string())?;
-        config::from_table(&t).map_err(|e| e.to_string())?;
+        table::from_table(&t).map_err(|e| e.to_string())?;
     }
     Ok(axis)
 }
@@ -505,11 +506,11 @@ fn apply_value(
     match get_path_mut(table, &target.path) {
         Some(toml::Value::Array(a)) => match target.index {
             Some(i) if i < a.len() => a[i] = value,
-            Some(_) => return Err(ConfigError::UnknownKey(target.display())),
+            Some(_) => return Err(table::unknown_key(&target.display())),
             None => a.iter_mut().for_each(|x| *x = value.clone()),
         },
         Some(slot) => *slot = value,
-        None => config::set_path(table, &target.path, value)?,
+        None => table::set_path(table, &target.path, value)?,
     }
     Ok(())
 }
@@ -586,15 +587,15 @@ mod tests {
         let mut t = Config::default().to_table();
         let g = resolve_key("gamma_p2").unwrap();
         apply(&mut t, &g[0], 7.0).unwrap();
-        let c = config::from_table(&t).unwrap();
+        let c = table::from_table(&t).unwrap();
         assert_eq!(c.law.gamma_p, [200.0, 7.0]);
         for tg in resolve_key("gamma").unwrap() {
             apply(&mut t, &tg, 3.0).unwrap();
         }
-        let c = config::from_table(&t).unwrap();
+        let c = table::from_table(&t).unwrap();
         assert_eq!((c.law.gamma_p, c.law.gamma_d), ([3.0; 2], [3.0; 2]));
         apply(&mut t, &resolve_key("nominal.m1").unwrap()[0], 1.5).unwrap();
-        assert_eq!(config::from_table(&t).unwrap().nominal.m1, Some(1.5));
+        assert_eq!(table::from_table(&t).unwrap().nominal.m1, Some(1.5));
     }
 
     #[test]

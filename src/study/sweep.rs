@@ -3,7 +3,7 @@
 //! perturbed plant and noise are the same at every point (common random numbers): differences
 //! between points are the parameters', not the draws'.
 //!
-//! The data path: `--grid` / `[sweep.grid]` → [`Axis`](super::grid::Axis)es → one validated
+//! The data path: `--grid` / `[sweep.grid]` → `Axis`es → one validated
 //! [`Plan`] per [`Point`] (all checked before anything runs) → one engine batch per group of
 //! points that share their [`SimParams`] → records split back by point. Statistics over them
 //! (`stats::convergence`, `stats::objective`) and the files (`output::sweep`) live above.
@@ -11,8 +11,9 @@
 use crate::engine::progress::Progress;
 use crate::engine::Engine;
 use crate::physics::rollout::SimParams;
-use crate::setup::config::{self, Config, ConfigError};
+use crate::setup::config::{Config, ConfigError};
 use crate::setup::plan::Plan;
+use crate::setup::table;
 use crate::study::grid::{grid_points, point_label, Axis, SweepError};
 use crate::study::runner::{self, ArmRecord};
 
@@ -36,7 +37,7 @@ pub fn build_points(
         return Err(SweepError::BadArms(arms_per_point, total));
     }
     let mut table = base.to_table();
-    config::set_path(
+    table::set_path(
         &mut table,
         "sim.arms",
         toml::Value::Integer(arms_per_point as i64),
@@ -55,7 +56,7 @@ pub fn build_points(
             for (a, v) in axes.iter().zip(&values) {
                 a.apply(&mut t, *v).map_err(bad)?;
             }
-            let cfg = config::from_table(&t).map_err(bad)?;
+            let cfg = table::from_table(&t).map_err(bad)?;
             let plan = Plan::new(cfg).map_err(bad)?;
             Ok(Point {
                 index,
