@@ -134,20 +134,21 @@ fn trace_writes_every_step_of_every_trial() {
     let mut lines = csv.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "trial,t,q1,q2,qd1,qd2,yd1,yd2,e1,e2,v1,v2,u1,u2"
+        "trial,t,q1,q2,qd1,qd2,yd1,yd2,e1,e2,v1,v2,u1,u2,qm1,qm2,qdm1,qdm2,rect1,rect2,window"
     );
     let rows: Vec<&str> = lines.collect();
     assert_eq!(rows.len(), 2 * 501);
     assert!(
-        rows[0].starts_with("0,0,0.1,0.9,2.5,0.2,0,1,"),
-        "{}",
+        rows[0].starts_with("1,0,0.1,0.9,2.5,0.2,0,1,"),
+        "trials numbered from 1: {}",
         rows[0]
     );
     assert!(
-        rows[500].ends_with(",,,,"),
-        "no command at t = T: {}",
+        rows[500].ends_with(",,,,,,,,,,0.1"),
+        "no command, measurement or rectifying term at t = T: {}",
         rows[500]
     );
+    assert!(rows[501].starts_with("2,0,"), "{}", rows[501]);
 }
 
 #[test]

@@ -21,7 +21,7 @@ use crate::cli::args::{ConfigArgs, EngineArgs};
 use crate::cli::devices::{cmd_check, cmd_devices};
 use crate::cli::run::cmd_run;
 use crate::cli::sweep::{cmd_sweep, SweepArgs};
-use crate::cli::trace::cmd_trace;
+use crate::cli::trace::{cmd_trace, TraceArgs};
 use crate::cli::validate::cmd_validate;
 
 #[derive(Parser, Debug)]
@@ -44,24 +44,19 @@ pub enum Command {
         /// Number of arms (sets sim.arms).
         #[arg(long)]
         arms: Option<u64>,
+        /// Adds each arm's sampled plant (plant_m1 … plant_g) to every row of trials.csv.
+        #[arg(long)]
+        rows_plant: bool,
         #[command(flatten)]
         engine: EngineArgs,
         /// Output directory.
         #[arg(long, default_value = "out/run")]
         out: PathBuf,
     },
-    /// One arm, every control step: trace.csv.
-    Trace {
-        #[command(flatten)]
-        cfg: ConfigArgs,
-        /// Initial state q1,q2,qd1,qd2 (rad, rad/s): once for every trial, or once per trial
-        /// (+1 after the last with law.reference = next).
-        #[arg(long, value_name = "Q1,Q2,QD1,QD2", required = true)]
-        x0: Vec<String>,
-        /// Output directory.
-        #[arg(long)]
-        out: PathBuf,
-    },
+    /// One arm, every control step, on the f64 CPU reference: trace.csv, trace.svg, trials.csv.
+    /// From given initial states (--x0), or replaying one arm of a finished run or sweep
+    /// (--from DIR --arm I [--point P]).
+    Trace(TraceArgs),
     /// A grid sweep: every grid point a Monte Carlo run over the same sampled arms (docs/sweep.md).
     Sweep(SweepArgs),
     /// Checks a configuration and prints it resolved, with the stability check and ρ of eq. 16.
@@ -129,10 +124,11 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
         Command::Run {
             cfg,
             arms,
+            rows_plant,
             engine,
             out,
-        } => cmd_run(&cfg, arms, &engine, &out),
-        Command::Trace { cfg, x0, out } => cmd_trace(&cfg, &x0, &out),
+        } => cmd_run(&cfg, arms, &engine, rows_plant, &out),
+        Command::Trace(args) => cmd_trace(&args),
         Command::Validate { cfg } => cmd_validate(&cfg),
         Command::Reproduce {
             out,

@@ -15,6 +15,7 @@ pub fn cmd_run(
     cfg: &ConfigArgs,
     arms: Option<u64>,
     eargs: &EngineArgs,
+    rows_plant: bool,
     out: &Path,
 ) -> anyhow::Result<()> {
     let extra: Vec<String> = arms.map(|a| format!("sim.arms={a}")).into_iter().collect();
@@ -36,7 +37,7 @@ pub fn cmd_run(
     let note = eng.note().or(note);
 
     let stats = trial::trial_stats(&result.records, plan.trials as usize);
-    let trials_csv = run::trials_csv(&result.records)?;
+    let trials_csv = run::trials_csv_plant(&result.records, rows_plant.then_some(&plan))?;
     let mut man = run::manifest_base(&plan, "run");
     man.insert("backend".into(), json!(eng.backend()));
     man.insert("engine".into(), json!(eng.describe()));

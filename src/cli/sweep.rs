@@ -40,6 +40,9 @@ pub struct SweepArgs {
     /// The heatmap's two axes X,Y by name (default: the first two axes).
     #[arg(long, value_name = "X,Y")]
     pub heatmap_axes: Option<String>,
+    /// Adds each arm's sampled plant (plant_m1 … plant_g) to every row of trials.csv.
+    #[arg(long)]
+    pub rows_plant: bool,
     #[command(flatten)]
     pub engine: EngineArgs,
     /// Output directory.
@@ -99,6 +102,7 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         note,
         warned,
         arms,
+        rows_plant: a.rows_plant,
         t0,
     };
     write_outputs(&a.out, &done, verify, heat.as_ref())?;
@@ -120,6 +124,8 @@ struct Finished<'a> {
     note: Option<String>,
     warned: Vec<String>,
     arms: u64,
+    /// `--rows-plant`.
+    rows_plant: bool,
     /// When the engine started (the wall time runs to the writing of the files).
     t0: Instant,
 }
@@ -213,7 +219,8 @@ fn write_outputs(
     verify: serde_json::Value,
     heat: Option<&figures::HeatmapSpec>,
 ) -> anyhow::Result<()> {
-    let trials_csv = sweep_files::trials_csv(&d.run.records)?;
+    let trials_csv =
+        sweep_files::trials_csv_plant(&d.run.records, d.rows_plant.then_some(d.points))?;
     let points_csv = sweep_files::points_csv(d.axes, d.points)?;
     let summary_csv = sweep_files::summary_csv(d.axes, d.points, d.stats)?;
     let conv_csv = sweep_files::convergence_csv(d.axes, d.points, d.stats)?;

@@ -1,69 +1,272 @@
-//! `ilcsweep trace`: one arm, every control step.
+//! `ilcsweep trace`: one arm, every control step, on the f64 CPU reference: from given initial
+//! states (`--x0`), or replaying one arm of a finished run or sweep (`--from DIR --arm I
+//! [--point P]`, `study::replay`).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::bail;
+use clap::Args;
 use nalgebra::Vector4;
-use serde_json::json;
+use serde_json::{json, Value};
 
 use crate::cli::args::{parse_state, ConfigArgs};
-use crate::output::{files, run};
-use crate::study::trace;
+use crate::output::{figures, files, run};
+use crate::setup::plan::{ArmJob, Plan};
+use crate::study::replay::{self, Agreement, RecordedTrial, Replay};
+use crate::study::trace::{self, Trace};
 
-pub fn cmd_trace(cfg: &ConfigArgs, x0: &[String], out: &Path) -> anyhow::Result<()> {
-    let plan = cfg.plan(&["sim.arms=1".to_string()])?;
-    for w in &plan.warnings {
+/// Options of `trace`.
+#[derive(Args, Debug)]
+pub struct TraceArgs {
+    #[command(flatten)]
+    pub cfg: ConfigArgs,
+    /// Initial state q1,q2,qd1,qd2 (rad, rad/s). Give it once (the same state in every trial
+    /// and after the last) or once per trial in order, plus once more with law.reference = next
+    /// (the state after the last trial, which eq. 15 compares with); any other count is refused.
+    #[arg(long, value_name = "Q1,Q2,QD1,QD2")]
+    pub x0: Vec<String>,
+    /// Replays one arm of the run or sweep that wrote DIR exactly (its configuration, seed,
+    /// initial states, perturbed plant, noise and grid point); takes no --x0, CONFIG, --preset,
+    /// --set, --trials or --seed.
+    #[arg(long, value_name = "DIR")]
+    pub from: Option<PathBuf>,
+    /// With --from: the arm to replay, as in DIR/trials.csv's arm column (from 0).
+    #[arg(long, value_name = "I")]
+    pub arm: Option<String>,
+    /// With --from a sweep: the grid point, as in DIR/points.csv's point column (from 0).
+    #[arg(long, value_name = "P")]
+    pub point: Option<String>,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// What is traced: the plan, the arm's job, every initial state (one per trial, and the one
+/// after the last with law.reference = next), and for a replay its source and recorded rows.
+struct Subject {
+    plan: Plan,
+    job: ArmJob,
+    states: Vec<Vector4<f64>>,
+    replay: Option<(Replay, Vec<RecordedTrial>)>,
+}
+
+pub fn cmd_trace(a: &TraceArgs) -> anyhow::Result<()> {
+    let s = match &a.from {
+        Some(dir) => from_dir(a, dir)?,
+        None => from_x0(a)?,
+    };
+    for w in &s.plan.warnings {
         eprintln!("warning: {w}");
     }
-    let states: Vec<Vector4<f64>> = x0
-        .iter()
-        .map(|s| parse_state("--x0", s))
-        .collect::<anyhow::Result<_>>()?;
-    let need = plan.states_per_arm();
-    let states = match states.len() {
-        1 => vec![states[0]; need],
-        n if n == need => states,
-        n if n == plan.trials as usize && need == n + 1 => {
-            let mut s = states;
-            s.push(s[n - 1]);
-            s
-        }
-        n => bail!("--x0 given {n} times: give it once, or once per trial ({need} with law.reference = {:?})", plan.config.law.reference),
-    };
-    let tr = trace::trace_arm(&plan, 0, &states);
+    let tr = trace::trace_job(&s.plan, &s.job);
+    let agreement = s
+        .replay
+        .as_ref()
+        .map(|(_, rows)| replay::agreement(rows, &tr.outcomes));
     let csv = trace::trace_csv(&tr)?;
-    let mut man = run::manifest_base(&plan, "trace");
-    man.insert("backend".into(), json!("cpu"));
-    man.insert(
-        "x0".into(),
-        json!(states
-            .iter()
-            .map(|s| [s[0], s[1], s[2], s[3]])
-            .collect::<Vec<_>>()),
-    );
-    files::prepare_dir(out)?;
-    files::write_atomic(&out.join("trace.csv"), &csv)?;
-    let shown = crate::output::figures::traced_trials(plan.trials);
-    crate::output::plot::lines(
-        &out.join("trace.svg"),
-        "Joint angles q and desired q_d over time",
-        &crate::output::figures::trace_panels(&tr, &shown),
-    )?;
-    files::write_json(&out.join("manifest.json"), &serde_json::Value::Object(man))?;
-    println!("trial  t_track (s)  sup1 (rad)  sup2 (rad)  tail1 (rad)  tail2 (rad)");
-    for (j, o) in tr.outcomes.iter().enumerate() {
-        match o.metrics() {
-            Some(m) => println!(
-                "{j:>5}  {:>11.3}  {:>10.3e}  {:>10.3e}  {:>11.3e}  {:>11.3e}",
-                m.t_track, m.sup[0], m.sup[1], m.tail[0], m.tail[1]
-            ),
-            None => println!("{j:>5}  diverged"),
-        }
+    let point = s
+        .replay
+        .as_ref()
+        .and_then(|(r, _)| r.point.as_ref().map(|p| p.0));
+    let record = trace::trace_record(&s.job, &tr);
+    let trials = run::arm_trials_csv(point, &record, &s.job.setup.plant)?;
+    let man = manifest(&s, agreement.as_ref());
+    files::prepare_dir(&a.out)?;
+    files::write_atomic(&a.out.join("trace.csv"), &csv)?;
+    files::write_atomic(&a.out.join("trials.csv"), &trials)?;
+    figures::write_trace_svg(&a.out.join("trace.svg"), &tr, s.plan.trials)?;
+    files::write_json(&a.out.join("manifest.json"), &man)?;
+    print_table(&tr);
+    if let (Some((r, _)), Some(ag)) = (&s.replay, &agreement) {
+        print_agreement(r, ag);
     }
     println!(
-        "wrote {} and {}",
-        out.join("trace.csv").display(),
-        out.join("trace.svg").display()
+        "wrote trace.csv, trace.svg, trials.csv and manifest.json in {}",
+        a.out.display()
     );
     Ok(())
+}
+
+/// An arm or point number (from 0).
+fn parse_index(flag: &str, s: &str) -> anyhow::Result<u64> {
+    s.trim()
+        .parse()
+        .map_err(|_| anyhow::anyhow!("{flag} {s}: expected a whole number ≥ 0 (numbered from 0)"))
+}
+
+/// `--x0`: the plan of the configuration and the given states.
+fn from_x0(a: &TraceArgs) -> anyhow::Result<Subject> {
+    if let Some(i) = &a.arm {
+        bail!("--arm {i}: only with --from DIR (replaying an arm of a run or sweep)");
+    }
+    if let Some(p) = &a.point {
+        bail!("--point {p}: only with --from DIR (replaying an arm of a sweep)");
+    }
+    if a.x0.is_empty() {
+        bail!("--x0: give the initial state q1,q2,qd1,qd2 (once, or once per trial), or replay an arm with --from DIR --arm I");
+    }
+    let plan = a.cfg.plan(&["sim.arms=1".to_string()])?;
+    let given: Vec<Vector4<f64>> =
+        a.x0.iter()
+            .map(|s| parse_state("--x0", s))
+            .collect::<anyhow::Result<_>>()?;
+    let states = x0_states(&plan, given)?;
+    let job = plan.job_with_states(0, &states);
+    Ok(Subject {
+        plan,
+        job,
+        states,
+        replay: None,
+    })
+}
+
+/// The states of every trial from `--x0`: one state for all, or exactly one per trial (plus the
+/// one after the last with law.reference = next). Never padded.
+fn x0_states(plan: &Plan, given: Vec<Vector4<f64>>) -> anyhow::Result<Vec<Vector4<f64>>> {
+    let need = plan.states_per_arm();
+    match given.len() {
+        1 => Ok(vec![given[0]; need]),
+        n if n == need => Ok(given),
+        n => {
+            let k = plan.trials;
+            let why = if need > k as usize {
+                format!(
+                    "one per trial of sim.trials = {k}, plus the state after the last trial, which law.reference = next compares with"
+                )
+            } else {
+                format!("one per trial of sim.trials = {k}")
+            };
+            bail!("--x0 given {n} times: give it once (the same state in every trial) or {need} times ({why})")
+        }
+    }
+}
+
+/// `--from DIR --arm I [--point P]`: the run's plan rebuilt, the arm's job as the run had it,
+/// checked against DIR/trials.csv's initial states.
+fn from_dir(a: &TraceArgs, dir: &Path) -> anyhow::Result<Subject> {
+    let not = "not with --from DIR, which replays the run's own";
+    if let Some(x) = a.x0.first() {
+        bail!("--x0 {x}: {not} initial states");
+    }
+    let c = &a.cfg;
+    if let Some(p) = &c.config {
+        bail!("{}: {not} configuration", p.display());
+    }
+    if let Some(s) = c.sets.first() {
+        bail!("--set {s}: {not} configuration");
+    }
+    if let Some(k) = c.trials {
+        bail!("--trials {k}: {not} trials");
+    }
+    if let Some(k) = c.seed {
+        bail!("--seed {k}: {not} seed");
+    }
+    if c.preset != "paper" {
+        bail!("--preset {}: {not} configuration", c.preset);
+    }
+    let arm = match &a.arm {
+        Some(s) => parse_index("--arm", s)?,
+        None => bail!("--arm: --from DIR needs the arm to replay (--arm I, as in DIR/trials.csv)"),
+    };
+    let point = a
+        .point
+        .as_deref()
+        .map(|s| parse_index("--point", s))
+        .transpose()?;
+    let r = replay::open(dir, arm, point)?;
+    let rows = replay::recorded_trials(&r)?;
+    let job = r.plan.job(arm);
+    replay::check_states(&r, &job, &rows)?;
+    if r.version != env!("CARGO_PKG_VERSION") {
+        eprintln!(
+            "warning: {} was written by ilcsweep {}, this is {}",
+            dir.display(),
+            r.version,
+            env!("CARGO_PKG_VERSION")
+        );
+    }
+    let states = (0..r.plan.states_per_arm() as u32)
+        .map(|j| r.plan.initial_state(arm, j))
+        .collect();
+    Ok(Subject {
+        plan: r.plan.clone(),
+        job,
+        states,
+        replay: Some((r, rows)),
+    })
+}
+
+/// The trace's manifest.json: the shared parts, the arm, every initial state, its plant, and
+/// for a replay where it came from and how it agrees.
+fn manifest(s: &Subject, agreement: Option<&Agreement>) -> Value {
+    let mut man = run::manifest_base(&s.plan, "trace");
+    man.insert("backend".into(), json!("cpu"));
+    man.insert("arm".into(), json!(s.job.sample));
+    man.insert(
+        "x0".into(),
+        json!(s
+            .states
+            .iter()
+            .map(|x| [x[0], x[1], x[2], x[3]])
+            .collect::<Vec<_>>()),
+    );
+    let plant: serde_json::Map<String, Value> = run::PLANT_COLUMNS
+        .iter()
+        .zip(run::plant_values(&s.job.setup.plant))
+        .map(|(k, v)| (k.trim_start_matches("plant_").to_string(), json!(v)))
+        .collect();
+    man.insert("plant".into(), Value::Object(plant));
+    if let Some((r, _)) = &s.replay {
+        man.insert(
+            "replay".into(),
+            json!({
+                "from": r.dir.display().to_string(),
+                "command": r.command,
+                "version": r.version,
+                "backend": r.backend,
+                "arm": r.arm,
+                "point": r.point.as_ref().map(|p| p.0),
+                "params": r.point.as_ref().map(|p| p.1.clone()),
+                "agreement_with_trials_csv": agreement,
+            }),
+        );
+    }
+    Value::Object(man)
+}
+
+/// The per-trial table on stdout, trials numbered from 1.
+fn print_table(tr: &Trace) {
+    println!("trial  t_track (s)  sup1 (rad)  sup2 (rad)  tail1 (rad)  tail2 (rad)");
+    for (j, o) in tr.outcomes.iter().enumerate() {
+        let k = j + 1;
+        match o.metrics() {
+            Some(m) => println!(
+                "{k:>5}  {:>11.3}  {:>10.3e}  {:>10.3e}  {:>11.3e}  {:>11.3e}",
+                m.t_track, m.sup[0], m.sup[1], m.tail[0], m.tail[1]
+            ),
+            None => println!("{k:>5}  diverged"),
+        }
+    }
+}
+
+/// How the replay agrees with DIR/trials.csv, on stdout (a warning when DIR ran on the f64 CPU
+/// engine and they differ at all).
+fn print_agreement(r: &Replay, ag: &Agreement) {
+    let at = r
+        .point
+        .as_ref()
+        .map_or(String::new(), |p| format!(" at point {} ({})", p.0, p.1));
+    println!(
+        "replay of arm {}{at} of {} ({} on {}): {} metric values compared with its trials.csv, max |difference| = {:e}; diverged in one and not the other: {} trials",
+        r.arm,
+        r.dir.display(),
+        r.command,
+        r.backend,
+        ag.values,
+        ag.max_abs_deviation,
+        ag.diverged_mismatch
+    );
+    if r.backend == "cpu" && (ag.max_abs_deviation != 0.0 || ag.diverged_mismatch != 0) {
+        eprintln!("warning: the replay differs from trials.csv although that run used the f64 CPU engine, as trace does");
+    }
 }

@@ -338,8 +338,9 @@ pub fn trace_panels(tr: &crate::study::trace::Trace, trials: &[u32]) -> Vec<plot
                         .is_some_and(|o| o.metrics().is_none());
                     plot::Line {
                         label: format!(
-                            "q{} trial {k}{}",
+                            "q{} trial {}{}",
                             j + 1,
+                            k + 1,
                             if diverged { " (diverged)" } else { "" }
                         ),
                         x,
@@ -370,6 +371,51 @@ pub fn trace_panels(tr: &crate::study::trace::Trace, trials: &[u32]) -> Vec<plot
             }
         })
         .collect()
+}
+
+/// trace.svg's error panels, drawn on a log scale: per joint, the true |e| = |y_d − q| over time
+/// in the chosen trials (0-based indices; labelled from 1).
+pub fn trace_error_panels(tr: &crate::study::trace::Trace, trials: &[u32]) -> Vec<plot::LinePanel> {
+    (0..2)
+        .map(|j| plot::LinePanel {
+            title: format!("joint {}: tracking error, log scale", j + 1),
+            x_label: "time t (s)".into(),
+            y_label: format!("|e{}| (rad)", j + 1),
+            lines: trials
+                .iter()
+                .enumerate()
+                .map(|(c, &k)| {
+                    let (x, y): (Vec<f64>, Vec<f64>) = tr
+                        .samples
+                        .iter()
+                        .filter(|s| s.trial == k)
+                        .map(|s| (s.row.t, s.row.e[j].abs()))
+                        .unzip();
+                    plot::Line {
+                        label: format!("|e{}| trial {}", j + 1, k + 1),
+                        x,
+                        y,
+                        dashed: false,
+                        colour: c,
+                    }
+                })
+                .collect(),
+        })
+        .collect()
+}
+
+/// Writes trace.svg: per joint q beside q_d ([`trace_panels`]), then per joint |e| on a log
+/// scale ([`trace_error_panels`]), in the trials [`traced_trials`] picks.
+pub fn write_trace_svg(path: &Path, tr: &crate::study::trace::Trace, k: u32) -> anyhow::Result<()> {
+    let shown = traced_trials(k);
+    let mut panels = trace_panels(tr, &shown);
+    panels.extend(trace_error_panels(tr, &shown));
+    plot::lines_log(
+        path,
+        "Joint angles q and desired q_d, and the tracking error |e|, over time",
+        &panels,
+        &[false, false, true, true],
+    )
 }
 
 /// profile.svg's panels: per axis, the objective at each of its values, the best (lowest) over

@@ -6,12 +6,37 @@ use std::io::Write;
 use serde_json::{json, Value};
 
 use crate::output::files::fmt_f;
+use crate::physics::model::ArmParams;
 use crate::physics::rollout::{metric_values, TrialOutcome, METRIC_NAMES};
+use crate::setup::plan::Plan;
 use crate::stats::trial::TrialStats;
 use crate::study::runner::ArmRecord;
 
+/// The columns `--rows-plant` appends to trials.csv: the arm's simulated (perturbed) plant.
+pub const PLANT_COLUMNS: [&str; 9] = [
+    "plant_m1",
+    "plant_m2",
+    "plant_l1",
+    "plant_l2",
+    "plant_lc1",
+    "plant_lc2",
+    "plant_i1",
+    "plant_i2",
+    "plant_g",
+];
+
+/// The values of [`PLANT_COLUMNS`].
+pub fn plant_values(p: &ArmParams<f64>) -> [f64; 9] {
+    [p.m1, p.m2, p.l1, p.l2, p.lc1, p.lc2, p.i1, p.i2, p.g]
+}
+
 /// The header of trials.csv (with a leading `point` column for sweeps).
 pub fn trials_header(with_point: bool) -> Vec<String> {
+    trials_header_plant(with_point, false)
+}
+
+/// The header of trials.csv, with the [`PLANT_COLUMNS`] last when `plant`.
+pub fn trials_header_plant(with_point: bool, plant: bool) -> Vec<String> {
     let mut h: Vec<String> = Vec::new();
     if with_point {
         h.push("point".into());
@@ -21,6 +46,9 @@ pub fn trials_header(with_point: bool) -> Vec<String> {
     }
     h.extend(METRIC_NAMES.iter().map(|s| s.to_string()));
     h.push("diverged".into());
+    if plant {
+        h.extend(PLANT_COLUMNS.iter().map(|s| s.to_string()));
+    }
     h
 }
 
@@ -30,6 +58,17 @@ pub fn write_arm_rows<W: Write>(
     point: Option<u64>,
     arm: u64,
     rec: &ArmRecord,
+) -> anyhow::Result<()> {
+    write_arm_rows_plant(w, point, arm, rec, None)
+}
+
+/// [`write_arm_rows`], with the arm's plant in the [`PLANT_COLUMNS`] when given.
+pub fn write_arm_rows_plant<W: Write>(
+    w: &mut csv::Writer<W>,
+    point: Option<u64>,
+    arm: u64,
+    rec: &ArmRecord,
+    plant: Option<&ArmParams<f64>>,
 ) -> anyhow::Result<()> {
     for (j, o) in rec.outcomes.iter().enumerate() {
         let mut row: Vec<String> = Vec::with_capacity(17);
@@ -50,6 +89,9 @@ pub fn write_arm_rows<W: Write>(
                 row.push("1".into());
             }
         }
+        if let Some(p) = plant {
+            row.extend(plant_values(p).iter().map(|v| fmt_f(*v)));
+        }
         w.write_record(&row)?;
     }
     Ok(())
@@ -57,11 +99,31 @@ pub fn write_arm_rows<W: Write>(
 
 /// trials.csv of a run, as bytes.
 pub fn trials_csv(records: &[ArmRecord]) -> anyhow::Result<Vec<u8>> {
+    trials_csv_plant(records, None)
+}
+
+/// trials.csv of a run, with each arm's plant (`Plan::plant_of`) when `plan` is given
+/// (`--rows-plant`).
+pub fn trials_csv_plant(records: &[ArmRecord], plan: Option<&Plan>) -> anyhow::Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(trials_header(false))?;
+    w.write_record(trials_header_plant(false, plan.is_some()))?;
     for r in records {
-        write_arm_rows(&mut w, None, r.arm, r)?;
+        let plant = plan.map(|p| p.plant_of(r.arm));
+        write_arm_rows_plant(&mut w, None, r.arm, r, plant.as_ref())?;
     }
+    Ok(w.into_inner()?)
+}
+
+/// trials.csv of one arm with its plant (the trace's): the columns of a run's trials.csv with
+/// `--rows-plant`, and a leading `point` column when `point` is given.
+pub fn arm_trials_csv(
+    point: Option<u64>,
+    rec: &ArmRecord,
+    plant: &ArmParams<f64>,
+) -> anyhow::Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(trials_header_plant(point.is_some(), true))?;
+    write_arm_rows_plant(&mut w, point, rec.arm, rec, Some(plant))?;
     Ok(w.into_inner()?)
 }
 

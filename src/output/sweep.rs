@@ -195,11 +195,21 @@ pub fn best_json(
 
 /// trials.csv of a sweep: a leading `point` column, then the run's columns.
 pub fn trials_csv(records: &[Vec<ArmRecord>]) -> anyhow::Result<Vec<u8>> {
+    trials_csv_plant(records, None)
+}
+
+/// trials.csv of a sweep, with each arm's plant at its point (`Plan::plant_of`) when `points`
+/// is given (`--rows-plant`).
+pub fn trials_csv_plant(
+    records: &[Vec<ArmRecord>],
+    points: Option<&[Point]>,
+) -> anyhow::Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(run::trials_header(true))?;
+    w.write_record(run::trials_header_plant(true, points.is_some()))?;
     for (p, recs) in records.iter().enumerate() {
         for r in recs {
-            run::write_arm_rows(&mut w, Some(p as u64), r.arm, r)?;
+            let plant = points.map(|pts| pts[p].plan.plant_of(r.arm));
+            run::write_arm_rows_plant(&mut w, Some(p as u64), r.arm, r, plant.as_ref())?;
         }
     }
     Ok(w.into_inner()?)

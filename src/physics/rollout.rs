@@ -296,6 +296,13 @@ pub struct TraceRow<T> {
     pub v: Option<Vector2<T>>,
     /// Torque applied over `[t_n, t_{n+1})`; `None` at `n = S`.
     pub u: Option<Vector2<T>>,
+    /// The measured `q` and `q̇` the controller saw (the true ones plus the measurement noise);
+    /// `None` at `n = S`, where nothing is measured.
+    pub measured: Option<(Vector2<T>, Vector2<T>)>,
+    /// The rectifying term `φ_j(t_n) R_j` inside `v`; `None` at `n = S`.
+    pub rect: Option<Vector2<T>>,
+    /// The window `w` of this trial's rectifying pulse, s (0 for none).
+    pub window: T,
 }
 
 /// Runs trial `trial` of arm `arm` (its global index, for the noise) from `input`, updating the
@@ -352,6 +359,9 @@ pub fn rollout_trial<T: Real>(
                 e: e_true,
                 v: Some(v),
                 u: Some(u),
+                measured: Some((qm, qdm)),
+                rect: Some(rect),
+                window: input.window,
             });
         }
         x = integrate_step(&s.plant, &s.dist, &x, &tr, u, t, dt, sim.substeps);
@@ -372,6 +382,9 @@ pub fn rollout_trial<T: Real>(
             e: e_end,
             v: None,
             u: None,
+            measured: None,
+            rect: None,
+            window: input.window,
         });
     }
     TrialOutcome::Done(metric_finish(&acc, e_end, sim))

@@ -4,11 +4,13 @@ use nalgebra::{Vector2, Vector4};
 
 use crate::engine::cpu::cast_input;
 use crate::physics::rollout::{desired_table, rollout_trial, TraceRow, TrialOutcome};
-use crate::setup::plan::Plan;
+use crate::setup::plan::{ArmJob, Plan};
+use crate::study::runner::ArmRecord;
 
 /// One recorded sample of a trace.
 #[derive(Clone, Copy, Debug)]
 pub struct TraceSample {
+    /// The trial, 0-based (trace.csv writes it from 1).
     pub trial: u32,
     pub row: TraceRow<f64>,
 }
@@ -23,7 +25,13 @@ pub struct Trace {
 /// Runs arm `sample` of `plan` from `states` (one per trial, +1 for reference = next),
 /// recording every sample.
 pub fn trace_arm(plan: &Plan, sample: u64, states: &[Vector4<f64>]) -> Trace {
-    let job = plan.job_with_states(sample, states);
+    trace_job(plan, &plan.job_with_states(sample, states))
+}
+
+/// Runs `job` (an arm of `plan`) trial after trial as the f64 CPU engine does
+/// (`engine::cpu::run_arm`: the same rollout, the same inputs, the arm's sample index for the
+/// noise), recording every sample.
+pub fn trace_job(plan: &Plan, job: &ArmJob) -> Trace {
     let mut stored = vec![Vector2::<f64>::zeros(); plan.sim.steps as usize];
     let table = desired_table(&job.setup.traj, plan.sim.dt, plan.sim.steps);
     let mut samples = Vec::new();
@@ -45,7 +53,7 @@ pub fn trace_arm(plan: &Plan, sample: u64, states: &[Vector4<f64>]) -> Trace {
             &plan.sim,
             &job.setup,
             &input,
-            sample as u32,
+            job.sample as u32,
             j as u32,
             &mut stored,
             &table,
@@ -57,24 +65,44 @@ pub fn trace_arm(plan: &Plan, sample: u64, states: &[Vector4<f64>]) -> Trace {
     Trace { samples, outcomes }
 }
 
-/// trace.csv as bytes: `trial,t,q1,q2,qd1,qd2,yd1,yd2,e1,e2,v1,v2,u1,u2` (v and u empty at t = T).
+/// The trace's outcomes as a run's record of arm `job.sample` (for a trials.csv of the trace).
+pub fn trace_record(job: &ArmJob, trace: &Trace) -> ArmRecord {
+    ArmRecord {
+        arm: job.sample,
+        x0: job.inputs.iter().map(|i| i.x0).collect(),
+        outcomes: trace.outcomes.clone(),
+    }
+}
+
+/// The columns of trace.csv.
+pub const TRACE_COLUMNS: [&str; 21] = [
+    "trial", "t", "q1", "q2", "qd1", "qd2", "yd1", "yd2", "e1", "e2", "v1", "v2", "u1", "u2",
+    "qm1", "qm2", "qdm1", "qdm2", "rect1", "rect2", "window",
+];
+
+/// trace.csv as bytes, one row per sample ([`TRACE_COLUMNS`]): the trial from 1, t, the true
+/// state, y_d, the true error e = y_d − q, the command v and torque u, the measured q and q̇
+/// the controller saw, the rectifying term φ_j(t) R_j (inside v) and the trial's window w. v,
+/// u, the measurement and the rectifying term are empty at t = T (no control step there).
 pub fn trace_csv(trace: &Trace) -> anyhow::Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record([
-        "trial", "t", "q1", "q2", "qd1", "qd2", "yd1", "yd2", "e1", "e2", "v1", "v2", "u1", "u2",
-    ])?;
+    w.write_record(TRACE_COLUMNS)?;
     let f = |x: f64| format!("{x}");
+    let pair = |v: Option<Vector2<f64>>| match v {
+        Some(v) => [f(v[0]), f(v[1])],
+        None => [String::new(), String::new()],
+    };
     for s in &trace.samples {
         let r = &s.row;
-        let mut row = vec![s.trial.to_string(), f(r.t)];
+        let mut row = vec![(s.trial + 1).to_string(), f(r.t)];
         row.extend((0..4).map(|k| f(r.x[k])));
         row.extend([f(r.yd[0]), f(r.yd[1]), f(r.e[0]), f(r.e[1])]);
-        for v in [r.v, r.u] {
-            match v {
-                Some(v) => row.extend([f(v[0]), f(v[1])]),
-                None => row.extend([String::new(), String::new()]),
-            }
-        }
+        row.extend(pair(r.v));
+        row.extend(pair(r.u));
+        row.extend(pair(r.measured.map(|m| m.0)));
+        row.extend(pair(r.measured.map(|m| m.1)));
+        row.extend(pair(r.rect));
+        row.push(f(r.window));
         w.write_record(&row)?;
     }
     Ok(w.into_inner()?)

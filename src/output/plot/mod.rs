@@ -20,7 +20,7 @@ pub use common::{
 };
 pub use heatmap::{heatmap, heatmap_svg, viridis};
 pub use histogram::{histogram, histogram_svg};
-pub use lines::{lines, lines_svg};
+pub use lines::{lines, lines_log, lines_log_svg, lines_svg, LOG_DECADES};
 
 #[cfg(test)]
 mod tests {

@@ -1,0 +1,405 @@
+//! Replay (`trace --from DIR --arm I [--point P]`): the [`Plan`] of a finished `run` or `sweep`
+//! rebuilt from its output directory, so that `plan.job(arm)` is the [`ArmJob`] the run had
+//! (initial states of every trial and the one after the last, perturbed plant, noise, for a
+//! sweep the point's parameters); and that arm's rows of DIR/trials.csv, to check the replay.
+//!
+//! What is read: manifest.json (`tool`, `version`, `command`, the resolved `config`; for a sweep
+//! also `axes` and `arms_per_point`), points.csv for a sweep (the point's axis values, checked
+//! against the axes) and trials.csv (the arm's initial states, checked bit for bit against the
+//! redrawn ones, and its metrics).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, bail};
+use nalgebra::Vector4;
+use serde_json::Value;
+
+use crate::physics::rollout::{metric_values, TrialOutcome, METRIC_NAMES};
+use crate::setup::config::Config;
+use crate::setup::plan::{ArmJob, Plan};
+use crate::study::grid::{grid_points, point_label, resolve_key, Axis};
+use crate::study::sweep::build_points;
+
+/// One arm of a finished run or sweep, ready to be traced.
+#[derive(Clone, Debug)]
+pub struct Replay {
+    pub dir: PathBuf,
+    /// `run` or `sweep`: the command that wrote `dir`.
+    pub command: String,
+    /// The ilcsweep version that wrote `dir`.
+    pub version: String,
+    /// The backend the run used (`cpu`, `gpu`).
+    pub backend: String,
+    /// The run's plan (a sweep's: the point's).
+    pub plan: Plan,
+    /// The arm: trials.csv's `arm` column (from 0).
+    pub arm: u64,
+    /// A sweep's point: points.csv's `point` (from 0) and its `name=value, ...`.
+    pub point: Option<(u64, String)>,
+}
+
+/// One row of DIR/trials.csv: the trial's initial state and metrics (`None`: diverged).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RecordedTrial {
+    pub x0: Vector4<f64>,
+    pub metrics: Option<[f64; 9]>,
+}
+
+/// How a replay's outcomes compare with the recorded ones.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Agreement {
+    /// Metric values compared (trials where both ran to the end, times 9).
+    pub values: usize,
+    /// The largest absolute difference, in the units of trials.csv.
+    pub max_abs_deviation: f64,
+    /// Trials where one diverged and the other did not.
+    pub diverged_mismatch: usize,
+}
+
+fn from_flag(dir: &Path) -> String {
+    format!("--from {}", dir.display())
+}
+
+/// Rebuilds arm `arm` (and for a sweep point `point`) of the run or sweep in `dir`.
+pub fn open(dir: &Path, arm: u64, point: Option<u64>) -> anyhow::Result<Replay> {
+    let from = from_flag(dir);
+    let man = read_manifest(dir)?;
+    let command = man["command"].as_str().unwrap_or("").to_string();
+    let (plan, point) = match command.as_str() {
+        "run" => {
+            if let Some(p) = point {
+                bail!("--point {p}: {} is a run, which has no grid points", dir.display());
+            }
+            let plan = Plan::new(config_of(&from, &man)?)
+                .map_err(|e| anyhow!("{from}: its configuration does not validate here: {e}"))?;
+            (plan, None)
+        }
+        "sweep" => {
+            let (plan, p) = sweep_point(dir, &man, point)?;
+            (plan, Some(p))
+        }
+        other => bail!(
+            "{from}: manifest.json is of `{other}`; only the arms of a run or a sweep can be replayed"
+        ),
+    };
+    if arm >= plan.arms {
+        bail!(
+            "--arm {arm}: {} has arms 0 to {}{}",
+            dir.display(),
+            plan.arms - 1,
+            if point.is_some() {
+                " at each point"
+            } else {
+                ""
+            }
+        );
+    }
+    Ok(Replay {
+        dir: dir.to_path_buf(),
+        command,
+        version: man["version"].as_str().unwrap_or("?").to_string(),
+        backend: man["backend"].as_str().unwrap_or("?").to_string(),
+        plan,
+        arm,
+        point,
+    })
+}
+
+/// DIR/manifest.json, refused unless ilcsweep wrote it.
+fn read_manifest(dir: &Path) -> anyhow::Result<Value> {
+    let from = from_flag(dir);
+    if !dir.is_dir() {
+        bail!("{from}: no such directory");
+    }
+    let text = std::fs::read_to_string(dir.join("manifest.json")).map_err(|_| {
+        anyhow!("{from}: no manifest.json, so not the output of an ilcsweep run or sweep")
+    })?;
+    let man: Value = serde_json::from_str(&text)
+        .map_err(|e| anyhow!("{from}: manifest.json is not JSON ({e})"))?;
+    if man["tool"] != "ilcsweep" {
+        bail!("{from}: manifest.json was not written by ilcsweep");
+    }
+    Ok(man)
+}
+
+/// The manifest's resolved configuration (a sweep's: before the grid was applied).
+fn config_of(from: &str, man: &Value) -> anyhow::Result<Config> {
+    serde_path_to_error::deserialize(&man["config"])
+        .map_err(|e| anyhow!("{from}: manifest.json config.{}: {}", e.path(), e.inner()))
+}
+
+/// The sweep's axes from its manifest, each resolved again and checked against the keys the
+/// manifest says it set.
+fn axes_of(from: &str, man: &Value) -> anyhow::Result<Vec<Axis>> {
+    let bad = || anyhow!("{from}: manifest.json has no valid `axes`");
+    let list = man["axes"].as_array().ok_or_else(bad)?;
+    let mut axes = Vec::new();
+    for a in list {
+        let name = a["name"].as_str().ok_or_else(bad)?;
+        let values: Vec<f64> = serde_json::from_value(a["values"].clone()).map_err(|_| bad())?;
+        let keys: Vec<String> = serde_json::from_value(a["keys"].clone()).map_err(|_| bad())?;
+        let targets =
+            resolve_key(name).map_err(|e| anyhow!("{from}: manifest.json axis {name}: {e}"))?;
+        let ours: Vec<String> = targets.iter().map(|t| t.display()).collect();
+        if ours != keys {
+            bail!(
+                "{from}: axis `{name}` set {} in that sweep but sets {} in this version",
+                keys.join(", "),
+                ours.join(", ")
+            );
+        }
+        axes.push(Axis {
+            name: name.to_string(),
+            targets,
+            values,
+        });
+    }
+    if axes.is_empty() || axes.iter().any(|a| a.values.is_empty()) {
+        return Err(bad());
+    }
+    Ok(axes)
+}
+
+/// The plan of grid point `point` of the sweep in `dir`, built as the sweep built it
+/// ([`build_points`] on the manifest's base configuration, the point's axis values).
+fn sweep_point(
+    dir: &Path,
+    man: &Value,
+    point: Option<u64>,
+) -> anyhow::Result<(Plan, (u64, String))> {
+    let from = from_flag(dir);
+    let axes = axes_of(&from, man)?;
+    let all = grid_points(&axes);
+    let n = all.len() as u64;
+    let p = match point {
+        None => bail!(
+            "--point: {} is a sweep of {n} grid points; give --point P (0 to {})",
+            dir.display(),
+            n - 1
+        ),
+        Some(p) if p >= n => bail!(
+            "--point {p}: {} has grid points 0 to {}",
+            dir.display(),
+            n - 1
+        ),
+        Some(p) => p,
+    };
+    let values = &all[p as usize];
+    check_points_csv(dir, &axes, p, values)?;
+    let arms = man["arms_per_point"]
+        .as_u64()
+        .ok_or_else(|| anyhow!("{from}: manifest.json has no `arms_per_point`"))?;
+    let one: Vec<Axis> = axes
+        .iter()
+        .zip(values)
+        .map(|(a, v)| Axis {
+            values: vec![*v],
+            ..a.clone()
+        })
+        .collect();
+    let base = config_of(&from, man)?;
+    let plan = build_points(&base, &one, arms)
+        .map_err(|e| anyhow!("{from}: {e}"))?
+        .swap_remove(0)
+        .plan;
+    Ok((plan, (p, point_label(&axes, values))))
+}
+
+/// Checks that points.csv's row `p` has `values` in the axis columns.
+fn check_points_csv(dir: &Path, axes: &[Axis], p: u64, values: &[f64]) -> anyhow::Result<()> {
+    let from = from_flag(dir);
+    let mut rd = csv::Reader::from_path(dir.join("points.csv"))
+        .map_err(|_| anyhow!("{from}: no points.csv"))?;
+    let head = rd.headers()?.clone();
+    let cols = axes
+        .iter()
+        .map(|a| {
+            column(&head, &a.name)
+                .ok_or_else(|| anyhow!("{from}: points.csv has no column {}", a.name))
+        })
+        .collect::<anyhow::Result<Vec<usize>>>()?;
+    let pc =
+        column(&head, "point").ok_or_else(|| anyhow!("{from}: points.csv has no column point"))?;
+    for rec in rd.records() {
+        let rec = rec.map_err(|e| anyhow!("{from}: points.csv: {e}"))?;
+        if rec.get(pc) != Some(p.to_string().as_str()) {
+            continue;
+        }
+        let got: Vec<Option<f64>> = cols
+            .iter()
+            .map(|&c| rec.get(c).and_then(|s| s.parse().ok()))
+            .collect();
+        if got.iter().zip(values).any(|(g, v)| *g != Some(*v)) {
+            bail!(
+                "{from}: points.csv has other values for point {p} than manifest.json's axes ({})",
+                point_label(axes, values)
+            );
+        }
+        return Ok(());
+    }
+    bail!("{from}: points.csv has no point {p}")
+}
+
+fn column(head: &csv::StringRecord, name: &str) -> Option<usize> {
+    head.iter().position(|h| h == name)
+}
+
+/// The columns of trials.csv a replay reads.
+struct TrialColumns {
+    arm: usize,
+    point: Option<usize>,
+    x0: Vec<usize>,
+    metrics: Vec<usize>,
+    diverged: usize,
+}
+
+impl TrialColumns {
+    fn find(from: &str, head: &csv::StringRecord, sweep: bool) -> anyhow::Result<Self> {
+        let col = |name: &str| {
+            column(head, name).ok_or_else(|| anyhow!("{from}: trials.csv has no column {name}"))
+        };
+        let many = |names: &[&str]| names.iter().map(|n| col(n)).collect::<anyhow::Result<_>>();
+        Ok(TrialColumns {
+            arm: col("arm")?,
+            point: if sweep { Some(col("point")?) } else { None },
+            x0: many(&["q1_0", "q2_0", "qd1_0", "qd2_0"])?,
+            metrics: many(&METRIC_NAMES)?,
+            diverged: col("diverged")?,
+        })
+    }
+
+    /// The initial state and metrics of one row.
+    fn parse(&self, from: &str, rec: &csv::StringRecord) -> anyhow::Result<RecordedTrial> {
+        let num = |c: usize| -> anyhow::Result<f64> {
+            let s = rec.get(c).unwrap_or("");
+            s.parse()
+                .map_err(|_| anyhow!("{from}: trials.csv: `{s}` is not a number"))
+        };
+        let x: Vec<f64> = self
+            .x0
+            .iter()
+            .map(|&c| num(c))
+            .collect::<anyhow::Result<_>>()?;
+        let metrics = if rec.get(self.diverged) == Some("1") {
+            None
+        } else {
+            let mut m = [0.0; 9];
+            for (v, &c) in m.iter_mut().zip(&self.metrics) {
+                *v = num(c)?;
+            }
+            Some(m)
+        };
+        Ok(RecordedTrial {
+            x0: Vector4::from_column_slice(&x),
+            metrics,
+        })
+    }
+}
+
+/// The replayed arm's rows of DIR/trials.csv, one per trial (read until they end).
+pub fn recorded_trials(r: &Replay) -> anyhow::Result<Vec<RecordedTrial>> {
+    let from = from_flag(&r.dir);
+    let mut rd = csv::Reader::from_path(r.dir.join("trials.csv"))
+        .map_err(|_| anyhow!("{from}: no trials.csv"))?;
+    let cols = TrialColumns::find(&from, &rd.headers()?.clone(), r.point.is_some())?;
+    let arm = r.arm.to_string();
+    let point = r.point.as_ref().map(|p| p.0.to_string());
+    let mut out = Vec::new();
+    for rec in rd.records() {
+        let rec = rec.map_err(|e| anyhow!("{from}: trials.csv: {e}"))?;
+        let here = rec.get(cols.arm) == Some(arm.as_str())
+            && cols.point.is_none_or(|c| rec.get(c) == point.as_deref());
+        if here {
+            out.push(cols.parse(&from, &rec)?);
+        } else if !out.is_empty() {
+            break;
+        }
+    }
+    if out.len() != r.plan.trials as usize {
+        bail!(
+            "{from}: trials.csv has {} rows of arm {}{}, not {} (one per trial)",
+            out.len(),
+            r.arm,
+            point.map_or(String::new(), |p| format!(" at point {p}")),
+            r.plan.trials
+        );
+    }
+    Ok(out)
+}
+
+fn fmt_state(x: &Vector4<f64>) -> String {
+    format!("{},{},{},{}", x[0], x[1], x[2], x[3])
+}
+
+/// Refuses the replay unless `job` starts every trial from the state trials.csv recorded (bit
+/// for bit: trials.csv writes the shortest representation that reads back exactly).
+pub fn check_states(r: &Replay, job: &ArmJob, rows: &[RecordedTrial]) -> anyhow::Result<()> {
+    for (j, (inp, row)) in job.inputs.iter().zip(rows).enumerate() {
+        if inp.x0 != row.x0 {
+            bail!(
+                "{}: arm {}'s trial {} starts from {} in trials.csv but from {} drawn again from manifest.json (seed {}); was it written by another version of ilcsweep ({})?",
+                from_flag(&r.dir),
+                r.arm,
+                j + 1,
+                fmt_state(&row.x0),
+                fmt_state(&inp.x0),
+                r.plan.seed,
+                r.version
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Compares the replay's outcomes with the recorded rows, trial by trial.
+pub fn agreement(rows: &[RecordedTrial], outcomes: &[TrialOutcome]) -> Agreement {
+    let mut a = Agreement {
+        values: 0,
+        max_abs_deviation: 0.0,
+        diverged_mismatch: 0,
+    };
+    for (row, o) in rows.iter().zip(outcomes) {
+        match (&row.metrics, o.metrics()) {
+            (Some(rec), Some(m)) => {
+                for (x, y) in rec.iter().zip(metric_values(m)) {
+                    a.max_abs_deviation = a.max_abs_deviation.max((x - y).abs());
+                    a.values += 1;
+                }
+            }
+            (None, None) => {}
+            _ => a.diverged_mismatch += 1,
+        }
+    }
+    a
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::physics::rollout::TrialMetrics;
+
+    #[test]
+    fn agreement_counts_values_and_divergence_mismatches() {
+        let m = TrialMetrics {
+            sup: [1.0, 2.0],
+            t_track: 3.0,
+            ..Default::default()
+        };
+        let mut rec = metric_values(&m);
+        rec[8] = 3.5;
+        let rows = vec![
+            RecordedTrial {
+                x0: Vector4::zeros(),
+                metrics: Some(rec),
+            },
+            RecordedTrial {
+                x0: Vector4::zeros(),
+                metrics: None,
+            },
+        ];
+        let a = agreement(&rows, &[TrialOutcome::Done(m), TrialOutcome::Done(m)]);
+        assert_eq!(a.values, 9);
+        assert_eq!(a.max_abs_deviation, 0.5);
+        assert_eq!(a.diverged_mismatch, 1);
+    }
+}
