@@ -579,7 +579,8 @@ mod tests {
         assert!(resolve_key("sim.substeps").unwrap()[0].integer);
         assert!(resolve_key("nominal.m2").is_ok());
         assert!(resolve_key("init.sigma.5").is_err());
-        assert!(resolve_key("law.rectify").is_err());
+        assert!(resolve_key("law.rectify").unwrap()[0].categorical);
+        assert!(resolve_key("law").is_err());
     }
 
     #[test]
