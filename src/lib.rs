@@ -13,3 +13,12 @@ pub mod physics;
 pub mod setup;
 pub mod stats;
 pub mod study;
+
+/// Returns a usage error (a bad flag or value; exit code 2) from the enclosing function:
+/// `usage!("--arms {n}: need at least one arm")`.
+#[macro_export]
+macro_rules! usage {
+    ($($arg:tt)*) => {
+        return Err($crate::setup::config::ConfigError::Usage(format!($($arg)*)).into())
+    };
+}

@@ -187,3 +187,42 @@ fn categorical_axes_set_words_and_booleans_and_split_batches() {
         .to_string();
     assert!(e.contains("twice"), "{e}");
 }
+
+#[test]
+fn bad_input_exits_2_and_a_runtime_failure_exits_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let code = |args: &[&str], env: Option<(&str, &str)>| {
+        let mut c = bin();
+        if let Some((k, v)) = env {
+            c.env(k, v);
+        }
+        let out = c
+            .args(args)
+            .arg("--out")
+            .arg(dir.path().join("o"))
+            .output()
+            .unwrap();
+        assert!(!dir.path().join("o").exists(), "{args:?} left output");
+        let err = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        out.status.code()
+    };
+    for args in [
+        &["run", "--set", "zz=1"][..],
+        &["run", "--set", "sim.dt=-1"],
+        &["run", "--arms", "2", "--chunk-arms", "0"],
+        &["sweep", "--grid", "gamma=1,x"],
+        &["sweep", "--grid", "a=1,2", "--set", "law.rectify=fixed"],
+        &["trace", "--x0", "1,2"],
+        &["trace", "--from", "/nonexistent-dir", "--arm", "0"],
+        &["reproduce", "--arms", "0"],
+    ] {
+        assert_eq!(code(args, None), Some(2), "{args:?}");
+    }
+    // No adapter by that name: the environment, not the input, so a runtime failure.
+    let no_gpu = ("WGPU_ADAPTER_NAME", "no-such-adapter-anywhere");
+    assert_eq!(
+        code(&["run", "--arms", "2", "--backend", "gpu"], Some(no_gpu)),
+        Some(1)
+    );
+}

@@ -5,7 +5,6 @@ use crate::engine::backend::{self, Backend};
 use crate::engine::Engine;
 use crate::setup::plan::Plan;
 use crate::setup::table;
-use anyhow::bail;
 use clap::Args;
 use nalgebra::Vector4;
 use std::path::PathBuf;
@@ -79,9 +78,13 @@ pub fn parse_state(flag: &str, s: &str) -> anyhow::Result<Vector4<f64>> {
         .split(',')
         .map(|p| p.trim().parse::<f64>())
         .collect::<Result<_, _>>()
-        .map_err(|_| anyhow::anyhow!("{flag} {s}: expected four numbers q1,q2,qd1,qd2"))?;
+        .map_err(|_| {
+            crate::setup::config::ConfigError::Usage(format!(
+                "{flag} {s}: expected four numbers q1,q2,qd1,qd2"
+            ))
+        })?;
     if v.len() != 4 || !v.iter().all(|x| x.is_finite()) {
-        bail!("{flag} {s}: expected four finite numbers q1,q2,qd1,qd2");
+        crate::usage!("{flag} {s}: expected four finite numbers q1,q2,qd1,qd2");
     }
     Ok(Vector4::new(v[0], v[1], v[2], v[3]))
 }

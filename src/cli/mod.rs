@@ -114,7 +114,7 @@ pub fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+            exit_code(&e)
         }
     }
 }
@@ -144,5 +144,18 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             arms,
             chunk_arms,
         } => cmd_check(&cfg, arms, chunk_arms),
+    }
+}
+
+/// 2 for what the user asked for (a flag, a key, a value, a grid: `ConfigError`, `SweepError`),
+/// 1 for a failure while running.
+fn exit_code(e: &anyhow::Error) -> ExitCode {
+    let usage = e.chain().any(|c| {
+        c.is::<crate::setup::config::ConfigError>() || c.is::<crate::study::grid::SweepError>()
+    });
+    if usage {
+        ExitCode::from(2)
+    } else {
+        ExitCode::FAILURE
     }
 }

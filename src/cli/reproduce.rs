@@ -19,7 +19,7 @@ pub fn cmd_reproduce(
     eargs: &crate::cli::args::EngineArgs,
 ) -> anyhow::Result<()> {
     if arms == 0 {
-        anyhow::bail!("--arms 0: need at least one arm per case");
+        crate::usage!("--arms 0: need at least one arm per case");
     }
     let (mut engine, note) = crate::cli::args::select_engine(eargs)?;
     if let Some(n) = &note {

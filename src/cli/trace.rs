@@ -4,7 +4,6 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::bail;
 use clap::Args;
 use nalgebra::Vector4;
 use serde_json::{json, Value};
@@ -89,21 +88,24 @@ pub fn cmd_trace(a: &TraceArgs) -> anyhow::Result<()> {
 
 /// An arm or point number (from 0).
 fn parse_index(flag: &str, s: &str) -> anyhow::Result<u64> {
-    s.trim()
-        .parse()
-        .map_err(|_| anyhow::anyhow!("{flag} {s}: expected a whole number ≥ 0 (numbered from 0)"))
+    s.trim().parse().map_err(|_| {
+        crate::setup::config::ConfigError::Usage(format!(
+            "{flag} {s}: expected a whole number ≥ 0 (numbered from 0)"
+        ))
+        .into()
+    })
 }
 
 /// `--x0`: the plan of the configuration and the given states.
 fn from_x0(a: &TraceArgs) -> anyhow::Result<Subject> {
     if let Some(i) = &a.arm {
-        bail!("--arm {i}: only with --from DIR (replaying an arm of a run or sweep)");
+        crate::usage!("--arm {i}: only with --from DIR (replaying an arm of a run or sweep)");
     }
     if let Some(p) = &a.point {
-        bail!("--point {p}: only with --from DIR (replaying an arm of a sweep)");
+        crate::usage!("--point {p}: only with --from DIR (replaying an arm of a sweep)");
     }
     if a.x0.is_empty() {
-        bail!("--x0: give the initial state q1,q2,qd1,qd2 (once, or once per trial), or replay an arm with --from DIR --arm I");
+        crate::usage!("--x0: give the initial state q1,q2,qd1,qd2 (once, or once per trial), or replay an arm with --from DIR --arm I");
     }
     let plan = a.cfg.plan(&["sim.arms=1".to_string()])?;
     let given: Vec<Vector4<f64>> =
@@ -136,7 +138,7 @@ fn x0_states(plan: &Plan, given: Vec<Vector4<f64>>) -> anyhow::Result<Vec<Vector
             } else {
                 format!("one per trial of sim.trials = {k}")
             };
-            bail!("--x0 given {n} times: give it once (the same state in every trial) or {need} times ({why})")
+            crate::usage!("--x0 given {n} times: give it once (the same state in every trial) or {need} times ({why})")
         }
     }
 }
@@ -146,27 +148,29 @@ fn x0_states(plan: &Plan, given: Vec<Vector4<f64>>) -> anyhow::Result<Vec<Vector
 fn from_dir(a: &TraceArgs, dir: &Path) -> anyhow::Result<Subject> {
     let not = "not with --from DIR, which replays the run's own";
     if let Some(x) = a.x0.first() {
-        bail!("--x0 {x}: {not} initial states");
+        crate::usage!("--x0 {x}: {not} initial states");
     }
     let c = &a.cfg;
     if let Some(p) = &c.config {
-        bail!("{}: {not} configuration", p.display());
+        crate::usage!("{}: {not} configuration", p.display());
     }
     if let Some(s) = c.sets.first() {
-        bail!("--set {s}: {not} configuration");
+        crate::usage!("--set {s}: {not} configuration");
     }
     if let Some(k) = c.trials {
-        bail!("--trials {k}: {not} trials");
+        crate::usage!("--trials {k}: {not} trials");
     }
     if let Some(k) = c.seed {
-        bail!("--seed {k}: {not} seed");
+        crate::usage!("--seed {k}: {not} seed");
     }
     if c.preset != "paper" {
-        bail!("--preset {}: {not} configuration", c.preset);
+        crate::usage!("--preset {}: {not} configuration", c.preset);
     }
     let arm = match &a.arm {
         Some(s) => parse_index("--arm", s)?,
-        None => bail!("--arm: --from DIR needs the arm to replay (--arm I, as in DIR/trials.csv)"),
+        None => crate::usage!(
+            "--arm: --from DIR needs the arm to replay (--arm I, as in DIR/trials.csv)"
+        ),
     };
     let point = a
         .point

@@ -20,7 +20,7 @@ pub fn select(
     chunk_arms: Option<u64>,
 ) -> anyhow::Result<(Box<dyn Engine>, Option<String>)> {
     if chunk_arms == Some(0) {
-        anyhow::bail!("--chunk-arms 0: must be at least 1");
+        crate::usage!("--chunk-arms 0: must be at least 1");
     }
     match backend {
         Backend::Cpu => Ok((Box::new(cpu::CpuEngine::default()), None)),

@@ -373,6 +373,10 @@ pub enum ConfigError {
     BadType { key: String, msg: String },
     #[error("--set {0}: expected key.path=value")]
     BadSet(String),
+    /// A bad flag or flag value (`--arms 0`, `--x0` given the wrong number of times), worded by
+    /// the command that found it. Like every `ConfigError`, it exits with code 2.
+    #[error("{0}")]
+    Usage(String),
     #[error("unknown preset `{0}` (known: paper)")]
     UnknownPreset(String),
     #[error("invalid `{key}` = {value}: {reason}")]

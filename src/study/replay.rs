@@ -10,7 +10,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{anyhow, bail};
+use anyhow::anyhow;
 use nalgebra::Vector4;
 use serde_json::Value;
 
@@ -68,7 +68,7 @@ pub fn open(dir: &Path, arm: u64, point: Option<u64>) -> anyhow::Result<Replay> 
     let (plan, point) = match command.as_str() {
         "run" => {
             if let Some(p) = point {
-                bail!("--point {p}: {} is a run, which has no grid points", dir.display());
+                crate::usage!("--point {p}: {} is a run, which has no grid points", dir.display());
             }
             let plan = Plan::new(config_of(&from, &man)?)
                 .map_err(|e| anyhow!("{from}: its configuration does not validate here: {e}"))?;
@@ -78,12 +78,12 @@ pub fn open(dir: &Path, arm: u64, point: Option<u64>) -> anyhow::Result<Replay> 
             let (plan, p) = sweep_point(dir, &man, point)?;
             (plan, Some(p))
         }
-        other => bail!(
+        other => crate::usage!(
             "{from}: manifest.json is of `{other}`; only the arms of a run or a sweep can be replayed"
         ),
     };
     if arm >= plan.arms {
-        bail!(
+        crate::usage!(
             "--arm {arm}: {} has arms 0 to {}{}",
             dir.display(),
             plan.arms - 1,
@@ -109,7 +109,7 @@ pub fn open(dir: &Path, arm: u64, point: Option<u64>) -> anyhow::Result<Replay> 
 fn read_manifest(dir: &Path) -> anyhow::Result<Value> {
     let from = from_flag(dir);
     if !dir.is_dir() {
-        bail!("{from}: no such directory");
+        crate::usage!("{from}: no such directory");
     }
     let text = std::fs::read_to_string(dir.join("manifest.json")).map_err(|_| {
         anyhow!("{from}: no manifest.json, so not the output of an ilcsweep run or sweep")
@@ -117,7 +117,7 @@ fn read_manifest(dir: &Path) -> anyhow::Result<Value> {
     let man: Value = serde_json::from_str(&text)
         .map_err(|e| anyhow!("{from}: manifest.json is not JSON ({e})"))?;
     if man["tool"] != "ilcsweep" {
-        bail!("{from}: manifest.json was not written by ilcsweep");
+        crate::usage!("{from}: manifest.json was not written by ilcsweep");
     }
     Ok(man)
 }
@@ -142,7 +142,7 @@ fn axes_of(from: &str, man: &Value) -> anyhow::Result<Vec<Axis>> {
             resolve_key(name).map_err(|e| anyhow!("{from}: manifest.json axis {name}: {e}"))?;
         let ours: Vec<String> = targets.iter().map(|t| t.display()).collect();
         if ours != keys {
-            bail!(
+            crate::usage!(
                 "{from}: axis `{name}` set {} in that sweep but sets {} in this version",
                 keys.join(", "),
                 ours.join(", ")
@@ -177,12 +177,12 @@ fn sweep_point(
     let all = grid_points(&axes);
     let n = all.len() as u64;
     let p = match point {
-        None => bail!(
+        None => crate::usage!(
             "--point: {} is a sweep of {n} grid points; give --point P (0 to {})",
             dir.display(),
             n - 1
         ),
-        Some(p) if p >= n => bail!(
+        Some(p) if p >= n => crate::usage!(
             "--point {p}: {} has grid points 0 to {}",
             dir.display(),
             n - 1
@@ -235,14 +235,14 @@ fn check_points_csv(dir: &Path, axes: &[Axis], p: u64, values: &[f64]) -> anyhow
             .map(|&c| rec.get(c).and_then(|s| s.parse().ok()))
             .collect();
         if got.iter().zip(values).any(|(g, v)| *g != Some(*v)) {
-            bail!(
+            crate::usage!(
                 "{from}: points.csv has other values for point {p} than manifest.json's axes ({})",
                 point_label(axes, values)
             );
         }
         return Ok(());
     }
-    bail!("{from}: points.csv has no point {p}")
+    crate::usage!("{from}: points.csv has no point {p}")
 }
 
 fn column(head: &csv::StringRecord, name: &str) -> Option<usize> {
@@ -321,7 +321,7 @@ pub fn recorded_trials(r: &Replay) -> anyhow::Result<Vec<RecordedTrial>> {
         }
     }
     if out.len() != r.plan.trials as usize {
-        bail!(
+        crate::usage!(
             "{from}: trials.csv has {} rows of arm {}{}, not {} (one per trial)",
             out.len(),
             r.arm,
@@ -341,7 +341,7 @@ fn fmt_state(x: &Vector4<f64>) -> String {
 pub fn check_states(r: &Replay, job: &ArmJob, rows: &[RecordedTrial]) -> anyhow::Result<()> {
     for (j, (inp, row)) in job.inputs.iter().zip(rows).enumerate() {
         if inp.x0 != row.x0 {
-            bail!(
+            crate::usage!(
                 "{}: arm {}'s trial {} starts from {} in trials.csv but from {} drawn again from manifest.json (seed {}); was it written by another version of ilcsweep ({})?",
                 from_flag(&r.dir),
                 r.arm,
