@@ -6,6 +6,7 @@
 
 mod args;
 mod devices;
+mod plot;
 mod reproduce;
 mod run;
 mod sweep;
@@ -81,6 +82,9 @@ pub enum Command {
         #[command(flatten)]
         engine: EngineArgs,
     },
+    /// Redraws and overlays finished runs and sweeps from their files (no rerun): bands over
+    /// trials, a sweep's heatmap and profiles, any metric, slices (--at h=0.05), log axes.
+    Plot(crate::cli::plot::PlotArgs),
     /// Lists the GPU adapters wgpu sees (choose one with WGPU_ADAPTER_NAME=substring).
     Devices,
     /// Runs arms on the GPU and on the f64 CPU reference and prints the largest deviations;
@@ -138,6 +142,7 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             engine,
         } => crate::cli::reproduce::cmd_reproduce(&out, arms, seed, literal_only, &engine),
         Command::Sweep(args) => cmd_sweep(&args),
+        Command::Plot(args) => crate::cli::plot::cmd_plot(&args),
         Command::Devices => cmd_devices(),
         Command::Check {
             cfg,

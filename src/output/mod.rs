@@ -1,6 +1,7 @@
 //! Outputs: files written atomically ([`files`]), the run's CSV and JSON ([`run`]), the sweep's
 //! ([`sweep`]) and its report ([`sweep_report`]), the plots ([`plot`]) and the figures built from
-//! statistics ([`figures`]), and the paper's reproduction ([`paper`], [`paper_plots`]).
+//! statistics ([`figures`]), the paper's reproduction ([`paper`], [`paper_plots`]), and redrawing
+//! from finished outputs ([`redraw`]).
 //!
 //! May use every layer below: `physics`, `setup`, `engine`, `study`, `stats`.
 
@@ -9,6 +10,7 @@ pub mod files;
 pub mod paper;
 pub mod paper_plots;
 pub mod plot;
+pub mod redraw;
 pub mod run;
 pub mod sweep;
 pub mod sweep_report;

@@ -1,0 +1,341 @@
+//! Redrawing from finished outputs, without rerunning: a run's or a sweep's `summary.csv` (and a
+//! sweep's `points.csv`) read back by column name, turned into bands over trials (runs and sweep
+//! points overlaid), a heatmap over two axes and profiles along each axis, for any metric and
+//! statistic, a slice at fixed axis values and log axes. `ilcsweep plot` drives it.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, Context};
+
+use crate::output::plot::{Band, Heatmap, Line, LinePanel};
+use crate::setup::config::ConfigError;
+
+/// A CSV file read back: its header and its rows as text.
+pub struct Table {
+    pub header: Vec<String>,
+    pub rows: Vec<Vec<String>>,
+}
+
+impl Table {
+    /// Reads `path` (refused with the path named if it is missing or not CSV).
+    pub fn read(path: &Path) -> anyhow::Result<Table> {
+        let mut r = csv::Reader::from_path(path)
+            .with_context(|| format!("{}: cannot read", path.display()))?;
+        let header = r.headers()?.iter().map(str::to_string).collect();
+        let rows = r
+            .records()
+            .map(|rec| Ok(rec?.iter().map(str::to_string).collect()))
+            .collect::<anyhow::Result<Vec<Vec<String>>>>()
+            .with_context(|| format!("{}: not a CSV table", path.display()))?;
+        Ok(Table { header, rows })
+    }
+
+    /// The index of column `name`.
+    pub fn col(&self, name: &str) -> Option<usize> {
+        self.header.iter().position(|h| h == name)
+    }
+
+    /// Column `name` of row `r` as a number: empty is NaN, `inf` is +∞.
+    pub fn num(&self, r: usize, c: usize) -> f64 {
+        parse_num(&self.rows[r][c])
+    }
+}
+
+/// A cell as a number: empty (undefined) is NaN; `inf` (a statistic of failed arms) is +∞.
+pub fn parse_num(s: &str) -> f64 {
+    match s.trim() {
+        "" => f64::NAN,
+        "inf" | "+inf" | "Infinity" => f64::INFINITY,
+        t => t.parse().unwrap_or(f64::NAN),
+    }
+}
+
+/// One output directory: a run, or a sweep with its axes and points.
+pub struct Source {
+    pub dir: PathBuf,
+    pub label: String,
+    pub summary: Table,
+    /// A sweep's points.csv (`None` for a run).
+    pub points: Option<Table>,
+    /// A sweep's axis names, in points.csv's order.
+    pub axes: Vec<String>,
+}
+
+impl Source {
+    /// Opens `dir` (a finished `run` or `sweep`), labelled `label` or by its directory name.
+    pub fn open(dir: &Path, label: Option<&str>) -> anyhow::Result<Source> {
+        let flag = format!("plot {}", dir.display());
+        let man: serde_json::Value = std::fs::read_to_string(dir.join("manifest.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+            .ok_or_else(|| anyhow!("{flag}: no manifest.json, so not a run or sweep output"))?;
+        let command = man["command"].as_str().unwrap_or("");
+        if command != "run" && command != "sweep" {
+            return Err(anyhow!(
+                "{flag}: the output of `{command}`, not of a run or sweep"
+            ));
+        }
+        let summary = Table::read(&dir.join("summary.csv"))?;
+        summary
+            .col("trial")
+            .ok_or_else(|| anyhow!("{flag}: summary.csv has no column `trial`"))?;
+        let (points, axes) = if command == "sweep" {
+            let p = Table::read(&dir.join("points.csv"))?;
+            let axes: Vec<String> = man["axes"]
+                .as_array()
+                .map(|a| {
+                    a.iter()
+                        .filter_map(|x| x["name"].as_str().map(str::to_string))
+                        .collect()
+                })
+                .unwrap_or_default();
+            (Some(p), axes)
+        } else {
+            (None, Vec::new())
+        };
+        let label = label.map(str::to_string).unwrap_or_else(|| {
+            dir.file_name()
+                .map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().into())
+        });
+        Ok(Source {
+            dir: dir.to_path_buf(),
+            label,
+            summary,
+            points,
+            axes,
+        })
+    }
+
+    /// A sweep point's axis values, as points.csv writes them.
+    pub fn point_values(&self, point: usize) -> Vec<(String, String)> {
+        let Some(p) = &self.points else {
+            return Vec::new();
+        };
+        let pc = p.col("point").unwrap_or(0);
+        let row = p.rows.iter().find(|r| r[pc] == point.to_string());
+        self.axes
+            .iter()
+            .filter_map(|a| {
+                let c = p.col(a)?;
+                Some((a.clone(), row?[c].clone()))
+            })
+            .collect()
+    }
+
+    /// The sweep's point numbers whose values match every `at` (key, value) pair.
+    pub fn matching_points(&self, at: &[(String, f64)]) -> Vec<usize> {
+        let Some(p) = &self.points else {
+            return Vec::new();
+        };
+        let pc = p.col("point").unwrap_or(0);
+        (0..p.rows.len())
+            .filter(|&r| {
+                at.iter().all(|(k, v)| {
+                    p.col(k)
+                        .is_some_and(|c| close(p.num(r, c), *v) || p.rows[r][c] == v.to_string())
+                })
+            })
+            .filter_map(|r| p.rows[r][pc].parse().ok())
+            .collect()
+    }
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1e-300)
+}
+
+/// The band over trials of column `{metric}_{lo|mid|hi}` for the summary rows of `point` (all
+/// rows of a run when `None`).
+pub fn trial_band(
+    src: &Source,
+    point: Option<usize>,
+    metric: &str,
+    stats: [&str; 3],
+    label: String,
+) -> anyhow::Result<Band> {
+    let t = &src.summary;
+    let col = |s: &str| {
+        let name = format!("{metric}_{s}");
+        t.col(&name).ok_or_else(|| {
+            ConfigError::Usage(format!(
+                "--metric {metric}: {} has no column `{name}` in summary.csv",
+                src.dir.display()
+            ))
+        })
+    };
+    let (lo, mid, hi) = (col(stats[0])?, col(stats[1])?, col(stats[2])?);
+    let tc = t.col("trial").expect("checked at open");
+    let pc = t.col("point");
+    let mut b = Band {
+        label,
+        x: Vec::new(),
+        lo: Vec::new(),
+        mid: Vec::new(),
+        hi: Vec::new(),
+    };
+    for r in 0..t.rows.len() {
+        if let (Some(p), Some(pc)) = (point, pc) {
+            if t.rows[r][pc] != p.to_string() {
+                continue;
+            }
+        }
+        b.x.push(t.num(r, tc));
+        b.lo.push(finite_or_nan(t.num(r, lo)));
+        b.mid.push(finite_or_nan(t.num(r, mid)));
+        b.hi.push(finite_or_nan(t.num(r, hi)));
+    }
+    Ok(b)
+}
+
+fn finite_or_nan(v: f64) -> f64 {
+    if v.is_finite() {
+        v
+    } else {
+        f64::NAN
+    }
+}
+
+/// The value of column `column` at `trial` (the last when `None`) for every point of a sweep,
+/// as (point, value).
+pub fn point_values_at(
+    src: &Source,
+    column: &str,
+    trial: Option<f64>,
+) -> anyhow::Result<Vec<(usize, f64)>> {
+    let t = &src.summary;
+    let c = t.col(column).ok_or_else(|| {
+        ConfigError::Usage(format!(
+            "--metric/--stat: {} has no column `{column}` in summary.csv",
+            src.dir.display()
+        ))
+    })?;
+    let tc = t.col("trial").expect("checked at open");
+    let pc = t
+        .col("point")
+        .ok_or_else(|| anyhow!("{}: not a sweep", src.dir.display()))?;
+    let last = (0..t.rows.len())
+        .map(|r| t.num(r, tc))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let want = trial.unwrap_or(last);
+    Ok((0..t.rows.len())
+        .filter(|&r| t.num(r, tc) == want)
+        .filter_map(|r| Some((t.rows[r][pc].parse().ok()?, t.num(r, c))))
+        .collect())
+}
+
+/// Whether grid values are log-spaced (three or more positive values in a constant ratio ≠ 1).
+pub fn log_spaced(values: &[f64]) -> bool {
+    if values.len() < 3 || values.iter().any(|v| *v <= 0.0) {
+        return false;
+    }
+    let r = values[1] / values[0];
+    (r - 1.0).abs() > 1e-6
+        && values
+            .windows(2)
+            .all(|w| ((w[1] / w[0]) / r - 1.0).abs() < 1e-6)
+}
+
+/// A sweep's distinct values of axis `axis` in points.csv, sorted.
+pub fn axis_values(src: &Source, axis: &str) -> Vec<f64> {
+    let Some(p) = &src.points else {
+        return Vec::new();
+    };
+    let Some(c) = p.col(axis) else {
+        return Vec::new();
+    };
+    let mut v: Vec<f64> = (0..p.rows.len()).map(|r| p.num(r, c)).collect();
+    v.sort_by(f64::total_cmp);
+    v.dedup();
+    v
+}
+
+/// The axis value of a point.
+fn value_of(src: &Source, point: usize, axis: &str) -> Option<f64> {
+    let p = src.points.as_ref()?;
+    let (pc, c) = (p.col("point")?, p.col(axis)?);
+    let r = p.rows.iter().position(|r| r[pc] == point.to_string())?;
+    Some(p.num(r, c))
+}
+
+/// A heatmap of `values` (point, value) over axes `x`, `y`: each cell the lowest value over the
+/// points in it (the other axes, unless fixed by the slice); +∞ and undefined cells are grey.
+pub fn heatmap_of(
+    src: &Source,
+    values: &[(usize, f64)],
+    (x, y): (&str, &str),
+    title: String,
+    note: String,
+) -> Heatmap {
+    let xs = axis_values(src, x);
+    let ys = axis_values(src, y);
+    let mut z = vec![vec![None::<f64>; xs.len()]; ys.len()];
+    for &(p, v) in values {
+        let (Some(vx), Some(vy)) = (value_of(src, p, x), value_of(src, p, y)) else {
+            continue;
+        };
+        let ix = xs.iter().position(|a| *a == vx);
+        let iy = ys.iter().position(|a| *a == vy);
+        if let (Some(ix), Some(iy)) = (ix, iy) {
+            if v.is_finite() {
+                let c = &mut z[iy][ix];
+                *c = Some(c.map_or(v, |o: f64| o.min(v)));
+            }
+        }
+    }
+    Heatmap {
+        title: title.clone(),
+        note,
+        x_label: x.to_string(),
+        y_label: y.to_string(),
+        z_label: title,
+        x_values: xs,
+        y_values: ys,
+        z,
+    }
+}
+
+/// One profile panel per axis of `axes`: at each of its values, the lowest value over the other
+/// axes (in the slice); a log-spaced axis (or one named in `log`) is drawn against log10 of its
+/// values.
+pub fn profile_panels(
+    src: &Source,
+    axes: &[&String],
+    values: &[(usize, f64)],
+    y_label: &str,
+    log: &[String],
+) -> Vec<LinePanel> {
+    axes.iter()
+        .map(|&a| {
+            let xs = axis_values(src, a);
+            let ys: Vec<f64> = xs
+                .iter()
+                .map(|xv| {
+                    values
+                        .iter()
+                        .filter(|(p, _)| value_of(src, *p, a) == Some(*xv))
+                        .map(|(_, v)| *v)
+                        .filter(|v| v.is_finite())
+                        .fold(f64::NAN, f64::min)
+                })
+                .collect();
+            let as_log = log.iter().any(|l| l == a) || log_spaced(&xs);
+            let (x, x_label) = if as_log {
+                (xs.iter().map(|v| v.log10()).collect(), format!("log10 {a}"))
+            } else {
+                (xs.clone(), a.clone())
+            };
+            LinePanel {
+                title: format!("along {a}"),
+                x_label,
+                y_label: y_label.to_string(),
+                lines: vec![Line {
+                    label: src.label.clone(),
+                    x,
+                    y: ys,
+                    dashed: false,
+                    colour: 1,
+                }],
+            }
+        })
+        .collect()
+}
