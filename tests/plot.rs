@@ -115,10 +115,16 @@ fn bad_plot_requests_are_one_line_with_exit_2() {
     };
     refuse(&["--at", "zeta=1"], "no axis `zeta`");
     refuse(&["--at", "h=x"], "--at h=x");
-    refuse(&["--metric", "speed", "--points", "0"], "no column `speed_p5`");
+    refuse(
+        &["--metric", "speed", "--points", "0"],
+        "no column `speed_p5`",
+    );
     refuse(&[], "16 points selected");
     refuse(&["--points", "99"], "has no point 99");
-    refuse(&["--heatmap", "gamma,zeta", "--points", "0"], "--heatmap gamma,zeta");
+    refuse(
+        &["--heatmap", "gamma,zeta", "--points", "0"],
+        "--heatmap gamma,zeta",
+    );
     let out = bin()
         .arg("plot")
         .arg(dir.path().join("nothing-here"))

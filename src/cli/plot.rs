@@ -76,6 +76,11 @@ pub fn cmd_plot(a: &PlotArgs) -> anyhow::Result<()> {
         None => crate::usage!("--band {}: expected LO,HI (e.g. p5,p95)", a.band),
     };
     let bands = overlay_bands(a, &sources, &at, [&lo, &a.stat, &hi])?;
+    // Everything is computed (and every request checked) before the first file is written.
+    let sweep = match sources.iter().find(|s| s.points.is_some()) {
+        Some(src) => Some(sweep_figures(a, src, &at)?),
+        None => None,
+    };
     files::prepare_dir(&a.out)?;
     let mut wrote = vec!["overlay.svg".to_string()];
     plot::band_plot(
@@ -92,8 +97,13 @@ pub fn cmd_plot(a: &PlotArgs) -> anyhow::Result<()> {
             bands,
         }],
     )?;
-    if let Some(src) = sources.iter().find(|s| s.points.is_some()) {
-        wrote.extend(sweep_figures(a, src, &at)?);
+    if let Some(f) = sweep {
+        if let Some(hm) = &f.heatmap {
+            plot::heatmap(&a.out.join("heatmap.svg"), hm)?;
+            wrote.push("heatmap.svg".to_string());
+        }
+        plot::lines(&a.out.join("profile.svg"), &f.profile_title, &f.profile)?;
+        wrote.push("profile.svg".to_string());
     }
     println!("wrote {} in {}", wrote.join(", "), a.out.display());
     Ok(())
@@ -164,8 +174,15 @@ fn overlay_bands(
     Ok(bands)
 }
 
-/// heatmap.svg (two axes or more) and profile.svg of a sweep, in the slice.
-fn sweep_figures(a: &PlotArgs, src: &Source, at: &[(String, f64)]) -> anyhow::Result<Vec<String>> {
+/// A sweep's figures in the slice: the heatmap (two free axes or more) and the profiles.
+struct SweepFigures {
+    heatmap: Option<plot::Heatmap>,
+    profile_title: String,
+    profile: Vec<plot::LinePanel>,
+}
+
+/// The heatmap and profiles of a sweep, in the slice.
+fn sweep_figures(a: &PlotArgs, src: &Source, at: &[(String, f64)]) -> anyhow::Result<SweepFigures> {
     let column = format!("{}_{}", a.metric, a.stat);
     let in_slice = src.matching_points(at);
     let values: Vec<(usize, f64)> = redraw::point_values_at(src, &column, a.trial)?
@@ -180,7 +197,6 @@ fn sweep_figures(a: &PlotArgs, src: &Source, at: &[(String, f64)]) -> anyhow::Re
         .iter()
         .filter(|x| !at.iter().any(|(k, _)| k == *x))
         .collect();
-    let mut wrote = Vec::new();
     let pair = match &a.heatmap {
         Some(s) => match s.split_once(',') {
             Some((x, y))
@@ -197,7 +213,7 @@ fn sweep_figures(a: &PlotArgs, src: &Source, at: &[(String, f64)]) -> anyhow::Re
         },
         None => (free.len() >= 2).then(|| (free[0].clone(), free[1].clone())),
     };
-    if let Some((x, y)) = pair {
+    let heatmap = pair.map(|(x, y)| {
         let others: Vec<&str> = free
             .iter()
             .map(|s| s.as_str())
@@ -211,16 +227,11 @@ fn sweep_figures(a: &PlotArgs, src: &Source, at: &[(String, f64)]) -> anyhow::Re
             let fixed: Vec<String> = at.iter().map(|(k, v)| format!("{k}={v}")).collect();
             note = format!("{note}; slice {}", fixed.join(", "));
         }
-        let hm = redraw::heatmap_of(src, &values, (&x, &y), column.clone(), note);
-        plot::heatmap(&a.out.join("heatmap.svg"), &hm)?;
-        wrote.push("heatmap.svg".to_string());
-    }
-    let panels = redraw::profile_panels(src, &free, &values, &column, &a.log);
-    plot::lines(
-        &a.out.join("profile.svg"),
-        &format!("{column} at {trial}, lowest over the other axes"),
-        &panels,
-    )?;
-    wrote.push("profile.svg".to_string());
-    Ok(wrote)
+        redraw::heatmap_of(src, &values, (&x, &y), column.clone(), note)
+    });
+    Ok(SweepFigures {
+        heatmap,
+        profile_title: format!("{column} at {trial}, lowest over the other axes"),
+        profile: redraw::profile_panels(src, &free, &values, &column, &a.log),
+    })
 }
