@@ -122,6 +122,8 @@ pub fn heatmap_grid(
         x_values: xs.clone(),
         y_values: ys.clone(),
         z,
+        marks: Vec::new(),
+        notes: Vec::new(),
     }
 }
 

@@ -61,6 +61,19 @@ pub struct HistSeries {
     pub values: Vec<f64>,
 }
 
+/// One case's tracking times with the arms that have none: a histogram of `values` beside bars
+/// of its own for `never` (never tracked) and `diverged` arms, every bar a share of all arms.
+#[derive(Clone, Debug, Default)]
+pub struct OutcomeSeries {
+    pub label: String,
+    /// The values of the arms that tracked; non-finite ones are left out.
+    pub values: Vec<f64>,
+    /// Arms that never tracked.
+    pub never: usize,
+    /// Arms that diverged.
+    pub diverged: usize,
+}
+
 /// A summary over two grid axes: `z[iy][ix]` at `(x_values[ix], y_values[iy])`.
 #[derive(Clone, Debug, Default)]
 pub struct Heatmap {
@@ -76,6 +89,34 @@ pub struct Heatmap {
     pub y_values: Vec<f64>,
     /// `None` (or NaN) where undefined, drawn grey.
     pub z: Vec<Vec<Option<f64>>>,
+    /// Where given (`marks[iy][ix]` is `Some`), the cell is not coloured as a number: it is
+    /// hatched grey with this label (e.g. "∞", "infeasible"). May be empty.
+    pub marks: Vec<Vec<Option<String>>>,
+    /// Smaller lines under each cell's text, separated by `\n` (e.g. "div 5% · never 2%\nn 64").
+    /// May be empty.
+    pub notes: Vec<Vec<String>>,
+}
+
+/// One point of a profile: a value at `x`, or a mark where it is not a number to draw.
+#[derive(Clone, Debug, Default)]
+pub struct ProfilePoint {
+    pub x: f64,
+    /// The value, drawn when finite and unmarked.
+    pub y: Option<f64>,
+    /// Drawn instead of the value, as a grey hollow marker at the top with this label (e.g.
+    /// "∞", "infeasible").
+    pub mark: Option<String>,
+    /// Small lines of text beside the point, separated by `\n` (e.g. "div 5% · never 0%\nn 64").
+    pub note: String,
+}
+
+/// One panel of a profile plot.
+#[derive(Clone, Debug, Default)]
+pub struct ProfilePanel {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub points: Vec<ProfilePoint>,
 }
 
 /// One line of a time-series panel.

@@ -1,5 +1,6 @@
 //! Heatmaps: a summary over two grid axes, one coloured cell per (x, y) value with its number
-//! written in it, and a viridis colour scale beside.
+//! written in it, and a viridis colour scale beside. A marked cell (+∞, infeasible) is hatched
+//! grey with its label instead of a colour; a cell may carry a second, smaller line.
 
 use std::path::Path;
 
@@ -49,8 +50,10 @@ pub fn heatmap_svg(hm: &Heatmap) -> anyhow::Result<String> {
     let z = z_range(hm, nx, ny);
     let mut s = String::new();
     {
-        let w = (140 + 90 * nx as u32).clamp(560, 1400);
-        let h = (160 + 60 * ny as u32).clamp(420, 1000);
+        let notes = hm.notes.iter().flatten().any(|n| !n.is_empty());
+        let (cw, ch) = if notes { (125, 78) } else { (90, 60) };
+        let w = (140 + cw * nx as u32).clamp(560, 1600);
+        let h = (160 + ch * ny as u32).clamp(420, 1100);
         let root = SVGBackend::with_string(&mut s, (w + 120, h)).into_drawing_area();
         root.fill(&WHITE).map_err(perr)?;
         let root = root.titled(&hm.title, (FONT, 20)).map_err(perr)?;
@@ -72,13 +75,32 @@ pub fn heatmap(path: &Path, hm: &Heatmap) -> anyhow::Result<()> {
     write_atomic(path, heatmap_svg(hm)?.as_bytes())
 }
 
-/// The value at `(ix, iy)`, if it is there and finite.
+/// The value at `(ix, iy)`, if it is there, finite and not marked.
 fn cell(hm: &Heatmap, ix: usize, iy: usize) -> Option<f64> {
+    if mark(hm, ix, iy).is_some() {
+        return None;
+    }
     hm.z.get(iy)
         .and_then(|r| r.get(ix))
         .copied()
         .flatten()
         .filter(|v| v.is_finite())
+}
+
+/// The mark of `(ix, iy)`, if any.
+fn mark(hm: &Heatmap, ix: usize, iy: usize) -> Option<&str> {
+    hm.marks
+        .get(iy)
+        .and_then(|r| r.get(ix))
+        .and_then(|m| m.as_deref())
+}
+
+/// The second line of `(ix, iy)` (empty if none).
+fn note(hm: &Heatmap, ix: usize, iy: usize) -> &str {
+    hm.notes
+        .get(iy)
+        .and_then(|r| r.get(ix))
+        .map_or("", |s| s.as_str())
 }
 
 /// The colour scale's range: that of the defined cells, widened if they are all equal.
@@ -116,7 +138,11 @@ fn draw_cells(
     draw_cell_axes(&mut chart, hm, nx, ny)?;
     for iy in 0..ny {
         for ix in 0..nx {
-            draw_cell(&mut chart, ix, iy, cell(hm, ix, iy), z)?;
+            let text = match mark(hm, ix, iy) {
+                Some(m) => CellText::Mark(m),
+                None => CellText::Value(cell(hm, ix, iy)),
+            };
+            draw_cell(&mut chart, ix, iy, text, note(hm, ix, iy), z)?;
         }
     }
     Ok(())
@@ -155,38 +181,96 @@ fn draw_cell_axes(
     Ok(())
 }
 
-/// Draws cell `(ix, iy)` holding `v` (grey and "n/a" if `None`), its number white on the dark
-/// part of the scale `z` and black on the light part.
+/// What a cell shows: a value (`None`: undefined, grey "n/a") or a mark (hatched grey).
+#[derive(Clone, Copy)]
+enum CellText<'a> {
+    Value(Option<f64>),
+    Mark(&'a str),
+}
+
+/// Draws cell `(ix, iy)`: its fill (the colour of its value on the scale `z`; grey for "n/a";
+/// hatched grey for a mark), its text white on the dark part of the scale and black elsewhere,
+/// and its `note` under it in smaller type.
 fn draw_cell(
     chart: &mut CellChart<'_, '_>,
     ix: usize,
     iy: usize,
-    v: Option<f64>,
+    text: CellText<'_>,
+    note: &str,
     z: (f64, f64),
 ) -> anyhow::Result<()> {
-    let fill = v.map_or(RGBColor(200, 200, 200), |v| viridis(norm(v, z)));
+    let (fill, label, dark, size) = match text {
+        CellText::Value(Some(v)) => (viridis(norm(v, z)), fmt_num(v), norm(v, z) < 0.6, 13),
+        CellText::Value(None) => (RGBColor(200, 200, 200), "n/a".to_string(), false, 13),
+        CellText::Mark(m) => (RGBColor(222, 222, 222), m.to_string(), false, 15),
+    };
+    let corner =
+        |dx: usize, dy: usize| (SegmentValue::Exact(ix + dx), SegmentValue::Exact(iy + dy));
     chart
         .draw_series(std::iter::once(Rectangle::new(
-            [
-                (SegmentValue::Exact(ix), SegmentValue::Exact(iy)),
-                (SegmentValue::Exact(ix + 1), SegmentValue::Exact(iy + 1)),
-            ],
+            [corner(0, 0), corner(1, 1)],
             fill.filled(),
         )))
         .map_err(perr)?;
-    let text = v.map_or("n/a".to_string(), fmt_num);
-    let dark = v.is_some_and(|v| norm(v, z) < 0.6);
+    if matches!(text, CellText::Mark(_)) {
+        draw_hatch(chart, ix, iy)?;
+    }
     let colour = if dark { WHITE } else { BLACK };
-    let style = TextStyle::from((FONT, 13).into_font())
+    let centre = (SegmentValue::CenterOf(ix), SegmentValue::CenterOf(iy));
+    let style = TextStyle::from((FONT, size).into_font())
         .color(&colour)
-        .pos(Pos::new(HPos::Center, VPos::Center));
+        .pos(Pos::new(HPos::Center, VPos::Bottom));
+    let style = if note.is_empty() {
+        style.pos(Pos::new(HPos::Center, VPos::Center))
+    } else {
+        style
+    };
     chart
-        .draw_series(std::iter::once(Text::new(
-            text,
-            (SegmentValue::CenterOf(ix), SegmentValue::CenterOf(iy)),
-            style,
-        )))
+        .draw_series(std::iter::once(Text::new(label, centre.clone(), style)))
         .map_err(perr)?;
+    // The note's lines, under the centre (one per `\n`).
+    for (k, line) in note.lines().enumerate() {
+        let small = TextStyle::from((FONT, 10).into_font())
+            .color(&colour)
+            .pos(Pos::new(HPos::Center, VPos::Top));
+        chart
+            .draw_series(std::iter::once(
+                EmptyElement::at(centre.clone())
+                    + Text::new(line.to_string(), (0, 2 + 12 * k as i32), small),
+            ))
+            .map_err(perr)?;
+    }
+    Ok(())
+}
+
+/// Hatches cell `(ix, iy)` with grey diagonal lines: the cell holds no number to colour.
+fn draw_hatch(chart: &mut CellChart<'_, '_>, ix: usize, iy: usize) -> anyhow::Result<()> {
+    let area = chart.plotting_area();
+    let base = area.get_base_pixel();
+    let px = |x: usize, y: usize| {
+        let (a, b) = area.map_coordinate(&(SegmentValue::Exact(x), SegmentValue::Exact(y)));
+        (a - base.0, b - base.1)
+    };
+    let (x0, y1) = px(ix, iy);
+    let (x1, y0) = px(ix + 1, iy + 1);
+    let (w, h) = ((x1 - x0).max(1), (y1 - y0).max(1));
+    let step = 10;
+    let mut lines = Vec::new();
+    // Lines x − y = c across the cell, clipped to it (pixel coordinates).
+    let mut c = -h;
+    while c < w {
+        let (ax, ay) = (c.max(0), (c.max(0) - c));
+        let (bx, by) = ((c + h).min(w), (c + h).min(w) - c);
+        lines.push(PathElement::new(
+            vec![(x0 + ax, y0 + ay), (x0 + bx, y0 + by)],
+            RGBColor(170, 170, 170).stroke_width(1),
+        ));
+        c += step;
+    }
+    let root = area.strip_coord_spec();
+    for l in lines {
+        root.draw(&l).map_err(perr)?;
+    }
     Ok(())
 }
 

@@ -3,8 +3,11 @@
 //! ([`histogram()`]), heatmaps over two grid axes ([`heatmap()`]) and time series ([`lines()`]).
 //! Each function takes the data and its labels and writes one SVG file atomically; each has a
 //! `_svg` twin returning the SVG text. Several cases can be overlaid in one convergence plot
-//! (several [`Band`]s per panel) and in one histogram (several [`HistSeries`]). Missing values
-//! are `NaN` and are left out of the drawing. The data types and the helpers the chart kinds
+//! (several [`Band`]s per panel) and in one histogram (several [`HistSeries`]). A histogram of
+//! tracking times can show the arms without one as bars of their own ([`histogram_outcomes`]);
+//! heatmap cells and profile points ([`profile()`]) that are not numbers to colour (+∞,
+//! infeasible) are marked, not drawn as values. Missing values are `NaN` and are left out of
+//! the drawing. The data types and the helpers the chart kinds
 //! share live in `common`; this file re-exports what callers use.
 
 mod band;
@@ -12,19 +15,38 @@ mod common;
 mod heatmap;
 mod histogram;
 mod lines;
+mod profile;
 
 pub use band::{band_plot, band_plot_svg};
 pub use common::{
-    colour, decade, fmt_num, Band, BandPanel, Heatmap, HistSeries, Line, LinePanel, MARKER_MAX,
-    PALETTE,
+    colour, decade, fmt_num, Band, BandPanel, Heatmap, HistSeries, Line, LinePanel, OutcomeSeries,
+    ProfilePanel, ProfilePoint, MARKER_MAX, PALETTE,
 };
 pub use heatmap::{heatmap, heatmap_svg, viridis};
-pub use histogram::{histogram, histogram_svg};
+pub use histogram::{
+    histogram, histogram_outcomes, histogram_outcomes_svg, histogram_svg, outcome_shares,
+};
 pub use lines::{lines, lines_svg};
+pub use profile::{profile, profile_svg};
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The text of every `<text>` element of an SVG, trimmed.
+    fn texts(svg: &str) -> Vec<String> {
+        svg.split("<text")
+            .skip(1)
+            .filter_map(|t| t.split_once('>'))
+            .map(|(_, rest)| {
+                rest.split("</text>")
+                    .next()
+                    .unwrap_or("")
+                    .trim()
+                    .to_string()
+            })
+            .collect()
+    }
 
     #[test]
     fn overlays_write_text_and_every_series() {
@@ -73,9 +95,86 @@ mod tests {
             x_values: vec![50.0, 100.0],
             y_values: vec![1.0],
             z: vec![vec![Some(1.25), None]],
+            ..Default::default()
         })
         .unwrap();
         assert!(svg.contains("best over h") && svg.contains("1.25") && svg.contains("n/a"));
+        let svg = heatmap_svg(&Heatmap {
+            title: "p95".into(),
+            x_values: vec![50.0, 100.0, 200.0],
+            y_values: vec![1.0],
+            z: vec![vec![Some(1.25), Some(f64::INFINITY), Some(0.5)]],
+            marks: vec![vec![None, Some("∞".into()), Some("infeasible".into())]],
+            notes: vec![vec!["n 64".into(), "div 40%".into(), "div 98%".into()]],
+            ..Default::default()
+        })
+        .unwrap();
+        let t = texts(&svg);
+        let has = |x: &str| t.iter().any(|s| s == x);
+        assert!(has("∞") && has("infeasible") && has("div 98%") && has("1.25"));
+        assert!(!has("0.5"), "an infeasible cell is not written as a number");
+        let svg = histogram_outcomes_svg(
+            "H",
+            "t* (s)",
+            &[OutcomeSeries {
+                label: "A".into(),
+                values: vec![1.0, 2.0],
+                never: 1,
+                diverged: 1,
+            }],
+            10,
+        )
+        .unwrap();
+        let t = texts(&svg);
+        assert!(t.iter().any(|s| s == "never tracked") && t.iter().any(|s| s == "diverged"));
+        assert!(t
+            .iter()
+            .any(|s| s == "A (4 arms: 2 tracked, 1 never, 1 diverged)"));
+        let svg = profile_svg(
+            "P",
+            &[ProfilePanel {
+                title: "gamma".into(),
+                x_label: "gamma".into(),
+                y_label: "s".into(),
+                points: vec![
+                    ProfilePoint {
+                        x: 1.0,
+                        y: Some(0.5),
+                        mark: None,
+                        note: "n 8".into(),
+                    },
+                    ProfilePoint {
+                        x: 2.0,
+                        y: Some(f64::INFINITY),
+                        mark: Some("∞".into()),
+                        note: "div 50%".into(),
+                    },
+                ],
+            }],
+        )
+        .unwrap();
+        let t = texts(&svg);
+        assert!(
+            ["∞", "div 50%", "n 8"]
+                .iter()
+                .all(|x| t.iter().any(|s| s == x)),
+            "{t:?}"
+        );
+    }
+
+    #[test]
+    fn outcome_bars_are_shares_of_all_arms() {
+        let s = OutcomeSeries {
+            label: "A".into(),
+            values: vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
+            never: 2,
+            diverged: 2,
+        };
+        let (bins, never, diverged) = outcome_shares(&s, 0.0, 1.0, 2);
+        assert_eq!(bins, vec![40.0, 20.0]);
+        assert_eq!((never, diverged), (20.0, 20.0));
+        let total: f64 = bins.iter().sum::<f64>() + never + diverged;
+        assert!((total - 100.0).abs() < 1e-9);
     }
 
     #[test]
