@@ -149,7 +149,8 @@ mod tests {
         }
         let v = verify_on_cpu("gpu", &points, &run.records, 4).unwrap();
         assert_eq!(v["arms"], 4);
-        assert_eq!(v["max_abs_deviation"]["t_track"], 0.0);
-        assert_eq!(v["diverged_mismatches"], 0);
+        assert_eq!(v["max_abs"]["t_track"], 0.0);
+        assert_eq!(v["divergence_flags_disagree"], 0);
+        assert_eq!(v["within_tolerance"], true);
     }
 }

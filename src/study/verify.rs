@@ -5,14 +5,14 @@ use crate::engine::{compare, cpu};
 
 use crate::engine::progress::Progress;
 use crate::engine::Engine;
-use crate::physics::rollout::{self, METRIC_NAMES};
 use crate::setup::plan::Plan;
 use crate::study::runner::{ArmRecord, RunResult};
 use crate::study::sweep::Point;
 
 /// Re-runs up to `n` arms of a sweep (spread over the points) on the f64 CPU engine and reports
-/// the largest deviation of every metric from what `backend` produced (JSON for manifest.json).
-/// Nothing to do when the sweep ran on the CPU.
+/// the deviations of what `backend` produced with the tolerances and the verdict of
+/// `engine::compare` (JSON for manifest.json, as `run`'s verify), warning on stderr beyond
+/// tolerance. Nothing to do when the sweep ran on the CPU.
 pub fn verify_on_cpu(
     backend: &str,
     points: &[Point],
@@ -21,11 +21,17 @@ pub fn verify_on_cpu(
 ) -> anyhow::Result<serde_json::Value> {
     use serde_json::json;
     if backend == "cpu" || n == 0 || points.is_empty() {
-        return Ok(json!({"arms": 0, "note": "not needed: the sweep ran on the CPU reference"}));
+        let note = if n == 0 {
+            "skipped (--verify 0)"
+        } else {
+            "not needed: the sweep ran on the CPU reference"
+        };
+        return Ok(json!({"arms": 0, "note": note}));
     }
     let mut cpu = crate::engine::cpu::CpuEngine::default();
-    let mut max_dev = [0.0f64; METRIC_NAMES.len()];
-    let mut diverged_mismatch = 0usize;
+    // t* is checked against each point's own control period; the JSON states the smallest.
+    let mut dev: Option<compare::Deviation> = None;
+    let mut dt_min = f64::INFINITY;
     let mut checked = Vec::new();
     for k in 0..n as usize {
         let p = k * points.len() / n as usize;
@@ -36,32 +42,31 @@ pub fn verify_on_cpu(
         let r = &recs[k % recs.len()];
         let plan = &points[p].plan;
         let out = cpu.run_batch(&plan.sim, &[plan.job(r.arm)], &Progress::hidden())?;
-        for (a, b) in r.outcomes.iter().zip(&out[0]) {
-            match (a.metrics(), b.metrics()) {
-                (Some(a), Some(b)) => {
-                    let (va, vb) = (rollout::metric_values(a), rollout::metric_values(b));
-                    for i in 0..max_dev.len() {
-                        max_dev[i] = max_dev[i].max((va[i] - vb[i]).abs());
-                    }
-                }
-                (None, None) => {}
-                _ => diverged_mismatch += 1,
-            }
-        }
+        let d = dev.get_or_insert_with(|| compare::Deviation::new(plan.sim.dt));
+        d.dt = plan.sim.dt;
+        dt_min = dt_min.min(plan.sim.dt);
+        d.add(r.arm, &r.outcomes, &out[0]);
         checked.push(json!([p, r.arm]));
     }
-    let dev: serde_json::Map<String, serde_json::Value> = METRIC_NAMES
-        .iter()
-        .zip(max_dev)
-        .map(|(m, d)| (m.to_string(), json!(d)))
-        .collect();
-    Ok(json!({
-        "arms": checked.len(),
-        "checked": checked,
-        "max_abs_deviation": dev,
-        "diverged_mismatches": diverged_mismatch,
-        "note": "[point, arm] pairs re-run on the f64 CPU engine; deviations in the units of trials.csv",
-    }))
+    let Some(mut dev) = dev else {
+        return Ok(json!({"arms": 0, "note": "no arm to check"}));
+    };
+    dev.dt = dt_min;
+    let mut v = dev.to_json();
+    v["checked"] = json!(checked);
+    v["note"] = json!(
+        "[point, arm] pairs re-run on the f64 CPU engine; deviations in the units of trials.csv"
+    );
+    if !dev.ok() {
+        eprintln!(
+            "warning: on {} sampled arms the sweep's GPU results differ from the f64 CPU reference beyond tolerance in {} of {} metric values and {} divergence flags; see manifest.json verify (docs/gpu.md)",
+            checked.len(),
+            dev.beyond,
+            dev.trials_compared * 9,
+            dev.flag_mismatch.len()
+        );
+    }
+    Ok(v)
 }
 
 /// The arms a verify sample of `n` re-runs: `n` (at most all) evenly spaced over `0..arms`.
