@@ -119,7 +119,7 @@ impl Deviation {
         })
     }
 
-    /// One line per metric: max abs, max rel, and where.
+    /// One line per metric: max abs, max rel, and where (trials numbered from 1).
     pub fn table(&self) -> String {
         self.table_with(None)
     }
@@ -133,7 +133,7 @@ impl Deviation {
         }
         s.push('\n');
         for k in 0..9 {
-            let w = self.worst[k].map_or("-".to_string(), |(a, j)| format!("({a}, {j})"));
+            let w = self.worst[k].map_or("-".to_string(), |(a, j)| format!("({a}, {})", j + 1));
             s.push_str(&format!(
                 "{:<8}  {:>13.3e}   {:>9.3e}   {:<18}",
                 METRIC_NAMES[k], self.max_abs[k], self.max_rel[k], w
@@ -152,10 +152,11 @@ impl Deviation {
             if self.flag_mismatch.is_empty() {
                 String::new()
             } else {
-                format!(
-                    ", e.g. {:?}",
-                    &self.flag_mismatch[..self.flag_mismatch.len().min(5)]
-                )
+                let shown: Vec<(u64, u32)> = self.flag_mismatch[..self.flag_mismatch.len().min(5)]
+                    .iter()
+                    .map(|&(a, j)| (a, j + 1))
+                    .collect();
+                format!(", e.g. {shown:?}")
             }
         ));
         s
