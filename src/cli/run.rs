@@ -7,8 +7,8 @@ use serde_json::json;
 
 use crate::cli::args::{select_engine, ConfigArgs, EngineArgs};
 use crate::engine::progress::Progress;
-use crate::output::{files, run};
-use crate::stats::trial;
+use crate::output::{files, run, study_figures};
+use crate::stats::convergence::{self, PointStats};
 use crate::study::{runner, verify};
 
 pub fn cmd_run(
@@ -35,8 +35,9 @@ pub fn cmd_run(
     let wall = t0.elapsed().as_secs_f64();
     let note = eng.note().or(note);
 
-    let stats = trial::trial_stats(&result.records, plan.trials as usize);
+    let stats = convergence::point_stats(&plan, &result.records);
     let trials_csv = run::trials_csv(&result.records)?;
+    let summary_csv = run::summary_csv(&stats)?;
     let mut man = run::manifest_base(&plan, "run");
     man.insert("backend".into(), json!(eng.backend()));
     man.insert("engine".into(), json!(eng.describe()));
@@ -54,37 +55,67 @@ pub fn cmd_run(
     man.insert("verify".into(), verify);
     files::prepare_dir(out)?;
     files::write_atomic(&out.join("trials.csv"), &trials_csv)?;
+    files::write_atomic(&out.join("summary.csv"), &summary_csv)?;
     files::write_json(&out.join("summary.json"), &run::summary_json(&stats))?;
+    let figs = study_figures::write_run_plots(out, &stats, &result.records, plan.sim.tol)?;
+    let mut written: Vec<String> = ["trials.csv", "summary.csv", "summary.json"]
+        .map(String::from)
+        .to_vec();
+    written.extend(figs.iter().map(|f| f.file.clone()));
+    written.push("manifest.json".into());
+    man.insert(
+        "plots".into(),
+        json!(figs
+            .iter()
+            .map(|f| json!({"file": f.file, "caption": f.caption}))
+            .collect::<Vec<_>>()),
+    );
+    man.insert("files".into(), json!(written));
     files::write_json(&out.join("manifest.json"), &serde_json::Value::Object(man))?;
     print_run_table(&stats);
     println!(
-        "{} arms × {} trials × {} steps on {} in {:.2} s ({:.3e} arm-steps/s); wrote {}",
+        "{} arms × {} trials × {} steps on {} in {:.2} s ({:.3e} arm-steps/s); wrote {} ({})",
         plan.arms,
         plan.trials,
         plan.sim.steps,
         eng.describe(),
         result.engine_seconds,
         result.arm_steps as f64 / result.engine_seconds.max(1e-12),
-        out.display()
+        out.display(),
+        written.join(", ")
     );
     Ok(())
 }
 
-/// Prints the per-trial table of a run: diverged share, tracking time and tail errors.
-pub fn print_run_table(stats: &[trial::TrialStats]) {
-    let f = |v: Option<f64>, p: usize| v.map_or("-".to_string(), |x| format!("{x:.p$}"));
-    println!("trial  diverged  t_track p50 [p5, p95] (s)   tail1 p50 (rad)  tail2 p50 (rad)");
-    for s in stats {
-        let t = &s.metrics[8];
+/// Prints the per-trial table of a run (trials numbered from 1): the shares of arms diverged and
+/// never tracked, the tracking time over every arm (failed arms +∞, printed "inf") and the tail
+/// errors' medians over every arm (a diverged arm +∞).
+pub fn print_run_table(stats: &PointStats) {
+    let f = |v: Option<f64>, p: usize| match v {
+        Some(x) if x == f64::INFINITY => "inf".to_string(),
+        Some(x) => format!("{x:.p$}"),
+        None => "-".to_string(),
+    };
+    let e = |v: Option<f64>| match v {
+        Some(x) if x == f64::INFINITY => "inf".to_string(),
+        Some(x) => format!("{x:.2e}"),
+        None => "-".to_string(),
+    };
+    println!(
+        "trial  diverged   never  t_track p50 [p5, p95] (s)   tail1 p50 (rad)  tail2 p50 (rad)"
+    );
+    for s in &stats.trials {
+        let t = &s.all[8];
         println!(
-            "{:>5}  {:>7.1}%  {:>6} [{:>6}, {:>6}]        {:>10}       {:>10}",
-            s.trial,
-            100.0 * s.diverged as f64 / s.arms.max(1) as f64,
+            "{:>5}  {:>7.1}%  {:>5.1}%  {:>6} [{:>6}, {:>6}]        {:>10}       {:>10}",
+            s.trial + 1,
+            100.0 * s.diverged_fraction(),
+            100.0 * s.never_fraction(),
             f(t.p50, 3),
             f(t.p5, 3),
             f(t.p95, 3),
-            s.metrics[4].p50.map_or("-".into(), |x| format!("{x:.2e}")),
-            s.metrics[5].p50.map_or("-".into(), |x| format!("{x:.2e}")),
+            e(s.all[4].p50),
+            e(s.all[5].p50),
         );
     }
 }

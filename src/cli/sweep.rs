@@ -10,10 +10,11 @@ use serde_json::json;
 use crate::cli::args::{select_engine, ConfigArgs, EngineArgs};
 use crate::engine::progress::Progress;
 use crate::output::sweep as sweep_files;
-use crate::output::{figures, files, run, sweep_report};
+use crate::output::{files, run, study_figures, sweep_report};
 use crate::setup::config::{self, Config};
 use crate::stats::convergence::{self, PointStats};
-use crate::stats::objective::{self, Objective};
+use crate::stats::objective::{Criterion, Objective, Over};
+use crate::stats::ranking::{self, Stability};
 use crate::study::grid::{self, Axis};
 use crate::study::sweep::{self, Point, SweepRun};
 use crate::study::{runner, verify};
@@ -31,9 +32,23 @@ pub struct SweepArgs {
     #[arg(long, value_name = "N")]
     pub arms_per_point: Option<u64>,
     /// What best.json minimises: STAT-METRIC (e.g. p95-t-track, p50-tail), diverged, or itc-STAT
-    /// (sets sweep.objective).
+    /// (sets sweep.objective). Over every arm: a diverged arm counts as +inf, and so does the t*
+    /// of an arm that never tracked.
     #[arg(long, value_name = "OBJECTIVE")]
     pub objective: Option<String>,
+    /// The trial the objective is read at, numbered from 1 (default: the last; with
+    /// --objective-over worst or mean, the first trial of the range, default 1).
+    #[arg(long, value_name = "J")]
+    pub objective_trial: Option<u32>,
+    /// How the objective combines trials: single (at trial J), worst (the largest over the
+    /// trials from J on) or mean (their mean).
+    #[arg(long, value_name = "single|worst|mean", default_value = "single")]
+    pub objective_over: String,
+    /// A constraint instead of +inf: points with a larger share of arms diverged by the last
+    /// trial are infeasible (ranked after every feasible point), and the objective is over the
+    /// arms that did not diverge.
+    #[arg(long, value_name = "FRACTION")]
+    pub max_diverged: Option<f64>,
     /// The summary drawn in heatmap.svg, as an objective (default: the objective).
     #[arg(long, value_name = "OBJECTIVE")]
     pub heatmap: Option<String>,
@@ -62,8 +77,9 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     let arms = a.arms_per_point.unwrap_or(base.sweep.arms_per_point);
     let obj_name = a.objective.clone().unwrap_or(base.sweep.objective.clone());
     let objective = Objective::parse(&obj_name)?;
-    let heat = heatmap_spec(a, &axes, &objective)?;
     let points = sweep::build_points(&base, &axes, arms)?;
+    let criterion = criterion(a, objective, &points)?;
+    let heat = heatmap_spec(a, &axes, &criterion)?;
     let warned = warn_once(&axes, &points);
     let (mut eng, note) = select_engine(&a.engine)?;
     if let Some(n) = &note {
@@ -85,7 +101,8 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         .zip(&run.records)
         .map(|(p, r)| convergence::point_stats(&p.plan, r))
         .collect();
-    let order = objective::rank(&objective, &stats);
+    let order = ranking::rank(&criterion, &stats);
+    let stability = ranking::stability(&criterion, &stats, &order, 5);
     let done = Finished {
         base: &base,
         axes: &axes,
@@ -93,7 +110,8 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         run: &run,
         stats: &stats,
         order: &order,
-        objective: &objective,
+        criterion: &criterion,
+        stability: stability.as_ref(),
         backend: eng.backend(),
         engine: eng.describe(),
         note,
@@ -114,7 +132,8 @@ struct Finished<'a> {
     run: &'a SweepRun,
     stats: &'a [PointStats],
     order: &'a [usize],
-    objective: &'a Objective,
+    criterion: &'a Criterion,
+    stability: Option<&'a Stability>,
     backend: &'static str,
     engine: String,
     note: Option<String>,
@@ -130,19 +149,61 @@ impl Finished<'_> {
     }
 }
 
-/// `--heatmap` and `--heatmap-axes`: the summary drawn in heatmap.svg and its two axes (none
-/// with a single axis).
+/// `--objective-trial`, `--objective-over` and `--max-diverged` around the objective, checked
+/// against the points (J at most the fewest trials any point has).
+fn criterion(a: &SweepArgs, objective: Objective, points: &[Point]) -> anyhow::Result<Criterion> {
+    let over = Over::parse(&a.objective_over).ok_or_else(|| {
+        anyhow::anyhow!(
+            "--objective-over {}: expected single, worst or mean",
+            a.objective_over
+        )
+    })?;
+    let k = points.iter().map(|p| p.plan.trials).min().unwrap_or(1);
+    let trial = match a.objective_trial {
+        Some(j) if j == 0 || j > k => bail!(
+            "--objective-trial {j}: trials are numbered 1 to {k} (sim.trials{})",
+            if points.iter().any(|p| p.plan.trials != k) {
+                ", the fewest of any point"
+            } else {
+                ""
+            }
+        ),
+        Some(j) => Some(j as usize - 1),
+        None => None,
+    };
+    if !objective.per_trial() && (trial.is_some() || over != Over::Single) {
+        bail!(
+            "--objective {}: iterations to converge are over all trials; --objective-trial and --objective-over do not apply",
+            objective.name()
+        );
+    }
+    if let Some(f) = a.max_diverged {
+        if !(0.0..=1.0).contains(&f) {
+            bail!("--max-diverged {f}: expected a share of arms from 0 to 1");
+        }
+    }
+    Ok(Criterion {
+        objective,
+        trial,
+        over,
+        max_diverged: a.max_diverged,
+    })
+}
+
+/// `--heatmap` and `--heatmap-axes`: the summary drawn in heatmap.svg (with the objective's
+/// trials and constraint) and its two axes (none with a single axis).
 fn heatmap_spec(
     a: &SweepArgs,
     axes: &[Axis],
-    objective: &Objective,
-) -> anyhow::Result<Option<figures::HeatmapSpec>> {
+    criterion: &Criterion,
+) -> anyhow::Result<Option<study_figures::HeatmapSpec>> {
     let value = match &a.heatmap {
-        Some(h) => Objective::parse(h).map_err(|e| {
+        Some(h) => criterion.with(Objective::parse(h).map_err(|e| {
             anyhow::anyhow!("{}", e.to_string().replace("--objective", "--heatmap"))
-        })?,
-        None => objective.clone(),
+        })?),
+        None => criterion.clone(),
     };
+
     let heat_axes = match &a.heatmap_axes {
         Some(s) => {
             let names: Vec<&str> = s.split(',').map(str::trim).collect();
@@ -163,7 +224,7 @@ fn heatmap_spec(
         }
         None => (axes.len() >= 2).then_some((0, 1)),
     };
-    Ok(heat_axes.map(|(x, y)| figures::HeatmapSpec {
+    Ok(heat_axes.map(|(x, y)| study_figures::HeatmapSpec {
         value,
         x_axis: x,
         y_axis: y,
@@ -211,13 +272,21 @@ fn write_outputs(
     out: &Path,
     d: &Finished,
     verify: serde_json::Value,
-    heat: Option<&figures::HeatmapSpec>,
+    heat: Option<&study_figures::HeatmapSpec>,
 ) -> anyhow::Result<()> {
     let trials_csv = sweep_files::trials_csv(&d.run.records)?;
     let points_csv = sweep_files::points_csv(d.axes, d.points)?;
     let summary_csv = sweep_files::summary_csv(d.axes, d.points, d.stats)?;
     let conv_csv = sweep_files::convergence_csv(d.axes, d.points, d.stats)?;
-    let best = sweep_files::best_json(d.axes, d.points, d.stats, d.objective, d.order, 10);
+    let best = sweep_files::best_json(
+        d.axes,
+        d.points,
+        d.stats,
+        d.criterion,
+        d.order,
+        10,
+        d.stability,
+    );
     let wall = d.t0.elapsed().as_secs_f64();
     let man = manifest(d, verify, wall);
     files::prepare_dir(out)?;
@@ -226,15 +295,17 @@ fn write_outputs(
     files::write_atomic(&out.join("summary.csv"), &summary_csv)?;
     files::write_atomic(&out.join("convergence.csv"), &conv_csv)?;
     files::write_json(&out.join("best.json"), &best)?;
-    let figs = figures::write_plots(
+    let figs = study_figures::write_plots(
         out,
-        d.axes,
-        d.points,
-        d.stats,
-        &d.run.records,
-        d.order,
-        d.objective,
-        heat,
+        &study_figures::SweepPlots {
+            axes: d.axes,
+            points: d.points,
+            stats: d.stats,
+            records: &d.run.records,
+            order: d.order,
+            criterion: d.criterion,
+            heat,
+        },
     )?;
     let argv: Vec<String> = std::env::args().collect();
     let toml_text = toml::to_string(d.base).unwrap_or_default();
@@ -251,13 +322,16 @@ fn write_outputs(
     };
     let md = sweep_report::report_md(
         &info,
-        d.axes,
-        d.points,
-        d.stats,
-        d.objective,
-        d.order,
-        &figs,
-        10,
+        &sweep_report::ReportData {
+            axes: d.axes,
+            points: d.points,
+            stats: d.stats,
+            criterion: d.criterion,
+            order: d.order,
+            stability: d.stability,
+            figs: &figs,
+            top: 10,
+        },
     );
     files::write_atomic(&out.join("report.md"), md.as_bytes())?;
     files::write_json(&out.join("manifest.json"), &serde_json::Value::Object(man))
@@ -285,7 +359,13 @@ fn manifest(
         "config".into(),
         serde_json::to_value(d.base).unwrap_or_default(),
     );
-    man.insert("objective".into(), json!(d.objective.name()));
+    man.insert("objective".into(), json!(d.criterion.objective.name()));
+    man.insert(
+        "objective_trial".into(),
+        json!(d.criterion.trial.map(|j| j + 1)),
+    );
+    man.insert("objective_over".into(), json!(d.criterion.over.name()));
+    man.insert("max_diverged".into(), json!(d.criterion.max_diverged));
     man.insert("backend".into(), json!(d.backend));
     man.insert("engine".into(), json!(d.engine));
     man.insert("backend_note".into(), json!(d.note));
@@ -304,23 +384,32 @@ fn manifest(
     man
 }
 
-/// The top five points and the one-line summary, on stdout.
+/// The top five points and the one-line summary, on stdout: each with its value (or
+/// "infeasible"), the arms it rests on and the shares of arms diverged and never tracked.
 fn print_ranking(d: &Finished, out: &Path) {
+    let c = d.criterion;
     println!(
-        "rank  point  objective {} ({})  params",
-        d.objective.name(),
-        d.objective.unit()
+        "rank  point  objective {} ({}, {})  n  diverged  never  params",
+        c.objective.name(),
+        c.objective.unit(),
+        c.trials_text()
     );
     for (r, &i) in d.order.iter().take(5).enumerate() {
+        let ps = &d.stats[i];
+        let value = match study_figures::value_mark(c, ps) {
+            (_, Some(m)) if m == "infeasible" => m,
+            (Some(v), _) if v == f64::INFINITY => "inf".into(),
+            (v, _) => v.map_or("-".to_string(), crate::output::plot::fmt_num),
+        };
+        let ts = ps.trials.get(c.shown_trial(ps.trials.len()));
         println!(
-            "{:>4}  {:>5}  {:>12}  {}",
+            "{:>4}  {:>5}  {:>12}  {:>4}  {:>7}  {:>5}  {}",
             r + 1,
             i,
-            d.stats[i]
-                .trials
-                .last()
-                .and_then(|_| d.objective.value(&d.stats[i]))
-                .map_or("-".to_string(), crate::output::plot::fmt_num),
+            value,
+            c.arms(ps),
+            ts.map_or("-".into(), |t| study_figures::pct(t.diverged_fraction())),
+            ts.map_or("-".into(), |t| study_figures::pct(t.never_fraction())),
             grid::point_label(d.axes, &d.points[i].values)
         );
     }

@@ -1,19 +1,14 @@
-//! Statistics turned into plot data, and the sweep's figures: convergence bands of the chosen
-//! points, histograms of their tracking times, a heatmap of a summary over two axes, profiles;
-//! and the trace's panels.
+//! Statistics turned into plot data: convergence bands (the sweep's and the run's with trials
+//! numbered from 1), the points a sweep's plots show, axis labels with units, and the trace's
+//! panels. The run's and the sweep's figures are drawn in `study_figures`.
 
 use std::fmt::Write as _;
-use std::path::Path;
 
-use crate::output::plot::{self, Band, BandPanel, Heatmap, HistSeries};
+use crate::output::plot::{self, Band, BandPanel};
 use crate::physics::rollout::METRIC_NAMES;
-use crate::stats::convergence::PointStats;
-use crate::stats::objective::Objective;
 use crate::stats::summary::Summary;
-use crate::stats::trial::{t_track_values, TrialStats};
-use crate::study::grid::{self, Axis};
-use crate::study::runner::ArmRecord;
-use crate::study::sweep::Point;
+use crate::stats::trial::TrialStats;
+use crate::study::grid::Axis;
 
 /// The median and p5–p95 band of metric column `metric` (an index into [`METRIC_NAMES`]) over
 /// trials, labelled `label`.
@@ -33,8 +28,9 @@ pub fn metric_band(label: &str, trials: &[TrialStats], metric: usize) -> Band {
     }
 }
 
-/// Per joint, a panel of the tail sup |e| (rad) over trials with one band per case (label,
-/// per-trial stats): the convergence plot of any number of overlaid cases.
+/// Per joint, a panel of the tail sup |e| (rad) over trials (numbered from 1) with one band per
+/// case (label, per-trial stats) over its non-diverged arms: the convergence plot of any number
+/// of overlaid cases.
 pub fn tail_panels(cases: &[(String, &[TrialStats])]) -> Vec<BandPanel> {
     (1..=2)
         .map(|j| {
@@ -45,7 +41,14 @@ pub fn tail_panels(cases: &[(String, &[TrialStats])]) -> Vec<BandPanel> {
             BandPanel {
                 title: format!("joint {j}"),
                 y_label: format!("tail sup |e{j}| (rad)"),
-                bands: cases.iter().map(|(l, t)| metric_band(l, t, col)).collect(),
+                bands: cases
+                    .iter()
+                    .map(|(l, t)| {
+                        let mut b = metric_band(l, t, col);
+                        b.x.iter_mut().for_each(|x| *x += 1.0);
+                        b
+                    })
+                    .collect(),
             }
         })
         .collect()
@@ -63,67 +66,6 @@ pub fn shown_points(order: &[usize]) -> Vec<(usize, &'static str)> {
             (order[n / 2], "median-ranked"),
             (order[n - 1], "worst"),
         ],
-    }
-}
-
-/// Options of the heatmap: the summary drawn and the two axes (indices into the axes).
-#[derive(Clone, Debug)]
-pub struct HeatmapSpec {
-    pub value: Objective,
-    pub x_axis: usize,
-    pub y_axis: usize,
-}
-
-/// The heatmap's grid: for each (x, y) the best (lowest) value over the other axes.
-pub fn heatmap_grid(
-    axes: &[Axis],
-    points: &[Point],
-    stats: &[PointStats],
-    spec: &HeatmapSpec,
-) -> Heatmap {
-    let xs = &axes[spec.x_axis].values;
-    let ys = &axes[spec.y_axis].values;
-    let mut z = vec![vec![None::<f64>; xs.len()]; ys.len()];
-    for (p, ps) in points.iter().zip(stats) {
-        let ix = xs.iter().position(|v| *v == p.values[spec.x_axis]);
-        let iy = ys.iter().position(|v| *v == p.values[spec.y_axis]);
-        if let (Some(ix), Some(iy), Some(v)) = (ix, iy, spec.value.value(ps)) {
-            if v.is_finite() {
-                let c = &mut z[iy][ix];
-                *c = Some(c.map_or(v, |old: f64| old.min(v)));
-            }
-        }
-    }
-    let others: Vec<&str> = axes
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| *i != spec.x_axis && *i != spec.y_axis)
-        .map(|(_, a)| a.name.as_str())
-        .collect();
-    let note = if others.is_empty() {
-        "at the last trial; lower is better".to_string()
-    } else {
-        format!(
-            "at the last trial; each cell: the best (lowest) value over {}; lower is better",
-            others.join(", ")
-        )
-    };
-    let note = if z.iter().flatten().any(|c| c.is_none()) {
-        format!("{note}; grey n/a: undefined (every arm diverged)")
-    } else {
-        note
-    };
-    Heatmap {
-        title: format!("{} ({})", spec.value.name(), spec.value.unit()),
-        note,
-        x_label: axis_label(&axes[spec.x_axis]),
-        y_label: axis_label(&axes[spec.y_axis]),
-        z_label: format!("{} ({})", spec.value.name(), spec.value.unit()),
-        x_values: xs.clone(),
-        y_values: ys.clone(),
-        z,
-        marks: Vec::new(),
-        notes: Vec::new(),
     }
 }
 
@@ -175,138 +117,6 @@ pub fn axis_label(a: &Axis) -> String {
 pub struct Figure {
     pub file: String,
     pub caption: String,
-}
-
-/// Writes the sweep's SVGs into `dir` and returns them in report order.
-pub fn write_plots(
-    dir: &Path,
-    axes: &[Axis],
-    points: &[Point],
-    stats: &[PointStats],
-    records: &[Vec<ArmRecord>],
-    order: &[usize],
-    objective: &Objective,
-    heat: Option<&HeatmapSpec>,
-) -> anyhow::Result<Vec<Figure>> {
-    let shown: Vec<(usize, String)> = shown_points(order)
-        .into_iter()
-        .map(|(i, tag)| (i, shown_label(axes, points, stats, i, tag)))
-        .collect();
-    let mut figs = vec![
-        convergence_figure(dir, stats, &shown)?,
-        histogram_figure(dir, stats, records, &shown)?,
-        profile_figure(dir, axes, points, stats, objective)?,
-    ];
-    if let Some(spec) = heat {
-        let hm = heatmap_grid(axes, points, stats, spec);
-        plot::heatmap(&dir.join("heatmap.svg"), &hm)?;
-        figs.push(Figure {
-            file: "heatmap.svg".into(),
-            caption: format!(
-                "{} over {} × {}; {}",
-                spec.value.name(),
-                axes[spec.x_axis].name,
-                axes[spec.y_axis].name,
-                hm.note
-            ),
-        });
-    }
-    Ok(figs)
-}
-
-/// The legend label of a shown point: its role, index and parameters.
-fn shown_label(
-    axes: &[Axis],
-    points: &[Point],
-    stats: &[PointStats],
-    i: usize,
-    tag: &str,
-) -> String {
-    let all_diverged = stats[i].trials.last().is_some_and(|t| t.diverged == t.arms);
-    format!(
-        "{tag}: #{i} {}{}",
-        grid::point_label(axes, &points[i].values),
-        if all_diverged { " (all diverged)" } else { "" }
-    )
-}
-
-/// convergence.svg: the tail error's band over trials of the shown points.
-fn convergence_figure(
-    dir: &Path,
-    stats: &[PointStats],
-    shown: &[(usize, String)],
-) -> anyhow::Result<Figure> {
-    let cases: Vec<(String, &[TrialStats])> = shown
-        .iter()
-        .map(|(i, label)| (label.clone(), stats[*i].trials.as_slice()))
-        .collect();
-    let panels = tail_panels(&cases);
-    plot::band_plot(
-        &dir.join("convergence.svg"),
-        "Tail error over trials: median and p5–p95 over arms",
-        "trial j",
-        true,
-        &panels,
-    )?;
-    Ok(Figure {
-        file: "convergence.svg".into(),
-        caption: "Convergence: the sup |e| over the tail window per joint, median and p5–p95 band \
-                  over each point's non-diverged arms (best, median-ranked and worst points)"
-            .into(),
-    })
-}
-
-/// hist_t_track.svg: the shown points' tracking times at the last trial.
-fn histogram_figure(
-    dir: &Path,
-    stats: &[PointStats],
-    records: &[Vec<ArmRecord>],
-    shown: &[(usize, String)],
-) -> anyhow::Result<Figure> {
-    let hist: Vec<HistSeries> = shown
-        .iter()
-        .map(|(i, label)| HistSeries {
-            label: label.clone(),
-            values: t_track_values(&records[*i], stats[*i].trials.len().saturating_sub(1)),
-        })
-        .collect();
-    plot::histogram(
-        &dir.join("hist_t_track.svg"),
-        "Tracking time at the last trial",
-        "tracking time t* (s)",
-        &hist,
-        30,
-    )?;
-    Ok(Figure {
-        file: "hist_t_track.svg".into(),
-        caption: "Histogram of the tracking time t* at the last trial (non-diverged arms)".into(),
-    })
-}
-
-/// profile.svg: the objective along each axis, best over the other axes.
-fn profile_figure(
-    dir: &Path,
-    axes: &[Axis],
-    points: &[Point],
-    stats: &[PointStats],
-    objective: &Objective,
-) -> anyhow::Result<Figure> {
-    plot::lines(
-        &dir.join("profile.svg"),
-        &format!(
-            "{} ({}) along each axis, best over the other axes",
-            objective.name(),
-            objective.unit()
-        ),
-        &profile_panels(axes, points, stats, objective),
-    )?;
-    Ok(Figure {
-        file: "profile.svg".into(),
-        caption: format!(
-            "The objective {} at the last trial along each axis: at each value, the best (lowest) over the other axes",
-            objective.name()
-        ),
-    })
 }
 
 /// The trials a trace plot shows: all when there are at most four, else the first two, the
@@ -369,46 +179,6 @@ pub fn trace_panels(tr: &crate::study::trace::Trace, trials: &[u32]) -> Vec<plot
                 x_label: "time t (s)".into(),
                 y_label: format!("q{} (rad)", j + 1),
                 lines,
-            }
-        })
-        .collect()
-}
-
-/// profile.svg's panels: per axis, the objective at each of its values, the best (lowest) over
-/// the other axes.
-pub fn profile_panels(
-    axes: &[Axis],
-    points: &[Point],
-    stats: &[PointStats],
-    objective: &Objective,
-) -> Vec<plot::LinePanel> {
-    axes.iter()
-        .enumerate()
-        .map(|(k, a)| {
-            let y: Vec<f64> = a
-                .values
-                .iter()
-                .map(|v| {
-                    points
-                        .iter()
-                        .zip(stats)
-                        .filter(|(p, _)| p.values[k] == *v)
-                        .filter_map(|(_, s)| objective.value(s))
-                        .filter(|x| x.is_finite())
-                        .fold(f64::NAN, f64::min)
-                })
-                .collect();
-            plot::LinePanel {
-                title: axis_label(a),
-                x_label: axis_label(a),
-                y_label: format!("{} ({})", objective.name(), objective.unit()),
-                lines: vec![plot::Line {
-                    label: "best over the other axes".into(),
-                    x: a.values.clone(),
-                    y,
-                    dashed: false,
-                    colour: 0,
-                }],
             }
         })
         .collect()

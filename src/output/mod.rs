@@ -1,6 +1,8 @@
-//! Outputs: files written atomically ([`files`]), the run's CSV and JSON ([`run`]), the sweep's
-//! ([`sweep`]) and its report ([`sweep_report`]), the plots ([`plot`]) and the figures built from
-//! statistics ([`figures`]), and the paper's reproduction ([`paper`], [`paper_plots`]).
+//! Outputs: files written atomically ([`files`]), the summary columns `run` and `sweep` share
+//! ([`summary`]), the run's CSV and JSON ([`run`]), the sweep's ([`sweep`]) and its report
+//! ([`sweep_report`]), the plots ([`plot`]), plot data built from statistics ([`figures`]), the
+//! run's and the sweep's figures ([`study_figures`]), and the paper's reproduction ([`paper`],
+//! [`paper_plots`]).
 //!
 //! May use every layer below: `physics`, `setup`, `engine`, `study`, `stats`.
 
@@ -10,5 +12,7 @@ pub mod paper;
 pub mod paper_plots;
 pub mod plot;
 pub mod run;
+pub mod study_figures;
+pub mod summary;
 pub mod sweep;
 pub mod sweep_report;

@@ -1,13 +1,15 @@
-//! The files of `run`: `trials.csv` (one row per arm and trial), `summary.json` (per-trial
-//! statistics over arms) and the parts of `manifest.json` every command shares.
+//! The files of `run`: `trials.csv` (one row per arm and trial), `summary.csv` and
+//! `summary.json` (per-trial statistics over arms, with the sweep's columns and names) and the
+//! parts of `manifest.json` every command shares. Trials are numbered from 1.
 
 use std::io::Write;
 
 use serde_json::{json, Value};
 
 use crate::output::files::fmt_f;
+use crate::output::summary;
 use crate::physics::rollout::{metric_values, TrialOutcome, METRIC_NAMES};
-use crate::stats::trial::TrialStats;
+use crate::stats::convergence::PointStats;
 use crate::study::runner::ArmRecord;
 
 /// The header of trials.csv (with a leading `point` column for sweeps).
@@ -24,7 +26,8 @@ pub fn trials_header(with_point: bool) -> Vec<String> {
     h
 }
 
-/// Appends the rows of one arm to a trials.csv writer. Diverged trials have empty metrics.
+/// Appends the rows of one arm to a trials.csv writer (trials numbered from 1). Diverged trials
+/// have empty metrics.
 pub fn write_arm_rows<W: Write>(
     w: &mut csv::Writer<W>,
     point: Option<u64>,
@@ -37,7 +40,7 @@ pub fn write_arm_rows<W: Write>(
             row.push(p.to_string());
         }
         row.push(arm.to_string());
-        row.push(j.to_string());
+        row.push((j + 1).to_string());
         let x = rec.x0[j];
         row.extend((0..4).map(|k| fmt_f(x[k])));
         match o {
@@ -65,31 +68,30 @@ pub fn trials_csv(records: &[ArmRecord]) -> anyhow::Result<Vec<u8>> {
     Ok(w.into_inner()?)
 }
 
-/// summary.json of a run.
-pub fn summary_json(stats: &[TrialStats]) -> Value {
-    let trials: Vec<Value> = stats
+/// summary.csv of a run: the sweep's per-trial columns without the point and axis columns.
+pub fn summary_csv(ps: &PointStats) -> anyhow::Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(summary::trial_columns())?;
+    for row in summary::trial_rows(&[], ps) {
+        w.write_record(&row)?;
+    }
+    Ok(w.into_inner()?)
+}
+
+/// summary.json of a run: per trial, an object with summary.csv's columns as keys; and the
+/// run's convergence with convergence.csv's names.
+pub fn summary_json(ps: &PointStats) -> Value {
+    let trials: Vec<Value> = ps
+        .trials
         .iter()
-        .map(|s| {
-            let mut metrics = serde_json::Map::new();
-            for (name, m) in METRIC_NAMES.iter().zip(&s.metrics) {
-                metrics.insert(
-                    name.to_string(),
-                    json!({"count": m.count, "mean": m.mean, "median": m.p50, "p5": m.p5, "p95": m.p95, "max": m.max, "std": m.std}),
-                );
-            }
-            json!({
-                "trial": s.trial,
-                "arms": s.arms,
-                "diverged": s.diverged,
-                "diverged_fraction": if s.arms > 0 { s.diverged as f64 / s.arms as f64 } else { 0.0 },
-                "metrics": metrics,
-            })
-        })
+        .zip(&ps.ratio)
+        .map(|(ts, r)| Value::Object(summary::json_object(&summary::trial_cells(ts, r))))
         .collect();
     json!({
         "units": {"sup": "rad", "rms": "rad", "tail": "rad", "end": "rad", "t_track": "s"},
-        "note": "statistics over the arms that had not diverged by that trial; percentiles interpolate linearly between order statistics",
+        "note": summary::NOTE,
         "trials": trials,
+        "convergence": Value::Object(summary::json_object(&summary::convergence_cells(&ps.conv))),
     })
 }
 

@@ -1,16 +1,13 @@
 //! The sweep's files: points.csv, summary.csv, convergence.csv and best.json.
 
+use crate::output::summary::{self, num_json};
 use crate::output::{files, run};
-use crate::physics::rollout::METRIC_NAMES;
 use crate::stats::convergence::PointStats;
-use crate::stats::objective::{diverged_fraction, metric_stat, stat_of, Objective, STAT_NAMES};
+use crate::stats::objective::{diverged_fraction, metric_stat, Criterion, Over};
+use crate::stats::ranking::{Stability, TIES};
 use crate::study::grid::Axis;
 use crate::study::runner::ArmRecord;
 use crate::study::sweep::Point;
-
-fn opt(x: Option<f64>) -> String {
-    x.map_or(String::new(), files::fmt_f)
-}
 
 /// points.csv: `point`, one column per axis (its name), the keys each axis sets are in
 /// manifest.json; then ρ of eq. 16 (`rho_eq16`, `rho_u_model`).
@@ -30,29 +27,24 @@ pub fn points_csv(axes: &[Axis], points: &[Point]) -> anyhow::Result<Vec<u8>> {
     Ok(w.into_inner()?)
 }
 
-/// The header of summary.csv.
-pub fn summary_header(axes: &[Axis]) -> Vec<String> {
+/// The leading cells of a point's rows: its number and its axis values.
+fn lead(p: &Point) -> Vec<String> {
+    let mut row = vec![p.index.to_string()];
+    row.extend(p.values.iter().map(|v| files::fmt_f(*v)));
+    row
+}
+
+/// The leading columns of a point's rows: `point`, then the axes' names.
+fn lead_header(axes: &[Axis]) -> Vec<String> {
     let mut h = vec!["point".to_string()];
     h.extend(axes.iter().map(|a| a.name.clone()));
-    for s in [
-        "trial",
-        "arms",
-        "count",
-        "diverged",
-        "diverged_fraction",
-        "diverged_lo95",
-        "diverged_hi95",
-    ] {
-        h.push(s.into());
-    }
-    for m in METRIC_NAMES {
-        for s in STAT_NAMES {
-            h.push(format!("{m}_{s}"));
-        }
-    }
-    for s in ["ratio_count", "ratio_p5", "ratio_p50", "ratio_p95"] {
-        h.push(s.into());
-    }
+    h
+}
+
+/// The header of summary.csv: `point`, the axes, then the per-trial columns `run` writes too.
+pub fn summary_header(axes: &[Axis]) -> Vec<String> {
+    let mut h = lead_header(axes);
+    h.extend(summary::trial_columns());
     h
 }
 
@@ -65,22 +57,7 @@ pub fn summary_csv(
     let mut w = csv::Writer::from_writer(Vec::new());
     w.write_record(summary_header(axes))?;
     for (p, ps) in points.iter().zip(stats) {
-        for (ts, ratio) in ps.trials.iter().zip(&ps.ratio) {
-            let mut row = vec![p.index.to_string()];
-            row.extend(p.values.iter().map(|v| files::fmt_f(*v)));
-            let (f, lo, hi) = diverged_fraction(ts);
-            row.push(ts.trial.to_string());
-            row.push(ts.arms.to_string());
-            row.push((ts.arms - ts.diverged).to_string());
-            row.push(ts.diverged.to_string());
-            row.extend([f, lo, hi].map(files::fmt_f));
-            for m in &ts.metrics {
-                for s in STAT_NAMES {
-                    row.push(opt(stat_of(m, s)));
-                }
-            }
-            row.push(ratio.count.to_string());
-            row.extend([ratio.p5, ratio.p50, ratio.p95].map(opt));
+        for row in summary::trial_rows(&lead(p), ps) {
             w.write_record(&row)?;
         }
     }
@@ -94,102 +71,115 @@ pub fn convergence_csv(
     stats: &[PointStats],
 ) -> anyhow::Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    let mut h = vec!["point".to_string()];
-    h.extend(axes.iter().map(|a| a.name.clone()));
-    for s in [
-        "arms",
-        "converged",
-        "never",
-        "converged_fraction",
-        "itc_mean",
-        "itc_p5",
-        "itc_p50",
-        "itc_p95",
-        "itc_max",
-        "ratio_gm_p5",
-        "ratio_gm_p50",
-        "ratio_gm_p95",
-        "rho_eq16",
-        "rho_u_model",
-    ] {
-        h.push(s.into());
-    }
-    w.write_record(&h)?;
+    let mut wrote_header = false;
     for (p, ps) in points.iter().zip(stats) {
-        let c = &ps.conv;
-        let mut row = vec![p.index.to_string()];
-        row.extend(p.values.iter().map(|v| files::fmt_f(*v)));
-        row.push(c.arms.to_string());
-        row.push(c.converged.to_string());
-        row.push((c.arms - c.converged).to_string());
-        row.push(files::fmt_f(c.converged as f64 / c.arms.max(1) as f64));
-        row.extend([c.itc.mean, c.itc.p5, c.itc.p50, c.itc.p95, c.itc.max].map(opt));
-        row.extend([c.ratio_gm.p5, c.ratio_gm.p50, c.ratio_gm.p95].map(opt));
-        row.push(files::fmt_f(c.rho_eq16));
-        row.push(files::fmt_f(c.rho_u_model));
+        let cells = summary::convergence_cells(&ps.conv);
+        if !wrote_header {
+            let mut h = lead_header(axes);
+            h.extend(summary::names(&cells));
+            w.write_record(&h)?;
+            wrote_header = true;
+        }
+        let mut row = lead(p);
+        row.extend(summary::csv_fields(&cells));
         w.write_record(&row)?;
     }
     Ok(w.into_inner()?)
 }
 
-/// One point's entry in best.json.
-pub fn point_json(
-    axes: &[Axis],
-    p: &Point,
-    ps: &PointStats,
-    objective: &Objective,
-) -> serde_json::Value {
+/// One point's entry in best.json: the objective's value, whether the point is feasible, and
+/// at the shown trial the shares of arms diverged and never tracked and how many arms the
+/// value rests on.
+pub fn point_json(axes: &[Axis], p: &Point, ps: &PointStats, c: &Criterion) -> serde_json::Value {
     use serde_json::json;
     let params: serde_json::Map<String, serde_json::Value> = axes
         .iter()
         .zip(&p.values)
         .map(|(a, v)| (a.name.clone(), json!(v)))
         .collect();
-    let last = ps.trials.last();
-    let (f, lo, hi) = last.map(diverged_fraction).unwrap_or((0.0, 0.0, 1.0));
-    let st = |stat: &str, m: &str| last.and_then(|t| metric_stat(t, stat, m));
+    let shown = ps.trials.get(c.shown_trial(ps.trials.len()));
+    let (f, lo, hi) = shown.map(diverged_fraction).unwrap_or((0.0, 0.0, 1.0));
+    let b = c.basis();
+    let st = |stat: &str, m: &str| num_json(shown.and_then(|t| metric_stat(t, b, stat, m)));
+    let conv = &ps.conv;
     json!({
         "point": p.index,
         "params": params,
-        "objective_value": objective.value(ps),
-        "last_trial": last.map(|t| t.trial),
-        "t_track_s": {"p50": st("p50", "t_track"), "p95": st("p95", "t_track"), "max": st("max", "t_track")},
-        "tail_rad": {"p50": st("p50", "tail"), "p95": st("p95", "tail"), "max": st("max", "tail")},
+        "objective_value": num_json(c.value(ps)),
+        "feasible": c.feasible(ps),
+        "objective_arms": c.arms(ps),
+        "trial": shown.map(|t| t.trial + 1),
+        "arms": shown.map(|t| t.arms),
+        "diverged": shown.map(|t| t.diverged),
         "diverged_fraction": f,
         "diverged_wilson95": [lo, hi],
-        "converged_fraction": ps.conv.converged as f64 / ps.conv.arms.max(1) as f64,
-        "itc_p50": ps.conv.itc_all.p50,
-        "ratio_gm_p50": ps.conv.ratio_gm.p50,
-        "rho_eq16": ps.conv.rho_eq16,
-        "rho_u_model": ps.conv.rho_u_model,
+        "never": shown.map(|t| t.never),
+        "never_fraction": shown.map(|t| t.never_fraction()),
+        "t_track_s": {"p50": st("p50", "t_track"), "p95": st("p95", "t_track"), "max": st("max", "t_track")},
+        "tail_rad": {"p50": st("p50", "tail"), "p95": st("p95", "tail"), "max": st("max", "tail")},
+        "converged": conv.converged,
+        "converged_fraction": conv.converged as f64 / conv.arms.max(1) as f64,
+        "itc_p50": num_json(conv.itc.p50),
+        "ratio_gm_p50": num_json(conv.ratio_gm.p50),
+        "ratio_gm_from3_p50": num_json(conv.ratio_gm_from3.p50),
+        "rho_eq16": conv.rho_eq16,
+        "rho_u_model": conv.rho_u_model,
     })
 }
 
-/// best.json: the objective, the best point and the ranking's top `top` points.
+/// The stability of the ranking across trials, for best.json.
+pub fn stability_json(st: Option<&Stability>) -> serde_json::Value {
+    use serde_json::json;
+    match st {
+        None => json!(null),
+        Some(st) => json!({
+            "top": st.top,
+            "note": "each trial ranked alone (same objective and constraint): the chosen best point's rank there, the point ranked first there, how many of the chosen top points are in its top, Kendall's tau with the chosen ranking",
+            "trials": st.trials.iter().map(|t| json!({
+                "trial": t.trial + 1,
+                "best_rank": t.best_rank,
+                "leader": t.leader,
+                "top_overlap": t.overlap,
+                "kendall_tau": num_json(t.tau),
+            })).collect::<Vec<_>>(),
+        }),
+    }
+}
+
+/// best.json: the criterion, the best point, the ranking's top `top` points and the ranking's
+/// stability across trials.
 pub fn best_json(
     axes: &[Axis],
     points: &[Point],
     stats: &[PointStats],
-    objective: &Objective,
+    c: &Criterion,
     order: &[usize],
     top: usize,
+    stability: Option<&Stability>,
 ) -> serde_json::Value {
     use serde_json::json;
-    let best = order
-        .first()
-        .map(|&i| point_json(axes, &points[i], &stats[i], objective));
-    let ranking: Vec<serde_json::Value> = order
-        .iter()
-        .take(top)
-        .map(|&i| point_json(axes, &points[i], &stats[i], objective))
-        .collect();
+    let entry = |i: usize| point_json(axes, &points[i], &stats[i], c);
+    let ranking: Vec<serde_json::Value> = order.iter().take(top).map(|&i| entry(i)).collect();
+    let trial = match (c.trial, c.over) {
+        (Some(j), _) => json!(j + 1),
+        (None, Over::Single) => json!("last"),
+        (None, _) => json!(1),
+    };
     json!({
-        "objective": objective.name(),
-        "objective_unit": objective.unit(),
+        "objective": c.objective.name(),
+        "objective_unit": c.objective.unit(),
+        "objective_column": c.column(),
+        "objective_trial": trial,
+        "objective_over": c.over.name(),
+        "objective_trials": c.trials_text(),
+        "max_diverged": c.max_diverged,
+        "arms_counted": c.basis_text(),
         "minimised": true,
-        "ties": "broken by the p95 tail error (worse joint), then the diverged fraction, then the point index",
-        "best": best,
+        "ties": TIES,
+        "feasible_points": stats.iter().filter(|s| c.feasible(s)).count(),
+        "best": order.first().map(|&i| entry(i)),
         "ranking": ranking,
+        "stability": stability_json(stability),
     })
 }
 

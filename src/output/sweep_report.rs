@@ -4,14 +4,12 @@ use std::fmt::Write as _;
 
 use crate::output::figures::Figure;
 use crate::output::plot;
+use crate::output::study_figures;
 use crate::stats::convergence::PointStats;
-use crate::stats::objective::{self, Objective};
+use crate::stats::objective::{self, Criterion};
+use crate::stats::ranking::{Stability, TIES};
 use crate::study::grid::Axis;
 use crate::study::sweep::Point;
-
-fn f3(x: Option<f64>) -> String {
-    x.map_or("–".to_string(), plot::fmt_num)
-}
 
 /// What report.md says about the run.
 pub struct ReportInfo<'a> {
@@ -26,25 +24,38 @@ pub struct ReportInfo<'a> {
     pub argv: &'a [String],
 }
 
+/// What report.md ranks and shows.
+pub struct ReportData<'a> {
+    pub axes: &'a [Axis],
+    pub points: &'a [Point],
+    pub stats: &'a [PointStats],
+    pub criterion: &'a Criterion,
+    pub order: &'a [usize],
+    pub stability: Option<&'a Stability>,
+    pub figs: &'a [Figure],
+    pub top: usize,
+}
+
+/// A value for the report: "–" undefined, "∞" infinite, else three significant digits.
+fn f3(x: Option<f64>) -> String {
+    match x {
+        Some(v) if v == f64::INFINITY => "∞".into(),
+        Some(v) if v.is_finite() => plot::fmt_num(v),
+        _ => "–".into(),
+    }
+}
+
 /// report.md.
 // layout: report template
-pub fn report_md(
-    info: &ReportInfo,
-    axes: &[Axis],
-    points: &[Point],
-    stats: &[PointStats],
-    objective: &Objective,
-    order: &[usize],
-    figs: &[Figure],
-    top: usize,
-) -> String {
+pub fn report_md(info: &ReportInfo, d: &ReportData) -> String {
+    let c = d.criterion;
     let mut s = String::new();
     let _ = writeln!(s, "# ilcsweep sweep report\n");
     let _ = writeln!(s, "Command: `{}`\n", info.argv.join(" "));
     let _ = writeln!(
         s,
-        "- grid: {} points × {} arms per point × {} trials; seed {} (arm i of every point draws the same initial states, plant and noise)",
-        points.len(),
+        "- grid: {} points × {} arms per point × {} trials (numbered from 1); seed {} (arm i of every point draws the same initial states, plant and noise)",
+        d.points.len(),
         info.arms_per_point,
         info.trials,
         info.seed
@@ -56,7 +67,7 @@ pub fn report_md(
         info.wall_s, info.arm_steps_per_s
     );
     let _ = writeln!(s, "- axes:");
-    for a in axes {
+    for a in d.axes {
         let keys: Vec<String> = a.targets.iter().map(|t| t.display()).collect();
         let vals: Vec<String> = a.values.iter().map(|v| plot::fmt_num(*v)).collect();
         let _ = writeln!(
@@ -70,41 +81,57 @@ pub fn report_md(
             vals.join(", ")
         );
     }
+    let feasible = d.stats.iter().filter(|p| c.feasible(p)).count();
     let _ = writeln!(
         s,
-        "\n## Best points\n\nObjective `{}` ({}, minimised) at the last trial; ties broken by the p95 tail error, then the diverged fraction.\n",
-        objective.name(),
-        objective.unit()
+        "\n## Best points\n\nObjective `{}` ({}, minimised) {}, {} (column `{}`); ties {}.{}\n",
+        c.objective.name(),
+        c.objective.unit(),
+        c.trials_text(),
+        c.basis_text(),
+        c.column(),
+        TIES,
+        match c.max_diverged {
+            Some(f) => format!(" {feasible} of {} points are feasible (at most a share {f} of their arms diverged by the last trial).", d.points.len()),
+            None => String::new(),
+        }
     );
     let mut head = String::from("| rank | point |");
     let mut rule = String::from("|---:|---:|");
-    for a in axes {
+    for a in d.axes {
         let _ = write!(head, " {} |", a.name);
         rule.push_str("---:|");
     }
-    head.push_str(" objective | t* p50 (s) | t* p95 (s) | tail p95 (rad) | diverged | converged | itc p50 | ratio p50 | ρ eq. 16 | ρ U-model |");
-    rule.push_str("---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    head.push_str(" objective | n | diverged | never | t* p50 (s) | t* p95 (s) | tail p95 (rad) | converged | itc p50 | ratio p50 (from trial 3) | ρ eq. 16 | ρ U-model |");
+    rule.push_str("---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     let _ = writeln!(s, "{head}\n{rule}");
-    for (rank, &i) in order.iter().take(top).enumerate() {
-        let ps = &stats[i];
-        let last = ps.trials.last();
-        let st = |stat: &str, m: &str| last.and_then(|t| objective::metric_stat(t, stat, m));
-        let div = last.map(objective::diverged_fraction).map_or(0.0, |d| d.0);
+    for (rank, &i) in d.order.iter().take(d.top).enumerate() {
+        let ps = &d.stats[i];
+        let ts = ps.trials.get(c.shown_trial(ps.trials.len()));
+        let st =
+            |stat: &str, m: &str| ts.and_then(|t| objective::metric_stat(t, c.basis(), stat, m));
         let mut row = format!("| {} | {} |", rank + 1, i);
-        for v in &points[i].values {
+        for v in &d.points[i].values {
             let _ = write!(row, " {} |", plot::fmt_num(*v));
         }
+        let value = match study_figures::value_mark(c, ps) {
+            (v, Some(m)) if m != "∞" => format!("{m} ({})", f3(v)),
+            (v, _) => f3(v),
+        };
         let _ = write!(
             row,
-            " {} | {} | {} | {} | {:.1}% | {:.1}% | {} | {} | {} | {} |",
-            f3(objective.value(ps)),
+            " {} | {} | {} | {} | {} | {} | {} | {}/{} | {} | {} | {} | {} |",
+            value,
+            c.arms(ps),
+            ts.map_or("–".into(), |t| study_figures::pct(t.diverged_fraction())),
+            ts.map_or("–".into(), |t| study_figures::pct(t.never_fraction())),
             f3(st("p50", "t_track")),
             f3(st("p95", "t_track")),
             f3(st("p95", "tail")),
-            100.0 * div,
-            100.0 * ps.conv.converged as f64 / ps.conv.arms.max(1) as f64,
-            f3(ps.conv.itc_all.p50),
-            f3(ps.conv.ratio_gm.p50),
+            ps.conv.converged,
+            ps.conv.arms,
+            f3(ps.conv.itc.p50),
+            f3(ps.conv.ratio_gm_from3.p50),
             plot::fmt_num(ps.conv.rho_eq16),
             plot::fmt_num(ps.conv.rho_u_model),
         );
@@ -112,13 +139,20 @@ pub fn report_md(
     }
     let _ = writeln!(
         s,
-        "\n`converged`: share of arms whose tail error stays below ε = metrics.epsilon from some trial on; \
-         `itc p50`: median iterations to converge (trial index, never counted as K); \
-         `ratio p50`: median over arms of the geometric-mean per-trial contraction ratio of the tail error. \
-         Every point: points.csv; per trial: summary.csv; convergence: convergence.csv.\n"
+        "\n`n`: arms the objective is over; `diverged`, `never`: shares of all arms that diverged or never tracked (error above metrics.tol at T), \
+         at {}; t* and tail over the same arms as the objective (∞: a failed arm reaches the statistic). \
+         `converged`: arms whose tail error stays below ε = metrics.epsilon from some trial on, of all arms; \
+         `itc p50`: median iterations to converge (learning iterations before the first trial from which the tail error stays below ε; never = ∞); \
+         `ratio p50`: median over arms of the geometric mean of the per-trial contraction ratios e_j / e_(j−1) of the tail error from trial 3 on (the first drop left out; with it: convergence.csv `ratio_gm_*`). \
+         Every point: points.csv; per trial: summary.csv; convergence: convergence.csv.\n",
+        match c.over {
+            objective::Over::Single => "the objective's trial".to_string(),
+            _ => "the last trial".to_string(),
+        }
     );
+    stability_md(&mut s, d);
     let _ = writeln!(s, "## Plots\n");
-    for f in figs {
+    for f in d.figs {
         let _ = writeln!(s, "![{}]({})\n\n{}\n", f.file, f.file, f.caption);
     }
     let _ = writeln!(
@@ -127,4 +161,47 @@ pub fn report_md(
         info.config_toml
     );
     s
+}
+
+/// The section on how stable the ranking is across trials.
+// layout: report template
+fn stability_md(s: &mut String, d: &ReportData) {
+    let _ = writeln!(s, "## Stability of the ranking across trials\n");
+    let Some(st) = d.stability else {
+        let _ = writeln!(
+            s,
+            "The objective `{}` is not per trial: nothing to compare.\n",
+            d.criterion.objective.name()
+        );
+        return;
+    };
+    let best = d.order[0];
+    let _ = writeln!(
+        s,
+        "Each trial ranked alone (the same objective and constraint at that trial only), against the ranking above: \
+         the rank there of the best point above (#{best}), the point ranked first there, how many of the top {} above are in its top {}, \
+         and Kendall's τ between the two rankings of all {} points (1: the same order).\n",
+        st.top,
+        st.top,
+        d.points.len()
+    );
+    let _ = writeln!(
+        s,
+        "| trial | rank of #{best} | first there | top-{} overlap | Kendall τ |",
+        st.top
+    );
+    let _ = writeln!(s, "|---:|---:|---:|---:|---:|");
+    for t in &st.trials {
+        let _ = writeln!(
+            s,
+            "| {} | {} | #{} | {}/{} | {} |",
+            t.trial + 1,
+            t.best_rank,
+            t.leader,
+            t.overlap,
+            st.top.min(d.points.len()),
+            t.tau.map_or("–".into(), |x| format!("{x:.3}"))
+        );
+    }
+    let _ = writeln!(s);
 }

@@ -256,7 +256,7 @@ pub struct CaseResult {
 
 impl From<CaseRun> for CaseResult {
     fn from(r: CaseRun) -> CaseResult {
-        let stats = trial_stats(&r.records, r.plan.trials as usize);
+        let stats = trial_stats(&r.records, r.plan.trials as usize, r.plan.sim.tol);
         CaseResult {
             case: r.case,
             plan: r.plan,

@@ -13,8 +13,10 @@ pub fn tail_error(r: &ArmRecord, trial: usize) -> Option<f64> {
         .map(|m| m.tail[0].max(m.tail[1]))
 }
 
-/// The trial (0-based) from which the tail error stays below `eps` in every later trial;
-/// `None` ("never") when the last trial is not below it or the arm diverged.
+/// **Iterations to converge** of an arm, the one definition every output uses: the number of
+/// learning iterations before the first trial from which the tail error stays below `eps` in
+/// every later trial (0: trial 1 already is, and stays); `None` ("never") when the last trial
+/// is not below it or the arm diverged. Statistics count "never" as +∞ ([`itc_value`]).
 pub fn iterations_to_converge(r: &ArmRecord, eps: f64) -> Option<usize> {
     let k = r.outcomes.len();
     let mut first = None;
@@ -25,6 +27,11 @@ pub fn iterations_to_converge(r: &ArmRecord, eps: f64) -> Option<usize> {
         }
     }
     first
+}
+
+/// Iterations to converge as the statistics count them: "never" is +∞.
+pub fn itc_value(itc: Option<usize>) -> f64 {
+    itc.map_or(f64::INFINITY, |j| j as f64)
 }
 
 /// The per-trial contraction ratio of an arm's tail error, `e_j / e_{j−1}` (`None` where either
@@ -39,37 +46,53 @@ pub fn contraction_ratio(r: &ArmRecord, trial: usize) -> Option<f64> {
     }
 }
 
+/// The geometric mean of an arm's contraction ratios over the 0-based trials `from..k` (the
+/// ratios of trial j + 1 to trial j in 1-based numbers); `None` without a positive ratio.
+pub fn ratio_geomean(r: &ArmRecord, from: usize, k: usize) -> Option<f64> {
+    let logs: Vec<f64> = (from.max(1)..k)
+        .filter_map(|j| contraction_ratio(r, j))
+        .filter(|x| *x > 0.0)
+        .map(f64::ln)
+        .collect();
+    (!logs.is_empty()).then(|| (logs.iter().sum::<f64>() / logs.len() as f64).exp())
+}
+
 /// Convergence statistics of a point.
 #[derive(Clone, Debug)]
 pub struct Convergence {
     pub arms: usize,
+    /// Arms diverged by the last trial.
+    pub diverged: usize,
     /// Arms that converged (tail error below ε from some trial on).
     pub converged: usize,
-    /// Iterations to converge of the converged arms (trial index, 0-based).
+    /// Iterations to converge over every arm, "never" counted as +∞.
     pub itc: Summary,
-    /// The same over every arm with "never" counted as K (worse than any converged arm).
-    pub itc_all: Summary,
-    /// Per arm, the geometric mean of its contraction ratios over trials 1..K−1.
+    /// The same over the arms that did not diverge (`--max-diverged`).
+    pub itc_finished: Summary,
+    /// Per arm, the geometric mean of its contraction ratios from trial 2 on (r_2 … r_K).
     pub ratio_gm: Summary,
+    /// The same without the first ratio (r_3 … r_K): the first drop, from the feedback-only
+    /// first trial, does not dominate it.
+    pub ratio_gm_from3: Summary,
     /// ρ of eq. 16 as printed and with the U-model's B.
     pub rho_eq16: f64,
     pub rho_u_model: f64,
 }
 
-/// Everything computed for one point.
+/// Everything computed for one point (or one run).
 #[derive(Clone, Debug)]
 pub struct PointStats {
     pub trials: Vec<TrialStats>,
-    /// Per trial, the contraction ratios over arms (empty at trial 0).
+    /// Per trial, the contraction ratios over arms (empty at the first trial).
     pub ratio: Vec<Summary>,
     pub conv: Convergence,
 }
 
-/// The statistics of one point from its records.
+/// The statistics of one point (or one run) from its records.
 pub fn point_stats(plan: &Plan, records: &[ArmRecord]) -> PointStats {
     let k = plan.trials as usize;
     let eps = plan.config.metrics.epsilon;
-    let trials = trial::trial_stats(records, k);
+    let trials = trial::trial_stats(records, k, plan.sim.tol);
     let ratio = (0..k)
         .map(|j| {
             let v: Vec<f64> = records
@@ -79,35 +102,35 @@ pub fn point_stats(plan: &Plan, records: &[ArmRecord]) -> PointStats {
             Summary::of(&v)
         })
         .collect();
-    let itc_opt: Vec<Option<usize>> = records
+    let itc: Vec<Option<usize>> = records
         .iter()
         .map(|r| iterations_to_converge(r, eps))
         .collect();
-    let conv_v: Vec<f64> = itc_opt.iter().flatten().map(|&j| j as f64).collect();
-    let all_v: Vec<f64> = itc_opt
+    let ended = |r: &ArmRecord| r.outcomes.last().is_some_and(|o| o.metrics().is_some());
+    let all_v: Vec<f64> = itc.iter().map(|&o| itc_value(o)).collect();
+    let fin_v: Vec<f64> = records
         .iter()
-        .map(|o| o.map_or(k as f64, |j| j as f64))
+        .zip(&itc)
+        .filter(|(r, _)| ended(r))
+        .map(|(_, &o)| itc_value(o))
         .collect();
-    let gm: Vec<f64> = records
-        .iter()
-        .filter_map(|r| {
-            let logs: Vec<f64> = (1..k)
-                .filter_map(|j| contraction_ratio(r, j))
-                .filter(|x| *x > 0.0)
-                .map(f64::ln)
-                .collect();
-            (!logs.is_empty()).then(|| (logs.iter().sum::<f64>() / logs.len() as f64).exp())
-        })
-        .collect();
+    let gm = |from: usize| -> Vec<f64> {
+        records
+            .iter()
+            .filter_map(|r| ratio_geomean(r, from, k))
+            .collect()
+    };
     PointStats {
         trials,
         ratio,
         conv: Convergence {
             arms: records.len(),
-            converged: conv_v.len(),
-            itc: Summary::of(&conv_v),
-            itc_all: Summary::of(&all_v),
-            ratio_gm: Summary::of(&gm),
+            diverged: records.iter().filter(|r| !ended(r)).count(),
+            converged: itc.iter().flatten().count(),
+            itc: Summary::of(&all_v),
+            itc_finished: Summary::of(&fin_v),
+            ratio_gm: Summary::of(&gm(1)),
+            ratio_gm_from3: Summary::of(&gm(2)),
             rho_eq16: plan.rho.eq16,
             rho_u_model: plan.rho.u_model,
         },
@@ -155,5 +178,13 @@ mod tests {
             iterations_to_converge(&rec(&[Some(0.001), Some(0.002)]), 0.01),
             Some(0)
         );
+        assert_eq!(itc_value(None), f64::INFINITY);
+        // Ratios 0.005, 4, 0.2, 0.25: from trial 2 on, and without the first drop.
+        let gm = |xs: &[f64]| (xs.iter().map(|x| x.ln()).sum::<f64>() / xs.len() as f64).exp();
+        let all = ratio_geomean(&r, 1, 5).unwrap();
+        let from3 = ratio_geomean(&r, 2, 5).unwrap();
+        assert!((all - gm(&[0.005, 4.0, 0.2, 0.25])).abs() < 1e-12);
+        assert!((from3 - gm(&[4.0, 0.2, 0.25])).abs() < 1e-12);
+        assert!(from3 > all, "the first drop pulls the mean down");
     }
 }

@@ -1,11 +1,12 @@
 //! Statistics over arms: summaries with percentiles ([`summary`]), per-trial statistics
-//! ([`trial`]), convergence and contraction ([`convergence`]), the sweep's objectives and
-//! ranking ([`objective`]), and the paper's claims ([`claims`]).
+//! ([`trial`]), convergence and contraction ([`convergence`]), the sweep's objectives
+//! ([`objective`]) and ranking ([`ranking`]), and the paper's claims ([`claims`]).
 //!
 //! May use: `physics`, `setup`, `engine`, `study`. Writes no files.
 
 pub mod claims;
 pub mod convergence;
 pub mod objective;
+pub mod ranking;
 pub mod summary;
 pub mod trial;
