@@ -44,8 +44,9 @@ fn run_writes_trials_summary_and_manifest() {
         serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
     let trials = summary["trials"].as_array().unwrap();
     assert_eq!(trials.len(), 3);
-    for key in ["mean", "median", "p95", "max"] {
-        assert!(trials[1]["metrics"]["t_track"][key].is_number(), "{key}");
+    for key in ["mean", "p50", "p95", "p99", "max"] {
+        let v = &trials[1][format!("finished_sup1_{key}")];
+        assert!(v.is_number(), "{key}: {v}");
     }
     let man: serde_json::Value = serde_json::from_str(&read(&out.join("manifest.json"))).unwrap();
     assert_eq!(man["seed"], 1);
@@ -254,7 +255,7 @@ fn diverged_trials_are_flagged_never_numbers() {
     let csv = read(&out.join("trials.csv"));
     let last: Vec<&str> = csv
         .lines()
-        .filter(|l| l.split(',').nth(1) == Some("2"))
+        .filter(|l| l.split(',').nth(1) == Some("3"))
         .collect();
     assert_eq!(last.len(), 4);
     for row in last {
@@ -264,6 +265,185 @@ fn diverged_trials_are_flagged_never_numbers() {
     }
     let summary: serde_json::Value =
         serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
+    assert_eq!(summary["trials"][2]["trial"], 3);
     assert_eq!(summary["trials"][2]["diverged_fraction"], 1.0);
-    assert!(summary["trials"][2]["metrics"]["t_track"]["median"].is_null());
+    // Every arm diverged: over every arm t* is +∞; over the survivors there is none.
+    assert_eq!(summary["trials"][2]["t_track_p50"], "inf");
+    assert!(summary["trials"][2]["finished_t_track_p50"].is_null());
+    // The run's histogram shows them as a bar of their own.
+    let hist = svg_texts(&out.join("hist_t_track.svg"));
+    assert!(hist.iter().any(|t| t == "diverged"), "{hist:?}");
+    assert!(
+        hist.iter()
+            .any(|t| t == "run (4 arms: 0 tracked, 0 never, 4 diverged)"),
+        "{hist:?}"
+    );
+}
+
+/// The text of every `<text>` element of an SVG, trimmed.
+fn svg_texts(path: &Path) -> Vec<String> {
+    read(path)
+        .split("<text")
+        .skip(1)
+        .filter_map(|t| t.split_once('>'))
+        .map(|(_, rest)| {
+            rest.split("</text>")
+                .next()
+                .unwrap_or("")
+                .trim()
+                .to_string()
+        })
+        .collect()
+}
+
+fn csv_header(path: &Path) -> Vec<String> {
+    read(path)
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .map(String::from)
+        .collect()
+}
+
+/// A small run and a small sweep of the same configuration.
+fn run_and_sweep(dir: &Path) -> (std::process::Output, std::path::PathBuf, std::path::PathBuf) {
+    let fast = [
+        "--set",
+        "sim.t_end=0.5",
+        "--trials",
+        "3",
+        "--backend",
+        "cpu",
+        "-q",
+    ];
+    let run = dir.join("run");
+    let o = bin()
+        .args(["run", "--arms", "16"])
+        .args(fast)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let sweep = dir.join("sweep");
+    let s = bin()
+        .args(["sweep", "--grid", "gamma=100,200", "--arms-per-point", "16"])
+        .args(fast)
+        .arg("--out")
+        .arg(&sweep)
+        .output()
+        .unwrap();
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    (o, run, sweep)
+}
+
+#[test]
+fn run_and_sweep_summaries_have_the_same_columns() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, run, sweep) = run_and_sweep(dir.path());
+    let r = csv_header(&run.join("summary.csv"));
+    let s = csv_header(&sweep.join("summary.csv"));
+    assert_eq!(&s[..2], ["point", "gamma"]);
+    assert_eq!(
+        r,
+        s[2..],
+        "run's summary.csv = the sweep's without point and axes"
+    );
+    for c in [
+        "t_track_p99",
+        "diverged_lo95",
+        "diverged_hi95",
+        "never",
+        "finished_t_track_p95",
+    ] {
+        assert!(r.iter().any(|x| x == c), "{c}");
+    }
+    // summary.json has the same names, trial by trial, and convergence.csv's.
+    let j: serde_json::Value = serde_json::from_str(&read(&run.join("summary.json"))).unwrap();
+    for t in j["trials"].as_array().unwrap() {
+        let mut keys: Vec<String> = t.as_object().unwrap().keys().cloned().collect();
+        let mut want = r.clone();
+        keys.sort();
+        want.sort();
+        assert_eq!(keys, want);
+    }
+    let conv = csv_header(&sweep.join("convergence.csv"));
+    let mut keys: Vec<String> = j["convergence"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .cloned()
+        .collect();
+    let mut want = conv[2..].to_vec();
+    keys.sort();
+    want.sort();
+    assert_eq!(keys, want);
+    // The same arms and configuration (the preset's Γ = 200) give the same numbers in both.
+    let run_rows: Vec<String> = read(&run.join("summary.csv"))
+        .lines()
+        .skip(1)
+        .map(String::from)
+        .collect();
+    let sweep_rows: Vec<String> = read(&sweep.join("summary.csv"))
+        .lines()
+        .filter(|l| l.starts_with("1,200,"))
+        .map(|l| l["1,200,".len()..].to_string())
+        .collect();
+    assert_eq!(run_rows, sweep_rows);
+}
+
+#[test]
+fn trials_are_numbered_from_one_and_run_draws_its_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let (o, run, sweep) = run_and_sweep(dir.path());
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let rows: Vec<&str> = stdout.lines().skip(1).take(3).collect();
+    for (k, row) in rows.iter().enumerate() {
+        assert_eq!(
+            row.split_whitespace().next(),
+            Some((k + 1).to_string().as_str()),
+            "{stdout}"
+        );
+    }
+    for (file, col) in [
+        (run.join("trials.csv"), 1),
+        (run.join("summary.csv"), 0),
+        (sweep.join("trials.csv"), 2),
+        (sweep.join("summary.csv"), 2),
+    ] {
+        let mut trials: Vec<u32> = read(&file)
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(col).unwrap().parse().unwrap())
+            .collect();
+        trials.sort();
+        trials.dedup();
+        assert_eq!(trials, [1, 2, 3], "{}", file.display());
+    }
+    // run's plots: written, named on stdout and in the manifest.
+    let last = stdout.lines().last().unwrap();
+    let man: serde_json::Value = serde_json::from_str(&read(&run.join("manifest.json"))).unwrap();
+    for f in ["convergence.svg", "hist_t_track.svg"] {
+        assert!(run.join(f).is_file(), "{f}");
+        assert!(last.contains(f), "{last}");
+        assert!(
+            man["files"].as_array().unwrap().iter().any(|x| x == f),
+            "{f}"
+        );
+    }
+    let conv = svg_texts(&run.join("convergence.svg"));
+    assert!(
+        conv.iter().any(|t| t == "trial j (1 = the first)"),
+        "{conv:?}"
+    );
+    let hist = svg_texts(&run.join("hist_t_track.svg"));
+    assert!(
+        hist.iter().any(|t| t == "Tracking time in trial 3"),
+        "{hist:?}"
+    );
+    assert!(hist.iter().any(|t| t == "never tracked"), "{hist:?}");
+    let best: serde_json::Value = serde_json::from_str(&read(&sweep.join("best.json"))).unwrap();
+    assert_eq!(best["best"]["trial"], 3);
+    assert_eq!(best["stability"]["trials"][0]["trial"], 1);
 }

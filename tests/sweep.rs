@@ -50,19 +50,48 @@ fn num(row: &BTreeMap<String, String>, k: &str) -> Option<f64> {
 }
 
 /// Percentile by linear interpolation between order statistics, written independently of
-/// `stats::percentile_sorted`.
+/// `stats::percentile_sorted`; a rank that reaches +∞ (a failed arm) gives +∞.
 fn pct(sorted: &[f64], p: f64) -> f64 {
     let h = (sorted.len() - 1) as f64 * p / 100.0;
     let i = h as usize;
-    if i + 1 >= sorted.len() {
-        sorted[sorted.len() - 1]
+    let f = h - i as f64;
+    if i + 1 >= sorted.len() || f == 0.0 {
+        sorted[i.min(sorted.len() - 1)]
+    } else if sorted[i + 1].is_infinite() {
+        f64::INFINITY
     } else {
-        sorted[i] * (1.0 - (h - i as f64)) + sorted[i + 1] * (h - i as f64)
+        sorted[i] * (1.0 - f) + sorted[i + 1] * f
     }
 }
 
 fn close(a: f64, b: f64) -> bool {
-    (a - b).abs() <= 1e-9 * (1.0 + a.abs().max(b.abs()))
+    a == b || (a - b).abs() <= 1e-9 * (1.0 + a.abs().max(b.abs()))
+}
+
+/// The value of metric `m` in a trials.csv row as the summaries count it: +∞ for a diverged
+/// arm (`None` with `drop_diverged`), and for t* of an arm that never tracked (error above
+/// `tol` at T).
+fn counted(r: &BTreeMap<String, String>, m: &str, tol: f64, drop_diverged: bool) -> Option<f64> {
+    if r["diverged"] == "1" {
+        return (!drop_diverged).then_some(f64::INFINITY);
+    }
+    let never = num(r, "end1").unwrap().max(num(r, "end2").unwrap()) > tol;
+    if m == "t_track" && never {
+        return Some(f64::INFINITY);
+    }
+    num(r, m)
+}
+
+/// A JSON number, or +∞ for the string "inf".
+fn jnum(v: &serde_json::Value) -> f64 {
+    match v.as_str() {
+        Some("inf") => f64::INFINITY,
+        _ => v.as_f64().unwrap_or_else(|| panic!("{v} is not a number")),
+    }
+}
+
+fn read_json(p: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
 }
 
 const METRICS: [&str; 9] = [
@@ -108,28 +137,46 @@ fn summary_agrees_with_trials_csv() {
         let j = r["trial"].parse().unwrap();
         groups.entry((p, j)).or_default().push(r);
     }
+    // Trials are numbered from 1 in both files.
+    assert_eq!(groups.keys().map(|k| k.1).min(), Some(1));
+    assert_eq!(groups.keys().map(|k| k.1).max(), Some(3));
     for s in &summary {
         let key = (s["point"].parse().unwrap(), s["trial"].parse().unwrap());
         let rows = &groups[&key];
         let div = rows.iter().filter(|r| r["diverged"] == "1").count();
+        let never = rows
+            .iter()
+            .filter(|r| r["diverged"] == "0")
+            .filter(|r| num(r, "end1").unwrap().max(num(r, "end2").unwrap()) > 0.01)
+            .count();
         assert_eq!(num(s, "arms"), Some(rows.len() as f64));
         assert_eq!(num(s, "diverged"), Some(div as f64));
         assert_eq!(num(s, "count"), Some((rows.len() - div) as f64));
+        assert_eq!(num(s, "never"), Some(never as f64));
+        assert_eq!(num(s, "tracked"), Some((rows.len() - div - never) as f64));
         let (lo, hi) = (
             num(s, "diverged_lo95").unwrap(),
             num(s, "diverged_hi95").unwrap(),
         );
         assert!(lo <= div as f64 / rows.len() as f64 && hi >= div as f64 / rows.len() as f64);
-        for m in METRICS {
-            let mut v: Vec<f64> = rows.iter().filter_map(|r| num(r, m)).collect();
+        for (prefix, m) in ["", "finished_"]
+            .iter()
+            .flat_map(|p| METRICS.iter().map(move |m| (*p, *m)))
+        {
+            let mut v: Vec<f64> = rows
+                .iter()
+                .filter_map(|r| counted(r, m, 0.01, !prefix.is_empty()))
+                .collect();
             v.sort_by(f64::total_cmp);
             if v.is_empty() {
-                assert_eq!(num(s, &format!("{m}_p50")), None);
+                assert_eq!(num(s, &format!("{prefix}{m}_p50")), None);
                 continue;
             }
             let n = v.len() as f64;
             let mean = v.iter().sum::<f64>() / n;
-            let std = if v.len() > 1 {
+            let std = if v.iter().any(|x| x.is_infinite()) {
+                f64::NAN
+            } else if v.len() > 1 {
                 (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
             } else {
                 0.0
@@ -144,10 +191,19 @@ fn summary_agrees_with_trials_csv() {
                 ("max", v[v.len() - 1]),
             ];
             for (stat, w) in want {
-                let got = num(s, &format!("{m}_{stat}")).unwrap();
+                let col = format!("{prefix}{m}_{stat}");
+                if w.is_nan() {
+                    assert_eq!(
+                        num(s, &col),
+                        None,
+                        "{col}: undefined with an infinite value"
+                    );
+                    continue;
+                }
+                let got = num(s, &col).unwrap();
                 assert!(
                     close(got, w),
-                    "point {:?} {m}_{stat}: summary {got} vs recomputed {w}",
+                    "point {:?} {col}: summary {got} vs recomputed {w}",
                     key
                 );
             }
@@ -167,7 +223,7 @@ fn summary_agrees_with_trials_csv() {
 
     // best.json: the smallest p95 tracking time at the last trial, ties by the p95 tail error.
     let last: Vec<&BTreeMap<String, String>> =
-        summary.iter().filter(|s| s["trial"] == "2").collect();
+        summary.iter().filter(|s| s["trial"] == "3").collect();
     let key = |s: &BTreeMap<String, String>| {
         let t = num(s, "t_track_p95").unwrap_or(f64::INFINITY);
         let e = num(s, "tail1_p95")
@@ -179,21 +235,28 @@ fn summary_agrees_with_trials_csv() {
         .iter()
         .min_by(|a, b| key(a).partial_cmp(&key(b)).unwrap())
         .unwrap();
-    let best: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("best.json")).unwrap()).unwrap();
+    let best = read_json(&out.join("best.json"));
     assert_eq!(best["objective"], "p95-t-track");
+    assert_eq!(best["objective_column"], "t_track_p95");
     assert_eq!(
         best["best"]["point"].as_u64().unwrap().to_string(),
         best_row["point"]
     );
+    assert_eq!(
+        jnum(&best["best"]["objective_value"]),
+        num(best_row, "t_track_p95").unwrap_or(f64::INFINITY)
+    );
 
-    // convergence.csv: arms whose tail error stays below ε = 0.01 from some trial on.
+    // convergence.csv: arms whose tail error stays below ε = 0.01 from some trial on, and
+    // iterations to converge with "never" as +∞, the same in convergence.csv and best.json.
     let conv = read_csv(&out.join("convergence.csv"));
     for c in &conv {
         let p = &c["point"];
         let mut converged = 0;
+        let mut itc: Vec<f64> = Vec::new();
+        let mut late_ratio: Vec<f64> = Vec::new();
         for arm in 0..10 {
-            let e: Vec<Option<f64>> = (0..3)
+            let e: Vec<Option<f64>> = (1..=3)
                 .map(|j| {
                     let r = trials
                         .iter()
@@ -209,14 +272,47 @@ fn summary_agrees_with_trials_csv() {
             if e[2].is_some_and(|x| x < 0.01) {
                 converged += 1;
             }
+            let below = |j: usize| e[j].is_some_and(|x| x < 0.01);
+            let first = (0..3).rev().take_while(|&j| below(j)).last();
+            itc.push(first.map_or(f64::INFINITY, |j| j as f64));
+            // The ratio of trial 3 to trial 2: with K = 3, the only one after the first drop.
+            if let (Some(a), Some(b)) = (e[1], e[2]) {
+                if a > 0.0 && b > 0.0 {
+                    late_ratio.push(b / a);
+                }
+            }
         }
         assert_eq!(num(c, "converged"), Some(converged as f64), "point {p}");
+        assert_eq!(num(c, "never_converged"), Some((10 - converged) as f64));
+        itc.sort_by(f64::total_cmp);
+        let itc_p50 = num(c, "itc_p50").unwrap();
+        assert_eq!(itc_p50, pct(&itc, 50.0), "point {p} itc_p50");
+        late_ratio.sort_by(f64::total_cmp);
+        if !late_ratio.is_empty() {
+            assert!(close(
+                num(c, "ratio_gm_from3_p50").unwrap(),
+                pct(&late_ratio, 50.0)
+            ));
+        }
+        if let Some(e) = best["ranking"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|e| e["point"].as_u64().unwrap().to_string() == *p)
+        {
+            assert_eq!(
+                jnum(&e["itc_p50"]),
+                itc_p50,
+                "best.json itc_p50 of point {p}"
+            );
+            assert_eq!(e["converged"].as_u64(), Some(converged));
+        }
         assert!(num(c, "rho_eq16").unwrap() > 0.0);
     }
 
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("![convergence.svg](convergence.svg)"));
-    assert!(report.contains("| rank | point | gamma | a |"));
+    assert!(report.contains("| rank | point | gamma | a | objective | n | diverged | never |"));
     let svg = std::fs::read_to_string(out.join("heatmap.svg")).unwrap();
     assert!(svg.contains("<text") && svg.contains("gamma"));
 }
@@ -382,6 +478,13 @@ fn gpu_and_cpu_sweeps_agree() {
     }
     let (c, cout) = run("cpu");
     assert!(c.status.success());
+    // The GPU sweep's verify sample has a verdict with its tolerances, as run's has.
+    let man = read_json(&gout.join("manifest.json"));
+    let v = &man["verify"];
+    assert_eq!(v["arms"], 8, "{v}");
+    assert_eq!(v["within_tolerance"], true, "{v}");
+    assert!(v["tolerance"]["t_track_s"].as_f64().unwrap() > 0.0, "{v}");
+    assert_eq!(v["checked"].as_array().unwrap().len(), 8);
     let gs = read_csv(&gout.join("summary.csv"));
     let cs = read_csv(&cout.join("summary.csv"));
     assert_eq!(gs.len(), cs.len());
@@ -398,7 +501,7 @@ fn gpu_and_cpu_sweeps_agree() {
             let col = format!("{m}_p50");
             if let (Some(a), Some(b)) = (num(g, &col), num(c, &col)) {
                 assert!(
-                    ilcsweep::engine::compare::within(i, a, b, dt),
+                    a == b || ilcsweep::engine::compare::within(i, a, b, dt),
                     "{col}: gpu {a} cpu {b}, point {} trial {}",
                     c["point"],
                     c["trial"]
@@ -406,4 +509,301 @@ fn gpu_and_cpu_sweeps_agree() {
             }
         }
     }
+}
+
+/// A grid where Γ = 2500 diverges on 31 of 32 arms from the first trial (its one survivor
+/// tracks sooner than the Γ = 100 points' arms), and Γ = 100 and 1000 diverge on none.
+const DIV: [&str; 16] = [
+    "--grid",
+    "gamma=100,1000,2500",
+    "--grid",
+    "a=1,2",
+    "--set",
+    "sim.substeps=4",
+    "--set",
+    "plant.mismatch=0.3",
+    "--set",
+    "sim.t_end=1",
+    "--set",
+    "metrics.tol=0.1",
+    "--trials",
+    "3",
+    "--arms-per-point",
+    "32",
+];
+
+/// Runs the DIV sweep with `extra` flags: (stdout, out dir, best.json).
+fn div_sweep(
+    dir: &Path,
+    name: &str,
+    extra: &[&str],
+) -> (String, std::path::PathBuf, serde_json::Value) {
+    let out = dir.join(name);
+    let o = bin()
+        .arg("sweep")
+        .args(DIV)
+        .args(extra)
+        .args(["--backend", "cpu", "--quiet", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let best = read_json(&out.join("best.json"));
+    (String::from_utf8_lossy(&o.stdout).to_string(), out, best)
+}
+
+/// The ranking of best.json: (point, diverged share, feasible, objective value).
+fn ranking(best: &serde_json::Value) -> Vec<(u64, f64, bool, f64)> {
+    best["ranking"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| {
+            (
+                e["point"].as_u64().unwrap(),
+                e["diverged_fraction"].as_f64().unwrap(),
+                e["feasible"].as_bool().unwrap(),
+                jnum(&e["objective_value"]),
+            )
+        })
+        .collect()
+}
+
+/// The text of every `<text>` element of an SVG, trimmed.
+fn svg_texts(path: &Path) -> Vec<String> {
+    let svg = std::fs::read_to_string(path).unwrap();
+    svg.split("<text")
+        .skip(1)
+        .filter_map(|t| t.split_once('>'))
+        .map(|(_, rest)| {
+            rest.split("</text>")
+                .next()
+                .unwrap_or("")
+                .trim()
+                .to_string()
+        })
+        .collect()
+}
+
+#[test]
+fn a_mostly_diverged_point_ranks_behind_every_point_that_tracks() {
+    let dir = tempfile::tempdir().unwrap();
+    // At trial 1 the Γ = 2500 points' one surviving arm tracks at 0.062 s, sooner than any arm
+    // of the Γ = 100 points: over survivors (what --max-diverged 1 counts) they rank ahead.
+    let (_, _, best) = div_sweep(
+        dir.path(),
+        "survivors",
+        &["--objective-trial", "1", "--max-diverged", "1"],
+    );
+    let r = ranking(&best);
+    let pos = |p: u64| r.iter().position(|x| x.0 == p).unwrap();
+    assert!(
+        pos(4) < pos(0),
+        "over survivors the diverged point looks good: {r:?}"
+    );
+
+    // By default a diverged arm counts as t* = +∞: the point's p95 is +∞ and it ranks behind
+    // every point with no arm diverged, at trial 1 and at the last trial alike.
+    for (name, extra) in [("t1", vec!["--objective-trial", "1"]), ("last", vec![])] {
+        let (stdout, out, best) = div_sweep(dir.path(), name, &extra);
+        let r = ranking(&best);
+        assert_eq!(r.len(), 6);
+        let last_clean = r.iter().rposition(|x| x.1 == 0.0).unwrap();
+        let first_diverged = r.iter().position(|x| x.1 > 0.9).unwrap();
+        assert!(last_clean < first_diverged, "{name}: {r:?}");
+        for x in r.iter().filter(|x| x.1 > 0.9) {
+            assert_eq!(x.3, f64::INFINITY, "{name}: {x:?}");
+            assert!(x.2, "feasible without a constraint");
+        }
+        let e = &best["ranking"][5];
+        assert_eq!(e["arms"], 32);
+        assert_eq!(e["objective_arms"], 32);
+        assert_eq!(e["diverged"], 31);
+        assert!(e["never_fraction"].is_number());
+        // report.md, the printed top 5 and the heatmap show it as ∞ with its shares.
+        let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+        let row = report
+            .lines()
+            .find(|l| l.starts_with("| 6 |"))
+            .unwrap_or_else(|| panic!("no 6th row in {report}"));
+        assert!(row.contains("| ∞ | 32 | 96.9% |"), "{row}");
+        assert!(stdout.lines().nth(5).unwrap().contains("inf"), "{stdout}");
+        assert!(stdout.contains("96.9%"), "{stdout}");
+        let heat = svg_texts(&out.join("heatmap.svg"));
+        assert!(heat.iter().any(|t| t == "∞"), "{heat:?}");
+        assert!(
+            heat.iter()
+                .any(|t| t == "div 96.9% · never 0%" || t.starts_with("div 96.9%")),
+            "{heat:?}"
+        );
+        let prof = svg_texts(&out.join("profile.svg"));
+        assert!(prof.iter().any(|t| t == "∞"), "{prof:?}");
+    }
+}
+
+#[test]
+fn max_diverged_marks_points_infeasible() {
+    let dir = tempfile::tempdir().unwrap();
+    let (stdout, out, best) = div_sweep(
+        dir.path(),
+        "c",
+        &["--objective-trial", "1", "--max-diverged", "0.5"],
+    );
+    let r = ranking(&best);
+    assert_eq!(best["max_diverged"], 0.5);
+    assert_eq!(best["objective_column"], "finished_t_track_p95");
+    assert_eq!(best["feasible_points"], 4);
+    // The infeasible points come last, with the objective over their one surviving arm.
+    for (k, x) in r.iter().enumerate() {
+        assert_eq!(x.2, k < 4, "{r:?}");
+    }
+    let summary = read_csv(&out.join("summary.csv"));
+    for x in r.iter().filter(|x| !x.2) {
+        assert_eq!(x.1, 31.0 / 32.0);
+        let row = summary
+            .iter()
+            .find(|s| s["point"] == x.0.to_string() && s["trial"] == "1")
+            .unwrap();
+        assert_eq!(Some(x.3), num(row, "finished_t_track_p95"));
+        assert!(x.3.is_finite());
+    }
+    assert_eq!(best["ranking"][5]["objective_arms"], 1);
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("4 of 6 points are feasible"), "{report}");
+    let row = report.lines().find(|l| l.starts_with("| 6 |")).unwrap();
+    assert!(row.contains("infeasible ("), "{row}");
+    assert!(
+        stdout.lines().nth(5).unwrap().contains("infeasible"),
+        "{stdout}"
+    );
+    let heat = svg_texts(&out.join("heatmap.svg"));
+    assert!(heat.iter().any(|t| t == "infeasible"), "{heat:?}");
+    let prof = svg_texts(&out.join("profile.svg"));
+    assert!(prof.iter().any(|t| t == "infeasible"), "{prof:?}");
+}
+
+#[test]
+fn objective_trial_and_over_choose_the_trials_ranked() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, out, last) = div_sweep(dir.path(), "last", &[]);
+    let (_, _, first) = div_sweep(dir.path(), "first", &["--objective-trial", "1"]);
+    let summary = read_csv(&out.join("summary.csv"));
+    let col = |p: u64, j: u32| {
+        let row = summary
+            .iter()
+            .find(|s| s["point"] == p.to_string() && s["trial"] == j.to_string())
+            .unwrap();
+        num(row, "t_track_p95").unwrap()
+    };
+    assert_eq!(last["objective_trial"], "last");
+    assert_eq!(first["objective_trial"], 1);
+    for (best, j) in [(&last, 3), (&first, 1)] {
+        for x in ranking(best) {
+            assert_eq!(x.3, col(x.0, j), "point {} trial {j}", x.0);
+        }
+    }
+    // Trial 1 and trial 3 rank the points differently (a = 2 learns faster after trial 1).
+    let order = |b: &serde_json::Value| ranking(b).iter().map(|x| x.0).collect::<Vec<_>>();
+    assert_ne!(order(&last), order(&first));
+    assert_eq!(order(&last)[0], 3);
+    assert_eq!(order(&first)[0], 2);
+    // worst / mean over trials 2 and 3.
+    for (over, f) in [
+        ("worst", (|a: f64, b: f64| a.max(b)) as fn(f64, f64) -> f64),
+        ("mean", |a: f64, b: f64| (a + b) / 2.0),
+    ] {
+        let (_, _, b) = div_sweep(
+            dir.path(),
+            over,
+            &["--objective-over", over, "--objective-trial", "2"],
+        );
+        assert_eq!(b["objective_over"], over);
+        for x in ranking(&b) {
+            let want = f(col(x.0, 2), col(x.0, 3));
+            assert!(close(x.3, want), "{over} point {}: {} vs {want}", x.0, x.3);
+        }
+    }
+}
+
+#[test]
+fn report_says_how_stable_the_ranking_is_across_trials() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, out, best) = div_sweep(dir.path(), "s", &[]);
+    let st = best["stability"]["trials"].as_array().unwrap();
+    assert_eq!(st.len(), 3);
+    let first = &best["best"]["point"];
+    for (k, t) in st.iter().enumerate() {
+        assert_eq!(t["trial"], k as u64 + 1);
+    }
+    // At the objective's own trial the ranking is the chosen one.
+    assert_eq!(st[2]["best_rank"], 1);
+    assert_eq!(&st[2]["leader"], first);
+    assert_eq!(st[2]["kendall_tau"], 1.0);
+    assert_eq!(st[2]["top_overlap"], 5);
+    // At trial 1 another point leads (see objective_trial_and_over_choose_the_trials_ranked).
+    assert_ne!(&st[0]["leader"], first);
+    assert!(st[0]["kendall_tau"].as_f64().unwrap() < 1.0);
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("## Stability of the ranking across trials"));
+    assert!(
+        report.contains(&format!("| trial | rank of #{first} | first there |")),
+        "{report}"
+    );
+    assert!(report.contains("| 3 | 1 |"), "{report}");
+}
+
+#[test]
+fn histogram_has_bars_for_arms_that_never_tracked_or_diverged() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, out, _) = div_sweep(dir.path(), "h", &[]);
+    let t = svg_texts(&out.join("hist_t_track.svg"));
+    assert!(t.iter().any(|s| s == "never tracked"), "{t:?}");
+    assert!(t.iter().any(|s| s == "diverged"), "{t:?}");
+    assert!(t.iter().any(|s| s == "share of all arms (%)"), "{t:?}");
+    // The worst point's legend counts its arms as summary.csv does at the last trial.
+    let summary = read_csv(&out.join("summary.csv"));
+    let row = summary
+        .iter()
+        .find(|s| s["point"] == "5" && s["trial"] == "3")
+        .unwrap();
+    let want = format!(
+        "(32 arms: {} tracked, {} never, {} diverged)",
+        row["tracked"], row["never"], row["diverged"]
+    );
+    assert!(
+        t.iter()
+            .any(|s| s.starts_with("worst: #5") && s.ends_with(&want)),
+        "{want} in {t:?}"
+    );
+}
+
+#[test]
+fn bad_objective_flags_are_one_line_errors() {
+    refuse(
+        &["--grid", "a=1,2", "--objective-trial", "0"],
+        "--objective-trial 0: trials are numbered 1 to 3",
+    );
+    refuse(
+        &["--grid", "a=1,2", "--objective-trial", "4"],
+        "--objective-trial 4",
+    );
+    refuse(
+        &["--grid", "a=1,2", "--objective-over", "best"],
+        "--objective-over best",
+    );
+    refuse(
+        &["--grid", "a=1,2", "--max-diverged", "1.5"],
+        "--max-diverged 1.5",
+    );
+    refuse(
+        &[
+            "--grid",
+            "a=1,2",
+            "--objective",
+            "itc-p50",
+            "--objective-trial",
+            "2",
+        ],
+        "--objective itc-p50",
+    );
 }
