@@ -258,7 +258,8 @@ fn value_of(src: &Source, point: usize, axis: &str) -> Option<f64> {
 }
 
 /// A heatmap of `values` (point, value) over axes `x`, `y`: each cell the lowest value over the
-/// points in it (the other axes, unless fixed by the slice); +∞ and undefined cells are grey.
+/// points in it (the other axes, unless fixed by the slice); a cell that is +∞ everywhere is
+/// marked "∞", an undefined one grey.
 pub fn heatmap_of(
     src: &Source,
     values: &[(usize, f64)],
@@ -269,6 +270,7 @@ pub fn heatmap_of(
     let xs = axis_values(src, x);
     let ys = axis_values(src, y);
     let mut z = vec![vec![None::<f64>; xs.len()]; ys.len()];
+    let mut inf = vec![vec![false; xs.len()]; ys.len()];
     for &(p, v) in values {
         let (Some(vx), Some(vy)) = (value_of(src, p, x), value_of(src, p, y)) else {
             continue;
@@ -279,9 +281,22 @@ pub fn heatmap_of(
             if v.is_finite() {
                 let c = &mut z[iy][ix];
                 *c = Some(c.map_or(v, |o: f64| o.min(v)));
+            } else if v == f64::INFINITY {
+                inf[iy][ix] = true;
             }
         }
     }
+    // A cell whose every value is +∞ (failed arms reach the statistic) is marked, not coloured.
+    let marks = z
+        .iter()
+        .zip(&inf)
+        .map(|(zr, ir)| {
+            zr.iter()
+                .zip(ir)
+                .map(|(c, i)| (c.is_none() && *i).then(|| "∞".to_string()))
+                .collect()
+        })
+        .collect();
     Heatmap {
         title: title.clone(),
         note,
@@ -291,6 +306,8 @@ pub fn heatmap_of(
         x_values: xs,
         y_values: ys,
         z,
+        marks,
+        notes: Vec::new(),
     }
 }
 

@@ -230,11 +230,16 @@ fn check_points_csv(dir: &Path, axes: &[Axis], p: u64, values: &[f64]) -> anyhow
         if rec.get(pc) != Some(p.to_string().as_str()) {
             continue;
         }
-        let got: Vec<Option<f64>> = cols
+        // As points.csv writes them: a categorical axis's word, a number's shortest form.
+        let differs = cols
             .iter()
-            .map(|&c| rec.get(c).and_then(|s| s.parse().ok()))
-            .collect();
-        if got.iter().zip(values).any(|(g, v)| *g != Some(*v)) {
+            .zip(axes.iter().zip(values))
+            .any(|(&c, (a, v))| match rec.get(c) {
+                Some(s) if a.is_categorical() => s != a.value_text(*v),
+                Some(s) => s.parse::<f64>().ok() != Some(*v),
+                None => true,
+            });
+        if differs {
             crate::usage!(
                 "{from}: points.csv has other values for point {p} than manifest.json's axes ({})",
                 point_label(axes, values)
