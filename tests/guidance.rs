@@ -226,3 +226,44 @@ fn bad_input_exits_2_and_a_runtime_failure_exits_1() {
         Some(1)
     );
 }
+
+#[test]
+fn the_report_says_when_the_best_point_is_on_the_edge_and_shows_words() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s");
+    bin()
+        .args([
+            "sweep",
+            "--grid",
+            "law.rectify=shrinking,fixed",
+            "--grid",
+            "gamma=100,200,400",
+        ])
+        .args([
+            "--arms-per-point",
+            "6",
+            "--trials",
+            "3",
+            "--set",
+            "sim.t_end=1",
+        ])
+        .args(["--backend", "cpu", "-q", "--out"])
+        .arg(&out)
+        .assert()
+        .success();
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let best: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("best.json")).unwrap()).unwrap();
+    let gamma = best["best"]["params"]["gamma"].as_f64().unwrap();
+    assert_eq!(
+        report.contains("lies on the edge of the grid"),
+        gamma != 200.0,
+        "best gamma {gamma}: {report}"
+    );
+    assert!(best["best"]["params"]["law.rectify"].is_string());
+    let points = std::fs::read_to_string(out.join("points.csv")).unwrap();
+    assert!(
+        points.contains(",shrinking,") && points.contains(",fixed,"),
+        "{points}"
+    );
+}

@@ -7,7 +7,7 @@ use crate::output::{plot, study_figures};
 use crate::stats::convergence::PointStats;
 use crate::stats::objective::{self, Criterion};
 use crate::stats::ranking::{Stability, TIES};
-use crate::study::grid::Axis;
+use crate::study::grid::{self, Axis};
 use crate::study::sweep::Point;
 
 /// What report.md says about the run.
@@ -68,7 +68,7 @@ pub fn report_md(info: &ReportInfo, d: &ReportData) -> String {
     let _ = writeln!(s, "- axes:");
     for a in d.axes {
         let keys: Vec<String> = a.targets.iter().map(|t| t.display()).collect();
-        let vals: Vec<String> = a.values.iter().map(|v| plot::fmt_num(*v)).collect();
+        let vals: Vec<String> = a.values.iter().map(|v| axis_text(a, *v)).collect();
         let _ = writeln!(
             s,
             "  - `{}` → {}: {}",
@@ -110,8 +110,8 @@ pub fn report_md(info: &ReportInfo, d: &ReportData) -> String {
         let st =
             |stat: &str, m: &str| ts.and_then(|t| objective::metric_stat(t, c.basis(), stat, m));
         let mut row = format!("| {} | {} |", rank + 1, i);
-        for v in &d.points[i].values {
-            let _ = write!(row, " {} |", plot::fmt_num(*v));
+        for (a, v) in d.axes.iter().zip(&d.points[i].values) {
+            let _ = write!(row, " {} |", axis_text(a, *v));
         }
         let value = match study_figures::value_mark(c, ps) {
             (v, Some(m)) if m != "∞" => format!("{m} ({})", f3(v)),
@@ -135,6 +135,16 @@ pub fn report_md(info: &ReportInfo, d: &ReportData) -> String {
             plot::fmt_num(ps.conv.rho_u_model),
         );
         let _ = writeln!(s, "{row}");
+    }
+    if let Some(&best) = d.order.first() {
+        let notes = grid::edge_notes(d.axes, &d.points[best].values);
+        if !notes.is_empty() {
+            let _ = writeln!(
+                s,
+                "\nThe best point (#{best}) lies on the edge of the grid: {}. The optimum may lie outside it.",
+                notes.join("; ")
+            );
+        }
     }
     let _ = writeln!(
         s,
@@ -203,4 +213,13 @@ fn stability_md(s: &mut String, d: &ReportData) {
         );
     }
     let _ = writeln!(s);
+}
+
+/// An axis value in the report: a categorical axis's word, else the number, short.
+fn axis_text(a: &crate::study::grid::Axis, v: f64) -> String {
+    if a.is_categorical() {
+        a.value_text(v)
+    } else {
+        plot::fmt_num(v)
+    }
 }
