@@ -27,9 +27,12 @@ fn devices_lists_adapters() {
     let out = bin().arg("devices").output().unwrap();
     assert!(out.status.success());
     let s = String::from_utf8_lossy(&out.stdout);
-    assert!(s.contains("name | backend"), "{s}");
     if have_gpu() {
+        assert!(s.contains("name | backend"), "{s}");
         assert!(s.contains("the GPU engine would use"), "{s}");
+    } else {
+        // No adapter at all (no Vulkan driver): one line saying so and what to install.
+        assert!(s.contains("no GPU adapters found"), "{s}");
     }
 }
 
