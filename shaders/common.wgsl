@@ -17,6 +17,9 @@ const CONTROLLER_DIRECT: u32 = 1u;
 // Keep in sync with LawKind::code() in src/physics/law.rs.
 const LAW_CURRENT: u32 = 0u;
 const LAW_PREVIOUS: u32 = 1u;
+// Keep in sync with Pulse::code() in src/physics/law.rs.
+const PULSE_SAMPLED: u32 = 0u;
+const PULSE_AVERAGED: u32 = 1u;
 // Keep in sync with STATUS_* in src/engine/gpu/types.rs.
 const STATUS_RUNNING: u32 = 0u;
 const STATUS_DONE: u32 = 1u;
@@ -86,7 +89,7 @@ struct ArmState {
 }
 
 // SimParams of src/physics/rollout.rs in f32; GpuSim on the host.
-// (The controller, the law, keep_rectify and the substeps are pipeline constants: see
+// (The controller, the law, keep_rectify, the pulse and the substeps are pipeline constants: see
 // rollout.wgsl.)
 struct Sim {
     dt: f32,
@@ -288,11 +291,37 @@ fn control_torque(kind: u32, nom: ArmParams, tr: Trig, qd: vec2<f32>, v: vec2<f3
 
 // ---- src/physics/law.rs ----
 
+// Eq. 14's pulse sampled at t = t_n. Twin of rectify_phi (keep in sync).
 fn rectify_phi(t: f32, window: f32) -> f32 {
     if (window > 0.0 && t < window) {
         return 2.0 / window * (1.0 - t / window);
     }
     return 0.0;
+}
+
+// The mean of eq. 14's pulse over [t, t + dt) (0 outside [0, window]): at the period's midpoint
+// over a whole period, (r / w)^2 / dt where the window ends within it, written on r = w - t so
+// that nothing cancels; continuous at r = dt and r = 0, so f32 rounding of r (or a fused
+// multiply-add) moves it by rounding only. Twin of rectify_mean (keep in sync).
+fn rectify_mean(t: f32, dt: f32, window: f32) -> f32 {
+    if (window > 0.0 && t < window) {
+        let r = window - t;
+        if (r >= dt) {
+            return 2.0 / window * ((r - 0.5 * dt) / window);
+        }
+        let f = r / window;
+        return f * f / dt;
+    }
+    return 0.0;
+}
+
+// The pulse held over the control period from t (law.pulse; `pulse` is the PULSE pipeline
+// constant, so only one side is compiled). Twin of rectify_pulse (keep in sync).
+fn rectify_pulse(pulse: u32, t: f32, dt: f32, window: f32) -> f32 {
+    if (pulse == PULSE_AVERAGED) {
+        return rectify_mean(t, dt, window);
+    }
+    return rectify_phi(t, window);
 }
 
 // ---- src/physics/rollout.rs ----

@@ -15,6 +15,8 @@
 override CONTROLLER: u32 = CONTROLLER_U_MODEL;
 override LAW: u32 = LAW_CURRENT;
 override KEEP_RECTIFY: bool = true;
+// law.pulse: PULSE_SAMPLED or PULSE_AVERAGED (Pulse::code()).
+override PULSE: u32 = PULSE_SAMPLED;
 // Some arm of the batch has measurement noise (arms without it add exactly 0).
 override NOISY: bool = false;
 // Some arm of the batch has a sinusoidal disturbance (arms without it add exactly 0).
@@ -109,7 +111,7 @@ fn arm_step(l: ptr<function, Lane>, a: ArmSetup, inp: TrialInput, n: u32, prev: 
     let e = d.y - qm;
     let ed = d.yd - qdm;
     let learn = a.gamma_p * e + a.gamma_d * ed;
-    let rect = inp.rect * rectify_phi(t, inp.window);
+    let rect = inp.rect * rectify_pulse(PULSE, t, un.dt, inp.window);
     let out = control_step(LAW, KEEP_RECTIFY, prev, learn, rect);
     // trig(q) serves the plant's first RK4 stage, and the controller too when there is
     // no noise (then qm = q).

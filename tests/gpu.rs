@@ -384,3 +384,41 @@ fn long_trials_and_many_substeps_with_few_arms_agree() {
         ],
     );
 }
+
+/// `law.pulse = "averaged"` (`rectify_mean` in the shader and in Rust): GPU against the f64
+/// CPU engine under the shrinking and fixed windows, both kept and not, at 1 ms and 0.25 ms,
+/// and with h = 2 ms so that the window is shorter than the control period from trial 3. The
+/// comparison can tell the readings apart: the GPU's averaged run against the CPU's sampled
+/// one is beyond tolerance.
+#[test]
+fn averaged_pulse_agrees() {
+    let Some(mut g) = gpu("averaged_pulse_agrees") else {
+        return;
+    };
+    let cases: &[&[&str]] = &[
+        &["law.rectify=shrinking"],
+        &["law.rectify=shrinking", "law.keep_rectify=false"],
+        &["law.rectify=shrinking", "law.reference=desired"],
+        &["law.rectify=fixed"],
+        &["law.rectify=shrinking", "sim.dt=0.00025"],
+        &["law.rectify=shrinking", "law.h=0.002"],
+    ];
+    for extra in cases {
+        let mut sets = vec![
+            "sim.arms=8",
+            "sim.trials=5",
+            "sim.t_end=1",
+            "law.pulse=averaged",
+        ];
+        sets.extend_from_slice(extra);
+        assert_agree(&mut g, &format!("averaged {extra:?}"), &sets);
+    }
+    let sets = ["sim.arms=8", "sim.trials=5", "sim.t_end=1", "law.h=0.002"];
+    let averaged: Vec<&str> = sets.iter().copied().chain(["law.pulse=averaged"]).collect();
+    let gr = run(&mut *g, &plan(&averaged));
+    let cr = run(&mut CpuEngine::default(), &plan(&sets));
+    assert!(
+        !deviation(&gr, &cr).ok(),
+        "the GPU's averaged pulse is within tolerance of the CPU's sampled one: the test cannot see the reading"
+    );
+}

@@ -50,6 +50,7 @@ pub fn cmd_trace(cfg: &ConfigArgs, x0: &[String], out: &Path) -> anyhow::Result<
         &crate::output::figures::trace_panels(&tr, &shown),
     )?;
     files::write_json(&out.join("manifest.json"), &serde_json::Value::Object(man))?;
+    println!("{}", crate::cli::validate::pulse_line(&plan));
     println!("trial  t_track (s)  sup1 (rad)  sup2 (rad)  tail1 (rad)  tail2 (rad)");
     for (j, o) in tr.outcomes.iter().enumerate() {
         match o.metrics() {

@@ -3,6 +3,8 @@
 use anyhow::Context;
 
 use crate::cli::args::ConfigArgs;
+use crate::setup::plan::Plan;
+use crate::study::cases::kebab;
 
 pub fn cmd_validate(cfg: &ConfigArgs) -> anyhow::Result<()> {
     let plan = cfg.plan(&[])?;
@@ -33,9 +35,54 @@ pub fn cmd_validate(cfg: &ConfigArgs) -> anyhow::Result<()> {
         (plan.arms * plan.trials as u64 * plan.sim.steps as u64) as f64,
         (plan.arms * plan.sim.steps as u64 * 8) as f64 / (1024.0 * 1024.0)
     );
+    println!("{}", pulse_line(&plan));
     for w in &plan.warnings {
         println!("warning: {w}");
     }
     println!("ok");
     Ok(())
+}
+
+/// One line on the rectifying pulse: the area the law applies in each trial (trials numbered
+/// from 1; runs of equal areas merged, and at most 24 entries shown).
+pub fn pulse_line(plan: &Plan) -> String {
+    let l = &plan.config.law;
+    let areas = plan.pulse_areas();
+    let shown: Vec<String> = areas.iter().map(|a| format!("{:.4}", a.2)).collect();
+    let mut parts: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < areas.len() {
+        let mut k = i;
+        while k + 1 < areas.len() && shown[k + 1] == shown[i] {
+            k += 1;
+        }
+        let trials = if k == i {
+            format!("{}", areas[i].0)
+        } else {
+            format!("{}-{}", areas[i].0, areas[k].0)
+        };
+        parts.push(format!("{trials}: {}", shown[i]));
+        i = k + 1;
+    }
+    if parts.len() > 24 {
+        let n = parts.len();
+        parts.splice(12..n - 1, ["...".to_string()]);
+    }
+    let dt = plan.sim.dt;
+    let short = areas
+        .iter()
+        .find(|a| a.1 > 0.0 && a.1 < dt)
+        .map_or(String::new(), |a| {
+            format!(
+                "; from trial {} the window is shorter than the control period ({} ms)",
+                a.0,
+                dt * 1e3
+            )
+        });
+    format!(
+        "rectifying pulse (law.rectify = {}, law.pulse = {}): area applied per trial (eq. 14: 1), trial: area {}{short}",
+        kebab(&l.rectify),
+        kebab(&l.pulse),
+        parts.join(", ")
+    )
 }

@@ -122,5 +122,6 @@ pub fn manifest_base(
         serde_json::to_value(&plan.rho).unwrap_or(Value::Null),
     );
     m.insert("warnings".into(), json!(plan.warnings));
+    m.insert("rectifying_pulse".into(), plan.pulse_json());
     m
 }

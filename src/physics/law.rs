@@ -9,7 +9,9 @@
 //!
 //! `R_j = B(0)⁺ X_j` is the rectifying vector of eq. 15 and `φ_j` the triangular pulse of eq. 14.
 //! The CPU computes `R_j` before each trial ([`rectifying_vector`]); the shader only evaluates
-//! `φ_j` ([`rectify_phi`], twin of `rectify_phi` in `shaders/common.wgsl`).
+//! `φ_j` at each control step ([`rectify_pulse`]: [`rectify_phi`] sampled or [`rectify_mean`]
+//! averaged over the period, as `law.pulse` says; twins of the functions of the same names in
+//! `shaders/common.wgsl`).
 
 use nalgebra::{Vector2, Vector4};
 use serde::{Deserialize, Serialize};
@@ -52,6 +54,34 @@ pub enum Reference {
     Desired,
 }
 
+/// How a sampled controller holds eq. 14's pulse over a control period `[t_n, t_n + dt)`
+/// (MODEL.md §3 k, `docs/model.md` §3).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Pulse {
+    /// `φ(t_n)`, sampled at the start of the period: the trial applies `Σ_n φ(n·dt)·dt`,
+    /// more than eq. 14's unit area when the window spans few periods.
+    #[default]
+    Sampled,
+    /// The mean of `φ` over the period, `(1/dt) ∫_{t_n}^{t_n+dt} φ`: unit area at any `dt`.
+    Averaged,
+}
+
+impl Pulse {
+    /// Numeric code shared with WGSL (`PULSE_*` in `common.wgsl`, the `PULSE` pipeline constant).
+    pub fn code(self) -> u32 {
+        match self {
+            Pulse::Sampled => 0,
+            Pulse::Averaged => 1,
+        }
+    }
+
+    /// The default reading (so that a default config serialises as it did before the key).
+    pub fn is_sampled(&self) -> bool {
+        *self == Pulse::Sampled
+    }
+}
+
 impl LawKind {
     /// Numeric code shared with WGSL (`LAW_*` in `common.wgsl`).
     pub fn code(self) -> u32 {
@@ -79,6 +109,56 @@ pub fn rectify_phi<T: Real>(t: T, window: T) -> T {
     } else {
         T::zero()
     }
+}
+
+/// The mean of eq. 14's `φ` over the control period `[t, t + dt)`, with `φ = 0` outside
+/// `[0, window]` (1/s). `φ` is linear on the window, so over a whole period inside it the mean
+/// is `φ` at the period's midpoint, `(2/w)·((r − dt/2)/w)` with `r = w − t` the part of the
+/// window left; when the window ends within the period (`r < dt`, also `w < dt` at `t = 0`) it
+/// is `(1/dt) ∫_t^w φ = (r/w)²/dt`. Both forms are continuous at `r = dt` and `r = 0`, so a
+/// rounding-level difference in `r` never moves the result by more than rounding; they are
+/// written on `r` so that nothing cancels (`(2w − 2t − dt)/w²` would), and do not rely on fused
+/// multiply-adds. Twin of `rectify_mean` in `shaders/common.wgsl` (keep in sync).
+#[inline(always)]
+pub fn rectify_mean<T: Real>(t: T, dt: T, window: T) -> T {
+    if window > T::zero() && t < window {
+        let r = window - t;
+        if r >= dt {
+            T::lit(2.0) / window * ((r - T::lit(0.5) * dt) / window)
+        } else {
+            let f = r / window;
+            f * f / dt
+        }
+    } else {
+        T::zero()
+    }
+}
+
+/// The rectifying pulse the law holds over the control period starting at `t_n = t`: eq. 14
+/// sampled ([`rectify_phi`]) or averaged over the period ([`rectify_mean`]). Twin of
+/// `rectify_pulse` in `shaders/common.wgsl` (keep in sync), where `pulse` is the `PULSE`
+/// pipeline constant.
+#[inline(always)]
+pub fn rectify_pulse<T: Real>(pulse: Pulse, t: T, dt: T, window: T) -> T {
+    match pulse {
+        Pulse::Sampled => rectify_phi(t, window),
+        Pulse::Averaged => rectify_mean(t, dt, window),
+    }
+}
+
+/// The area a trial's pulse applies, `Σ_n pulse(t_n)·dt` over the control steps
+/// `n = 0..steps` with `t_n = n·dt` as the rollout computes it (eq. 14 has area 1; 0 when there
+/// is no rectifying term).
+pub fn pulse_area(pulse: Pulse, window: f64, dt: f64, steps: u32) -> f64 {
+    let mut area = 0.0;
+    for n in 0..steps {
+        let t = n as f64 * dt;
+        if t >= window {
+            break;
+        }
+        area += rectify_pulse(pulse, t, dt, window) * dt;
+    }
+    area
 }
 
 /// `B(0)⁺ Δx` for a state difference `Δx`: the velocity part under the U-model (`B = [0; I]`),

@@ -6,7 +6,7 @@
 use nalgebra::{Vector2, Vector4};
 
 use crate::physics::control::{control_torque, ControllerKind};
-use crate::physics::law::{rectify_phi, LawKind};
+use crate::physics::law::{rectify_pulse, LawKind, Pulse};
 use crate::physics::model::{state_derivative, state_trig, trig, ArmParams, Trig};
 use crate::physics::noise::{gauss_from_hash, noise_hash};
 use crate::physics::real::Real;
@@ -80,6 +80,8 @@ pub struct SimParams {
     pub law: LawKind,
     /// Whether the rectifying term stays in the stored command.
     pub keep_rectify: bool,
+    /// How the rectifying pulse is held over a control period (`law.pulse`).
+    pub pulse: Pulse,
     /// First sample index of the tail window.
     pub tail_start: u32,
     /// Tracking tolerance, rad.
@@ -338,7 +340,7 @@ pub fn rollout_trial<T: Real>(
         let e = yd - qm;
         let ed = ydd - qdm;
         let learn = s.gamma_p.component_mul(&e) + s.gamma_d.component_mul(&ed);
-        let rect = input.rect * rectify_phi(t, input.window);
+        let rect = input.rect * rectify_pulse(sim.pulse, t, dt, input.window);
         let prev = stored[n as usize];
         let (v, next) = control_step(sim.law, sim.keep_rectify, prev, learn, rect);
         stored[n as usize] = next;

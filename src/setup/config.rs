@@ -9,7 +9,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::physics::control::ControllerKind;
-use crate::physics::law::{LawKind, Rectify, Reference};
+use crate::physics::law::{LawKind, Pulse, Rectify, Reference};
 use crate::physics::model::{mass_matrix_as_printed, ArmParams};
 
 /// The whole configuration, as written in TOML. Defaults are the paper's setup (`--preset paper`).
@@ -228,6 +228,9 @@ pub struct LawConfig {
     pub a: f64,
     /// Initial window h, s (0 < h < T).
     pub h: f64,
+    /// `"sampled"` (φ(t_n) held) or `"averaged"` (mean over the period); not serialised when sampled.
+    #[serde(skip_serializing_if = "Pulse::is_sampled")]
+    pub pulse: Pulse,
 }
 
 impl Default for LawConfig {
@@ -241,6 +244,7 @@ impl Default for LawConfig {
             keep_rectify: true,
             a: 2.0,
             h: 0.1,
+            pulse: Pulse::Sampled,
         }
     }
 }
@@ -422,9 +426,10 @@ pub fn preset(name: &str) -> Result<Config, ConfigError> {
 }
 
 /// The key schema: every known key path, as a TOML table of the default values (with every
-/// optional `nominal` key present).
+/// optional `nominal` key present, and `law.pulse`, which a default config leaves out).
 pub fn schema() -> toml::Table {
     let mut c = Config::default();
+    c.law.pulse = Pulse::Averaged;
     let a = c.arm.params();
     c.nominal = NominalConfig {
         m1: Some(a.m1),
@@ -538,8 +543,7 @@ pub fn split_set(s: &str) -> Result<(&str, &str), ConfigError> {
     Ok((k, v.trim()))
 }
 
-/// Loads the configuration: the preset (or the file, which starts from the paper's defaults),
-/// then each `--set` in order.
+/// Loads the configuration: the preset (or a file over the paper's defaults), then each `--set`.
 pub fn load(
     path: Option<&Path>,
     preset_name: &str,

@@ -6,7 +6,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
-use crate::physics::law::{rectify_window, rectifying_vector, Reference};
+use crate::physics::law::{pulse_area, rectify_window, rectifying_vector, Reference};
 use crate::physics::model::ArmParams;
 use crate::physics::noise::noise_key;
 use crate::physics::rollout::{ArmSetup, SimParams, TrialInput};
@@ -53,6 +53,7 @@ fn sim_params(c: &Config, steps: u32) -> SimParams {
         controller: c.controller.kind,
         law: l.kind,
         keep_rectify: l.keep_rectify,
+        pulse: l.pulse,
         tail_start,
         tol: m.tol,
         bound: s.divergence_bound,
@@ -135,6 +136,40 @@ impl Plan {
             self.config.law.h,
             trial,
         )
+    }
+
+    /// The area trial `trial`'s rectifying pulse applies over the control grid, as the law holds
+    /// it (`law.pulse`): `Σ_n pulse(n·dt)·dt` (eq. 14: 1; 0 without a rectifying term).
+    pub fn pulse_area(&self, trial: u32) -> f64 {
+        pulse_area(
+            self.sim.pulse,
+            self.window(trial),
+            self.sim.dt,
+            self.sim.steps,
+        )
+    }
+
+    /// The rectifying pulse of every trial: (trial numbered from 1, window in s, applied area).
+    pub fn pulse_areas(&self) -> Vec<(u32, f64, f64)> {
+        (0..self.trials)
+            .map(|j| (j + 1, self.window(j), self.pulse_area(j)))
+            .collect()
+    }
+
+    /// The `rectifying_pulse` entry of manifest.json: the reading and each trial's area.
+    pub fn pulse_json(&self) -> serde_json::Value {
+        let l = &self.config.law;
+        let trials: Vec<serde_json::Value> = self
+            .pulse_areas()
+            .into_iter()
+            .map(|(j, w, a)| serde_json::json!({"trial": j, "window_s": w, "area": a}))
+            .collect();
+        serde_json::json!({
+            "pulse": l.pulse,
+            "rectify": l.rectify,
+            "note": "area = sum over control steps n of pulse(n dt) dt, as the law applies it (eq. 14: 1); trials numbered from 1",
+            "trials": trials,
+        })
     }
 
     /// The random stream of one purpose of one arm (`trial` selects a block of it).

@@ -19,6 +19,8 @@ pub struct PipelineKey {
     pub controller: u32,
     pub law: u32,
     pub keep_rectify: bool,
+    /// `law.pulse` (`Pulse::code()`).
+    pub pulse: u32,
     /// Some arm of the batch has measurement noise.
     pub noisy: bool,
     /// Some arm of the batch has a sinusoidal disturbance.
@@ -35,6 +37,7 @@ impl PipelineKey {
             controller: sim.controller.code(),
             law: sim.law.code(),
             keep_rectify: sim.keep_rectify,
+            pulse: sim.pulse.code(),
             noisy: jobs
                 .iter()
                 .any(|j| j.setup.noise_q != 0.0 || j.setup.noise_qd != 0.0),
@@ -44,12 +47,13 @@ impl PipelineKey {
         }
     }
 
-    fn constants(&self) -> [(&'static str, f64); 7] {
+    fn constants(&self) -> [(&'static str, f64); 8] {
         let b = |x: bool| if x { 1.0 } else { 0.0 };
         [
             ("CONTROLLER", self.controller as f64),
             ("LAW", self.law as f64),
             ("KEEP_RECTIFY", b(self.keep_rectify)),
+            ("PULSE", self.pulse as f64),
             ("NOISY", b(self.noisy)),
             ("DIST_SINE", b(self.dist_sine)),
             ("PAIR", b(self.pair)),
@@ -63,6 +67,7 @@ impl PipelineKey {
             controller: 0,
             law: 0,
             keep_rectify: true,
+            pulse: 0,
             noisy: false,
             dist_sine: false,
             pair: arms_per_invocation == 2,

@@ -161,7 +161,7 @@ pub struct GpuArmState {
 }
 
 /// `SimParams` in f32 (keep in sync with `Sim` in `shaders/common.wgsl`). The controller, the
-/// law, `keep_rectify` and the substeps are pipeline constants instead (`PipelineKey`).
+/// law, `keep_rectify`, the pulse and the substeps are pipeline constants instead (`PipelineKey`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
 pub struct GpuSim {
