@@ -40,9 +40,25 @@ fn reduced_reproduction_report_matches_its_csv() {
     let summary = csv_rows(&out.join("summary.csv"));
     assert_eq!(
         claims.len(),
-        5,
-        "claim 1, and claims 2-3 against two comparison laws"
+        10,
+        "claim 1, and claims 2-3 against two comparison laws, under each pulse"
     );
+    for pulse in ["sampled", "averaged"] {
+        assert_eq!(claims.iter().filter(|c| c["pulse"] == pulse).count(), 5);
+    }
+    // Trials are numbered from 1 in summary.csv: 1..=10 for every case.
+    let mut cases: Vec<&str> = summary.iter().map(|r| r["case"].as_str()).collect();
+    cases.dedup();
+    for case in &cases {
+        let trials: Vec<&str> = summary
+            .iter()
+            .filter(|r| r["case"] == *case)
+            .map(|r| r["trial"].as_str())
+            .collect();
+        let want: Vec<String> = (1..=10).map(|j| j.to_string()).collect();
+        assert_eq!(trials, want, "{case}");
+    }
+    assert!(cases.contains(&"proposed-current-next-kept-averaged"));
     for c in &claims {
         assert!(
             report.contains(&c["measured"]),
@@ -59,20 +75,27 @@ fn reduced_reproduction_report_matches_its_csv() {
             .unwrap();
         row["t_track_p50"].parse().unwrap()
     };
-    for (claim, trial) in [("2 (Figs. 5-6)", "4"), ("3 (Figs. 7-8)", "9")] {
+    for (claim, trial) in [("2 (Figs. 5-6)", "5"), ("3 (Figs. 7-8)", "10")] {
         for c in claims.iter().filter(|c| c["claim"] == claim) {
-            let proposed = format!("proposed {:.2} s", p50("proposed-current-next-kept", trial));
+            let suffix = if c["pulse"] == "averaged" {
+                "-averaged"
+            } else {
+                ""
+            };
+            let case = format!("proposed-current-next-kept{suffix}");
+            let proposed = format!("proposed {:.2} s", p50(&case, trial));
             assert!(
                 c["measured"].contains(&proposed),
                 "{} lacks {proposed}",
                 c["measured"]
             );
+            assert!(c["measured"].contains(&format!("t* in trial {trial}:")));
             let comp = if c["comparison"].starts_with("fixed") {
-                "fixed-current-next-kept"
+                format!("fixed-current-next-kept{suffix}")
             } else {
-                "none-current"
+                "none-current".to_string()
             };
-            let comparison = format!("comparison {:.2} s", p50(comp, trial));
+            let comparison = format!("comparison {:.2} s", p50(&comp, trial));
             assert!(
                 c["measured"].contains(&comparison),
                 "{} lacks {comparison}",
@@ -80,6 +103,14 @@ fn reduced_reproduction_report_matches_its_csv() {
             );
         }
     }
+    // The area each trial applies, under both pulses (eq. 14 sampled at 1 ms: 2·dt/w = 2.56 in
+    // trial 8, 10.24 in trial 10; averaged: 1).
+    assert!(
+        report.contains("| 8 | 0.781 ms | 2.5600 | 1.0000 |"),
+        "{report}"
+    );
+    assert!(report.contains("| 10 | 0.195 ms | 10.2400 | 1.0000 |"));
+    assert!(report.contains("| 1 | 100.000 ms | 1.0100 | 1.0000 |"));
     assert!(report.contains("det = -0.2980"));
     assert!(report.contains("ρ = 3626"));
     let man: serde_json::Value =

@@ -67,8 +67,8 @@ pub fn cmd_reproduce(
     let rows = write_all(out, &results, eps, meta)?;
     for r in rows.iter().filter(|r| r.reading == Reading::LITERAL.id()) {
         println!(
-            "claim {} vs {}: {}\n    {}",
-            r.claim, r.comparison, r.verdict, r.measured
+            "claim {} vs {} ({} pulse): {}\n    {}",
+            r.claim, r.comparison, r.pulse, r.verdict, r.measured
         );
     }
     println!(

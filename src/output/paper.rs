@@ -5,14 +5,17 @@ use std::path::Path;
 use serde_json::json;
 
 use crate::output::files;
-use crate::physics::law::Rectify;
+use crate::output::paper_pulse::{
+    averaged_note, dt_spread, pulse_area_md, pulse_share_md, pulse_verdicts_md, verdict_counts,
+};
+use crate::physics::law::{Pulse, Rectify};
 use crate::physics::rollout::METRIC_NAMES;
 use crate::setup::config;
 use crate::setup::plan::Plan;
-use crate::stats::claims::{claims, dt_cases, fmt_s, t_track_at, CaseResult, ClaimRow};
+use crate::stats::claims::{claims, dt_cases, find_case, fmt_s, t_track_at, CaseResult, ClaimRow};
 use crate::study::cases::{kebab, Reading, Variant, DIRECT_SUBSTEPS, TRIAL_K10, TRIAL_K5};
 
-/// summary.csv: one row per case and trial.
+/// summary.csv: one row per case and trial (trials numbered from 1).
 pub fn summary_csv(results: &[CaseResult]) -> anyhow::Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
     let mut h: Vec<String> = [
@@ -21,6 +24,7 @@ pub fn summary_csv(results: &[CaseResult]) -> anyhow::Result<Vec<u8>> {
         "law",
         "reference",
         "keep_rectify",
+        "pulse",
         "trial",
         "arms",
         "diverged_fraction",
@@ -43,7 +47,8 @@ pub fn summary_csv(results: &[CaseResult]) -> anyhow::Result<Vec<u8>> {
                 kebab(&r.case.reading.law),
                 kebab(&r.case.reading.reference),
                 r.case.reading.keep.to_string(),
-                s.trial.to_string(),
+                kebab(&r.case.pulse),
+                (s.trial + 1).to_string(),
                 s.arms.to_string(),
                 format!("{}", s.diverged as f64 / s.arms.max(1) as f64),
             ];
@@ -150,19 +155,21 @@ pub fn report_md(
         facts["rho_eq16"].as_f64().unwrap_or(f64::NAN),
         facts["rho_u_model"].as_f64().unwrap_or(f64::NAN),
     );
+    let _ = write!(s, "{}", pulse_area_md(results));
 
     let lit = Reading::LITERAL.id();
     let _ = writeln!(
         s,
         "## Verdicts under the paper's literal reading\n\nLaw `current` (eq. 13: the error of the trial being run), \
-         reference `next` (eq. 15: x_k(0) − x_{{k+1}}(0)), rectifying term kept in the stored command. \
-         \"After 5 iterations\" is read as the 5th trial, \"after 10\" as the 10th.\n"
+         reference `next` (eq. 15: x_k(0) − x_{{k+1}}(0)), rectifying term kept in the stored command, under \
+         each reading of the pulse (above): `sampled` and `averaged`, the proposed and the comparison law alike. \
+         \"After 5 iterations\" is read as the 5th trial, \"after 10\" as the 10th; trials are numbered from 1.\n"
     );
     let _ = writeln!(
         s,
-        "| claim | comparison | the paper says | ilcsweep measured | verdict |"
+        "| claim | pulse | comparison | the paper says | ilcsweep measured | verdict |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
     for r in rows.iter().filter(|r| r.reading == lit) {
         let v = if r.note.is_empty() {
             format!("**{}**", r.verdict)
@@ -171,8 +178,8 @@ pub fn report_md(
         };
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} |",
-            r.claim, r.comparison, r.paper, r.measured, v
+            "| {} | {} | {} | {} | {} | {} |",
+            r.claim, r.pulse, r.comparison, r.paper, r.measured, v
         );
     }
 
@@ -181,38 +188,35 @@ pub fn report_md(
         "\n## Under every reading\n\nThe paper leaves open (a) whose error the law uses (`current` trial, or `previous` \
          as in the proof's eq. 18), (c) which initial states X compares (`next`, `previous`, `desired`), and (d) whether \
          the rectifying term stays in the stored command; and (e) what its comparison law is (a fixed window, or no \
-         rectifying term). One verdict per claim and reading:\n"
+         rectifying term); and (k) how the pulse is held over a control period. One verdict per claim, reading and \
+         pulse:\n"
     );
-    let _ = writeln!(s, "| reading (a-c-d) | claim 1 | claim 2 vs fixed | claim 2 vs none | claim 3 vs fixed | claim 3 vs none |");
-    let _ = writeln!(s, "|---|---|---|---|---|---|");
-    for reading in Reading::all() {
-        let id = reading.id();
-        let get = |claim: &str, comp: &str| {
-            rows.iter()
-                .find(|r| {
-                    r.reading == id && r.claim.starts_with(claim) && r.comparison.starts_with(comp)
-                })
-                .map_or("-".to_string(), |r| r.verdict.clone())
-        };
-        if rows.iter().all(|r| r.reading != id) {
-            continue;
+    let _ = writeln!(s, "| reading (a-c-d) | pulse | claim 1 | claim 2 vs fixed | claim 2 vs none | claim 3 vs fixed | claim 3 vs none |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+    for pulse in ["sampled", "averaged"] {
+        for reading in Reading::all() {
+            let id = reading.id();
+            let mine = |r: &&ClaimRow| r.reading == id && r.pulse == pulse;
+            let get = |claim: &str, comp: &str| {
+                rows.iter()
+                    .filter(mine)
+                    .find(|r| r.claim.starts_with(claim) && r.comparison.starts_with(comp))
+                    .map_or("-".to_string(), |r| r.verdict.clone())
+            };
+            if !rows.iter().any(|r| mine(&r)) {
+                continue;
+            }
+            let _ = writeln!(
+                s,
+                "| {id} | {pulse} | {} | {} | {} | {} | {} |",
+                get("1", "direct"),
+                get("2", "fixed"),
+                get("2", "no"),
+                get("3", "fixed"),
+                get("3", "no")
+            );
         }
-        let _ = writeln!(
-            s,
-            "| {id} | {} | {} | {} | {} | {} |",
-            get("1", "direct"),
-            get("2", "fixed"),
-            get("2", "no"),
-            get("3", "fixed"),
-            get("3", "no")
-        );
     }
-    let count = |claim: &str, v: &str| {
-        rows.iter()
-            .filter(|r| r.claim.starts_with(claim) && r.verdict == v)
-            .count()
-    };
-    let total = |claim: &str| rows.iter().filter(|r| r.claim.starts_with(claim)).count();
     let _ = writeln!(s, "\nIn short:");
     for (c, what) in [
         (
@@ -225,15 +229,13 @@ pub fn report_md(
             "tracked from the start against after 0.5 s, 10 iterations",
         ),
     ] {
-        let _ = writeln!(
-            s,
-            "- Claim {c} ({what}): reproduced in {} of {} reading/comparison pairs, partly in {}, not in {}.",
-            count(c, "reproduced"),
-            total(c),
-            count(c, "partly"),
-            count(c, "not reproduced")
-        );
+        let counts: Vec<String> = ["sampled", "averaged"]
+            .iter()
+            .filter_map(|p| verdict_counts(rows, c, p))
+            .collect();
+        let _ = writeln!(s, "- Claim {c} ({what}): {}.", counts.join("; "));
     }
+    let _ = write!(s, "{}", pulse_verdicts_md(rows));
     let _ = writeln!(s, "{}", trend_note(results));
     let _ = write!(s, "{}", sensitivity_md(results));
 
@@ -254,8 +256,10 @@ pub fn report_md(
          the arms not diverged by that trial, with the diverged share beside them.\n\
          - The tracking time t* is the first time after which both joint errors stay within 0.01 rad.\n\
          - {}\n\
+         - {}\n\
          - {} cases ran: {}.",
         verify_note(results, meta),
+        averaged_note(results),
         results.len(),
         results.iter().map(|r| format!("`{}`", r.case.id())).collect::<Vec<_>>().join(", ")
     );
@@ -293,52 +297,50 @@ fn verify_note(results: &[CaseResult], meta: &serde_json::Value) -> String {
     s
 }
 
-/// What happens trial after trial under the literal reading, from the summary numbers.
+/// What happens trial after trial under the literal reading, from the summary numbers, under
+/// each pulse that ran.
 fn trend_note(results: &[CaseResult]) -> String {
-    let lit = Reading::LITERAL.id();
-    let find = |id: String| results.iter().find(|r| r.case.id() == id);
-    let (Some(p), Some(f)) = (
-        find(format!("proposed-{lit}")),
-        find(format!("fixed-{lit}")),
-    ) else {
-        return String::new();
-    };
+    let lit = Reading::LITERAL;
     let med = |r: &CaseResult, j: usize| r.stats.get(j).and_then(|s| s.metrics[8].p50);
     let div = |r: &CaseResult, j: usize| {
         r.stats
             .get(j)
             .map_or(0.0, |s| 100.0 * s.diverged as f64 / s.arms.max(1) as f64)
     };
-    let last = p.stats.len().saturating_sub(1);
-    let dt = p.plan.sim.dt;
-    // The first trial whose pulse window is shorter than one control period.
-    let unresolved = (0..p.plan.trials).find(|&j| p.plan.window(j) < dt);
-    let sampling = match unresolved {
-        Some(j) => format!(
-            " From trial {} on, the window h/a^k ({:.2} ms) is shorter than the control period ({} ms): the pulse is \
-             sampled once, at t = 0, and held for a whole period, so it acts with 2·dt/w times the unit area of \
-             eq. 14 ({:.1}× in trial {}). This is what a sampled controller does with eq. 14; the paper does not say \
-             how it discretised the pulse.",
-            j + 1,
-            1e3 * p.plan.window(j),
-            1e3 * dt,
-            2.0 * dt / p.plan.window(p.plan.trials - 1),
-            p.plan.trials
-        ),
-        None => String::new(),
-    };
-    match (med(p, 1), med(p, last), med(f, 1), med(f, last)) {
-        (Some(p1), Some(pl), Some(f1), Some(fl)) => format!(
-            "\nTrial after trial (literal reading): with the shrinking window the median t* goes from {p1:.2} s in \
-             trial 2 to {pl:.2} s in trial {}, and {:.0}% of the arms have diverged by then; with the window fixed \
-             it goes from {f1:.2} s to {fl:.2} s ({:.0}% diverged). Under this reading every trial's rectifying \
-             term stays in the stored command, so they add up.{sampling}",
-            last + 1,
-            div(p, last),
-            div(f, last)
-        ),
-        _ => String::new(),
+    let mut parts = Vec::new();
+    for pulse in [Pulse::Sampled, Pulse::Averaged] {
+        let (Some(p), Some(f)) = (
+            find_case(results, Variant::Proposed, &lit, pulse),
+            find_case(results, Variant::Fixed, &lit, pulse),
+        ) else {
+            continue;
+        };
+        let last = p.stats.len().saturating_sub(1);
+        let area = p.plan.pulse_area(last as u32);
+        if let (Some(p1), Some(pl), Some(f1), Some(fl)) =
+            (med(p, 1), med(p, last), med(f, 1), med(f, last))
+        {
+            parts.push(format!(
+                "with the {} pulse (area {area:.2} in trial {}), the shrinking window's median t* goes from {p1:.2} s in \
+                 trial 2 to {pl:.2} s in trial {}, and {:.0}% of the arms have diverged by then; with the window fixed \
+                 it goes from {f1:.2} s to {fl:.2} s ({:.0}% diverged)",
+                kebab(&pulse),
+                last + 1,
+                last + 1,
+                div(p, last),
+                div(f, last)
+            ));
+        }
     }
+    if parts.is_empty() {
+        return String::new();
+    }
+    format!(
+        "\nTrial after trial (literal reading): {}. Under this reading every trial's rectifying term stays in the \
+         stored command, so they add up; the excess area of the sampled pulse adds to them, but the averaged \
+         pulse, of unit area in every trial, shows how much remains without it.",
+        parts.join("; ")
+    )
 }
 
 /// The section on the control period: the paper gives none, and eq. 14's pulse is sampled.
@@ -352,17 +354,19 @@ fn sensitivity_md(results: &[CaseResult]) -> String {
     let _ = writeln!(
         s,
         "\n## Sensitivity to the control period\n\nThe paper gives no control period. The verdicts above use 1 ms. \
-         The same arms and initial states under a shorter period (literal reading), t* median [p5, p95] over arms:\n"
+         The same arms and initial states under a shorter period (literal reading), under each pulse, t* median \
+         [p5, p95] over arms (without a rectifying term the pulse does not matter; that case ran once):\n"
     );
-    let _ = writeln!(s, "| case | control period | t* in trial 2 | t* in trial 5 | t* in trial 10 | diverged by trial 10 |");
-    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    let _ = writeln!(s, "| case | pulse | control period | t* in trial 2 | t* in trial 5 | t* in trial 10 | diverged by trial 10 |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
     for r in &cases {
         let last = r.stats.len() - 1;
         let (_, d) = t_track_at(r, last);
         let _ = writeln!(
             s,
-            "| {} | {} ms | {} | {} | {} | {:.0}% |",
+            "| {} | {} | {} ms | {} | {} | {} | {:.0}% |",
             r.case.variant.id(),
+            kebab(&r.case.pulse),
             r.plan.sim.dt * 1e3,
             fmt_s(&t_track_at(r, 1).0),
             fmt_s(&t_track_at(r, TRIAL_K5).0),
@@ -370,24 +374,25 @@ fn sensitivity_md(results: &[CaseResult]) -> String {
             100.0 * d
         );
     }
-    // How much the median t* of trial 5 moves between the longest and the shortest period.
-    let spread = |v: Variant| -> Option<(f64, f64, f64, f64)> {
-        let mut xs: Vec<(f64, f64)> = cases
-            .iter()
-            .filter(|r| r.case.variant == v)
-            .filter_map(|r| t_track_at(r, TRIAL_K5).0.p50.map(|m| (r.plan.sim.dt, m)))
-            .collect();
-        xs.sort_by(|a, b| b.0.total_cmp(&a.0));
-        match (xs.first(), xs.last()) {
-            (Some(a), Some(b)) if xs.len() > 1 => Some((a.0, a.1, b.0, b.1)),
-            _ => None,
-        }
-    };
+    for pulse in [Pulse::Sampled, Pulse::Averaged] {
+        let _ = write!(s, "{}", dt_spread_md(&cases, pulse));
+    }
+    let _ = write!(s, "{}", pulse_share_md(&cases));
+    s
+}
+
+/// How much the median t* of trial 5 moves with the control period under one pulse.
+fn dt_spread_md(cases: &[&CaseResult], pulse: Pulse) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
     let mut lines = Vec::new();
     let mut proposed_ratio = None;
     let mut others_max_ratio: f64 = 1.0;
     for v in [Variant::Proposed, Variant::Fixed, Variant::NoRectify] {
-        if let Some((d0, m0, d1, m1)) = spread(v) {
+        if pulse == Pulse::Averaged && v == Variant::NoRectify {
+            continue;
+        }
+        if let Some(((d0, m0), (d1, m1))) = dt_spread(cases, v, pulse, TRIAL_K5) {
             lines.push(format!(
                 "{}: {m0:.2} s at {} ms, {m1:.2} s at {} ms",
                 v.id(),
@@ -402,15 +407,23 @@ fn sensitivity_md(results: &[CaseResult]) -> String {
             }
         }
     }
-    let _ = writeln!(s, "\nMedian t* in trial 5: {}.", lines.join("; "));
+    if lines.is_empty() {
+        return s;
+    }
+    let p = kebab(&pulse);
+    let _ = writeln!(
+        s,
+        "\nMedian t* in trial 5, {p} pulse: {}.",
+        lines.join("; ")
+    );
     if let Some(r) = proposed_ratio {
         if r >= 2.0 && others_max_ratio < 1.5 {
             let _ = writeln!(
                 s,
-                "The proposed law's tracking time changes {r:.1}-fold with the control period, the comparison laws' by \
-                 at most {:.0}%: how close the 1 ms run comes to the paper's 2.5 s in trial 5 is a property of that period, \
-                 not of the law alone. A claim about tracking times under this law needs the control period it was \
-                 measured with.",
+                "With the {p} pulse the proposed law's tracking time changes {r:.1}-fold with the control period, the \
+                 comparison laws' by at most {:.0}%: how close the 1 ms run comes to the paper's 2.5 s in trial 5 is a \
+                 property of that period, not of the law alone. A claim about tracking times under this law needs the \
+                 control period it was measured with.",
                 100.0 * (others_max_ratio - 1.0)
             );
         }

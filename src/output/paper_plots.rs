@@ -5,10 +5,10 @@ use std::path::Path;
 
 use crate::output::figures::metric_band;
 use crate::output::plot::{self, Band, BandPanel, HistSeries, Line, LinePanel};
-use crate::physics::law::LawKind;
+use crate::physics::law::{LawKind, Pulse};
 use crate::stats::claims::{dt_cases, typical_arm, CaseResult};
 use crate::stats::trial::t_track_values;
-use crate::study::cases::{typical_series, Reading, TRIAL_K10, TRIAL_K5};
+use crate::study::cases::{kebab, typical_series, Reading, Variant, TRIAL_K10, TRIAL_K5};
 
 /// A per-trial band (p5, median, p95) of metric `metric`, trials counted from 1.
 fn band(r: &CaseResult, metric: usize, label: &str) -> Band {
@@ -233,12 +233,28 @@ fn control_period_plot(out: &Path, results: &[CaseResult]) -> anyhow::Result<Opt
     if !cases.iter().any(|r| r.case.dt.is_some()) {
         return Ok(None);
     }
-    let bands: Vec<_> = cases
-        .iter()
-        .map(|r| {
-            let label = format!("{} at {} ms", r.case.variant.id(), r.plan.sim.dt * 1e3);
-            median_line(r, 8, &label)
+    // One panel per pulse; the case without a rectifying term (the same under both) in each.
+    let panels: Vec<BandPanel> = [Pulse::Sampled, Pulse::Averaged]
+        .into_iter()
+        .map(|pulse| {
+            let bands: Vec<_> = cases
+                .iter()
+                .filter(|r| r.case.pulse == pulse || r.case.variant == Variant::NoRectify)
+                .map(|r| {
+                    let label = format!("{} at {} ms", r.case.variant.id(), r.plan.sim.dt * 1e3);
+                    median_line(r, 8, &label)
+                })
+                .collect();
+            BandPanel {
+                title: format!(
+                    "median t* over arms, literal reading, {} pulse",
+                    kebab(&pulse)
+                ),
+                y_label: "tracking time t* (s)".into(),
+                bands,
+            }
         })
+        .filter(|p| p.bands.iter().any(|b| !b.label.starts_with("none")))
         .collect();
     let file = "control_period_tracking_time_per_trial.svg";
     plot::band_plot(
@@ -246,11 +262,7 @@ fn control_period_plot(out: &Path, results: &[CaseResult]) -> anyhow::Result<Opt
         "Tracking time per trial at each control period",
         TRIAL_AXIS,
         false,
-        &[BandPanel {
-            title: "median t* over arms, literal reading".into(),
-            y_label: "tracking time t* (s)".into(),
-            bands,
-        }],
+        &panels,
     )?;
     Ok(Some((
         "Tracking time per trial at each control period (the paper gives none)".to_string(),

@@ -1,12 +1,13 @@
 //! The paper's claims judged on the cases' results: one [`ClaimRow`] per claim and reading, each
 //! with a plain verdict, and the statistics they rest on.
 
+use crate::physics::law::Pulse;
 use crate::physics::rollout::TrialOutcome;
 use crate::setup::plan::Plan;
 use crate::stats::convergence::iterations_to_converge;
 use crate::stats::summary::Summary;
 use crate::stats::trial::{trial_stats, TrialStats};
-use crate::study::cases::{kebab, Case, CaseRun, Reading, TRIAL_K10, TRIAL_K5};
+use crate::study::cases::{kebab, Case, CaseRun, Reading, Variant, TRIAL_K10, TRIAL_K5};
 use crate::study::runner::ArmRecord;
 
 /// The first trial whose tail errors are both below `eps` (`None`: never).
@@ -42,6 +43,8 @@ pub fn t_track_at(r: &CaseResult, trial: usize) -> (Summary, f64) {
 pub struct ClaimRow {
     pub claim: String,
     pub reading: String,
+    /// `law.pulse` of the proposed law and of the comparison (`sampled`, `averaged`).
+    pub pulse: String,
     pub comparison: String,
     pub paper: String,
     pub measured: String,
@@ -58,40 +61,67 @@ pub fn fmt_s(s: &Summary) -> String {
     }
 }
 
+/// The median over arms of a trial index (0-based), printed as a trial number (from 1), and the
+/// share of arms where it never happens.
 fn fmt_iters(v: &[Option<usize>]) -> String {
     let never = v.iter().filter(|c| c.is_none()).count() as f64 / v.len().max(1) as f64;
-    let med = median_count(v).map_or("never".to_string(), |m| format!("{m}"));
+    let med = median_count(v).map_or("never".to_string(), |m| format!("trial {}", m + 1.0));
     format!("median {med}, never {:.0}%", 100.0 * never)
 }
 
-/// The verdicts of every claim under every reading.
+/// The case of `variant` under `reading` and `pulse` at the paper's control period. The case
+/// without a rectifying term depends on the law kind only, and on no pulse.
+pub fn find_case<'a>(
+    results: &'a [CaseResult],
+    variant: Variant,
+    reading: &Reading,
+    pulse: Pulse,
+) -> Option<&'a CaseResult> {
+    results.iter().find(|r| {
+        let c = &r.case;
+        c.dt.is_none()
+            && c.variant == variant
+            && if variant == Variant::NoRectify {
+                c.reading.law == reading.law
+            } else {
+                c.reading == *reading && c.pulse == pulse
+            }
+    })
+}
+
+/// The verdicts of every claim under every reading and pulse that ran.
 pub fn claims(results: &[CaseResult], eps: f64) -> Vec<ClaimRow> {
-    let find = |id: &str| results.iter().find(|r| r.case.id() == id);
     let mut rows = Vec::new();
-    for reading in Reading::all() {
-        let rid = reading.id();
-        let (Some(p), Some(f), Some(d)) = (
-            find(&format!("proposed-{rid}")),
-            find(&format!("fixed-{rid}")),
-            find(&format!("direct-{rid}")),
-        ) else {
-            continue;
-        };
-        let none = find(&format!("none-{}", kebab(&reading.law)));
-        // Claim 1: Figs. 3–4.
-        rows.push(claim1(&rid, p, d, eps));
-        // Claims 2 and 3: Figs. 5–8, against each reading of the comparison law.
-        let mut comps = vec![("fixed window (a = 1)", f)];
-        if let Some(n) = none {
-            comps.push(("no rectifying term", n));
-        }
-        for (cname, c) in comps {
-            for (claim, trial, paper_p, paper_c) in [
-                ("2 (Figs. 5-6)", TRIAL_K5, 2.5, 4.5),
-                ("3 (Figs. 7-8)", TRIAL_K10, 0.0, 0.5),
-            ] {
-                let paper = (paper_p, paper_c);
-                rows.push(claim_t_track(claim, &rid, cname, p, c, trial, paper));
+    for pulse in [Pulse::Sampled, Pulse::Averaged] {
+        for reading in Reading::all() {
+            let find = |v: Variant| find_case(results, v, &reading, pulse);
+            let (Some(p), Some(f), Some(d)) = (
+                find(Variant::Proposed),
+                find(Variant::Fixed),
+                find(Variant::Direct),
+            ) else {
+                continue;
+            };
+            let rid = reading.id();
+            let start = rows.len();
+            // Claim 1: Figs. 3–4.
+            rows.push(claim1(&rid, p, d, eps));
+            // Claims 2 and 3: Figs. 5–8, against each reading of the comparison law.
+            let mut comps = vec![("fixed window (a = 1)", f)];
+            if let Some(n) = find(Variant::NoRectify) {
+                comps.push(("no rectifying term", n));
+            }
+            for (cname, c) in comps {
+                for (claim, trial, paper_p, paper_c) in [
+                    ("2 (Figs. 5-6)", TRIAL_K5, 2.5, 4.5),
+                    ("3 (Figs. 7-8)", TRIAL_K10, 0.0, 0.5),
+                ] {
+                    let paper = (paper_p, paper_c);
+                    rows.push(claim_t_track(claim, &rid, cname, p, c, trial, paper));
+                }
+            }
+            for r in &mut rows[start..] {
+                r.pulse = kebab(&pulse);
             }
         }
     }
@@ -128,10 +158,11 @@ fn claim1(rid: &str, p: &CaseResult, d: &CaseResult, eps: f64) -> ClaimRow {
     ClaimRow {
         claim: "1 (Figs. 3-4)".into(),
         reading: rid.clone(),
+        pulse: String::new(),
         comparison: "direct torque, same law".into(),
-        paper: "U-model: error within a boundary after 1 iteration; without: 2-3 iterations".into(),
+        paper: "U-model: error within a boundary after 1 iteration (trial 2); without: 2-3 iterations (trials 3-4)".into(),
         measured: format!(
-            "trials until the tail error is < {eps} rad (first time / for good): U-model {} / {}; direct {} / {}",
+            "first trial with the tail error < {eps} rad / trial from which it stays there (trials numbered from 1): U-model {} / {}; direct {} / {}",
             fmt_iters(&fu),
             fmt_iters(&iu),
             fmt_iters(&fd),
@@ -213,6 +244,7 @@ fn claim_t_track(
     ClaimRow {
         claim: claim.into(),
         reading: rid.clone(),
+        pulse: String::new(),
         comparison: cname.into(),
         paper,
         measured: format!(
@@ -267,18 +299,24 @@ impl From<CaseRun> for CaseResult {
     }
 }
 
-/// The literal-reading cases at every control period, base (1 ms) first.
+/// The literal-reading cases at every control period, under the sampled pulse (base 1 ms
+/// first) then under the averaged one (the case without a rectifying term, the same under
+/// both, only once).
 pub fn dt_cases(results: &[CaseResult]) -> Vec<&CaseResult> {
-    let lit = Reading::LITERAL.id();
-    let base = [
-        format!("proposed-{lit}"),
-        format!("fixed-{lit}"),
-        "none-current".to_string(),
-    ];
-    let mut v: Vec<&CaseResult> = base
-        .iter()
-        .filter_map(|id| results.iter().find(|r| &r.case.id() == id))
-        .collect();
-    v.extend(results.iter().filter(|r| r.case.dt.is_some()));
+    let lit = Reading::LITERAL;
+    let mut v: Vec<&CaseResult> = Vec::new();
+    for pulse in [Pulse::Sampled, Pulse::Averaged] {
+        for variant in [Variant::Proposed, Variant::Fixed, Variant::NoRectify] {
+            if pulse == Pulse::Averaged && variant == Variant::NoRectify {
+                continue;
+            }
+            v.extend(find_case(results, variant, &lit, pulse));
+        }
+        v.extend(
+            results
+                .iter()
+                .filter(|r| r.case.dt.is_some() && r.case.pulse == pulse),
+        );
+    }
     v
 }

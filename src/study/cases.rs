@@ -7,7 +7,7 @@ use anyhow::Context;
 
 use crate::engine::progress::Progress;
 use crate::engine::Engine;
-use crate::physics::law::{LawKind, Reference};
+use crate::physics::law::{LawKind, Pulse, Reference};
 use crate::setup::config;
 use crate::setup::plan::Plan;
 use crate::study::runner::{self, ArmRecord};
@@ -112,16 +112,32 @@ pub struct Case {
     pub variant: Variant,
     /// A control period other than the paper preset's 1 ms (the sensitivity cases), s.
     pub dt: Option<f64>,
+    /// How the rectifying pulse is held over a control period (`law.pulse`). Cases without a
+    /// rectifying term (`none`) are the same under both and run once, as `sampled`.
+    pub pulse: Pulse,
 }
 
 /// The control periods of the sensitivity cases (literal reading), s: the paper gives none.
-pub const SENSITIVITY_DT: [(f64, &[Variant]); 2] = [
+/// Each with the variants run under the sampled and under the averaged pulse.
+pub const SENSITIVITY_DT: [(f64, &[Variant], &[Variant]); 2] = [
     (
         0.000_25,
         &[Variant::Proposed, Variant::Fixed, Variant::NoRectify],
+        &[Variant::Proposed, Variant::Fixed],
     ),
-    (0.000_1, &[Variant::Proposed]),
+    (0.000_1, &[Variant::Proposed], &[Variant::Proposed]),
 ];
+
+/// The readings also run under the averaged pulse: those of the current-trial law. The
+/// previous-trial law diverges from its second trial under every reading (MODEL.md §3), where
+/// the two pulses differ by the 1-2 % of the sampled pulse's excess area; the report says so
+/// from the sampled runs.
+pub fn averaged_readings() -> Vec<Reading> {
+    Reading::all()
+        .into_iter()
+        .filter(|r| r.law == LawKind::Current)
+        .collect()
+}
 
 impl Case {
     pub fn id(&self) -> String {
@@ -130,6 +146,10 @@ impl Case {
             format!("none-{}", kebab(&self.reading.law))
         } else {
             format!("{}-{}", self.variant.id(), self.reading.id())
+        };
+        let base = match self.pulse {
+            Pulse::Sampled => base,
+            Pulse::Averaged => format!("{base}-averaged"),
         };
         match self.dt {
             Some(dt) => format!("{base}-dt{}ms", dt * 1e3),
@@ -152,40 +172,52 @@ impl Case {
         if let Some(dt) = self.dt {
             s.push(format!("sim.dt={dt}"));
         }
+        if self.pulse == Pulse::Averaged {
+            s.push("law.pulse=averaged".into());
+        }
         s
     }
 }
 
-/// Every case: each reading × {proposed, fixed, direct}, and no-rectify per law kind.
+/// Every case: each reading × {proposed, fixed, direct}, and no-rectify per law kind, under the
+/// sampled pulse; the sensitivity cases; then the same under the averaged pulse for
+/// [`averaged_readings`] and the averaged sensitivity cases (the sampled cases first, in the
+/// order they had before the averaged ones existed).
 pub fn all_cases() -> Vec<Case> {
     let mut v = Vec::new();
+    let case = |reading, variant, dt, pulse| Case {
+        reading,
+        variant,
+        dt,
+        pulse,
+    };
+    let variants = [Variant::Proposed, Variant::Fixed, Variant::Direct];
     for reading in Reading::all() {
-        for variant in [Variant::Proposed, Variant::Fixed, Variant::Direct] {
-            v.push(Case {
-                reading,
-                variant,
-                dt: None,
-            });
+        for variant in variants {
+            v.push(case(reading, variant, None, Pulse::Sampled));
         }
     }
     for law in [LawKind::Current, LawKind::Previous] {
-        v.push(Case {
-            reading: Reading {
-                law,
-                reference: Reference::Next,
-                keep: true,
-            },
-            variant: Variant::NoRectify,
-            dt: None,
-        });
+        let reading = Reading {
+            law,
+            reference: Reference::Next,
+            keep: true,
+        };
+        v.push(case(reading, Variant::NoRectify, None, Pulse::Sampled));
     }
-    for (dt, variants) in SENSITIVITY_DT {
-        for &variant in variants {
-            v.push(Case {
-                reading: Reading::LITERAL,
-                variant,
-                dt: Some(dt),
-            });
+    for (dt, sampled, _) in SENSITIVITY_DT {
+        for &variant in sampled {
+            v.push(case(Reading::LITERAL, variant, Some(dt), Pulse::Sampled));
+        }
+    }
+    for reading in averaged_readings() {
+        for variant in variants {
+            v.push(case(reading, variant, None, Pulse::Averaged));
+        }
+    }
+    for (dt, _, averaged) in SENSITIVITY_DT {
+        for &variant in averaged {
+            v.push(case(Reading::LITERAL, variant, Some(dt), Pulse::Averaged));
         }
     }
     v
