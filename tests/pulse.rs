@@ -7,8 +7,8 @@
 use approx::assert_relative_eq;
 use assert_cmd::Command;
 use ilcsweep::physics::law::{pulse_area, rectify_mean, rectify_phi, rectify_pulse, Pulse};
-use ilcsweep::setup::config;
 use ilcsweep::setup::plan::Plan;
+use ilcsweep::setup::table;
 
 /// `(h, a, dt, trials)`: the paper's values at three control periods, a = 3 (window under the
 /// period from trial 5), an h of two periods (under it from trial 3), a window that is no whole
@@ -26,7 +26,7 @@ const CASES: [(f64, f64, f64, u32); 6] = [
 const T_END: f64 = 0.7;
 
 fn plan(sets: &[String]) -> Plan {
-    let (cfg, _) = config::load(None, "paper", sets).expect("config");
+    let (cfg, _) = table::load(None, "paper", sets).expect("config");
     Plan::new(cfg).expect("plan")
 }
 

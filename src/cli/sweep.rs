@@ -11,7 +11,8 @@ use crate::cli::args::{select_engine, ConfigArgs, EngineArgs};
 use crate::engine::progress::Progress;
 use crate::output::sweep as sweep_files;
 use crate::output::{figures, files, run, sweep_report};
-use crate::setup::config::{self, Config};
+use crate::setup::config::Config;
+use crate::setup::table;
 use crate::stats::convergence::{self, PointStats};
 use crate::stats::objective::{self, Objective};
 use crate::study::grid::{self, Axis};
@@ -40,6 +41,9 @@ pub struct SweepArgs {
     /// The heatmap's two axes X,Y by name (default: the first two axes).
     #[arg(long, value_name = "X,Y")]
     pub heatmap_axes: Option<String>,
+    /// Adds each arm's sampled plant (plant_m1 … plant_g) to every row of trials.csv.
+    #[arg(long)]
+    pub rows_plant: bool,
     #[command(flatten)]
     pub engine: EngineArgs,
     /// Output directory.
@@ -51,7 +55,7 @@ pub struct SweepArgs {
 /// files and the ranking on stdout.
 pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     let sets = a.cfg.overrides();
-    let (base, _) = config::load(a.cfg.config.as_deref(), &a.cfg.preset, &sets)?;
+    let (base, _) = table::load(a.cfg.config.as_deref(), &a.cfg.preset, &sets)?;
     let file_axes = grid::axes_from_config(&base.sweep.grid)?;
     let cli_axes = a
         .grid
@@ -99,6 +103,7 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         note,
         warned,
         arms,
+        rows_plant: a.rows_plant,
         t0,
     };
     write_outputs(&a.out, &done, verify, heat.as_ref())?;
@@ -120,6 +125,8 @@ struct Finished<'a> {
     note: Option<String>,
     warned: Vec<String>,
     arms: u64,
+    /// `--rows-plant`.
+    rows_plant: bool,
     /// When the engine started (the wall time runs to the writing of the files).
     t0: Instant,
 }
@@ -213,7 +220,8 @@ fn write_outputs(
     verify: serde_json::Value,
     heat: Option<&figures::HeatmapSpec>,
 ) -> anyhow::Result<()> {
-    let trials_csv = sweep_files::trials_csv(&d.run.records)?;
+    let trials_csv =
+        sweep_files::trials_csv_plant(&d.run.records, d.rows_plant.then_some(d.points))?;
     let points_csv = sweep_files::points_csv(d.axes, d.points)?;
     let summary_csv = sweep_files::summary_csv(d.axes, d.points, d.stats)?;
     let conv_csv = sweep_files::convergence_csv(d.axes, d.points, d.stats)?;
@@ -278,7 +286,13 @@ fn manifest(
         json!(d
             .axes
             .iter()
-            .map(|x| json!({"name": x.name, "keys": x.targets.iter().map(|t| t.display()).collect::<Vec<_>>(), "values": x.values}))
+            .map(|x| {
+                let mut a = json!({"name": x.name, "keys": x.targets.iter().map(|t| t.display()).collect::<Vec<_>>(), "values": x.values});
+                if x.is_categorical() {
+                    a["labels"] = json!(x.labels);
+                }
+                a
+            })
             .collect::<Vec<_>>()),
     );
     man.insert(

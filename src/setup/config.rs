@@ -1,10 +1,11 @@
-//! The configuration: a TOML file (or the `paper` preset), `--set key.path=value` overrides,
-//! and the validation that turns it into a [`Plan`] before any work starts.
+//! The configuration as written in TOML: one struct per table, with the paper's values as
+//! defaults (the `paper` preset), and [`ConfigError`], which names the key and the bad value.
+//! Reading a file, `--set` and key checks are in [`table`](super::table); validation into a
+//! `Plan` in `plan` and `validate`.
 //!
 //! Every key is documented in `docs/config.md`; units are SI (rad, s, kg, m, N·m).
 
 use std::collections::BTreeMap;
-use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
@@ -228,7 +229,10 @@ pub struct LawConfig {
     pub a: f64,
     /// Initial window h, s (0 < h < T).
     pub h: f64,
-    /// `"sampled"` (φ(t_n) held) or `"averaged"` (mean over the period); not serialised when sampled.
+    /// `"sampled"` (φ(t_n) held over each control period) or `"averaged"` (its mean over the
+    /// period: unit area at any dt). Left out of a default config's serialisation, so that the
+    /// resolved config of a `sampled` run reads as it did before the key existed; manifests
+    /// name the reading beside the applied areas (`rectifying_pulse`).
     #[serde(skip_serializing_if = "Pulse::is_sampled")]
     pub pulse: Pulse,
 }
@@ -369,8 +373,9 @@ pub enum ConfigError {
     },
     #[error("config file {path}: {msg}")]
     Parse { path: String, msg: String },
-    #[error("unknown config key `{0}`")]
-    UnknownKey(String),
+    /// `hint` is empty or ` (did you mean `…`?)` (see `table::unknown_key`).
+    #[error("unknown config key `{key}`{hint}")]
+    UnknownKey { key: String, hint: String },
     #[error("`{key}`: {msg}")]
     BadType { key: String, msg: String },
     #[error("--set {0}: expected key.path=value")]
@@ -423,173 +428,6 @@ pub fn preset(name: &str) -> Result<Config, ConfigError> {
         "paper" => Ok(Config::default()),
         other => Err(ConfigError::UnknownPreset(other.to_string())),
     }
-}
-
-/// The key schema: every known key path, as a TOML table of the default values (with every
-/// optional `nominal` key present, and `law.pulse`, which a default config leaves out).
-pub fn schema() -> toml::Table {
-    let mut c = Config::default();
-    c.law.pulse = Pulse::Averaged;
-    let a = c.arm.params();
-    c.nominal = NominalConfig {
-        m1: Some(a.m1),
-        m2: Some(a.m2),
-        l1: Some(a.l1),
-        l2: Some(a.l2),
-        lc1: Some(a.lc1),
-        lc2: Some(a.lc2),
-        i1: Some(a.i1),
-        i2: Some(a.i2),
-        g: Some(a.g),
-    };
-    toml::Table::try_from(&c).expect("default config serialises")
-}
-
-/// Checks that every key of `user` exists in `schema` (free-form below `sweep.grid`).
-fn check_keys(user: &toml::Table, schema: &toml::Table, prefix: &str) -> Result<(), ConfigError> {
-    for (k, v) in user {
-        let path = if prefix.is_empty() {
-            k.clone()
-        } else {
-            format!("{prefix}.{k}")
-        };
-        if path == "sweep.grid" {
-            continue;
-        }
-        match (schema.get(k), v) {
-            (None, _) => return Err(ConfigError::UnknownKey(path)),
-            (Some(toml::Value::Table(s)), toml::Value::Table(u)) => check_keys(u, s, &path)?,
-            (Some(toml::Value::Table(_)), _) => {
-                return Err(ConfigError::BadType {
-                    key: path,
-                    msg: "expected a table".into(),
-                })
-            }
-            _ => {}
-        }
-    }
-    Ok(())
-}
-
-/// Parses a `--set` value as a TOML value; a bare word that is not TOML is taken as a string.
-pub fn parse_value(raw: &str) -> toml::Value {
-    let doc = format!("v = {raw}");
-    match doc.parse::<toml::Table>() {
-        Ok(mut t) => t
-            .remove("v")
-            .unwrap_or(toml::Value::String(raw.to_string())),
-        Err(_) => toml::Value::String(raw.to_string()),
-    }
-}
-
-/// Sets `path` (dotted) in `table` to `value`, creating tables on the way.
-pub fn set_path(
-    table: &mut toml::Table,
-    path: &str,
-    value: toml::Value,
-) -> Result<(), ConfigError> {
-    let parts: Vec<&str> = path.split('.').collect();
-    if parts.iter().any(|p| p.is_empty()) {
-        return Err(ConfigError::BadSet(path.to_string()));
-    }
-    let mut cur = table;
-    for p in &parts[..parts.len() - 1] {
-        let entry = cur
-            .entry(p.to_string())
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        cur = match entry {
-            toml::Value::Table(t) => t,
-            _ => return Err(ConfigError::UnknownKey(path.to_string())),
-        };
-    }
-    cur.insert(parts[parts.len() - 1].to_string(), value);
-    Ok(())
-}
-
-/// Reads a value at a dotted path of a table.
-pub fn get_path<'a>(table: &'a toml::Table, path: &str) -> Option<&'a toml::Value> {
-    let mut parts = path.split('.');
-    let first = parts.next()?;
-    let mut cur = table.get(first)?;
-    for p in parts {
-        cur = cur.as_table()?.get(p)?;
-    }
-    Some(cur)
-}
-
-/// Deserialises a config table, with unknown keys and type errors named by their key path.
-pub fn from_table(table: &toml::Table) -> Result<Config, ConfigError> {
-    check_keys(table, &schema(), "")?;
-    let de = toml::Value::Table(table.clone());
-    serde_path_to_error::deserialize(de).map_err(|e| ConfigError::BadType {
-        key: e.path().to_string(),
-        msg: one_line(&e.inner().to_string()),
-    })
-}
-
-fn one_line(s: &str) -> String {
-    s.split_whitespace().collect::<Vec<_>>().join(" ")
-}
-
-/// Splits `key.path=value`.
-pub fn split_set(s: &str) -> Result<(&str, &str), ConfigError> {
-    let (k, v) = s
-        .split_once('=')
-        .ok_or_else(|| ConfigError::BadSet(s.to_string()))?;
-    let k = k.trim();
-    if k.is_empty() {
-        return Err(ConfigError::BadSet(s.to_string()));
-    }
-    Ok((k, v.trim()))
-}
-
-/// Loads the configuration: the preset (or a file over the paper's defaults), then each `--set`.
-pub fn load(
-    path: Option<&Path>,
-    preset_name: &str,
-    sets: &[String],
-) -> Result<(Config, toml::Table), ConfigError> {
-    let mut table = match path {
-        Some(p) => {
-            let text = std::fs::read_to_string(p).map_err(|source| ConfigError::Read {
-                path: p.display().to_string(),
-                source,
-            })?;
-            text.parse::<toml::Table>()
-                .map_err(|e| ConfigError::Parse {
-                    path: p.display().to_string(),
-                    msg: one_line(&e.to_string()),
-                })?
-        }
-        None => {
-            preset(preset_name)?;
-            toml::Table::new()
-        }
-    };
-    for s in sets {
-        let (k, v) = split_set(s)?;
-        set_path(&mut table, k, parse_value(v))?;
-    }
-    let base = toml::Table::try_from(preset(preset_name)?).expect("preset serialises");
-    let merged = merge(base, &table);
-    let cfg = from_table(&merged)?;
-    Ok((cfg, table))
-}
-
-/// `over` laid over `base`, table by table.
-pub fn merge(mut base: toml::Table, over: &toml::Table) -> toml::Table {
-    for (k, v) in over {
-        match (base.get_mut(k), v) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => {
-                let merged = merge(std::mem::take(b), o);
-                *b = merged;
-            }
-            _ => {
-                base.insert(k.clone(), v.clone());
-            }
-        }
-    }
-    base
 }
 
 impl Config {

@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 
 use crate::setup::config::{self, ConfigError};
+use crate::setup::table;
 
 /// Most grid points a sweep may have.
 pub const MAX_POINTS: usize = 100_000;
@@ -39,6 +40,8 @@ pub enum SweepError {
     },
     #[error("--objective {0}: {1}")]
     BadObjective(String, String),
+    #[error("grid axis `{axis}`: {reason}; drop the axis or change the configuration")]
+    InertAxis { axis: String, reason: String },
 }
 
 /// Where an axis writes its value: a key path, and for an array key one element (0-based) or
@@ -50,6 +53,9 @@ pub struct Target {
     pub index: Option<usize>,
     /// The key holds whole numbers (e.g. `sim.substeps`).
     pub integer: bool,
+    /// The key holds a word or a boolean (`law.rectify`, `law.keep_rectify`): the axis's values
+    /// are indices into its labels.
+    pub categorical: bool,
 }
 
 impl Target {
@@ -67,7 +73,61 @@ impl Target {
 pub struct Axis {
     pub name: String,
     pub targets: Vec<Target>,
+    /// The values; for a categorical axis the indices 0, 1, … of `labels`.
     pub values: Vec<f64>,
+    /// A categorical axis's values as given (`shrinking`, `fixed`, `true`); empty for a numeric
+    /// axis.
+    pub labels: Vec<String>,
+}
+
+impl Axis {
+    /// Whether the axis sets a word or boolean key (`--grid law.rectify=shrinking,fixed,none`).
+    pub fn is_categorical(&self) -> bool {
+        !self.labels.is_empty()
+    }
+
+    /// A value as people read it: the label of a categorical axis, else the number (shortest
+    /// round-trip form, as in the CSV files).
+    pub fn value_text(&self, v: f64) -> String {
+        match self.labels.get(v as usize) {
+            Some(l) if self.is_categorical() => l.clone(),
+            _ => format!("{v}"),
+        }
+    }
+
+    /// A value for JSON: the label (a string or boolean) or the number.
+    pub fn value_json(&self, v: f64) -> serde_json::Value {
+        if self.is_categorical() {
+            match self.value_toml(v) {
+                toml::Value::Boolean(b) => serde_json::Value::Bool(b),
+                other => serde_json::Value::String(other.as_str().unwrap_or_default().into()),
+            }
+        } else {
+            serde_json::json!(v)
+        }
+    }
+
+    /// A value as the TOML the configuration takes.
+    fn value_toml(&self, v: f64) -> toml::Value {
+        let label = &self.labels[v as usize];
+        match label.as_str() {
+            "true" => toml::Value::Boolean(true),
+            "false" => toml::Value::Boolean(false),
+            _ => toml::Value::String(label.clone()),
+        }
+    }
+
+    /// Writes the axis's value `v` into a config table, at every key the axis sets.
+    pub fn apply(&self, table: &mut toml::Table, v: f64) -> Result<(), ConfigError> {
+        for t in &self.targets {
+            if t.categorical {
+                apply_value(table, t, self.value_toml(v))?;
+            } else {
+                apply(table, t, v)?;
+            }
+        }
+        Ok(())
+    }
 }
 
 /// The short names of `--grid` (see `docs/sweep.md`): name → key paths (a trailing `.N` is
@@ -100,22 +160,31 @@ fn resolve_path(schema: &toml::Table, key: &str) -> Result<Target, String> {
     if key == "sim.arms" {
         return Err("`sim.arms` cannot be a grid axis (use --arms-per-point)".into());
     }
-    if let Some(v) = config::get_path(schema, key) {
+    if let Some(v) = table::get_path(schema, key) {
         return match v {
             toml::Value::Integer(_) => Ok(Target {
                 path: key.into(),
                 index: None,
                 integer: true,
+                categorical: false,
             }),
             toml::Value::Float(_) => Ok(Target {
                 path: key.into(),
                 index: None,
                 integer: false,
+                categorical: false,
             }),
             toml::Value::Array(a) if a.iter().all(is_number) => Ok(Target {
                 path: key.into(),
                 index: None,
                 integer: false,
+                categorical: false,
+            }),
+            toml::Value::String(_) | toml::Value::Boolean(_) => Ok(Target {
+                path: key.into(),
+                index: None,
+                integer: false,
+                categorical: true,
             }),
             toml::Value::Table(_) => Err(format!("`{key}` is a table, not a numeric key")),
             _ => Err(format!("`{key}` is not a numeric key")),
@@ -123,7 +192,7 @@ fn resolve_path(schema: &toml::Table, key: &str) -> Result<Target, String> {
     }
     if let Some((parent, last)) = key.rsplit_once('.') {
         if let (Ok(n), Some(toml::Value::Array(a))) =
-            (last.parse::<usize>(), config::get_path(schema, parent))
+            (last.parse::<usize>(), table::get_path(schema, parent))
         {
             if !a.iter().all(is_number) {
                 return Err(format!("`{parent}` is not a numeric key"));
@@ -138,15 +207,25 @@ fn resolve_path(schema: &toml::Table, key: &str) -> Result<Target, String> {
                 path: parent.into(),
                 index: Some(n - 1),
                 integer: false,
+                categorical: false,
             });
         }
     }
-    Err(format!("unknown config key `{key}`"))
+    let keys = table::key_paths();
+    let names = ALIASES
+        .iter()
+        .map(|(a, _)| *a)
+        .chain(keys.iter().map(String::as_str));
+    let hint = match table::closest(key, names) {
+        Some(k) => format!(" (did you mean `{k}`?)"),
+        None => String::new(),
+    };
+    Err(format!("unknown config key `{key}`{hint}"))
 }
 
 /// The targets of an axis name: an alias, or a key path.
 pub fn resolve_key(key: &str) -> Result<Vec<Target>, String> {
-    let schema = config::schema();
+    let schema = table::schema();
     match ALIASES.iter().find(|(a, _)| *a == key) {
         Some((_, paths)) => paths.iter().map(|p| resolve_path(&schema, p)).collect(),
         None => Ok(vec![resolve_path(&schema, key)?]),
@@ -230,6 +309,47 @@ fn values_of_toml(v: &toml::Value) -> Result<Vec<f64>, String> {
     }
 }
 
+/// The words of a categorical axis in `[sweep.grid]`: an array of strings or booleans, or one
+/// string in the `--grid` syntax (`"shrinking,fixed"`).
+fn words_of_toml(v: &toml::Value) -> Result<Vec<String>, String> {
+    let word = |x: &toml::Value| match x {
+        toml::Value::String(s) => Ok(s.trim().to_string()),
+        toml::Value::Boolean(b) => Ok(b.to_string()),
+        other => Err(format!("`{other}` is not a word or a boolean")),
+    };
+    match v {
+        toml::Value::Array(a) => a.iter().map(word).collect(),
+        toml::Value::String(s) => Ok(s.split(',').map(|w| w.trim().to_string()).collect()),
+        other => Ok(vec![word(other)?]),
+    }
+}
+
+/// A categorical axis from its words, each checked against the configuration (so that a
+/// misspelt variant is refused here, naming the key and the known variants).
+fn categorical_axis(key: &str, targets: Vec<Target>, words: Vec<String>) -> Result<Axis, String> {
+    if words.is_empty() || words.iter().any(String::is_empty) {
+        return Err("empty value (give the words separated by commas)".into());
+    }
+    for (i, w) in words.iter().enumerate() {
+        if words[..i].contains(w) {
+            return Err(format!("`{w}` is given twice"));
+        }
+    }
+    let axis = Axis {
+        name: key.into(),
+        targets,
+        values: (0..words.len()).map(|i| i as f64).collect(),
+        labels: words,
+    };
+    let base = toml::Table::try_from(config::Config::default()).expect("config serialises");
+    for v in &axis.values {
+        let mut t = base.clone();
+        axis.apply(&mut t, *v).map_err(|e| e.to_string())?;
+        table::from_table(&t).map_err(|e| e.to_string())?;
+    }
+    Ok(axis)
+}
+
 fn check_integer(axis: &Axis) -> Result<(), String> {
     if axis.targets.iter().any(|t| t.integer) {
         for v in &axis.values {
@@ -257,11 +377,16 @@ pub fn parse_grid_arg(arg: &str) -> Result<Axis, SweepError> {
         msg,
     };
     let targets = resolve_key(key).map_err(bad)?;
-    let values = parse_values(raw).map_err(bad)?;
-    let axis = Axis {
-        name: key.into(),
-        targets,
-        values,
+    let axis = if targets.iter().any(|t| t.categorical) {
+        let words: Vec<String> = raw.split(',').map(|w| w.trim().to_string()).collect();
+        categorical_axis(key, targets, words).map_err(bad)?
+    } else {
+        Axis {
+            name: key.into(),
+            targets,
+            values: parse_values(raw).map_err(bad)?,
+            labels: Vec::new(),
+        }
     };
     check_integer(&axis).map_err(bad)?;
     Ok(axis)
@@ -278,11 +403,15 @@ pub fn axes_from_config(grid: &BTreeMap<String, toml::Value>) -> Result<Vec<Axis
                 msg,
             };
             let targets = resolve_key(key).map_err(bad)?;
-            let values = values_of_toml(v).map_err(bad)?;
-            let axis = Axis {
-                name: key.clone(),
-                targets,
-                values,
+            let axis = if targets.iter().any(|t| t.categorical) {
+                categorical_axis(key, targets, words_of_toml(v).map_err(bad)?).map_err(bad)?
+            } else {
+                Axis {
+                    name: key.clone(),
+                    targets,
+                    values: values_of_toml(v).map_err(bad)?,
+                    labels: Vec::new(),
+                }
             };
             check_integer(&axis).map_err(bad)?;
             Ok(axis)
@@ -358,21 +487,30 @@ fn get_path_mut<'a>(table: &'a mut toml::Table, path: &str) -> Option<&'a mut to
     Some(cur)
 }
 
-/// Writes `v` at `target` in a config table.
+/// Writes the number `v` at `target` in a config table.
 pub fn apply(table: &mut toml::Table, target: &Target, v: f64) -> Result<(), ConfigError> {
     let value = if target.integer {
         toml::Value::Integer(v as i64)
     } else {
         toml::Value::Float(v)
     };
+    apply_value(table, target, value)
+}
+
+/// Writes `value` at `target` in a config table (every element of an array key without index).
+fn apply_value(
+    table: &mut toml::Table,
+    target: &Target,
+    value: toml::Value,
+) -> Result<(), ConfigError> {
     match get_path_mut(table, &target.path) {
         Some(toml::Value::Array(a)) => match target.index {
             Some(i) if i < a.len() => a[i] = value,
-            Some(_) => return Err(ConfigError::UnknownKey(target.display())),
+            Some(_) => return Err(table::unknown_key(&target.display())),
             None => a.iter_mut().for_each(|x| *x = value.clone()),
         },
         Some(slot) => *slot = value,
-        None => config::set_path(table, &target.path, value)?,
+        None => table::set_path(table, &target.path, value)?,
     }
     Ok(())
 }
@@ -381,9 +519,35 @@ pub fn apply(table: &mut toml::Table, target: &Target, v: f64) -> Result<(), Con
 pub fn point_label(axes: &[Axis], values: &[f64]) -> String {
     axes.iter()
         .zip(values)
-        .map(|(a, v)| format!("{}={}", a.name, v))
+        .map(|(a, v)| format!("{}={}", a.name, a.value_text(*v)))
         .collect::<Vec<_>>()
         .join(", ")
+}
+
+/// Where a point sits on the edge of the grid: for each axis of two or more values on which
+/// `values` is the lowest or highest, a sentence naming the axis and the way to extend it. A
+/// best point on the edge says the optimum may lie outside the grid.
+pub fn edge_notes(axes: &[Axis], values: &[f64]) -> Vec<String> {
+    let mut notes = Vec::new();
+    for (a, &v) in axes.iter().zip(values) {
+        if a.values.len() < 2 || a.is_categorical() {
+            continue;
+        }
+        let lo = a.values.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = a.values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if v == lo {
+            notes.push(format!(
+                "`{}` is at its lowest value ({v}): extend the axis below it",
+                a.name
+            ));
+        } else if v == hi {
+            notes.push(format!(
+                "`{}` is at its highest value ({v}): extend the axis above it",
+                a.name
+            ));
+        }
+    }
+    notes
 }
 
 #[cfg(test)]
@@ -415,7 +579,8 @@ mod tests {
         assert!(resolve_key("sim.substeps").unwrap()[0].integer);
         assert!(resolve_key("nominal.m2").is_ok());
         assert!(resolve_key("init.sigma.5").is_err());
-        assert!(resolve_key("law.rectify").is_err());
+        assert!(resolve_key("law.rectify").unwrap()[0].categorical);
+        assert!(resolve_key("law").is_err());
     }
 
     #[test]
@@ -423,20 +588,21 @@ mod tests {
         let mut t = Config::default().to_table();
         let g = resolve_key("gamma_p2").unwrap();
         apply(&mut t, &g[0], 7.0).unwrap();
-        let c = config::from_table(&t).unwrap();
+        let c = table::from_table(&t).unwrap();
         assert_eq!(c.law.gamma_p, [200.0, 7.0]);
         for tg in resolve_key("gamma").unwrap() {
             apply(&mut t, &tg, 3.0).unwrap();
         }
-        let c = config::from_table(&t).unwrap();
+        let c = table::from_table(&t).unwrap();
         assert_eq!((c.law.gamma_p, c.law.gamma_d), ([3.0; 2], [3.0; 2]));
         apply(&mut t, &resolve_key("nominal.m1").unwrap()[0], 1.5).unwrap();
-        assert_eq!(config::from_table(&t).unwrap().nominal.m1, Some(1.5));
+        assert_eq!(table::from_table(&t).unwrap().nominal.m1, Some(1.5));
     }
 
     #[test]
     fn points_last_axis_fastest() {
         let ax = |n: &str, v: &[f64]| Axis {
+            labels: Vec::new(),
             name: n.into(),
             targets: vec![],
             values: v.to_vec(),

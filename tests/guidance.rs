@@ -1,0 +1,189 @@
+//! Guidance for the user before any work runs: did-you-mean suggestions for unknown keys,
+//! `--set` broadcasting a scalar to an array key, refusal of grid axes that change nothing, and
+//! the edge-of-grid note.
+
+use assert_cmd::Command;
+use ilcsweep::study::grid::{edge_notes, parse_grid_arg};
+
+fn bin() -> Command {
+    Command::cargo_bin("ilcsweep").unwrap()
+}
+
+fn stderr_of(args: &[&str]) -> (bool, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = bin()
+        .args(args)
+        .arg("--out")
+        .arg(dir.path().join("o"))
+        .output()
+        .unwrap();
+    let created = dir.path().join("o").exists();
+    assert!(
+        !created || out.status.success(),
+        "a refused run left output"
+    );
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn unknown_keys_get_a_suggestion() {
+    for (given, want) in [
+        ("law.gama_p=1", "did you mean `law.gamma_p`?"),
+        ("sim.dtt=0.001", "did you mean `sim.dt`?"),
+        ("gamma_p=1", "did you mean `law.gamma_p`?"),
+    ] {
+        let (ok, err) = stderr_of(&["run", "--arms", "2", "--backend", "cpu", "--set", given]);
+        assert!(!ok);
+        assert!(
+            err.contains(want) && err.trim().lines().count() == 1,
+            "{given}: {err}"
+        );
+    }
+    let (ok, err) = stderr_of(&["run", "--arms", "2", "--set", "zzzz=1"]);
+    assert!(!ok && !err.contains("did you mean"), "{err}");
+    let (ok, err) = stderr_of(&["sweep", "--grid", "gama=1,2", "--backend", "cpu"]);
+    assert!(!ok && err.contains("did you mean `gamma`?"), "{err}");
+}
+
+#[test]
+fn set_broadcasts_a_scalar_to_an_array_key() {
+    let out = bin()
+        .args(["validate", "--set", "law.gamma_p=300"])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(s.contains("gamma_p = [300.0, 300.0]"), "{s}");
+    // An array stays as given.
+    let out = bin()
+        .args(["validate", "--set", "law.gamma_p=[300, 100]"])
+        .output()
+        .unwrap();
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(s.contains("gamma_p = [300.0, 100.0]"), "{s}");
+}
+
+#[test]
+fn an_axis_that_changes_nothing_is_refused_with_the_reason() {
+    let common = [
+        "sweep",
+        "--arms-per-point",
+        "3",
+        "--set",
+        "sim.t_end=0.2",
+        "--backend",
+        "cpu",
+        "-q",
+    ];
+    let run = |extra: &[&str]| {
+        let mut a: Vec<&str> = common.to_vec();
+        a.extend_from_slice(extra);
+        stderr_of(&a)
+    };
+    let (ok, err) = run(&[
+        "--trials",
+        "2",
+        "--grid",
+        "a=1,2",
+        "--set",
+        "law.rectify=fixed",
+    ]);
+    assert!(
+        !ok && err.contains("grid axis `a`") && err.contains("fixed"),
+        "{err}"
+    );
+    let (ok, err) = run(&[
+        "--trials",
+        "2",
+        "--grid",
+        "h=0.05,0.1",
+        "--set",
+        "law.rectify=none",
+    ]);
+    assert!(!ok && err.contains("grid axis `h`"), "{err}");
+    let (ok, err) = run(&["--trials", "2", "--grid", "init.sigma=0.1,0.2"]);
+    assert!(!ok && err.contains("gaussian"), "{err}");
+    // One trial: the window factor a only acts from the second trial on.
+    let (ok, err) = run(&["--trials", "1", "--grid", "a=1,2"]);
+    assert!(!ok && err.contains("same simulated arms"), "{err}");
+    // Axes that matter run.
+    let (ok, err) = run(&[
+        "--trials",
+        "2",
+        "--grid",
+        "a=1,2",
+        "--grid",
+        "gamma=100,200",
+    ]);
+    assert!(ok, "{err}");
+    let (ok, err) = run(&["--trials", "2", "--grid", "metrics.epsilon=0.01,0.1"]);
+    assert!(ok, "{err}");
+}
+
+#[test]
+fn edge_notes_name_the_axis_and_the_way_to_extend_it() {
+    let axes = vec![
+        parse_grid_arg("gamma=50,100,200").unwrap(),
+        parse_grid_arg("h=0.05,0.1,0.2").unwrap(),
+        parse_grid_arg("a=2").unwrap(),
+    ];
+    let notes = edge_notes(&axes, &[200.0, 0.1, 2.0]);
+    assert_eq!(notes.len(), 1, "{notes:?}");
+    assert!(notes[0].contains("`gamma`") && notes[0].contains("above"));
+    let notes = edge_notes(&axes, &[50.0, 0.05, 2.0]);
+    assert_eq!(notes.len(), 2, "{notes:?}");
+    assert!(notes.iter().all(|n| n.contains("below")));
+    assert!(edge_notes(&axes, &[100.0, 0.1, 2.0]).is_empty());
+}
+
+#[test]
+fn categorical_axes_set_words_and_booleans_and_split_batches() {
+    use ilcsweep::physics::law::Rectify;
+    use ilcsweep::setup::config::Config;
+    use ilcsweep::study::grid::axes_from_config;
+    use ilcsweep::study::sweep::{batch_groups, build_points};
+    let mut c = Config::default();
+    c.sim.t_end = 0.2;
+    c.sim.trials = 2;
+    let axes = vec![
+        parse_grid_arg("law.rectify=shrinking,fixed,none").unwrap(),
+        parse_grid_arg("law.keep_rectify=true,false").unwrap(),
+    ];
+    assert!(axes.iter().all(|a| a.is_categorical()));
+    let points = build_points(&c, &axes, 2).unwrap();
+    assert_eq!(points.len(), 6);
+    let got: Vec<(Rectify, bool)> = points
+        .iter()
+        .map(|p| (p.plan.config.law.rectify, p.plan.config.law.keep_rectify))
+        .collect();
+    assert_eq!(got[0], (Rectify::Shrinking, true));
+    assert_eq!(got[3], (Rectify::Fixed, false));
+    assert_eq!(got[4], (Rectify::None, true));
+    assert_eq!(axes[0].value_text(1.0), "fixed");
+    assert_eq!(axes[1].value_json(1.0), serde_json::json!(false));
+    // keep_rectify changes the pipeline's parameters: two batches; rectify only the windows.
+    assert_eq!(batch_groups(&points).len(), 2);
+    // The same axes from a configuration file.
+    let t: toml::Table = r#"
+        "law.rectify" = ["shrinking", "fixed"]
+        "controller.kind" = "u-model,direct"
+    "#
+    .parse()
+    .unwrap();
+    let file_axes = axes_from_config(&t.into_iter().collect()).unwrap();
+    assert_eq!(file_axes.len(), 2);
+    assert_eq!(file_axes[0].labels, ["u-model", "direct"]);
+    assert_eq!(file_axes[1].labels, ["shrinking", "fixed"]);
+    // A misspelt word is refused at parse time, naming the key and the known words.
+    let e = parse_grid_arg("law.rectify=shrinking,fixd")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("fixd") && e.contains("shrinking"), "{e}");
+    let e = parse_grid_arg("law.rectify=fixed,fixed")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("twice"), "{e}");
+}
