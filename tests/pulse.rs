@@ -106,8 +106,8 @@ fn averaged_area_is_one_in_every_trial() {
 }
 
 /// The GPU evaluates the same functions in f32 (t = f32(n)·dt, as the shader): the area of its
-/// samples stays within 2e-6 of 1 for `averaged` (within 1e-6 of the f64 sum for `sampled`),
-/// windows shorter than a period included.
+/// samples stays within 5e-7 of 1 for `averaged` (relative 5e-7 of the f64 sum for `sampled`),
+/// windows shorter than a period included (measured: 7.8e-8 and 7.5e-8).
 #[test]
 fn f32_pulse_keeps_its_area() {
     for (h, a, dt, k) in CASES {
@@ -122,14 +122,14 @@ fn f32_pulse_keeps_its_area() {
             };
             let avg = sum32(Pulse::Averaged);
             assert!(
-                (avg - 1.0).abs() <= 2e-6,
+                (avg - 1.0).abs() <= 5e-7,
                 "h {h}, a {a}, dt {dt}, trial {}: f32 averaged area {avg}",
                 j + 1
             );
             let smp = sum32(Pulse::Sampled);
             let want = pulse_area(Pulse::Sampled, w, dt, steps);
             assert!(
-                (smp - want).abs() <= 1e-6 * want,
+                (smp - want).abs() <= 5e-7 * want,
                 "h {h}, a {a}, dt {dt}, trial {}: f32 sampled area {smp}, f64 {want}",
                 j + 1
             );
