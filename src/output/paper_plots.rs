@@ -233,13 +233,19 @@ fn control_period_plot(out: &Path, results: &[CaseResult]) -> anyhow::Result<Opt
     if !cases.iter().any(|r| r.case.dt.is_some()) {
         return Ok(None);
     }
-    // One panel per pulse; the case without a rectifying term (the same under both) in each.
+    // One panel per pulse, each line in the same place (and colour) as its sampled twin; the
+    // case without a rectifying term (the same under both) in each.
+    let sampled: Vec<&CaseResult> = cases
+        .iter()
+        .copied()
+        .filter(|r| r.case.pulse == Pulse::Sampled)
+        .collect();
     let panels: Vec<BandPanel> = [Pulse::Sampled, Pulse::Averaged]
         .into_iter()
         .map(|pulse| {
-            let bands: Vec<_> = cases
+            let bands: Vec<_> = sampled
                 .iter()
-                .filter(|r| r.case.pulse == pulse || r.case.variant == Variant::NoRectify)
+                .filter_map(|s| twin(&cases, s, pulse))
                 .map(|r| {
                     let label = format!("{} at {} ms", r.case.variant.id(), r.plan.sim.dt * 1e3);
                     median_line(r, 8, &label)
@@ -268,6 +274,16 @@ fn control_period_plot(out: &Path, results: &[CaseResult]) -> anyhow::Result<Opt
         "Tracking time per trial at each control period (the paper gives none)".to_string(),
         file.to_string(),
     )))
+}
+
+/// The case of `s`'s variant and period under `pulse` (`s` itself without a rectifying term).
+fn twin<'a>(cases: &[&'a CaseResult], s: &'a CaseResult, pulse: Pulse) -> Option<&'a CaseResult> {
+    if s.case.variant == Variant::NoRectify {
+        return Some(s);
+    }
+    cases.iter().copied().find(|r| {
+        r.case.pulse == pulse && r.case.variant == s.case.variant && r.case.dt == s.case.dt
+    })
 }
 
 /// The readings: the proposed law's median tracking time per trial under each reading.

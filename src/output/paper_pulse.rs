@@ -59,14 +59,38 @@ pub fn pulse_verdicts_md(rows: &[ClaimRow]) -> String {
         s.push_str(".\n");
         return s;
     }
+    let pct = |m: Option<f64>| m.map_or("-".to_string(), |m| format!("{:+.0}%", 100.0 * m));
     s.push_str(
-        ":\n\n| claim | reading | comparison | sampled | averaged |\n|---|---|---|---|---|\n",
+        ":\n\n| claim | reading | comparison | sampled | averaged | proposed vs comparison, sampled → averaged |\n\
+         |---|---|---|---|---|---|\n",
     );
-    for (a, b) in changed {
+    for (a, b) in &changed {
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {}: {} | {}: {} |",
-            a.claim, a.reading, a.comparison, a.verdict, a.measured, b.verdict, b.measured
+            "| {} | {} | {} | {}: {} | {}: {} | {} → {} |",
+            a.claim,
+            a.reading,
+            a.comparison,
+            a.verdict,
+            a.measured,
+            b.verdict,
+            b.measured,
+            pct(a.margin),
+            pct(b.margin)
+        );
+    }
+    // A verdict that flips on a tie: "faster" decided by medians within 2 % of each other.
+    let tie = |m: Option<f64>| m.is_some_and(|m| m.abs() < 0.02);
+    let ties = changed
+        .iter()
+        .filter(|(a, b)| tie(a.margin) || tie(b.margin))
+        .count();
+    if ties > 0 {
+        let _ = writeln!(
+            s,
+            "\n{ties} of these {} changes are ties: under one of the pulses the two laws' median t* are within 2% of \
+             each other, which the verdict rule (is the proposed law faster?) reads one way or the other.",
+            changed.len()
         );
     }
     s
@@ -85,7 +109,7 @@ pub fn pulse_area_md(results: &[CaseResult]) -> String {
     };
     let l = &base.plan.config.law;
     let mut s = format!(
-        "\n## The rectifying pulse as the law applies it\n\nEq. 14's pulse φ(t) = (2/w)(1 − t/w) on the window \
+        "## The rectifying pulse as the law applies it\n\nEq. 14's pulse φ(t) = (2/w)(1 − t/w) on the window \
          w = h/a^k (h = {} s, a = {}) has unit area. A sampled controller holds a value over each control period; \
          two readings (`law.pulse`, `docs/model.md` §3 k): `sampled` holds φ(t_n), so a trial applies \
          Σ_n φ(n·dt)·dt; `averaged` holds the mean of φ over the period, which keeps the unit area. The area each \
@@ -267,9 +291,12 @@ pub fn averaged_note(results: &[CaseResult]) -> String {
         return "Every case ran under the sampled pulse only.".to_string();
     }
     let mut s = format!(
-        "{} cases ran under the averaged pulse too (ids ending in `-averaged`): the current-trial law under each \
-         reading (proposed, fixed window, direct torque) and the literal reading's shorter control periods; the case \
-         without a rectifying term is the same under both pulses and ran once.",
+        "{} cases ran under the averaged pulse too (ids ending in `-averaged`; not every reading, which would double \
+         the reproduction's time): the current-trial law under each reading that keeps the rectifying term in the \
+         stored command (proposed, fixed window, direct torque), where the sampled pulse's excess area piles up \
+         trial after trial, and the literal reading's shorter control periods. Readings that do not keep it apply \
+         each trial's pulse in that trial only and ran sampled only; the case without a rectifying term is the same \
+         under both pulses and ran once.",
         avg.len()
     );
     let prev: Vec<&CaseResult> = results

@@ -52,6 +52,9 @@ pub struct ClaimRow {
     pub verdict: String,
     /// Why, when the verdict is not `reproduced`.
     pub note: String,
+    /// Claims 2 and 3: the proposed law's median t* relative to the comparison's,
+    /// `(proposed − comparison)/comparison` (negative: the proposed law is faster).
+    pub margin: Option<f64>,
 }
 
 pub fn fmt_s(s: &Summary) -> String {
@@ -188,6 +191,7 @@ fn claim1(rid: &str, p: &CaseResult, d: &CaseResult, eps: f64) -> ClaimRow {
             _ => "neither holds",
         }
         .into(),
+        margin: None,
     }
 }
 
@@ -257,6 +261,10 @@ fn claim_t_track(
         ),
         verdict: verdict.into(),
         note: note.into(),
+        margin: match (sp.p50, sc.p50) {
+            (Some(mp), Some(mc)) if mc > 0.0 => Some((mp - mc) / mc),
+            _ => None,
+        },
     }
 }
 

@@ -128,14 +128,16 @@ pub const SENSITIVITY_DT: [(f64, &[Variant], &[Variant]); 2] = [
     (0.000_1, &[Variant::Proposed], &[Variant::Proposed]),
 ];
 
-/// The readings also run under the averaged pulse: those of the current-trial law. The
-/// previous-trial law diverges from its second trial under every reading (MODEL.md §3), where
-/// the two pulses differ by the 1-2 % of the sampled pulse's excess area; the report says so
-/// from the sampled runs.
+/// The readings also run under the averaged pulse: the current-trial law with the rectifying
+/// term kept, where every trial's term, and the sampled pulse's excess area with it, stays in the
+/// stored command. Not kept, a trial's term acts in that trial only; the previous-trial law
+/// diverges from its second trial under every reading (MODEL.md §3), where the two pulses differ
+/// by the 1-2 % of the sampled pulse's excess area (the report says so from the sampled runs).
+/// Running all twelve readings under both pulses would double the reproduction's time.
 pub fn averaged_readings() -> Vec<Reading> {
     Reading::all()
         .into_iter()
-        .filter(|r| r.law == LawKind::Current)
+        .filter(|r| r.law == LawKind::Current && r.keep)
         .collect()
 }
 
