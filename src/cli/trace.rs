@@ -75,6 +75,7 @@ pub fn cmd_trace(a: &TraceArgs) -> anyhow::Result<()> {
     files::write_atomic(&a.out.join("trials.csv"), &trials)?;
     figures::write_trace_svg(&a.out.join("trace.svg"), &tr, s.plan.trials)?;
     files::write_json(&a.out.join("manifest.json"), &man)?;
+    println!("{}", crate::cli::validate::pulse_line(&s.plan));
     print_table(&tr);
     if let (Some((r, _)), Some(ag)) = (&s.replay, &agreement) {
         print_agreement(r, ag);

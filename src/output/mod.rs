@@ -2,7 +2,7 @@
 //! ([`summary`]), the run's CSV and JSON ([`run`]), the sweep's ([`sweep`]) and its report
 //! ([`sweep_report`]), the plots ([`plot`]), plot data built from statistics ([`figures`]), the
 //! run's and the sweep's figures ([`study_figures`]), the paper's reproduction ([`paper`],
-//! [`paper_plots`]), and redrawing from finished outputs ([`redraw`]).
+//! [`paper_plots`], [`paper_pulse`]), and redrawing from finished outputs ([`redraw`]).
 //!
 //! May use every layer below: `physics`, `setup`, `engine`, `study`, `stats`.
 
@@ -10,6 +10,7 @@ pub mod figures;
 pub mod files;
 pub mod paper;
 pub mod paper_plots;
+pub mod paper_pulse;
 pub mod plot;
 pub mod redraw;
 pub mod run;

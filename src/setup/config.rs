@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::physics::control::ControllerKind;
-use crate::physics::law::{LawKind, Rectify, Reference};
+use crate::physics::law::{LawKind, Pulse, Rectify, Reference};
 use crate::physics::model::{mass_matrix_as_printed, ArmParams};
 
 /// The whole configuration, as written in TOML. Defaults are the paper's setup (`--preset paper`).
@@ -229,6 +229,12 @@ pub struct LawConfig {
     pub a: f64,
     /// Initial window h, s (0 < h < T).
     pub h: f64,
+    /// `"sampled"` (φ(t_n) held over each control period) or `"averaged"` (its mean over the
+    /// period: unit area at any dt). Left out of a default config's serialisation, so that the
+    /// resolved config of a `sampled` run reads as it did before the key existed; manifests
+    /// name the reading beside the applied areas (`rectifying_pulse`).
+    #[serde(skip_serializing_if = "Pulse::is_sampled")]
+    pub pulse: Pulse,
 }
 
 impl Default for LawConfig {
@@ -242,6 +248,7 @@ impl Default for LawConfig {
             keep_rectify: true,
             a: 2.0,
             h: 0.1,
+            pulse: Pulse::Sampled,
         }
     }
 }

@@ -4,12 +4,14 @@
 
 use std::path::Path;
 
+use crate::physics::law::Pulse;
 use crate::setup::config::{preset, Config, ConfigError, NominalConfig};
 
 /// The key schema: every known key path, as a TOML table of the default values (with every
-/// optional `nominal` key present).
+/// optional `nominal` key present, and `law.pulse`, which a default config leaves out).
 pub fn schema() -> toml::Table {
     let mut c = Config::default();
+    c.law.pulse = Pulse::Averaged;
     let a = c.arm.params();
     c.nominal = NominalConfig {
         m1: Some(a.m1),
