@@ -305,6 +305,8 @@ pub fn heatmap_of(
         z_label: title,
         x_values: xs,
         y_values: ys,
+        x_ticks: Vec::new(),
+        y_ticks: Vec::new(),
         z,
         marks,
         notes: Vec::new(),

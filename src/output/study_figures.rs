@@ -128,6 +128,8 @@ pub fn heatmap_grid(
         ),
         x_values: xs.clone(),
         y_values: ys.clone(),
+        x_ticks: axes[spec.x_axis].labels.clone(),
+        y_ticks: axes[spec.y_axis].labels.clone(),
         z,
         marks,
         notes,

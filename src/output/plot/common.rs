@@ -87,6 +87,9 @@ pub struct Heatmap {
     pub z_label: String,
     pub x_values: Vec<f64>,
     pub y_values: Vec<f64>,
+    /// Tick labels for the columns and rows (a categorical axis's words); empty: the values.
+    pub x_ticks: Vec<String>,
+    pub y_ticks: Vec<String>,
     /// `None` (or NaN) where undefined, drawn grey.
     pub z: Vec<Vec<Option<f64>>>,
     /// Where given (`marks[iy][ix]` is `Some`), the cell is not coloured as a number: it is

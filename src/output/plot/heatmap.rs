@@ -155,14 +155,21 @@ fn draw_cell_axes(
     nx: usize,
     ny: usize,
 ) -> anyhow::Result<()> {
-    let xv = hm.x_values.clone();
-    let yv = hm.y_values.clone();
+    let ticks = |values: &[f64], words: &[String]| -> Vec<String> {
+        if words.len() == values.len() {
+            words.to_vec()
+        } else {
+            values.iter().map(|v| fmt_num(*v)).collect()
+        }
+    };
+    let xt = ticks(&hm.x_values, &hm.x_ticks);
+    let yt = ticks(&hm.y_values, &hm.y_ticks);
     let xf = move |v: &SegmentValue<usize>| match v {
-        SegmentValue::CenterOf(i) => xv.get(*i).map_or(String::new(), |x| fmt_num(*x)),
+        SegmentValue::CenterOf(i) => xt.get(*i).cloned().unwrap_or_default(),
         _ => String::new(),
     };
     let yf = move |v: &SegmentValue<usize>| match v {
-        SegmentValue::CenterOf(i) => yv.get(*i).map_or(String::new(), |y| fmt_num(*y)),
+        SegmentValue::CenterOf(i) => yt.get(*i).cloned().unwrap_or_default(),
         _ => String::new(),
     };
     chart

@@ -94,6 +94,8 @@ mod tests {
             z_label: "s".into(),
             x_values: vec![50.0, 100.0],
             y_values: vec![1.0],
+            x_ticks: Vec::new(),
+            y_ticks: Vec::new(),
             z: vec![vec![Some(1.25), None]],
             ..Default::default()
         })
@@ -103,6 +105,8 @@ mod tests {
             title: "p95".into(),
             x_values: vec![50.0, 100.0, 200.0],
             y_values: vec![1.0],
+            x_ticks: Vec::new(),
+            y_ticks: Vec::new(),
             z: vec![vec![Some(1.25), Some(f64::INFINITY), Some(0.5)]],
             marks: vec![vec![None, Some("∞".into()), Some("infeasible".into())]],
             notes: vec![vec!["n 64".into(), "div 40%".into(), "div 98%".into()]],
