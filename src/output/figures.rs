@@ -131,6 +131,19 @@ pub fn traced_trials(k: u32) -> Vec<u32> {
     }
 }
 
+/// One trial's samples of a trace as (t, value) series.
+fn trial_series(
+    tr: &crate::study::trace::Trace,
+    trial: u32,
+    value: impl Fn(&crate::study::trace::TraceSample) -> f64,
+) -> (Vec<f64>, Vec<f64>) {
+    tr.samples
+        .iter()
+        .filter(|s| s.trial == trial)
+        .map(|s| (s.row.t, value(s)))
+        .unzip()
+}
+
 /// trace.svg's panels: per joint, q over time in the chosen trials and q_d dashed (the form of
 /// the paper's Figs. 5–8).
 pub fn trace_panels(tr: &crate::study::trace::Trace, trials: &[u32]) -> Vec<plot::LinePanel> {
@@ -140,12 +153,7 @@ pub fn trace_panels(tr: &crate::study::trace::Trace, trials: &[u32]) -> Vec<plot
                 .iter()
                 .enumerate()
                 .map(|(c, &k)| {
-                    let (x, y): (Vec<f64>, Vec<f64>) = tr
-                        .samples
-                        .iter()
-                        .filter(|s| s.trial == k)
-                        .map(|s| (s.row.t, s.row.x[j]))
-                        .unzip();
+                    let (x, y) = trial_series(tr, k, |s| s.row.x[j]);
                     let diverged = tr
                         .outcomes
                         .get(k as usize)
@@ -164,12 +172,8 @@ pub fn trace_panels(tr: &crate::study::trace::Trace, trials: &[u32]) -> Vec<plot
                     }
                 })
                 .collect();
-            let (x, y): (Vec<f64>, Vec<f64>) = tr
-                .samples
-                .iter()
-                .filter(|s| s.trial == trials.first().copied().unwrap_or(0))
-                .map(|s| (s.row.t, s.row.yd[j]))
-                .unzip();
+            let first = trials.first().copied().unwrap_or(0);
+            let (x, y) = trial_series(tr, first, |s| s.row.yd[j]);
             lines.push(plot::Line {
                 label: format!("q{}d (desired)", j + 1),
                 x,
@@ -199,12 +203,7 @@ pub fn trace_error_panels(tr: &crate::study::trace::Trace, trials: &[u32]) -> Ve
                 .iter()
                 .enumerate()
                 .map(|(c, &k)| {
-                    let (x, y): (Vec<f64>, Vec<f64>) = tr
-                        .samples
-                        .iter()
-                        .filter(|s| s.trial == k)
-                        .map(|s| (s.row.t, s.row.e[j].abs()))
-                        .unzip();
+                    let (x, y) = trial_series(tr, k, |s| s.row.e[j].abs());
                     plot::Line {
                         label: format!("|e{}| trial {}", j + 1, k + 1),
                         x,
