@@ -332,7 +332,7 @@ fn stored_command_larger_than_one_binding() {
     }
     let r = run(&mut *g, &p);
     assert_eq!(r.records.len(), 2000);
-    let v = verify::verify_sample(&*g, &p, &r, 6).expect("verify");
+    let v = verify::verify_sample(&*g, &p, &r.records, 6).expect("verify");
     assert_eq!(v["arms"], 6, "{v}");
     assert_eq!(v["within_tolerance"], true, "{v}");
     // The arms of the last chunk ran too (not left at zero).
@@ -352,7 +352,7 @@ fn verify_sample_reports_and_picks_spread_arms() {
     let p = plan(&["sim.arms=20", "sim.trials=2", "sim.t_end=1"]);
     let mut g = gpu("verify").unwrap();
     let r = run(&mut *g, &p);
-    let v = verify::verify_sample(&*g, &p, &r, 4).unwrap();
+    let v = verify::verify_sample(&*g, &p, &r.records, 4).unwrap();
     assert_eq!(v["sampled_arms"], serde_json::json!([0, 6, 12, 19]));
     assert_eq!(v["within_tolerance"], true, "{v}");
     assert!(v["max_abs"]["sup1"].as_f64().unwrap() < 1e-3, "{v}");

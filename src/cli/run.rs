@@ -32,7 +32,7 @@ pub fn cmd_run(
     let t0 = Instant::now();
     let result = runner::run_plan(eng.as_mut(), &plan, runner::DEFAULT_CHUNK, &progress)?;
     progress.finish();
-    let verify = verify::verify_sample(eng.as_ref(), &plan, &result, eargs.verify)?;
+    let verify = verify::verify_sample(eng.as_ref(), &plan, &result.records, eargs.verify)?;
     let wall = t0.elapsed().as_secs_f64();
     let note = eng.note().or(note);
 

@@ -264,7 +264,7 @@ pub fn run_cases(
     let mut out = Vec::new();
     for (case, plan) in cases.into_iter().zip(plans) {
         let res = runner::run_plan(engine, &plan, runner::DEFAULT_CHUNK, &progress)?;
-        let (v, ok, _) = crate::study::verify::verify_quiet(engine, &plan, &res, verify)?;
+        let (v, ok, _) = crate::study::verify::verify_quiet(engine, &plan, &res.records, verify)?;
         out.push(CaseRun {
             case,
             plan,

@@ -6,7 +6,7 @@ use crate::engine::{compare, cpu};
 use crate::engine::progress::Progress;
 use crate::engine::Engine;
 use crate::setup::plan::Plan;
-use crate::study::runner::{ArmRecord, RunResult};
+use crate::study::runner::ArmRecord;
 use crate::study::sweep::Point;
 
 /// Re-runs up to `n` arms of a sweep (spread over the points) on the f64 CPU engine and reports
@@ -33,13 +33,11 @@ pub fn verify_on_cpu(
     let mut dev: Option<compare::Deviation> = None;
     let mut dt_min = f64::INFINITY;
     let mut checked = Vec::new();
-    for k in 0..n as usize {
-        let p = k * points.len() / n as usize;
+    for (p, a) in sweep_sample(points.len(), points[0].plan.arms, n) {
         let recs = &records[p];
-        if recs.is_empty() {
-            continue;
-        }
-        let r = &recs[k % recs.len()];
+        let Some(r) = recs.iter().find(|r| r.arm == a) else {
+            anyhow::bail!("verify: arm {a} of point {p} missing from the sweep's records");
+        };
         let plan = &points[p].plan;
         let out = cpu.run_batch(&plan.sim, &[plan.job(r.arm)], &Progress::hidden())?;
         let d = dev.get_or_insert_with(|| compare::Deviation::new(plan.sim.dt));
@@ -79,15 +77,28 @@ pub fn sample_arms(arms: u64, n: u64) -> Vec<u64> {
     }
 }
 
+/// The (point, arm) pairs [`verify_on_cpu`] re-runs for a sweep of `points` points of `arms`
+/// arms: sample `k` of `n` is at point `k·points/n`, arm `k mod arms`.
+pub fn sweep_sample(points: usize, arms: u64, n: u64) -> Vec<(usize, u64)> {
+    if points == 0 || arms == 0 {
+        return Vec::new();
+    }
+    (0..n)
+        .map(|k| ((k as usize * points) / n as usize, k % arms))
+        .collect()
+}
+
 /// Re-runs up to `n` arms of a GPU run on the f64 CPU engine and reports the largest deviation
 /// (JSON for manifest.json), warning on stderr beyond tolerance. Nothing to do for a CPU run.
+/// `records` holds at least the arms of [`sample_arms`]`(plan.arms, n)` (a streamed run keeps
+/// only those).
 pub fn verify_sample(
     engine: &dyn Engine,
     plan: &Plan,
-    result: &RunResult,
+    records: &[ArmRecord],
     n: u64,
 ) -> anyhow::Result<serde_json::Value> {
-    let (v, ok, arms) = verify_quiet(engine, plan, result, n)?;
+    let (v, ok, arms) = verify_quiet(engine, plan, records, n)?;
     if !ok {
         eprintln!(
             "warning: on {arms} sampled arms the GPU run differs from the f64 CPU reference beyond tolerance in {} of {} metric values and {} divergence flags; see manifest.json verify (an ill-conditioned configuration amplifies f32 rounding: `ilcsweep check` tells the two apart, docs/gpu.md)",
@@ -104,7 +115,7 @@ pub fn verify_sample(
 pub fn verify_quiet(
     engine: &dyn Engine,
     plan: &Plan,
-    result: &RunResult,
+    records: &[ArmRecord],
     n: u64,
 ) -> anyhow::Result<(serde_json::Value, bool, usize)> {
     if engine.backend() == "cpu" || n == 0 {
@@ -121,8 +132,7 @@ pub fn verify_quiet(
     let outs = cpu.run_batch(&plan.sim, &jobs, &Progress::hidden())?;
     let mut dev = compare::Deviation::new(plan.sim.dt);
     for (&a, c) in arms.iter().zip(&outs) {
-        let rec = result
-            .records
+        let rec = records
             .iter()
             .find(|r| r.arm == a)
             .ok_or_else(|| anyhow::anyhow!("verify: arm {a} missing from the run's records"))?;
