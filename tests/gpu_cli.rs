@@ -95,7 +95,7 @@ fn auto_falls_back_to_cpu_and_says_so() {
     let out = bin()
         .env("WGPU_ADAPTER_NAME", "no-such-adapter-anywhere")
         .args(["run", "--arms", "4", "--backend", "gpu", "--out"])
-        .arg(dir.path())
+        .arg(dir.path().join("gpu"))
         .output()
         .unwrap();
     assert!(!out.status.success());

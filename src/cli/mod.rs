@@ -9,6 +9,8 @@ mod devices;
 mod plot;
 mod reproduce;
 mod run;
+mod stream;
+mod study;
 mod sweep;
 mod trace;
 mod validate;
@@ -48,6 +50,8 @@ pub enum Command {
         /// Adds each arm's sampled plant (plant_m1 … plant_g) to every row of trials.csv.
         #[arg(long)]
         rows_plant: bool,
+        #[command(flatten)]
+        study: crate::cli::study::StudyArgs,
         #[command(flatten)]
         engine: EngineArgs,
         /// Output directory.
@@ -129,9 +133,13 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             cfg,
             arms,
             rows_plant,
+            study,
             engine,
             out,
-        } => cmd_run(&cfg, arms, &engine, rows_plant, &out),
+        } => match bare_resume(&cfg, arms.is_some() || rows_plant, &study, "run")? {
+            Some(cmd) => dispatch(cmd),
+            None => cmd_run(&cfg, arms, &engine, rows_plant, &study, &out),
+        },
         Command::Trace(args) => cmd_trace(&args),
         Command::Validate { cfg } => cmd_validate(&cfg),
         Command::Reproduce {
@@ -141,7 +149,21 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             literal_only,
             engine,
         } => crate::cli::reproduce::cmd_reproduce(&out, arms, seed, literal_only, &engine),
-        Command::Sweep(args) => cmd_sweep(&args),
+        Command::Sweep(args) => {
+            let given = !args.grid.is_empty()
+                || args.arms_per_point.is_some()
+                || args.objective.is_some()
+                || args.objective_trial.is_some()
+                || args.objective_over != "single"
+                || args.max_diverged.is_some()
+                || args.heatmap.is_some()
+                || args.heatmap_axes.is_some()
+                || args.rows_plant;
+            match bare_resume(&args.cfg, given, &args.study, "sweep")? {
+                Some(cmd) => dispatch(cmd),
+                None => cmd_sweep(&args),
+            }
+        }
         Command::Plot(args) => crate::cli::plot::cmd_plot(&args),
         Command::Devices => cmd_devices(),
         Command::Check {
@@ -150,6 +172,58 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             chunk_arms,
         } => cmd_check(&cfg, arms, chunk_arms),
     }
+}
+
+/// For `--resume DIR` given without a configuration: the command recorded in DIR, re-parsed,
+/// resuming into DIR. `given` says whether the command's own options were given.
+fn bare_resume(
+    cfg: &ConfigArgs,
+    given: bool,
+    study: &crate::cli::study::StudyArgs,
+    command: &str,
+) -> anyhow::Result<Option<Command>> {
+    let Some(dir) = &study.resume else {
+        return Ok(None);
+    };
+    let bare = cfg.config.is_none()
+        && cfg.preset == "paper"
+        && cfg.sets.is_empty()
+        && cfg.trials.is_none()
+        && cfg.seed.is_none()
+        && !given
+        && study.rows.is_none()
+        && study.chunk.is_none();
+    if !bare {
+        return Ok(None);
+    }
+    let m = crate::cli::study::resume_manifest(dir, command)?;
+    let argv = crate::cli::study::resume_argv(&m, dir);
+    let cli = Cli::try_parse_from(&argv).map_err(|e| {
+        crate::setup::config::ConfigError::Usage(format!(
+            "--resume {}: the recorded command does not parse ({})",
+            dir.display(),
+            e.to_string().lines().next().unwrap_or("")
+        ))
+    })?;
+    let cwd = m["resume"]["cwd"].as_str().map(PathBuf::from);
+    Ok(Some(with_config_dir(cli.command, cwd)))
+}
+
+/// Resolves a recorded relative config file against the directory the command ran in.
+fn with_config_dir(mut cmd: Command, cwd: Option<PathBuf>) -> Command {
+    let fix = |c: &mut ConfigArgs| {
+        if let (Some(f), Some(d)) = (&c.config, &cwd) {
+            if f.is_relative() {
+                c.config = Some(d.join(f));
+            }
+        }
+    };
+    match &mut cmd {
+        Command::Run { cfg, .. } => fix(cfg),
+        Command::Sweep(a) => fix(&mut a.cfg),
+        _ => {}
+    }
+    cmd
 }
 
 /// 2 for what the user asked for (a flag, a key, a value, a grid: `ConfigError`, `SweepError`),

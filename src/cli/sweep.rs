@@ -8,17 +8,22 @@ use clap::Args;
 use serde_json::json;
 
 use crate::cli::args::{select_engine, ConfigArgs, EngineArgs};
-use crate::engine::progress::Progress;
+use crate::cli::stream::{self, Spec, Streamed};
+use crate::cli::study::{self, StudyArgs};
+use crate::output::rows::{self as rows_out, RowsLayout};
+use crate::output::store::StudyDir;
 use crate::output::sweep as sweep_files;
 use crate::output::{files, run, study_figures, sweep_report};
 use crate::setup::config::Config;
 use crate::setup::table;
-use crate::stats::convergence::{self, PointStats};
+use crate::stats::convergence::PointStats;
+use crate::stats::state::StatsMode;
 use crate::stats::objective::{Criterion, Objective, Over};
 use crate::stats::ranking::{self, Stability};
 use crate::study::grid::{self, Axis};
-use crate::study::sweep::{self, Point, SweepRun};
-use crate::study::{runner, verify};
+use crate::study::chunks::WorkList;
+use crate::study::sweep::{self, Point};
+use crate::study::verify;
 
 /// Options of `sweep`.
 #[derive(Args, Debug)]
@@ -60,6 +65,8 @@ pub struct SweepArgs {
     #[arg(long)]
     pub rows_plant: bool,
     #[command(flatten)]
+    pub study: StudyArgs,
+    #[command(flatten)]
     pub engine: EngineArgs,
     /// Output directory.
     #[arg(long, default_value = "out/sweep")]
@@ -69,7 +76,10 @@ pub struct SweepArgs {
 /// `ilcsweep sweep`: grid → validated points → one engine batch per group → statistics →
 /// files and the ranking on stdout.
 pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
-    let sets = a.cfg.overrides();
+    let resume = a.study.resume.clone();
+    let out: PathBuf = resume.clone().unwrap_or_else(|| a.out.clone());
+    let mut sets = a.cfg.overrides();
+    sets.extend(a.study.sets());
     let (base, _) = table::load(a.cfg.config.as_deref(), &a.cfg.preset, &sets)?;
     let file_axes = grid::axes_from_config(&base.sweep.grid)?;
     let cli_axes = a
@@ -84,26 +94,23 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     let points = sweep::build_points(&base, &axes, arms)?;
     let criterion = criterion(a, objective, &points)?;
     let heat = heatmap_spec(a, &axes, &criterion)?;
+    let (chunk, recorded, mode) = checks(a, &out, &base, &points)?;
     let warned = warn_once(&axes, &points);
     let (mut eng, note) = select_engine(&a.engine)?;
     if let Some(n) = &note {
         eprintln!("{n}");
     }
-    let progress = sweep_progress(&points, arms, a.engine.quiet);
+    let plant = |p: usize, arm: u64| points[p].plan.plant_of(arm);
+    let setup = Setup { a, base: &base, axes: &axes, points: &points, chunk, mode, recorded };
+    let spec = sweep_spec(&setup, eng.backend(), &plant)?;
     let t0 = Instant::now();
-    let run = sweep::run_points(
-        eng.as_mut(),
-        &points,
-        arms,
-        runner::DEFAULT_CHUNK,
-        &progress,
-    )?;
-    progress.finish();
-    let verify = verify::verify_on_cpu(eng.backend(), &points, &run.records, a.engine.verify)?;
+    let dir = StudyDir::new(&out);
+    let res = stream::stream(eng.as_mut(), &spec, &dir, resume.is_some())?;
+    let verify = verify::verify_on_cpu(eng.backend(), &points, &res.sampled, a.engine.verify)?;
     let stats: Vec<PointStats> = points
         .iter()
-        .zip(&run.records)
-        .map(|(p, r)| convergence::point_stats(&p.plan, r))
+        .zip(&res.states)
+        .map(|(p, s)| s.finish((p.plan.rho.eq16, p.plan.rho.u_model)))
         .collect();
     let order = ranking::rank(&criterion, &stats);
     let stability = ranking::stability(&criterion, &stats, &order, 5);
@@ -111,7 +118,7 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         base: &base,
         axes: &axes,
         points: &points,
-        run: &run,
+        run: &res,
         stats: &stats,
         order: &order,
         criterion: &criterion,
@@ -121,12 +128,103 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         note,
         warned,
         arms,
-        rows_plant: a.rows_plant,
         t0,
     };
-    write_outputs(&a.out, &done, verify, heat.as_ref())?;
-    print_ranking(&done, &a.out);
+    write_outputs(&dir, &spec, &done, verify, heat.as_ref())?;
+    dir.remove_rows()?;
+    print_ranking(&done, &out);
     Ok(())
+}
+
+/// The checks before any work: `--chunk`, `--out` (or the study to resume), the statistics
+/// mode, and whether the rows and the state fit on disk and in memory.
+fn checks(
+    a: &SweepArgs,
+    out: &Path,
+    base: &Config,
+    points: &[Point],
+) -> anyhow::Result<(u64, Option<serde_json::Value>, StatsMode)> {
+    let chunk = a.study.chunk_units()?;
+    study::check_out_dir(out, &a.study)?;
+    let recorded = match &a.study.resume {
+        Some(d) => Some(study::resume_manifest(d, "sweep")?),
+        None => None,
+    };
+    let k = points.iter().map(|p| p.plan.trials).max().unwrap_or(1);
+    let units = points.len() as u64 * points[0].plan.arms;
+    let mode = StatsMode::for_study(units, k, base.metrics.exact_values);
+    let values = units.saturating_mul(StatsMode::values_per_arm(k));
+    let arm_trials = units.saturating_mul(k as u64);
+    let n = points.len() as u64;
+    let rows = base.output.rows;
+    study::check_fits(out, rows, arm_trials, values, mode, n, chunk * k as u64)?;
+    Ok((chunk, recorded, mode))
+}
+
+/// What a sweep's spec is made of.
+struct Setup<'a> {
+    a: &'a SweepArgs,
+    base: &'a Config,
+    axes: &'a [Axis],
+    points: &'a [Point],
+    chunk: u64,
+    mode: StatsMode,
+    recorded: Option<serde_json::Value>,
+}
+
+/// The streamed study of a sweep: its work list, rows, verify sample and starting manifest
+/// (with the identity that resume checks).
+fn sweep_spec<'a>(
+    s: &Setup<'a>,
+    backend: &str,
+    plant: rows_out::PlantOf<'a>,
+) -> anyhow::Result<Spec<'a>> {
+    let (a, points, arms) = (s.a, s.points, s.points[0].plan.arms);
+    let mut man = run::manifest_base(&points[0].plan, "sweep");
+    let extra = json!({"axes": axes_json(s.axes), "arms_per_point": arms, "rows_plant": a.rows_plant, "verify": a.engine.verify});
+    let config = serde_json::to_value(s.base)?;
+    let ident = study::identity("sweep", config, extra, s.chunk, s.mode, backend);
+    if let (Some(m), Some(d)) = (&s.recorded, &a.study.resume) {
+        study::check_identity(d, &m["identity"], &ident)?;
+    }
+    man.insert("identity".into(), ident);
+    man.insert(
+        "resume".into(),
+        s.recorded.as_ref().map_or_else(study::resume_record, |m| m["resume"].clone()),
+    );
+    let rows = s.base.output.rows;
+    man.insert("rows".into(), json!(rows.name()));
+    man.insert("statistics".into(), json!(s.mode.name()));
+    Ok(Spec {
+        work: WorkList::sweep(points, arms, s.chunk),
+        points: points.len(),
+        mode: s.mode,
+        rows,
+        layout: RowsLayout {
+            with_point: true,
+            plant: a.rows_plant.then_some(plant),
+        },
+        sampled: verify::sweep_sample(points.len(), arms, a.engine.verify)
+            .into_iter()
+            .collect(),
+        manifest: man,
+        quiet: a.engine.quiet,
+        label: "sweep",
+    })
+}
+
+/// The grid axes as manifest.json records them.
+fn axes_json(axes: &[Axis]) -> serde_json::Value {
+    json!(axes
+        .iter()
+        .map(|x| {
+            let mut a = json!({"name": x.name, "keys": x.targets.iter().map(|t| t.display()).collect::<Vec<_>>(), "values": x.values});
+            if x.is_categorical() {
+                a["labels"] = json!(x.labels);
+            }
+            a
+        })
+        .collect::<Vec<_>>())
 }
 
 /// A finished sweep: everything its outputs are made of.
@@ -134,7 +232,7 @@ struct Finished<'a> {
     base: &'a Config,
     axes: &'a [Axis],
     points: &'a [Point],
-    run: &'a SweepRun,
+    run: &'a Streamed,
     stats: &'a [PointStats],
     order: &'a [usize],
     criterion: &'a Criterion,
@@ -144,8 +242,6 @@ struct Finished<'a> {
     note: Option<String>,
     warned: Vec<String>,
     arms: u64,
-    /// `--rows-plant`.
-    rows_plant: bool,
     /// When the engine started (the wall time runs to the writing of the files).
     t0: Instant,
 }
@@ -256,33 +352,17 @@ fn warn_once(axes: &[Axis], points: &[Point]) -> Vec<String> {
     warned
 }
 
-/// The progress bar over every point's arm-steps (counting arms when all points are alike).
-fn sweep_progress(points: &[Point], arms: u64, quiet: bool) -> Progress {
-    let total: u64 = points
-        .iter()
-        .map(|p| arms * p.plan.trials as u64 * p.plan.sim.steps as u64)
-        .sum();
-    let sizes: Vec<u64> = points
-        .iter()
-        .map(|p| p.plan.trials as u64 * p.plan.sim.steps as u64)
-        .collect();
-    let mut progress = Progress::new(total, !quiet, "sweep");
-    if sizes.iter().all(|s| *s == sizes[0]) {
-        progress = progress.with_arm_size(sizes[0]);
-    }
-    progress
-}
 
 /// Writes points.csv, trials.csv, summary.csv, convergence.csv, best.json, the plots,
 /// report.md and manifest.json.
 fn write_outputs(
-    out: &Path,
+    dir: &StudyDir,
+    spec: &Spec,
     d: &Finished,
     verify: serde_json::Value,
     heat: Option<&study_figures::HeatmapSpec>,
 ) -> anyhow::Result<()> {
-    let trials_csv =
-        sweep_files::trials_csv_plant(&d.run.records, d.rows_plant.then_some(d.points))?;
+    let out = dir.root.as_path();
     let points_csv = sweep_files::points_csv(d.axes, d.points)?;
     let summary_csv = sweep_files::summary_csv(d.axes, d.points, d.stats)?;
     let conv_csv = sweep_files::convergence_csv(d.axes, d.points, d.stats)?;
@@ -296,10 +376,9 @@ fn write_outputs(
         d.stability,
     );
     let wall = d.t0.elapsed().as_secs_f64();
-    let man = manifest(d, verify, wall);
-    files::prepare_dir(out)?;
+    let mut man = manifest(d, verify, wall);
+    let mut written = crate::cli::run::write_rows(dir, spec, spec.rows)?;
     files::write_atomic(&out.join("points.csv"), &points_csv)?;
-    files::write_atomic(&out.join("trials.csv"), &trials_csv)?;
     files::write_atomic(&out.join("summary.csv"), &summary_csv)?;
     files::write_atomic(&out.join("convergence.csv"), &conv_csv)?;
     files::write_json(&out.join("best.json"), &best)?;
@@ -309,13 +388,17 @@ fn write_outputs(
             axes: d.axes,
             points: d.points,
             stats: d.stats,
-            records: &d.run.records,
+            states: &d.run.states,
             order: d.order,
             criterion: d.criterion,
             heat,
         },
     )?;
-    let argv: Vec<String> = std::env::args().collect();
+    // The command as first given (a resumed sweep's report is the uninterrupted one's).
+    let argv: Vec<String> = spec.manifest["resume"]["argv"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|v| v.as_str().map(String::from)).collect())
+        .unwrap_or_default();
     let toml_text = toml::to_string(d.base).unwrap_or_default();
     let info = sweep_report::ReportInfo {
         backend: d.backend,
@@ -323,8 +406,6 @@ fn write_outputs(
         seed: d.base.sim.seed,
         arms_per_point: d.arms,
         trials: d.base.sim.trials,
-        wall_s: wall,
-        arm_steps_per_s: d.rate(),
         config_toml: &toml_text,
         argv: &argv,
     };
@@ -342,7 +423,13 @@ fn write_outputs(
         },
     );
     files::write_atomic(&out.join("report.md"), md.as_bytes())?;
-    files::write_json(&out.join("manifest.json"), &serde_json::Value::Object(man))
+    written.extend(
+        ["points.csv", "summary.csv", "convergence.csv", "best.json", "report.md"].map(String::from),
+    );
+    written.extend(figs.iter().map(|f| f.file.clone()));
+    written.push("manifest.json".into());
+    man.insert("files".into(), json!(written));
+    files::write_json(&out.join("manifest.json"), &stream::finish_manifest(spec, man))
 }
 
 /// manifest.json of a sweep.
@@ -351,24 +438,11 @@ fn manifest(
     verify: serde_json::Value,
     wall: f64,
 ) -> serde_json::Map<String, serde_json::Value> {
-    let mut man = run::manifest_base(&d.points[0].plan, "sweep");
+    let mut man = serde_json::Map::new();
     man.insert("arms".into(), json!(d.arms * d.points.len() as u64));
     man.insert("arms_per_point".into(), json!(d.arms));
     man.insert("points".into(), json!(d.points.len()));
-    man.insert(
-        "axes".into(),
-        json!(d
-            .axes
-            .iter()
-            .map(|x| {
-                let mut a = json!({"name": x.name, "keys": x.targets.iter().map(|t| t.display()).collect::<Vec<_>>(), "values": x.values});
-                if x.is_categorical() {
-                    a["labels"] = json!(x.labels);
-                }
-                a
-            })
-            .collect::<Vec<_>>()),
-    );
+    man.insert("axes".into(), axes_json(d.axes));
     man.insert(
         "config".into(),
         serde_json::to_value(d.base).unwrap_or_default(),
@@ -387,13 +461,7 @@ fn manifest(
     man.insert("verify".into(), verify);
     man.insert(
         "timings".into(),
-        json!({
-            "wall_s": wall,
-            "engine_s": d.run.engine_seconds,
-            "arm_steps": d.run.arm_steps,
-            "arm_steps_per_s": d.rate(),
-            "batches": d.run.batches,
-        }),
+        crate::cli::run::timings(wall, d.run),
     );
     man
 }

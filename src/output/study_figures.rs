@@ -12,9 +12,9 @@ use crate::output::plot::{self, Heatmap, OutcomeSeries};
 use crate::stats::convergence::PointStats;
 use crate::stats::objective::Criterion;
 use crate::stats::ranking::rank;
-use crate::stats::trial::{t_track_outcomes, TrialStats};
+use crate::stats::state::PointState;
+use crate::stats::trial::TrialStats;
 use crate::study::grid::{self, Axis};
-use crate::study::runner::ArmRecord;
 use crate::study::sweep::Point;
 
 /// Options of the heatmap: the summary drawn (with the objective's trials and constraint) and
@@ -176,7 +176,8 @@ pub struct SweepPlots<'a> {
     pub axes: &'a [Axis],
     pub points: &'a [Point],
     pub stats: &'a [PointStats],
-    pub records: &'a [Vec<ArmRecord>],
+    /// Every point's statistics state (the t* of its arms for the histograms).
+    pub states: &'a [PointState],
     pub order: &'a [usize],
     pub criterion: &'a Criterion,
     pub heat: Option<&'a HeatmapSpec>,
@@ -199,7 +200,7 @@ pub fn write_plots(dir: &Path, d: &SweepPlots) -> anyhow::Result<Vec<Figure>> {
         .iter()
         .map(|(i, label)| {
             let trial = d.criterion.shown_trial(d.stats[*i].trials.len());
-            outcome_series(label, &d.records[*i], trial, d.points[*i].plan.sim.tol)
+            outcome_series(label, &d.states[*i], trial)
         })
         .collect();
     let trial = d
@@ -232,13 +233,12 @@ pub fn write_plots(dir: &Path, d: &SweepPlots) -> anyhow::Result<Vec<Figure>> {
 pub fn write_run_plots(
     dir: &Path,
     ps: &PointStats,
-    records: &[ArmRecord],
-    tol: f64,
+    state: &PointState,
 ) -> anyhow::Result<Vec<Figure>> {
-    let label = format!("{} arms", records.len());
+    let label = format!("{} arms", ps.conv.arms);
     let cases = vec![(format!("{label}{}", diverged_tag(ps)), ps.trials.as_slice())];
     let last = ps.trials.len().saturating_sub(1);
-    let series = vec![outcome_series("run", records, last, tol)];
+    let series = vec![outcome_series("run", state, last)];
     Ok(vec![
         convergence_figure(dir, &cases, "the run's arms")?,
         histogram_figure(dir, &series, last)?,
@@ -247,8 +247,8 @@ pub fn write_run_plots(
 
 /// The histogram series of some arms at `trial` (0-based): the t* of those that tracked and the
 /// counts of those that never tracked or diverged.
-pub fn outcome_series(label: &str, records: &[ArmRecord], trial: usize, tol: f64) -> OutcomeSeries {
-    let (values, never, diverged) = t_track_outcomes(records, trial, tol);
+pub fn outcome_series(label: &str, state: &PointState, trial: usize) -> OutcomeSeries {
+    let (values, never, diverged) = state.outcomes(trial);
     OutcomeSeries {
         label: label.to_string(),
         values,

@@ -17,8 +17,6 @@ pub struct ReportInfo<'a> {
     pub seed: u64,
     pub arms_per_point: u64,
     pub trials: u32,
-    pub wall_s: f64,
-    pub arm_steps_per_s: f64,
     pub config_toml: &'a str,
     pub argv: &'a [String],
 }
@@ -62,8 +60,7 @@ pub fn report_md(info: &ReportInfo, d: &ReportData) -> String {
     let _ = writeln!(s, "- backend: {} ({})", info.backend, info.engine);
     let _ = writeln!(
         s,
-        "- wall time {:.2} s; {:.3e} arm-steps/s in the engine",
-        info.wall_s, info.arm_steps_per_s
+        "- engine time and throughput: manifest.json `timings` (this report is the same for an uninterrupted, a resumed and a merged sweep)"
     );
     let _ = writeln!(s, "- axes:");
     for a in d.axes {

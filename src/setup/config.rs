@@ -27,6 +27,7 @@ pub struct Config {
     pub init: InitConfig,
     pub metrics: MetricsConfig,
     pub sweep: SweepConfig,
+    pub output: OutputConfig,
 }
 
 /// Which form of eq. 32 the arm uses.
@@ -330,6 +331,10 @@ pub struct MetricsConfig {
     pub tail: f64,
     /// Convergence threshold ε on the tail sup error for iterations-to-converge, rad.
     pub epsilon: f64,
+    /// Values a study's statistics keep exactly (all points' arms × values per arm); beyond it
+    /// the continuous metrics' percentiles come from a sketch within 2⁻⁸ relative (t* and
+    /// iterations to converge stay exact). docs/streaming.md.
+    pub exact_values: u64,
 }
 
 impl Default for MetricsConfig {
@@ -338,6 +343,7 @@ impl Default for MetricsConfig {
             tol: 0.01,
             tail: 0.5,
             epsilon: 0.01,
+            exact_values: 1 << 20,
         }
     }
 }
@@ -360,6 +366,42 @@ impl Default for SweepConfig {
             arms_per_point: 64,
             objective: "p95-t-track".into(),
         }
+    }
+}
+
+/// The per-arm rows a study writes (`--rows`, `output.rows`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Rows {
+    /// trials.csv, one row per arm and trial.
+    Csv,
+    /// trials.parquet (zstd), the same columns.
+    Parquet,
+    /// No per-arm rows: summaries only.
+    None,
+}
+
+impl Rows {
+    pub fn name(self) -> &'static str {
+        match self {
+            Rows::Csv => "csv",
+            Rows::Parquet => "parquet",
+            Rows::None => "none",
+        }
+    }
+}
+
+/// `[output]`: what a run or sweep writes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputConfig {
+    /// Per-arm rows: "csv" (trials.csv), "parquet" (trials.parquet) or "none".
+    pub rows: Rows,
+}
+
+impl Default for OutputConfig {
+    fn default() -> Self {
+        OutputConfig { rows: Rows::Csv }
     }
 }
 

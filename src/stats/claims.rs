@@ -6,7 +6,8 @@ use crate::physics::rollout::TrialOutcome;
 use crate::setup::plan::Plan;
 use crate::stats::convergence::iterations_to_converge;
 use crate::stats::summary::Summary;
-use crate::stats::trial::{trial_stats, TrialStats};
+use crate::stats::state::trial_stats;
+use crate::stats::trial::TrialStats;
 use crate::study::cases::{kebab, Case, CaseRun, Reading, Variant, TRIAL_K10, TRIAL_K5};
 use crate::study::runner::ArmRecord;
 

@@ -1,9 +1,8 @@
 //! Convergence over trials: the tail error, iterations to converge, contraction ratios, and
 //! [`PointStats`], everything computed for one sweep point.
 
-use crate::setup::plan::Plan;
 use crate::stats::summary::Summary;
-use crate::stats::trial::{self, TrialStats};
+use crate::stats::trial::TrialStats;
 use crate::study::runner::ArmRecord;
 
 /// The tail error of a trial: the larger joint's tail sup |e|, rad (`None` if diverged).
@@ -86,55 +85,6 @@ pub struct PointStats {
     /// Per trial, the contraction ratios over arms (empty at the first trial).
     pub ratio: Vec<Summary>,
     pub conv: Convergence,
-}
-
-/// The statistics of one point (or one run) from its records.
-pub fn point_stats(plan: &Plan, records: &[ArmRecord]) -> PointStats {
-    let k = plan.trials as usize;
-    let eps = plan.config.metrics.epsilon;
-    let trials = trial::trial_stats(records, k, plan.sim.tol);
-    let ratio = (0..k)
-        .map(|j| {
-            let v: Vec<f64> = records
-                .iter()
-                .filter_map(|r| contraction_ratio(r, j))
-                .collect();
-            Summary::of(&v)
-        })
-        .collect();
-    let itc: Vec<Option<usize>> = records
-        .iter()
-        .map(|r| iterations_to_converge(r, eps))
-        .collect();
-    let ended = |r: &ArmRecord| r.outcomes.last().is_some_and(|o| o.metrics().is_some());
-    let all_v: Vec<f64> = itc.iter().map(|&o| itc_value(o)).collect();
-    let fin_v: Vec<f64> = records
-        .iter()
-        .zip(&itc)
-        .filter(|(r, _)| ended(r))
-        .map(|(_, &o)| itc_value(o))
-        .collect();
-    let gm = |from: usize| -> Vec<f64> {
-        records
-            .iter()
-            .filter_map(|r| ratio_geomean(r, from, k))
-            .collect()
-    };
-    PointStats {
-        trials,
-        ratio,
-        conv: Convergence {
-            arms: records.len(),
-            diverged: records.iter().filter(|r| !ended(r)).count(),
-            converged: itc.iter().flatten().count(),
-            itc: Summary::of(&all_v),
-            itc_finished: Summary::of(&fin_v),
-            ratio_gm: Summary::of(&gm(1)),
-            ratio_gm_from3: Summary::of(&gm(2)),
-            rho_eq16: plan.rho.eq16,
-            rho_u_model: plan.rho.u_model,
-        },
-    }
 }
 
 #[cfg(test)]

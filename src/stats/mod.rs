@@ -8,5 +8,7 @@ pub mod claims;
 pub mod convergence;
 pub mod objective;
 pub mod ranking;
+pub mod sketch;
+pub mod state;
 pub mod summary;
 pub mod trial;

@@ -159,7 +159,7 @@ mod tests {
     use crate::stats::convergence::Convergence;
     use crate::stats::objective::Over;
     use crate::stats::summary::Summary;
-    use crate::stats::trial::trial_stats;
+    use crate::stats::state::trial_stats;
     use crate::study::runner::ArmRecord;
     use nalgebra::Vector4;
 

@@ -7,7 +7,7 @@
 //! included: within the tolerance at the last sample only). "Never tracked" is read from the
 //! metrics the engines already return: `max(end1, end2) > metrics.tol` (docs/sweep.md).
 
-use crate::physics::rollout::{metric_values, TrialMetrics, TrialOutcome, METRIC_NAMES};
+use crate::physics::rollout::{TrialMetrics, TrialOutcome};
 use crate::stats::summary::Summary;
 use crate::study::runner::ArmRecord;
 
@@ -36,22 +36,6 @@ pub fn tracking(o: &TrialOutcome, tol: f64) -> Tracking {
         None => Tracking::Diverged,
         Some(m) if never_tracked(m, tol) => Tracking::Never,
         Some(m) => Tracking::Tracked(m.t_track),
-    }
-}
-
-/// The metric values of a trial as the statistics count them: a diverged trial's errors and t*
-/// are +∞ (`None` with `drop_diverged`), a trial that never tracked has t* = +∞.
-fn counted_values(o: &TrialOutcome, tol: f64, drop_diverged: bool) -> Option<[f64; 9]> {
-    match o.metrics() {
-        None if drop_diverged => None,
-        None => Some([f64::INFINITY; 9]),
-        Some(m) => {
-            let mut v = metric_values(m);
-            if never_tracked(m, tol) {
-                v[T_TRACK] = f64::INFINITY;
-            }
-            Some(v)
-        }
     }
 }
 
@@ -93,59 +77,6 @@ impl TrialStats {
     }
 }
 
-/// Statistics per trial over `records`; `tol` is the tracking tolerance (`metrics.tol`, rad).
-pub fn trial_stats<'a>(
-    records: impl IntoIterator<Item = &'a ArmRecord> + Clone,
-    trials: usize,
-    tol: f64,
-) -> Vec<TrialStats> {
-    (0..trials)
-        .map(|j| {
-            let n = METRIC_NAMES.len();
-            let (mut raw, mut all, mut fin) = (
-                vec![Vec::new(); n],
-                vec![Vec::new(); n],
-                vec![Vec::new(); n],
-            );
-            let (mut arms, mut diverged, mut never) = (0, 0, 0);
-            for r in records.clone() {
-                arms += 1;
-                let o = &r.outcomes[j];
-                match tracking(o, tol) {
-                    Tracking::Diverged => diverged += 1,
-                    Tracking::Never => never += 1,
-                    Tracking::Tracked(_) => {}
-                }
-                if let Some(m) = o.metrics() {
-                    push(&mut raw, metric_values(m));
-                }
-                if let Some(v) = counted_values(o, tol, false) {
-                    push(&mut all, v);
-                }
-                if let Some(v) = counted_values(o, tol, true) {
-                    push(&mut fin, v);
-                }
-            }
-            let sum = |c: &[Vec<f64>]| c.iter().map(|c| Summary::of(c)).collect();
-            TrialStats {
-                trial: j,
-                arms,
-                diverged,
-                never,
-                metrics: sum(&raw),
-                all: sum(&all),
-                finished: sum(&fin),
-            }
-        })
-        .collect()
-}
-
-fn push(cols: &mut [Vec<f64>], v: [f64; 9]) {
-    for (c, x) in cols.iter_mut().zip(v) {
-        c.push(x);
-    }
-}
-
 /// The tracking times (s) of the non-diverged arms at trial `trial` (as the engines report
 /// them: t* = T when never tracked).
 pub fn t_track_values(records: &[ArmRecord], trial: usize) -> Vec<f64> {
@@ -174,6 +105,7 @@ pub fn t_track_outcomes(records: &[ArmRecord], trial: usize, tol: f64) -> (Vec<f
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::stats::state::trial_stats;
     use nalgebra::Vector4;
 
     fn done(end: f64, t: f64) -> TrialOutcome {

@@ -6,6 +6,7 @@
 //! May use: `physics`, `setup`, `engine`. Computes no statistics and writes no files.
 
 pub mod cases;
+pub mod chunks;
 pub mod grid;
 pub mod replay;
 pub mod runner;

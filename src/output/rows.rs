@@ -1,0 +1,236 @@
+//! Per-arm rows of a streamed study, chunk by chunk: CSV fragments (trials.csv without its
+//! header) or Parquet files (zstd), and their assembly into `trials.csv` or one
+//! `trials.parquet` (one row group per chunk, copied without re-encoding).
+//!
+//! Both formats have the same columns (docs/config.md, "Outputs of `run`"): `point` (sweeps),
+//! `arm`, `trial` (from 1), the trial's initial state, the nine metrics (empty in CSV and null
+//! in Parquet when the arm diverged), `diverged` (0/1 in CSV, a boolean in Parquet) and, with
+//! `--rows-plant`, the arm's plant.
+
+use std::fs::File;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::Context;
+use parquet::basic::{Compression, ZstdLevel};
+use parquet::column::writer::{ColumnCloseResult, ColumnWriter};
+use parquet::file::metadata::ParquetMetaDataReader;
+use parquet::file::properties::WriterProperties;
+use parquet::file::writer::SerializedFileWriter;
+use parquet::schema::parser::parse_message_type;
+use parquet::schema::types::Type;
+
+use crate::output::run::{plant_values, trials_header_plant, write_arm_rows_plant, PLANT_COLUMNS};
+use crate::physics::model::ArmParams;
+use crate::physics::rollout::{metric_values, METRIC_NAMES};
+use crate::study::runner::ArmRecord;
+
+/// The arm's plant for `--rows-plant`: `plant(point, arm)`.
+pub type PlantOf<'a> = &'a (dyn Fn(usize, u64) -> ArmParams<f64> + Sync);
+
+/// How a chunk's rows are laid out.
+#[derive(Clone, Copy)]
+pub struct RowsLayout<'a> {
+    /// A leading `point` column (sweeps).
+    pub with_point: bool,
+    pub plant: Option<PlantOf<'a>>,
+}
+
+/// A chunk's rows as CSV without the header.
+pub fn csv_chunk(records: &[(usize, ArmRecord)], layout: RowsLayout) -> anyhow::Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::with_capacity(records.len() * 800));
+    for (p, r) in records {
+        let plant = layout.plant.map(|f| f(*p, r.arm));
+        let point = layout.with_point.then_some(*p as u64);
+        write_arm_rows_plant(&mut w, point, r.arm, r, plant.as_ref())?;
+    }
+    Ok(w.into_inner()?)
+}
+
+/// The header line of trials.csv.
+pub fn csv_header(layout: RowsLayout) -> anyhow::Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(trials_header_plant(layout.with_point, layout.plant.is_some()))?;
+    Ok(w.into_inner()?)
+}
+
+/// The Parquet schema of the rows.
+fn schema(layout: RowsLayout) -> anyhow::Result<Arc<Type>> {
+    let mut cols = Vec::new();
+    if layout.with_point {
+        cols.push("required int64 point;".to_string());
+    }
+    cols.push("required int64 arm;".into());
+    cols.push("required int32 trial;".into());
+    for s in ["q1_0", "q2_0", "qd1_0", "qd2_0"] {
+        cols.push(format!("required double {s};"));
+    }
+    for m in METRIC_NAMES {
+        cols.push(format!("optional double {m};"));
+    }
+    cols.push("required boolean diverged;".into());
+    if layout.plant.is_some() {
+        for c in PLANT_COLUMNS {
+            cols.push(format!("required double {c};"));
+        }
+    }
+    let text = format!("message trials {{ {} }}", cols.join(" "));
+    Ok(Arc::new(parse_message_type(&text)?))
+}
+
+fn properties() -> Arc<WriterProperties> {
+    Arc::new(
+        WriterProperties::builder()
+            .set_compression(Compression::ZSTD(ZstdLevel::try_new(3).expect("level 3")))
+            .set_created_by("ilcsweep (parquet-rs)".into())
+            .build(),
+    )
+}
+
+/// One column's values over every row: integers, doubles with their definition levels (0 for
+/// null), or booleans.
+enum Col {
+    I64(Vec<i64>),
+    I32(Vec<i32>),
+    F64(Vec<f64>, Option<Vec<i16>>),
+    Bool(Vec<bool>),
+}
+
+/// The columns of a chunk's rows, in schema order.
+fn columns(records: &[(usize, ArmRecord)], layout: RowsLayout) -> Vec<Col> {
+    let n: usize = records.iter().map(|(_, r)| r.outcomes.len()).sum();
+    let mut point = Vec::with_capacity(n);
+    let mut arm = Vec::with_capacity(n);
+    let mut trial = Vec::with_capacity(n);
+    let mut x0: [Vec<f64>; 4] = std::array::from_fn(|_| Vec::with_capacity(n));
+    let mut met: Vec<(Vec<f64>, Vec<i16>)> =
+        vec![(Vec::with_capacity(n), Vec::with_capacity(n)); METRIC_NAMES.len()];
+    let mut div = Vec::with_capacity(n);
+    let mut plant: Vec<Vec<f64>> = vec![Vec::new(); PLANT_COLUMNS.len()];
+    for (p, r) in records {
+        let pv = layout.plant.map(|f| plant_values(&f(*p, r.arm)));
+        for (j, o) in r.outcomes.iter().enumerate() {
+            point.push(*p as i64);
+            arm.push(r.arm as i64);
+            trial.push(j as i32 + 1);
+            for k in 0..4 {
+                x0[k].push(r.x0[j][k]);
+            }
+            match o.metrics() {
+                Some(m) => {
+                    for (c, v) in met.iter_mut().zip(metric_values(m)) {
+                        c.0.push(v);
+                        c.1.push(1);
+                    }
+                }
+                None => met.iter_mut().for_each(|c| c.1.push(0)),
+            }
+            div.push(o.metrics().is_none());
+            if let Some(pv) = &pv {
+                for (c, v) in plant.iter_mut().zip(pv) {
+                    c.push(*v);
+                }
+            }
+        }
+    }
+    let mut cols = Vec::new();
+    if layout.with_point {
+        cols.push(Col::I64(point));
+    }
+    cols.push(Col::I64(arm));
+    cols.push(Col::I32(trial));
+    cols.extend(x0.into_iter().map(|v| Col::F64(v, None)));
+    cols.extend(met.into_iter().map(|(v, d)| Col::F64(v, Some(d))));
+    cols.push(Col::Bool(div));
+    if layout.plant.is_some() {
+        cols.extend(plant.into_iter().map(|v| Col::F64(v, None)));
+    }
+    cols
+}
+
+/// A chunk's rows as one Parquet file (one row group).
+pub fn parquet_chunk(
+    records: &[(usize, ArmRecord)],
+    layout: RowsLayout,
+) -> anyhow::Result<Vec<u8>> {
+    let mut w = SerializedFileWriter::new(Vec::new(), schema(layout)?, properties())?;
+    let mut rg = w.next_row_group()?;
+    let mut cols = columns(records, layout).into_iter();
+    while let Some(mut cw) = rg.next_column()? {
+        let col = cols.next().context("parquet: more columns than values")?;
+        match (cw.untyped(), col) {
+            (ColumnWriter::Int64ColumnWriter(t), Col::I64(v)) => {
+                t.write_batch(&v, None, None)?;
+            }
+            (ColumnWriter::Int32ColumnWriter(t), Col::I32(v)) => {
+                t.write_batch(&v, None, None)?;
+            }
+            (ColumnWriter::DoubleColumnWriter(t), Col::F64(v, d)) => {
+                t.write_batch(&v, d.as_deref(), None)?;
+            }
+            (ColumnWriter::BoolColumnWriter(t), Col::Bool(v)) => {
+                t.write_batch(&v, None, None)?;
+            }
+            _ => anyhow::bail!("parquet: a column's type does not match its schema"),
+        }
+        cw.close()?;
+    }
+    rg.close()?;
+    Ok(w.into_inner()?)
+}
+
+/// Writes `dest` (atomically: a temporary name, then a rename) as trials.csv: the header, then
+/// the chunk fragments in order.
+pub fn assemble_csv(dest: &Path, header: &[u8], parts: &[PathBuf]) -> anyhow::Result<()> {
+    let tmp = partial(dest);
+    let mut out =
+        File::create(&tmp).with_context(|| format!("cannot write {}", tmp.display()))?;
+    out.write_all(header)?;
+    for p in parts {
+        let mut f = File::open(p).with_context(|| format!("cannot read {}", p.display()))?;
+        std::io::copy(&mut f, &mut out).with_context(|| format!("cannot write {}", tmp.display()))?;
+    }
+    out.sync_all()?;
+    std::fs::rename(&tmp, dest).with_context(|| format!("cannot write {}", dest.display()))?;
+    Ok(())
+}
+
+/// Writes `dest` as one Parquet file holding every row group of `parts` in order, copied
+/// without decoding. With no parts, an empty file of the layout's schema.
+pub fn assemble_parquet(dest: &Path, layout: RowsLayout, parts: &[PathBuf]) -> anyhow::Result<()> {
+    let tmp = partial(dest);
+    let out = File::create(&tmp).with_context(|| format!("cannot write {}", tmp.display()))?;
+    let mut w = SerializedFileWriter::new(out, schema(layout)?, properties())?;
+    for p in parts {
+        let input = File::open(p).with_context(|| format!("cannot read {}", p.display()))?;
+        let meta = ParquetMetaDataReader::new()
+            .parse_and_finish(&input)
+            .with_context(|| format!("cannot read {}", p.display()))?;
+        for rg in meta.row_groups() {
+            let mut rg_out = w.next_row_group()?;
+            for column in rg.columns() {
+                let result = ColumnCloseResult {
+                    bytes_written: column.compressed_size() as _,
+                    rows_written: rg.num_rows() as _,
+                    metadata: column.clone(),
+                    bloom_filter: None,
+                    column_index: None,
+                    offset_index: None,
+                };
+                rg_out.append_column(&input, result)?;
+            }
+            rg_out.close()?;
+        }
+    }
+    let f = w.into_inner()?;
+    f.sync_all()?;
+    std::fs::rename(&tmp, dest).with_context(|| format!("cannot write {}", dest.display()))?;
+    Ok(())
+}
+
+fn partial(dest: &Path) -> PathBuf {
+    let mut s = dest.as_os_str().to_owned();
+    s.push(".partial");
+    s.into()
+}

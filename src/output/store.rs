@@ -1,0 +1,277 @@
+//! The study directory on disk: `manifest.json`, and under `chunks/` one committed chunk per
+//! pair of files, `NNNNNN.rows.csv` or `NNNNNN.rows.parquet` (its per-arm rows, none with
+//! `--rows none`) and `NNNNNN.state` (its statistics state, the verify sample's records and its
+//! timings, versioned).
+//!
+//! A chunk is committed by writing both files under temporary names, fsyncing them, renaming
+//! the rows and then the state, and fsyncing the directory: a chunk without a `.state` does not
+//! exist, so a `kill -9` or a power cut at any moment leaves a directory that resume accepts.
+
+use std::collections::BTreeSet;
+use std::fs::File;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+
+use crate::physics::rollout::{TrialMetrics, TrialOutcome};
+use crate::setup::config::ConfigError;
+use crate::stats::state::PointState;
+use crate::study::runner::ArmRecord;
+
+/// The version of the `.state` format; a directory with another is refused by resume and merge.
+pub const STATE_FORMAT: u32 = 1;
+const MAGIC: &[u8; 8] = b"ILCSTATE";
+
+/// An arm's record as stored (the verify sample's arms, so that a resumed or merged GPU study
+/// is verified on all of them).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StoredRecord {
+    pub point: u64,
+    pub arm: u64,
+    pub x0: Vec<[f64; 4]>,
+    /// The nine metric values of each trial, `None` when diverged.
+    pub outcomes: Vec<Option<[f64; 9]>>,
+}
+
+impl StoredRecord {
+    pub fn new(point: usize, r: &ArmRecord) -> StoredRecord {
+        StoredRecord {
+            point: point as u64,
+            arm: r.arm,
+            x0: r.x0.iter().map(|x| [x[0], x[1], x[2], x[3]]).collect(),
+            outcomes: r
+                .outcomes
+                .iter()
+                .map(|o| o.metrics().map(crate::physics::rollout::metric_values))
+                .collect(),
+        }
+    }
+
+    pub fn record(&self) -> ArmRecord {
+        ArmRecord {
+            arm: self.arm,
+            x0: self.x0.iter().map(|x| (*x).into()).collect(),
+            outcomes: self
+                .outcomes
+                .iter()
+                .map(|o| match o {
+                    Some(v) => TrialOutcome::Done(TrialMetrics {
+                        sup: [v[0], v[1]],
+                        rms: [v[2], v[3]],
+                        tail: [v[4], v[5]],
+                        end: [v[6], v[7]],
+                        t_track: v[8],
+                    }),
+                    None => TrialOutcome::Diverged,
+                })
+                .collect(),
+        }
+    }
+}
+
+/// What a committed chunk holds besides its rows.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ChunkState {
+    pub index: u64,
+    /// Its work units, `start..end`.
+    pub units: (u64, u64),
+    /// The state of every point the chunk touches.
+    pub points: Vec<(u64, PointState)>,
+    /// The verify sample's arms among its units.
+    pub sampled: Vec<StoredRecord>,
+    pub engine_seconds: f64,
+    pub arm_steps: u64,
+}
+
+/// A study directory.
+#[derive(Clone, Debug)]
+pub struct StudyDir {
+    pub root: PathBuf,
+}
+
+fn fsync_dir(dir: &Path) -> anyhow::Result<()> {
+    File::open(dir)
+        .and_then(|f| f.sync_all())
+        .with_context(|| format!("cannot sync {}", dir.display()))
+}
+
+fn write_synced(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let mut f = File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
+    f.write_all(bytes)
+        .and_then(|_| f.sync_all())
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+impl StudyDir {
+    pub fn new(root: &Path) -> StudyDir {
+        StudyDir {
+            root: root.to_path_buf(),
+        }
+    }
+
+    pub fn chunks_dir(&self) -> PathBuf {
+        self.root.join("chunks")
+    }
+
+    fn state_path(&self, c: u64) -> PathBuf {
+        self.chunks_dir().join(format!("{c:06}.state"))
+    }
+
+    /// The rows file of chunk `c` with extension `ext` (`csv` or `parquet`).
+    pub fn rows_path(&self, c: u64, ext: &str) -> PathBuf {
+        self.chunks_dir().join(format!("{c:06}.rows.{ext}"))
+    }
+
+    /// Creates the directory and `chunks/`.
+    pub fn create(&self) -> anyhow::Result<()> {
+        std::fs::create_dir_all(self.chunks_dir())
+            .with_context(|| format!("--out {}: cannot create directory", self.root.display()))
+    }
+
+    /// Commits chunk `state.index`: its rows (extension, bytes) and its state.
+    pub fn commit(&self, rows: Option<(&str, &[u8])>, state: &ChunkState) -> anyhow::Result<()> {
+        let c = state.index;
+        if let Some((ext, bytes)) = rows {
+            let path = self.rows_path(c, ext);
+            let tmp = path.with_extension(format!("{ext}.tmp"));
+            write_synced(&tmp, bytes)?;
+            std::fs::rename(&tmp, &path)?;
+        }
+        let mut bytes = MAGIC.to_vec();
+        bytes.extend_from_slice(&STATE_FORMAT.to_le_bytes());
+        bytes.extend(postcard::to_stdvec(state).context("cannot encode a chunk state")?);
+        let path = self.state_path(c);
+        let tmp = path.with_extension("state.tmp");
+        write_synced(&tmp, &bytes)?;
+        std::fs::rename(&tmp, &path)?;
+        fsync_dir(&self.chunks_dir())
+    }
+
+    /// The committed chunks (those with a `.state`).
+    pub fn committed(&self) -> anyhow::Result<BTreeSet<u64>> {
+        let mut out = BTreeSet::new();
+        let dir = self.chunks_dir();
+        if !dir.exists() {
+            return Ok(out);
+        }
+        for e in std::fs::read_dir(&dir).with_context(|| format!("cannot read {}", dir.display()))? {
+            let name = e?.file_name();
+            let name = name.to_string_lossy();
+            if let Some(stem) = name.strip_suffix(".state") {
+                if let Ok(c) = stem.parse::<u64>() {
+                    out.insert(c);
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Reads chunk `c`'s state.
+    pub fn load(&self, c: u64) -> anyhow::Result<ChunkState> {
+        let path = self.state_path(c);
+        let bytes = std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
+        if bytes.len() < 12 || &bytes[..8] != MAGIC {
+            anyhow::bail!("{}: not a chunk state", path.display());
+        }
+        let v = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+        if v != STATE_FORMAT {
+            anyhow::bail!(
+                "{}: chunk state format {v}, this ilcsweep reads {STATE_FORMAT}",
+                path.display()
+            );
+        }
+        postcard::from_bytes(&bytes[12..])
+            .with_context(|| format!("{}: a damaged chunk state", path.display()))
+    }
+
+    /// Removes what an interrupted commit left: temporary files, and rows without a state.
+    pub fn clean_partial(&self) -> anyhow::Result<()> {
+        let committed = self.committed()?;
+        let dir = self.chunks_dir();
+        if !dir.exists() {
+            return Ok(());
+        }
+        for e in std::fs::read_dir(&dir)? {
+            let path = e?.path();
+            let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+            let orphan = name
+                .split('.')
+                .next()
+                .and_then(|s| s.parse::<u64>().ok())
+                .is_some_and(|c| !committed.contains(&c));
+            if name.ends_with(".tmp") || orphan {
+                std::fs::remove_file(&path)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Removes the chunks' rows files (once trials.csv or trials.parquet holds them).
+    pub fn remove_rows(&self) -> anyhow::Result<()> {
+        for e in std::fs::read_dir(self.chunks_dir())? {
+            let path = e?.path();
+            if path.to_string_lossy().contains(".rows.") {
+                std::fs::remove_file(&path)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The files a run or sweep writes into its directory (removed by `--force`).
+const OWN_FILES: [&str; 12] = [
+    "manifest.json",
+    "trials.csv",
+    "trials.parquet",
+    "summary.csv",
+    "summary.json",
+    "points.csv",
+    "convergence.csv",
+    "best.json",
+    "report.md",
+    "convergence.svg",
+    "hist_t_track.svg",
+    "heatmap.svg",
+];
+
+/// Refuses an existing non-empty `--out` unless `force`; with `force`, removes what an earlier
+/// run or sweep wrote there (its files, plots and chunks), nothing else.
+pub fn check_out(dir: &Path, force: bool) -> Result<(), ConfigError> {
+    let non_empty = std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some());
+    if !non_empty {
+        return Ok(());
+    }
+    if !force {
+        return Err(ConfigError::Usage(format!(
+            "--out {}: the directory is not empty; give --force to replace what is there, or --resume {} to finish an unfinished run",
+            dir.display(),
+            dir.display()
+        )));
+    }
+    let rm = |p: PathBuf| {
+        if p.is_dir() {
+            std::fs::remove_dir_all(&p)
+        } else if p.exists() {
+            std::fs::remove_file(&p)
+        } else {
+            Ok(())
+        }
+    };
+    let mut targets: Vec<PathBuf> = OWN_FILES.iter().map(|f| dir.join(f)).collect();
+    targets.push(dir.join("chunks"));
+    if let Ok(d) = std::fs::read_dir(dir) {
+        targets.extend(
+            d.flatten()
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|x| x == "svg" || x == "partial")),
+        );
+    }
+    for t in targets {
+        rm(t.clone()).map_err(|e| {
+            ConfigError::Usage(format!("--force: cannot remove {}: {e}", t.display()))
+        })?;
+    }
+    Ok(())
+}

@@ -1,0 +1,169 @@
+//! A study as a list of work units in one global order, cut into chunks: what streaming,
+//! resume and shards share (docs/streaming.md).
+//!
+//! A unit is one (point, arm) pair. Units run point after point in the order of the points'
+//! batch groups ([`batch_groups`]: points that share their `SimParams` and trial count run in
+//! one engine batch), arms in order within a point; a run is one point. Chunk `c` holds units
+//! `c·C .. (c+1)·C` for the study's chunk size `C`. What a chunk produces depends only on
+//! (seed, point, arm, trial): never on the chunk size, on which chunks ran before, or on the
+//! engine's own batching.
+
+use std::ops::Range;
+use std::time::Instant;
+
+use crate::engine::progress::Progress;
+use crate::engine::Engine;
+use crate::setup::plan::{ArmJob, Plan};
+use crate::study::runner::ArmRecord;
+use crate::study::sweep::{batch_groups, Point};
+
+/// The work units of a study.
+#[derive(Clone, Debug)]
+pub struct WorkList<'a> {
+    /// Every point's plan, by point index.
+    plans: Vec<&'a Plan>,
+    /// Point indices in work order.
+    order: Vec<usize>,
+    /// Arms per point.
+    arms: u64,
+    /// Units per chunk.
+    chunk: u64,
+}
+
+/// What one chunk produced.
+#[derive(Clone, Debug)]
+pub struct ChunkResult {
+    pub index: u64,
+    pub units: Range<u64>,
+    /// (point, record) in unit order; `record.arm` is the arm within its point.
+    pub records: Vec<(usize, ArmRecord)>,
+    /// Seconds in the engine.
+    pub engine_seconds: f64,
+    /// Arm-steps simulated (diverged arms' skipped trials not counted).
+    pub arm_steps: u64,
+}
+
+impl<'a> WorkList<'a> {
+    /// The units of a run: its arms.
+    pub fn run(plan: &'a Plan, chunk: u64) -> WorkList<'a> {
+        WorkList {
+            plans: vec![plan],
+            order: vec![0],
+            arms: plan.arms,
+            chunk: chunk.max(1),
+        }
+    }
+
+    /// The units of a sweep of `arms` arms per point, in the order of the batch groups.
+    pub fn sweep(points: &'a [Point], arms: u64, chunk: u64) -> WorkList<'a> {
+        WorkList {
+            plans: points.iter().map(|p| &p.plan).collect(),
+            order: batch_groups(points).into_iter().flatten().collect(),
+            arms,
+            chunk: chunk.max(1),
+        }
+    }
+
+    pub fn units(&self) -> u64 {
+        self.order.len() as u64 * self.arms
+    }
+
+    pub fn chunk_size(&self) -> u64 {
+        self.chunk
+    }
+
+    pub fn chunks(&self) -> u64 {
+        self.units().div_ceil(self.chunk)
+    }
+
+    /// The units of chunk `c`.
+    pub fn chunk_units(&self, c: u64) -> Range<u64> {
+        let start = (c * self.chunk).min(self.units());
+        start..(start + self.chunk).min(self.units())
+    }
+
+    /// The (point, arm) of unit `u`.
+    pub fn unit(&self, u: u64) -> (usize, u64) {
+        (self.order[(u / self.arms) as usize], u % self.arms)
+    }
+
+    /// The unit of (point, arm).
+    pub fn unit_of(&self, point: usize, arm: u64) -> u64 {
+        let pos = self.order.iter().position(|&p| p == point).unwrap_or(0);
+        pos as u64 * self.arms + arm
+    }
+
+    pub fn plan(&self, point: usize) -> &Plan {
+        self.plans[point]
+    }
+
+    /// Arm-steps of unit `u` when no trial diverges (trials × steps of its point).
+    pub fn unit_steps(&self, u: u64) -> u64 {
+        let p = self.plan(self.unit(u).0);
+        p.trials as u64 * p.sim.steps as u64
+    }
+
+    /// Arm-steps of chunk `c` when nothing diverges.
+    pub fn chunk_steps(&self, c: u64) -> u64 {
+        let r = self.chunk_units(c);
+        // Whole points at a time: every arm of a point costs the same.
+        let mut total = 0;
+        let mut u = r.start;
+        while u < r.end {
+            let next = ((u / self.arms + 1) * self.arms).min(r.end);
+            total += (next - u) * self.unit_steps(u);
+            u = next;
+        }
+        total
+    }
+
+    /// Runs chunk `c`: consecutive units whose points share their `SimParams` and trial count
+    /// go to the engine as one batch.
+    pub fn run_chunk(
+        &self,
+        engine: &mut dyn Engine,
+        c: u64,
+        progress: &Progress,
+    ) -> anyhow::Result<ChunkResult> {
+        use rayon::prelude::*;
+        let units = self.chunk_units(c);
+        let mut records = Vec::with_capacity((units.end - units.start) as usize);
+        let mut engine_seconds = 0.0;
+        let done0 = progress.done();
+        let mut u = units.start;
+        while u < units.end {
+            let plan = self.plan(self.unit(u).0);
+            let mut end = u + 1;
+            while end < units.end {
+                let q = self.plan(self.unit(end).0);
+                if q.sim != plan.sim || q.trials != plan.trials {
+                    break;
+                }
+                end += 1;
+            }
+            let jobs: Vec<ArmJob> = (u..end)
+                .into_par_iter()
+                .map(|v| {
+                    let (p, a) = self.unit(v);
+                    self.plan(p).job(a)
+                })
+                .collect();
+            let t0 = Instant::now();
+            let outs = engine.run_batch(&plan.sim, &jobs, progress)?;
+            engine_seconds += t0.elapsed().as_secs_f64();
+            for (v, (job, outcomes)) in (u..end).zip(jobs.into_iter().zip(outs)) {
+                let (p, arm) = self.unit(v);
+                let x0 = job.inputs.iter().map(|t| t.x0).collect();
+                records.push((p, ArmRecord { arm, x0, outcomes }));
+            }
+            u = end;
+        }
+        Ok(ChunkResult {
+            index: c,
+            units,
+            records,
+            engine_seconds,
+            arm_steps: progress.done() - done0,
+        })
+    }
+}
