@@ -39,7 +39,13 @@ fn run_args(arms: &str) -> Vec<String> {
 }
 
 fn ok(args: &[String], extra: &[&str], out: &Path) -> std::process::Output {
-    let o = bin().args(args).args(extra).arg("--out").arg(out).output().unwrap();
+    let o = bin()
+        .args(args)
+        .args(extra)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
     assert!(
         o.status.success(),
         "{:?}: {}",
@@ -51,8 +57,16 @@ fn ok(args: &[String], extra: &[&str], out: &Path) -> std::process::Output {
 
 fn same_files(a: &Path, b: &Path, names: &[&str]) {
     for n in names {
-        let (x, y) = (std::fs::read(a.join(n)).unwrap(), std::fs::read(b.join(n)).unwrap());
-        assert!(x == y, "{n} differs between {} and {}", a.display(), b.display());
+        let (x, y) = (
+            std::fs::read(a.join(n)).unwrap(),
+            std::fs::read(b.join(n)).unwrap(),
+        );
+        assert!(
+            x == y,
+            "{n} differs between {} and {}",
+            a.display(),
+            b.display()
+        );
     }
 }
 
@@ -60,12 +74,24 @@ fn same_files(a: &Path, b: &Path, names: &[&str]) {
 fn summaries_do_not_depend_on_the_chunk_size_in_either_statistics_mode() {
     let d = tempfile::tempdir().unwrap();
     let args = run_args("97");
-    for (tag, set) in [("exact", "metrics.exact_values=1048576"), ("sketched", "metrics.exact_values=0")] {
+    for (tag, set) in [
+        ("exact", "metrics.exact_values=1048576"),
+        ("sketched", "metrics.exact_values=0"),
+    ] {
         let a = d.path().join(format!("{tag}-a"));
         let b = d.path().join(format!("{tag}-b"));
         ok(&args, &["--set", set], &a);
         ok(&args, &["--set", set, "--chunk", "7"], &b);
-        same_files(&a, &b, &["trials.csv", "summary.csv", "summary.json", "hist_t_track.svg"]);
+        same_files(
+            &a,
+            &b,
+            &[
+                "trials.csv",
+                "summary.csv",
+                "summary.json",
+                "hist_t_track.svg",
+            ],
+        );
         assert_eq!(manifest(&a)["statistics"], tag);
         assert_eq!(manifest(&b)["chunks"]["total"], 14);
     }
@@ -76,32 +102,61 @@ fn summaries_do_not_depend_on_the_chunk_size_in_either_statistics_mode() {
         let mut lines = s.lines();
         let head: Vec<&str> = lines.next().unwrap().split(',').collect();
         let i = head.iter().position(|h| *h == name).unwrap();
-        lines.map(|l| l.split(',').nth(i).unwrap().parse().unwrap()).collect()
+        lines
+            .map(|l| l.split(',').nth(i).unwrap().parse().unwrap())
+            .collect()
     };
-    for (e, s) in col("exact-a", "tail1_p95").iter().zip(col("sketched-a", "tail1_p95")) {
+    for (e, s) in col("exact-a", "tail1_p95")
+        .iter()
+        .zip(col("sketched-a", "tail1_p95"))
+    {
         assert!((e - s).abs() <= e / 256.0, "{e} vs {s}");
     }
-    assert_eq!(col("exact-a", "finished_t_track_p50"), col("sketched-a", "finished_t_track_p50"));
+    assert_eq!(
+        col("exact-a", "finished_t_track_p50"),
+        col("sketched-a", "finished_t_track_p50")
+    );
 }
 
 #[test]
 fn sweep_summaries_do_not_depend_on_the_chunk_size() {
     let d = tempfile::tempdir().unwrap();
     let args: Vec<String> = [
-        "sweep", "--grid", "gamma=50,200", "--grid", "sim.dt=0.001,0.002", "--arms-per-point",
-        "9", "--trials", "3", "--set", "sim.t_end=0.4", "--backend", "cpu", "-q",
+        "sweep",
+        "--grid",
+        "gamma=50,200",
+        "--grid",
+        "sim.dt=0.001,0.002",
+        "--arms-per-point",
+        "9",
+        "--trials",
+        "3",
+        "--set",
+        "sim.t_end=0.4",
+        "--backend",
+        "cpu",
+        "-q",
     ]
     .map(String::from)
     .to_vec();
     let (a, b) = (d.path().join("a"), d.path().join("b"));
     ok(&args, &[], &a);
     ok(&args, &["--chunk", "4"], &b);
-    let files = ["trials.csv", "summary.csv", "convergence.csv", "best.json", "points.csv"];
+    let files = [
+        "trials.csv",
+        "summary.csv",
+        "convergence.csv",
+        "best.json",
+        "points.csv",
+    ];
     same_files(&a, &b, &files);
     // report.md names the command (which has --chunk 4); everything else in it is the same.
     let report = |d: &Path| -> String {
         let s = std::fs::read_to_string(d.join("report.md")).unwrap();
-        s.lines().filter(|l| !l.starts_with("Command:")).collect::<Vec<_>>().join("\n")
+        s.lines()
+            .filter(|l| !l.starts_with("Command:"))
+            .collect::<Vec<_>>()
+            .join("\n")
     };
     assert_eq!(report(&a), report(&b));
     // Interrupted and resumed, with the same command: every file is the same, report included.
@@ -112,10 +167,18 @@ fn sweep_summaries_do_not_depend_on_the_chunk_size() {
     let out = d.path().join("int");
     let (code, _) = interrupt(&args, &out, 4, "-INT");
     assert_eq!(code, Some(130));
-    let o = bin().args(["sweep", "--resume"]).arg(&out).output().unwrap();
+    let o = bin()
+        .args(["sweep", "--resume"])
+        .arg(&out)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     same_files(&full, &out, &files);
-    same_files(&full, &out, &["report.md", "convergence.svg", "hist_t_track.svg"]);
+    same_files(
+        &full,
+        &out,
+        &["report.md", "convergence.svg", "hist_t_track.svg"],
+    );
 }
 
 #[test]
@@ -131,8 +194,8 @@ fn rows_parquet_and_none() {
     assert!(!n.join("trials.parquet").exists());
     same_files(&c, &p, &["summary.csv"]);
     same_files(&c, &n, &["summary.csv"]);
-    let r = SerializedFileReader::new(std::fs::File::open(p.join("trials.parquet")).unwrap())
-        .unwrap();
+    let r =
+        SerializedFileReader::new(std::fs::File::open(p.join("trials.parquet")).unwrap()).unwrap();
     let meta = r.metadata();
     assert_eq!(meta.file_metadata().num_rows(), 120);
     assert_eq!(meta.num_row_groups(), 3, "one row group per chunk");
@@ -148,7 +211,12 @@ fn rows_parquet_and_none() {
     // The parquet values are the CSV's: arm 39's t_track in trial 3.
     let last = csv.lines().last().unwrap().split(',').collect::<Vec<_>>();
     let row = r.get_row_iter(None).unwrap().last().unwrap().unwrap();
-    let t = row.get_column_iter().find(|(n, _)| *n == "t_track").unwrap().1.to_string();
+    let t = row
+        .get_column_iter()
+        .find(|(n, _)| *n == "t_track")
+        .unwrap()
+        .1
+        .to_string();
     assert_eq!(t.parse::<f64>().unwrap(), last[14].parse::<f64>().unwrap());
     assert_eq!(manifest(&p)["files"][0], "trials.parquet");
 }
@@ -164,7 +232,12 @@ fn a_non_empty_out_is_refused_unless_forced() {
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(err.trim().lines().count(), 1, "{err}");
-    assert!(err.contains("--force") && err.contains("--resume") && err.contains(&*out.to_string_lossy()), "{err}");
+    assert!(
+        err.contains("--force")
+            && err.contains("--resume")
+            && err.contains(&*out.to_string_lossy()),
+        "{err}"
+    );
     assert_eq!(std::fs::read(out.join("trials.csv")).unwrap(), before);
     ok(&args, &["--force", "--seed", "5"], &out);
     assert_ne!(std::fs::read(out.join("trials.csv")).unwrap(), before);
@@ -179,7 +252,16 @@ fn studies_that_do_not_fit_are_refused_before_any_work() {
     let d = tempfile::tempdir().unwrap();
     let out = d.path().join("huge");
     let o = bin()
-        .args(["run", "--arms", "4000000000", "--trials", "100", "--backend", "cpu", "--out"])
+        .args([
+            "run",
+            "--arms",
+            "4000000000",
+            "--trials",
+            "100",
+            "--backend",
+            "cpu",
+            "--out",
+        ])
         .arg(&out)
         .output()
         .unwrap();
@@ -211,7 +293,11 @@ fn interrupt(args: &[String], out: &Path, chunks: usize, signal: &str) -> (Optio
         .unwrap();
     let states = || {
         std::fs::read_dir(out.join("chunks"))
-            .map(|d| d.flatten().filter(|e| e.path().extension().is_some_and(|x| x == "state")).count())
+            .map(|d| {
+                d.flatten()
+                    .filter(|e| e.path().extension().is_some_and(|x| x == "state"))
+                    .count()
+            })
             .unwrap_or(0)
     };
     let t0 = Instant::now();
@@ -222,7 +308,10 @@ fn interrupt(args: &[String], out: &Path, chunks: usize, signal: &str) -> (Optio
         }
         std::thread::sleep(Duration::from_millis(5));
     }
-    Proc::new("kill").args([signal, &child.id().to_string()]).status().unwrap();
+    Proc::new("kill")
+        .args([signal, &child.id().to_string()])
+        .status()
+        .unwrap();
     let t1 = Instant::now();
     let status = child.wait().unwrap();
     (status.code(), t1.elapsed().as_secs_f64())
@@ -249,7 +338,13 @@ fn sigint_and_sigterm_stop_the_run_and_resume_is_byte_identical() {
         same_files(
             &full,
             &out,
-            &["trials.csv", "summary.csv", "summary.json", "convergence.svg", "hist_t_track.svg"],
+            &[
+                "trials.csv",
+                "summary.csv",
+                "summary.json",
+                "convergence.svg",
+                "hist_t_track.svg",
+            ],
         );
         let m = manifest(&out);
         assert_eq!(m["status"], "complete");
@@ -270,7 +365,11 @@ fn kill_9_leaves_a_directory_that_resume_accepts() {
         assert_eq!(code, None, "killed by a signal");
         let o = bin().args(["run", "--resume"]).arg(&out).output().unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        same_files(&full, &out, &["trials.parquet", "summary.csv", "summary.json"]);
+        same_files(
+            &full,
+            &out,
+            &["trials.parquet", "summary.csv", "summary.json"],
+        );
     }
 }
 
@@ -284,12 +383,24 @@ fn resume_refuses_another_configuration_with_one_line() {
     assert_eq!(code, Some(130));
     let mut other = args.clone();
     other.extend(["--seed", "9"].map(String::from));
-    let o = bin().args(&other).arg("--resume").arg(&out).output().unwrap();
+    let o = bin()
+        .args(&other)
+        .arg("--resume")
+        .arg(&out)
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(err.trim().lines().count(), 1, "{err}");
-    assert!(err.contains("config.sim.seed") && err.contains("1 there") && err.contains("9 here"), "{err}");
-    let o = bin().args(["sweep", "--resume"]).arg(&out).output().unwrap();
+    assert!(
+        err.contains("config.sim.seed") && err.contains("1 there") && err.contains("9 here"),
+        "{err}"
+    );
+    let o = bin()
+        .args(["sweep", "--resume"])
+        .arg(&out)
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("not a `sweep`"));
 }
@@ -300,14 +411,24 @@ fn peak_memory_does_not_grow_with_the_number_of_arms() {
     let rss = |arms: &str| -> f64 {
         let out = d.path().join(arms);
         let o = bin()
-            .args(["run", "--arms", arms, "--trials", "2", "--set", "sim.t_end=0.02"])
+            .args([
+                "run",
+                "--arms",
+                arms,
+                "--trials",
+                "2",
+                "--set",
+                "sim.t_end=0.02",
+            ])
             .args(["--set", "law.h=0.01"])
             .args(["--rows", "none", "--backend", "cpu", "-q", "--out"])
             .arg(&out)
             .output()
             .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        manifest(&out)["timings"]["peak_rss_bytes"].as_f64().unwrap()
+        manifest(&out)["timings"]["peak_rss_bytes"]
+            .as_f64()
+            .unwrap()
     };
     let small = rss("100000");
     let big = rss("1000000");

@@ -9,10 +9,10 @@ use crate::cli::args::{select_engine, ConfigArgs, EngineArgs};
 use crate::cli::stream::{self, Spec, Streamed};
 use crate::cli::study::{self, StudyArgs};
 use crate::output::rows::{self as rows_out, PlantOf, RowsLayout};
-use crate::setup::plan::Plan;
 use crate::output::store::StudyDir;
 use crate::output::{files, run, study_figures};
 use crate::setup::config::Rows;
+use crate::setup::plan::Plan;
 use crate::stats::convergence::PointStats;
 use crate::stats::state::StatsMode;
 use crate::study::chunks::WorkList;
@@ -41,8 +41,18 @@ pub fn cmd_run(
     let metrics = &plan.config.metrics;
     let mode = StatsMode::for_study(plan.arms, plan.trials, metrics.exact_values);
     let rows = plan.config.output.rows;
-    let values = plan.arms.saturating_mul(StatsMode::values_per_arm(plan.trials));
-    study::check_fits(&out, rows, plan.arms.saturating_mul(k), values, mode, 1, chunk * k)?;
+    let values = plan
+        .arms
+        .saturating_mul(StatsMode::values_per_arm(plan.trials));
+    study::check_fits(
+        &out,
+        rows,
+        plan.arms.saturating_mul(k),
+        values,
+        mode,
+        1,
+        chunk * k,
+    )?;
     for w in &plan.warnings {
         eprintln!("warning: {w}");
     }
@@ -51,7 +61,16 @@ pub fn cmd_run(
         eprintln!("{n}");
     }
     let plant = |_: usize, a: u64| plan.plant_of(a);
-    let spec = run_spec(&plan, eargs, rows_plant, chunk, mode, recorded, eng.backend(), &plant)?;
+    let spec = run_spec(
+        &plan,
+        eargs,
+        rows_plant,
+        chunk,
+        mode,
+        recorded,
+        eng.backend(),
+        &plant,
+    )?;
     let t0 = Instant::now();
     let dir = StudyDir::new(&out);
     let res = stream::stream(eng.as_mut(), &spec, &dir, resume.is_some())?;
@@ -158,7 +177,10 @@ fn write_run_files(
     extra.insert("timings".into(), timings(t0.elapsed().as_secs_f64(), res));
     extra.insert("plots".into(), json!(plots));
     extra.insert("files".into(), json!(written));
-    files::write_json(&out.join("manifest.json"), &stream::finish_manifest(spec, extra))?;
+    files::write_json(
+        &out.join("manifest.json"),
+        &stream::finish_manifest(spec, extra),
+    )?;
     dir.remove_rows()?;
     Ok(written)
 }
@@ -182,7 +204,9 @@ pub fn write_rows(dir: &StudyDir, spec: &Spec, rows: Rows) -> anyhow::Result<Vec
     let Some(ext) = stream::rows_ext(rows) else {
         return Ok(Vec::new());
     };
-    let parts: Vec<PathBuf> = (0..spec.work.chunks()).map(|c| dir.rows_path(c, ext)).collect();
+    let parts: Vec<PathBuf> = (0..spec.work.chunks())
+        .map(|c| dir.rows_path(c, ext))
+        .collect();
     let name = format!("trials.{ext}");
     let dest = dir.root.join(&name);
     match rows {

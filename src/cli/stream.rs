@@ -13,9 +13,9 @@ use serde_json::{json, Value};
 
 use crate::engine::progress::Progress;
 use crate::engine::Engine;
+use crate::output::files;
 use crate::output::rows::{self, RowsLayout};
 use crate::output::store::{ChunkState, StoredRecord, StudyDir};
-use crate::output::files;
 use crate::setup::config::Rows;
 use crate::stats::state::{PointState, StatsMode};
 use crate::study::chunks::{ChunkResult, WorkList};
@@ -197,7 +197,11 @@ fn watch(
 }
 
 /// Loads the chunks committed in `dir` (resume), checking that they are this study's.
-fn load_committed(spec: &Spec, dir: &StudyDir, acc: &mut Streamed) -> anyhow::Result<BTreeSet<u64>> {
+fn load_committed(
+    spec: &Spec,
+    dir: &StudyDir,
+    acc: &mut Streamed,
+) -> anyhow::Result<BTreeSet<u64>> {
     dir.clean_partial()?;
     let committed = dir.committed()?;
     for &c in &committed {
@@ -233,7 +237,9 @@ pub fn stream(
     };
     let manifest = dir.root.join("manifest.json");
     files::write_json(&manifest, &manifest_with(spec, "running", &done_chunks))?;
-    let total: u64 = (0..spec.work.chunks()).map(|c| spec.work.chunk_steps(c)).sum();
+    let total: u64 = (0..spec.work.chunks())
+        .map(|c| spec.work.chunk_steps(c))
+        .sum();
     let mut progress = Progress::new(total, !spec.quiet, spec.label);
     // Arms done on the bar when every arm costs the same.
     let sizes: Vec<u64> = (0..spec.points)
@@ -268,7 +274,9 @@ pub fn stream(
             }
         }
         drop(tx);
-        let out = w.join().unwrap_or_else(|_| Err(anyhow::anyhow!("the writer thread panicked")));
+        let out = w
+            .join()
+            .unwrap_or_else(|_| Err(anyhow::anyhow!("the writer thread panicked")));
         // Keep watching for a signal until every chunk is committed; then stop the watcher.
         done.store(true, Ordering::Relaxed);
         match run_err {

@@ -62,7 +62,10 @@ pub fn resume_manifest(dir: &Path, command: &str) -> Result<Value, ConfigError> 
         ))
     })?;
     let m: Value = serde_json::from_str(&text).map_err(|e| {
-        ConfigError::Usage(format!("--resume {}: manifest.json is damaged ({e})", dir.display()))
+        ConfigError::Usage(format!(
+            "--resume {}: manifest.json is damaged ({e})",
+            dir.display()
+        ))
     })?;
     let cmd = m["command"].as_str().unwrap_or("");
     if cmd != command {
@@ -91,7 +94,11 @@ pub fn resume_manifest(dir: &Path, command: &str) -> Result<Value, ConfigError> 
 pub fn resume_argv(m: &Value, dir: &Path) -> Vec<String> {
     let argv: Vec<String> = m["resume"]["argv"]
         .as_array()
-        .map(|a| a.iter().filter_map(|v| v.as_str().map(String::from)).collect())
+        .map(|a| {
+            a.iter()
+                .filter_map(|v| v.as_str().map(String::from))
+                .collect()
+        })
         .unwrap_or_default();
     let mut out = argv;
     let d = dir.display().to_string();
@@ -103,9 +110,8 @@ pub fn resume_argv(m: &Value, dir: &Path) -> Vec<String> {
 /// without `--out`, `--force` and `--resume`, and the directory it ran in.
 pub fn resume_record() -> Value {
     let mut keep = Vec::new();
-    let mut args = std::env::args();
     let mut skip_value = false;
-    while let Some(a) = args.next() {
+    for a in std::env::args() {
         if skip_value {
             skip_value = false;
             continue;
@@ -131,8 +137,16 @@ fn first_difference(a: &Value, b: &Value, path: &str) -> Option<(String, String,
             keys.sort();
             keys.dedup();
             keys.into_iter().find_map(|k| {
-                let p = if path.is_empty() { k.clone() } else { format!("{path}.{k}") };
-                first_difference(&x.get(k).cloned().unwrap_or(Value::Null), &y.get(k).cloned().unwrap_or(Value::Null), &p)
+                let p = if path.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{path}.{k}")
+                };
+                first_difference(
+                    &x.get(k).cloned().unwrap_or(Value::Null),
+                    &y.get(k).cloned().unwrap_or(Value::Null),
+                    &p,
+                )
             })
         }
         _ if a == b => None,
@@ -237,7 +251,9 @@ pub fn check_fits(
             )));
         }
     }
-    let host = chunk_arm_trials.saturating_mul(HOST_BYTES_PER_ARM_TRIAL).saturating_mul(2)
+    let host = chunk_arm_trials
+        .saturating_mul(HOST_BYTES_PER_ARM_TRIAL)
+        .saturating_mul(2)
         + state_bytes * 2;
     if let Some(avail) = mem_available() {
         if host > avail {

@@ -17,11 +17,11 @@ use crate::output::{files, run, study_figures, sweep_report};
 use crate::setup::config::Config;
 use crate::setup::table;
 use crate::stats::convergence::PointStats;
-use crate::stats::state::StatsMode;
 use crate::stats::objective::{Criterion, Objective, Over};
 use crate::stats::ranking::{self, Stability};
-use crate::study::grid::{self, Axis};
+use crate::stats::state::StatsMode;
 use crate::study::chunks::WorkList;
+use crate::study::grid::{self, Axis};
 use crate::study::sweep::{self, Point};
 use crate::study::verify;
 
@@ -101,7 +101,15 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         eprintln!("{n}");
     }
     let plant = |p: usize, arm: u64| points[p].plan.plant_of(arm);
-    let setup = Setup { a, base: &base, axes: &axes, points: &points, chunk, mode, recorded };
+    let setup = Setup {
+        a,
+        base: &base,
+        axes: &axes,
+        points: &points,
+        chunk,
+        mode,
+        recorded,
+    };
     let spec = sweep_spec(&setup, eng.backend(), &plant)?;
     let t0 = Instant::now();
     let dir = StudyDir::new(&out);
@@ -190,7 +198,9 @@ fn sweep_spec<'a>(
     man.insert("identity".into(), ident);
     man.insert(
         "resume".into(),
-        s.recorded.as_ref().map_or_else(study::resume_record, |m| m["resume"].clone()),
+        s.recorded
+            .as_ref()
+            .map_or_else(study::resume_record, |m| m["resume"].clone()),
     );
     let rows = s.base.output.rows;
     man.insert("rows".into(), json!(rows.name()));
@@ -352,7 +362,6 @@ fn warn_once(axes: &[Axis], points: &[Point]) -> Vec<String> {
     warned
 }
 
-
 /// Writes points.csv, trials.csv, summary.csv, convergence.csv, best.json, the plots,
 /// report.md and manifest.json.
 fn write_outputs(
@@ -397,7 +406,11 @@ fn write_outputs(
     // The command as first given (a resumed sweep's report is the uninterrupted one's).
     let argv: Vec<String> = spec.manifest["resume"]["argv"]
         .as_array()
-        .map(|a| a.iter().filter_map(|v| v.as_str().map(String::from)).collect())
+        .map(|a| {
+            a.iter()
+                .filter_map(|v| v.as_str().map(String::from))
+                .collect()
+        })
         .unwrap_or_default();
     let toml_text = toml::to_string(d.base).unwrap_or_default();
     let info = sweep_report::ReportInfo {
@@ -424,12 +437,22 @@ fn write_outputs(
     );
     files::write_atomic(&out.join("report.md"), md.as_bytes())?;
     written.extend(
-        ["points.csv", "summary.csv", "convergence.csv", "best.json", "report.md"].map(String::from),
+        [
+            "points.csv",
+            "summary.csv",
+            "convergence.csv",
+            "best.json",
+            "report.md",
+        ]
+        .map(String::from),
     );
     written.extend(figs.iter().map(|f| f.file.clone()));
     written.push("manifest.json".into());
     man.insert("files".into(), json!(written));
-    files::write_json(&out.join("manifest.json"), &stream::finish_manifest(spec, man))
+    files::write_json(
+        &out.join("manifest.json"),
+        &stream::finish_manifest(spec, man),
+    )
 }
 
 /// manifest.json of a sweep.
@@ -459,10 +482,7 @@ fn manifest(
     man.insert("backend_note".into(), json!(d.note));
     man.insert("warnings".into(), json!(d.warned));
     man.insert("verify".into(), verify);
-    man.insert(
-        "timings".into(),
-        crate::cli::run::timings(wall, d.run),
-    );
+    man.insert("timings".into(), crate::cli::run::timings(wall, d.run));
     man
 }
 

@@ -51,7 +51,10 @@ pub fn csv_chunk(records: &[(usize, ArmRecord)], layout: RowsLayout) -> anyhow::
 /// The header line of trials.csv.
 pub fn csv_header(layout: RowsLayout) -> anyhow::Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(trials_header_plant(layout.with_point, layout.plant.is_some()))?;
+    w.write_record(trials_header_plant(
+        layout.with_point,
+        layout.plant.is_some(),
+    ))?;
     Ok(w.into_inner()?)
 }
 
@@ -184,12 +187,12 @@ pub fn parquet_chunk(
 /// the chunk fragments in order.
 pub fn assemble_csv(dest: &Path, header: &[u8], parts: &[PathBuf]) -> anyhow::Result<()> {
     let tmp = partial(dest);
-    let mut out =
-        File::create(&tmp).with_context(|| format!("cannot write {}", tmp.display()))?;
+    let mut out = File::create(&tmp).with_context(|| format!("cannot write {}", tmp.display()))?;
     out.write_all(header)?;
     for p in parts {
         let mut f = File::open(p).with_context(|| format!("cannot read {}", p.display()))?;
-        std::io::copy(&mut f, &mut out).with_context(|| format!("cannot write {}", tmp.display()))?;
+        std::io::copy(&mut f, &mut out)
+            .with_context(|| format!("cannot write {}", tmp.display()))?;
     }
     out.sync_all()?;
     std::fs::rename(&tmp, dest).with_context(|| format!("cannot write {}", dest.display()))?;

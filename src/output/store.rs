@@ -156,7 +156,9 @@ impl StudyDir {
         if !dir.exists() {
             return Ok(out);
         }
-        for e in std::fs::read_dir(&dir).with_context(|| format!("cannot read {}", dir.display()))? {
+        for e in
+            std::fs::read_dir(&dir).with_context(|| format!("cannot read {}", dir.display()))?
+        {
             let name = e?.file_name();
             let name = name.to_string_lossy();
             if let Some(stem) = name.strip_suffix(".state") {
@@ -171,7 +173,8 @@ impl StudyDir {
     /// Reads chunk `c`'s state.
     pub fn load(&self, c: u64) -> anyhow::Result<ChunkState> {
         let path = self.state_path(c);
-        let bytes = std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
+        let bytes =
+            std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
         if bytes.len() < 12 || &bytes[..8] != MAGIC {
             anyhow::bail!("{}: not a chunk state", path.display());
         }
@@ -195,7 +198,10 @@ impl StudyDir {
         }
         for e in std::fs::read_dir(&dir)? {
             let path = e?.path();
-            let name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+            let name = path
+                .file_name()
+                .map(|n| n.to_string_lossy().to_string())
+                .unwrap_or_default();
             let orphan = name
                 .split('.')
                 .next()

@@ -158,8 +158,8 @@ mod tests {
     use crate::physics::rollout::{TrialMetrics, TrialOutcome};
     use crate::stats::convergence::Convergence;
     use crate::stats::objective::Over;
-    use crate::stats::summary::Summary;
     use crate::stats::state::trial_stats;
+    use crate::stats::summary::Summary;
     use crate::study::runner::ArmRecord;
     use nalgebra::Vector4;
 

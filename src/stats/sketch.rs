@@ -537,9 +537,7 @@ mod tests {
         let s = d.summary_with_inf(2);
         assert_eq!(
             (s.p5, s.p50, s.p95, s.min, s.max, s.mean, s.std),
-            (
-                exact.p5, exact.p50, exact.p95, exact.min, exact.max, exact.mean, exact.std
-            )
+            (exact.p5, exact.p50, exact.p95, exact.min, exact.max, exact.mean, exact.std)
         );
         assert_eq!(d.values().unwrap(), vec![0.25, 0.25, 0.5, 0.75, 1.0]);
     }

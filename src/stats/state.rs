@@ -9,13 +9,13 @@
 use serde::{Deserialize, Serialize};
 
 use crate::physics::rollout::{metric_values, TrialOutcome, METRIC_NAMES};
+use crate::setup::plan::Plan;
 use crate::stats::convergence::{
-    contraction_ratio, iterations_to_converge, itc_value, ratio_geomean, Convergence, PointStats,
+    contraction_ratio, itc_value, iterations_to_converge, ratio_geomean, Convergence, PointStats,
 };
 use crate::stats::sketch::{Dist, DistKind};
 use crate::stats::summary::Summary;
 use crate::stats::trial::{never_tracked, TrialStats, T_TRACK};
-use crate::setup::plan::Plan;
 use crate::study::runner::ArmRecord;
 
 /// Values a study may keep exactly by default (`metrics.exact_values`): 2²⁰, 8 MiB.
@@ -279,7 +279,9 @@ pub fn trial_stats<'a>(
     trials: usize,
     tol: f64,
 ) -> Vec<TrialStats> {
-    let mut t: Vec<TrialState> = (0..trials).map(|_| TrialState::new(StatsMode::Exact)).collect();
+    let mut t: Vec<TrialState> = (0..trials)
+        .map(|_| TrialState::new(StatsMode::Exact))
+        .collect();
     for r in records {
         for (j, s) in t.iter_mut().enumerate() {
             s.add(&r.outcomes[j], tol);

@@ -310,7 +310,7 @@ impl TrialColumns {
 pub fn recorded_trials(r: &Replay) -> anyhow::Result<Vec<RecordedTrial>> {
     let from = from_flag(&r.dir);
     let mut rd = csv::Reader::from_path(r.dir.join("trials.csv"))
-        .map_err(|_| anyhow!("{from}: no trials.csv"))?;
+        .map_err(|_| anyhow!("{from}: no trials.csv (a run or sweep with --rows parquet or none writes none; replaying needs --rows csv)"))?;
     let cols = TrialColumns::find(&from, &rd.headers()?.clone(), r.point.is_some())?;
     let arm = r.arm.to_string();
     let point = r.point.as_ref().map(|p| p.0.to_string());
