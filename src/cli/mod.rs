@@ -6,6 +6,7 @@
 
 mod args;
 mod devices;
+mod merge;
 mod plot;
 mod reproduce;
 mod run;
@@ -89,6 +90,9 @@ pub enum Command {
     /// Redraws and overlays finished runs and sweeps from their files (no rerun): bands over
     /// trials, a sweep's heatmap and profiles, any metric, slices (--at h=0.05), log axes.
     Plot(crate::cli::plot::PlotArgs),
+    /// Joins the shards of one study (`run`/`sweep --shard I/N`) into the unsharded run's
+    /// outputs, byte for byte (docs/cluster.md).
+    Merge(crate::cli::merge::MergeArgs),
     /// Lists the GPU adapters wgpu sees (choose one with WGPU_ADAPTER_NAME=substring).
     Devices,
     /// Runs arms on the GPU and on the f64 CPU reference and prints the largest deviations;
@@ -165,6 +169,10 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             }
         }
         Command::Plot(args) => crate::cli::plot::cmd_plot(&args),
+        Command::Merge(args) => match crate::cli::merge::cmd_merge(&args)? {
+            None => Ok(()),
+            Some((m, out)) => dispatch(merged_command(&m, &out, args.quiet)?),
+        },
         Command::Devices => cmd_devices(),
         Command::Check {
             cfg,
@@ -207,6 +215,42 @@ fn bare_resume(
     })?;
     let cwd = m["resume"]["cwd"].as_str().map(PathBuf::from);
     Ok(Some(with_config_dir(cli.command, cwd)))
+}
+
+/// The command that finishes a merge: the shards' recorded one, resuming `out`, with their
+/// engine recorded (no arm runs).
+fn merged_command(
+    m: &serde_json::Value,
+    out: &std::path::Path,
+    quiet: bool,
+) -> anyhow::Result<Command> {
+    let argv = crate::cli::study::resume_argv(m, out);
+    let cli = Cli::try_parse_from(&argv).map_err(|e| {
+        crate::setup::config::ConfigError::Usage(format!(
+            "merge: the shards' recorded command does not parse ({})",
+            e.to_string().lines().next().unwrap_or("")
+        ))
+    })?;
+    let cwd = m["resume"]["cwd"].as_str().map(PathBuf::from);
+    let mut cmd = with_config_dir(cli.command, cwd);
+    let engine = Some((
+        m["backend"].as_str().unwrap_or("cpu").to_string(),
+        m["engine"].as_str().unwrap_or("").to_string(),
+    ));
+    match &mut cmd {
+        Command::Run {
+            study, engine: e, ..
+        } => {
+            study.recorded_engine = engine;
+            e.quiet |= quiet;
+        }
+        Command::Sweep(a) => {
+            a.study.recorded_engine = engine;
+            a.engine.quiet |= quiet;
+        }
+        _ => {}
+    }
+    Ok(cmd)
 }
 
 /// Resolves a recorded relative config file against the directory the command ran in.

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use serde_json::json;
 
-use crate::cli::args::{select_engine, ConfigArgs, EngineArgs};
+use crate::cli::args::{ConfigArgs, EngineArgs};
 use crate::cli::stream::{self, Spec, Streamed};
 use crate::cli::study::{self, StudyArgs};
 use crate::output::rows::{self as rows_out, PlantOf, RowsLayout};
@@ -37,6 +37,7 @@ pub fn cmd_run(
         Some(d) => Some((d.as_path(), study::resume_manifest(d, "run")?)),
         None => None,
     };
+    let shard = study::shard_for(sargs, recorded.as_ref().map(|(_, m)| m))?;
     let k = plan.trials as u64;
     let metrics = &plan.config.metrics;
     let mode = StatsMode::for_study(plan.arms, plan.trials, metrics.exact_values);
@@ -44,36 +45,27 @@ pub fn cmd_run(
     let values = plan
         .arms
         .saturating_mul(StatsMode::values_per_arm(plan.trials));
-    study::check_fits(
-        &out,
-        rows,
-        plan.arms.saturating_mul(k),
-        values,
-        mode,
-        1,
-        chunk * k,
-    )?;
+    let arm_trials = plan.arms.saturating_mul(k) / shard.map_or(1, |s| s.count);
+    study::check_fits(&out, rows, arm_trials, values, mode, 1, chunk * k)?;
     for w in &plan.warnings {
         eprintln!("warning: {w}");
     }
-    let (mut eng, note) = select_engine(eargs)?;
+    let (mut eng, note) = study::engine_for(sargs, eargs)?;
     if let Some(n) = &note {
         eprintln!("{n}");
     }
     let plant = |_: usize, a: u64| plan.plant_of(a);
-    let spec = run_spec(
-        &plan,
-        eargs,
-        rows_plant,
-        chunk,
-        mode,
-        recorded,
-        eng.backend(),
-        &plant,
+    let backend = eng.backend();
+    let mut spec = run_spec(
+        &plan, eargs, rows_plant, chunk, mode, recorded, backend, &plant,
     )?;
+    spec.shard = shard.map(|s| (s, spec.work.shard_chunks(s.index, s.count)));
     let t0 = Instant::now();
     let dir = StudyDir::new(&out);
     let res = stream::stream(eng.as_mut(), &spec, &dir, resume.is_some())?;
+    if spec.shard.is_some() {
+        return stream::finish_shard(&spec, &dir, &res, eng.as_ref());
+    }
     let verify = verify::verify_sample(eng.as_ref(), &plan, &res.sampled[0], eargs.verify)?;
     let stats = res.states[0].finish((plan.rho.eq16, plan.rho.u_model));
     let mut extra = serde_json::Map::new();
@@ -148,6 +140,7 @@ fn run_spec<'a>(
         manifest: man,
         quiet: eargs.quiet,
         label: "run",
+        shard: None,
     };
     Ok(spec)
 }

@@ -11,6 +11,7 @@ use std::time::Duration;
 
 use serde_json::{json, Value};
 
+use crate::cli::study::Shard;
 use crate::engine::progress::Progress;
 use crate::engine::Engine;
 use crate::output::files;
@@ -20,6 +21,7 @@ use crate::setup::config::Rows;
 use crate::stats::state::{PointState, StatsMode};
 use crate::study::chunks::{ChunkResult, WorkList};
 use crate::study::runner::ArmRecord;
+use std::ops::Range;
 
 /// What a streamed study is.
 pub struct Spec<'a> {
@@ -34,6 +36,8 @@ pub struct Spec<'a> {
     pub manifest: serde_json::Map<String, Value>,
     pub quiet: bool,
     pub label: &'static str,
+    /// Shard I/N and its chunks, or `None` for the whole study.
+    pub shard: Option<(Shard, Range<u64>)>,
 }
 
 /// A streamed study's results: every point's merged state, the verify sample's records and the
@@ -87,6 +91,12 @@ pub fn rows_ext(rows: Rows) -> Option<&'static str> {
 fn manifest_with(spec: &Spec, status: &str, committed: &BTreeSet<u64>) -> Value {
     let mut m = spec.manifest.clone();
     m.insert("status".into(), json!(status));
+    if let Some((sh, r)) = &spec.shard {
+        m.insert(
+            "shard".into(),
+            json!({"index": sh.index, "count": sh.count, "chunks": [r.start, r.end]}),
+        );
+    }
     m.insert(
         "chunks".into(),
         json!({
@@ -207,7 +217,8 @@ fn load_committed(
     for &c in &committed {
         let st = dir.load(c)?;
         let want = spec.work.chunk_units(c);
-        if c >= spec.work.chunks() || st.units != (want.start, want.end) {
+        let mine = spec.shard.as_ref().is_none_or(|(_, r)| r.contains(&c));
+        if c >= spec.work.chunks() || st.units != (want.start, want.end) || !mine {
             anyhow::bail!(
                 "--resume {}: chunk {c} holds units {}..{}, not this study's",
                 dir.root.display(),
@@ -249,9 +260,11 @@ pub fn stream(
         progress = progress.with_arm_size(sizes[0]);
     }
     progress.add(acc.arm_steps);
-    let todo: Vec<u64> = (0..spec.work.chunks())
-        .filter(|c| !done_chunks.contains(c))
-        .collect();
+    let range = spec
+        .shard
+        .as_ref()
+        .map_or(0..spec.work.chunks(), |(_, r)| r.clone());
+    let todo: Vec<u64> = range.filter(|c| !done_chunks.contains(c)).collect();
     let committed = Mutex::new(done_chunks);
     let stop = stop_flag()?;
     let done = AtomicBool::new(false);
@@ -288,12 +301,52 @@ pub fn stream(
     result
 }
 
-/// Writes the manifest of a finished study (status `complete`).
+/// The manifest of a finished study or shard (status `complete`; a shard's also lists the
+/// chunk ranges it holds, `coverage`).
 pub fn finish_manifest(spec: &Spec, extra: serde_json::Map<String, Value>) -> Value {
-    let all: BTreeSet<u64> = (0..spec.work.chunks()).collect();
-    let mut m = manifest_with(spec, "complete", &all);
+    let range = spec
+        .shard
+        .as_ref()
+        .map_or(0..spec.work.chunks(), |(_, r)| r.clone());
+    let mut m = manifest_with(spec, "complete", &range.clone().collect());
     if let Value::Object(o) = &mut m {
+        if spec.shard.is_some() {
+            o.insert("coverage".into(), json!([[range.start, range.end]]));
+        }
         o.extend(extra);
     }
     m
+}
+
+/// Finishes a shard: its manifest (complete, with its coverage and the engine's description);
+/// its chunks' rows and states stay for `ilcsweep merge`.
+pub fn finish_shard(
+    spec: &Spec,
+    dir: &StudyDir,
+    res: &Streamed,
+    engine: &dyn Engine,
+) -> anyhow::Result<()> {
+    let mut extra = serde_json::Map::new();
+    extra.insert("backend".into(), json!(engine.backend()));
+    extra.insert("engine".into(), json!(engine.describe()));
+    extra.insert("adapter".into(), json!(engine.adapter_info()));
+    extra.insert(
+        "timings".into(),
+        json!({"engine_s": res.engine_seconds, "arm_steps": res.arm_steps}),
+    );
+    files::write_json(
+        &dir.root.join("manifest.json"),
+        &finish_manifest(spec, extra),
+    )?;
+    let (sh, r) = spec.shard.as_ref().expect("a shard");
+    println!(
+        "shard {}/{}: chunks {}..{} of {} committed in {}; `ilcsweep merge` the shards' directories",
+        sh.index,
+        sh.count,
+        r.start,
+        r.end,
+        spec.work.chunks(),
+        dir.root.display()
+    );
+    Ok(())
 }

@@ -31,6 +31,77 @@ pub struct StudyArgs {
     /// Work units (arms) per committed chunk (default 16384); results do not depend on it.
     #[arg(long, value_name = "N")]
     pub chunk: Option<u64>,
+    /// Runs shard I of N (I from 1): a contiguous slice of the work, balanced by arm-steps;
+    /// `ilcsweep merge` joins the shards. Default: from SLURM_ARRAY_TASK_ID (counted from
+    /// SLURM_ARRAY_TASK_MIN) and SLURM_ARRAY_TASK_COUNT, or JOB_COMPLETION_INDEX with --shards.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<String>,
+    /// The shard count N for a Kubernetes Indexed Job (the index from JOB_COMPLETION_INDEX).
+    #[arg(long, value_name = "N")]
+    pub shards: Option<u64>,
+    /// `merge`: finish with the engine the shards recorded (backend, description); no arms run.
+    #[arg(skip)]
+    pub recorded_engine: Option<(String, String)>,
+}
+
+/// Shard `index` of `count` (`index` from 1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    pub index: u64,
+    pub count: u64,
+}
+
+fn parse_shard(flag: &str, s: &str) -> Result<Shard, ConfigError> {
+    let bad = || {
+        ConfigError::Usage(format!(
+            "{flag} {s}: expected I/N with 1 ≤ I ≤ N (e.g. --shard 2/8)"
+        ))
+    };
+    let (i, n) = s.split_once('/').ok_or_else(bad)?;
+    let (i, n): (u64, u64) = (
+        i.trim().parse().map_err(|_| bad())?,
+        n.trim().parse().map_err(|_| bad())?,
+    );
+    if i == 0 || n == 0 || i > n {
+        return Err(bad());
+    }
+    Ok(Shard { index: i, count: n })
+}
+
+fn env_u64(name: &str) -> Result<Option<u64>, ConfigError> {
+    match std::env::var(name) {
+        Ok(v) => v
+            .trim()
+            .parse()
+            .map(Some)
+            .map_err(|_| ConfigError::Usage(format!("{name}={v}: expected a whole number"))),
+        Err(_) => Ok(None),
+    }
+}
+
+impl StudyArgs {
+    /// The shard this invocation runs: `--shard`, else a Slurm array task, else a Kubernetes
+    /// Indexed Job's index with `--shards`; `None` for the whole study.
+    pub fn shard(&self) -> Result<Option<Shard>, ConfigError> {
+        if let Some(s) = &self.shard {
+            return parse_shard("--shard", s).map(Some);
+        }
+        if let (Some(id), Some(count)) = (
+            env_u64("SLURM_ARRAY_TASK_ID")?,
+            env_u64("SLURM_ARRAY_TASK_COUNT")?,
+        ) {
+            let min = env_u64("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+            let text = format!("{}/{count}", id.saturating_sub(min) + 1);
+            return parse_shard("SLURM_ARRAY_TASK_ID", &text).map(Some);
+        }
+        match (self.shards, env_u64("JOB_COMPLETION_INDEX")?) {
+            (Some(n), Some(k)) => parse_shard("JOB_COMPLETION_INDEX", &format!("{}/{n}", k + 1)).map(Some),
+            (Some(n), None) => Err(ConfigError::Usage(format!(
+                "--shards {n}: the shard index comes from JOB_COMPLETION_INDEX, which is not set (use --shard I/{n})"
+            ))),
+            _ => Ok(None),
+        }
+    }
 }
 
 impl StudyArgs {
@@ -106,8 +177,9 @@ pub fn resume_argv(m: &Value, dir: &Path) -> Vec<String> {
     out
 }
 
-/// What manifest.json records so that `--resume DIR` alone can re-run the command: its argv
-/// without `--out`, `--force` and `--resume`, and the directory it ran in.
+/// What manifest.json records so that `--resume DIR` alone (and `merge`) can re-run the
+/// command: its argv without `--out`, `--force`, `--resume` and `--shard(s)` (a shard's place is
+/// recorded apart), and the directory it ran in.
 pub fn resume_record() -> Value {
     let mut keep = Vec::new();
     let mut skip_value = false;
@@ -117,9 +189,11 @@ pub fn resume_record() -> Value {
             continue;
         }
         match a.as_str() {
-            "--out" | "--resume" => skip_value = true,
+            "--out" | "--resume" | "--shard" | "--shards" => skip_value = true,
             "--force" => {}
-            s if s.starts_with("--out=") || s.starts_with("--resume=") => {}
+            s if ["--out=", "--resume=", "--shard=", "--shards="]
+                .iter()
+                .any(|p| s.starts_with(p)) => {}
             _ => keep.push(a),
         }
     }
@@ -130,7 +204,7 @@ pub fn resume_record() -> Value {
 }
 
 /// The first place two JSON values differ, as `path` (there, here).
-fn first_difference(a: &Value, b: &Value, path: &str) -> Option<(String, String, String)> {
+pub fn first_difference(a: &Value, b: &Value, path: &str) -> Option<(String, String, String)> {
     match (a, b) {
         (Value::Object(x), Value::Object(y)) => {
             let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
@@ -281,4 +355,72 @@ pub fn peak_rss_bytes() -> Option<u64> {
     let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb * 1024)
+}
+
+/// The shard to run: this invocation's, or the one recorded in the study being resumed (they
+/// must agree).
+pub fn shard_for(a: &StudyArgs, recorded: Option<&Value>) -> Result<Option<Shard>, ConfigError> {
+    let here = a.shard()?;
+    let there = recorded.and_then(|m| {
+        let s = &m["shard"];
+        Some(Shard {
+            index: s["index"].as_u64()?,
+            count: s["count"].as_u64()?,
+        })
+    });
+    match (here, there, recorded) {
+        (Some(h), Some(t), _) if h != t => Err(ConfigError::Usage(format!(
+            "--resume: the directory holds shard {}/{}, not {}/{}",
+            t.index, t.count, h.index, h.count
+        ))),
+        (Some(h), None, Some(_)) => Err(ConfigError::Usage(format!(
+            "--resume: the directory holds the whole study, not shard {}/{}",
+            h.index, h.count
+        ))),
+        (h, t, _) => Ok(h.or(t)),
+    }
+}
+
+/// The engine a merge finishes with: the shards' recorded backend and description. It runs no
+/// arms (every chunk is committed); verify re-runs its sample on the f64 CPU engine as usual.
+pub struct RecordedEngine {
+    backend: &'static str,
+    describe: String,
+}
+
+impl RecordedEngine {
+    pub fn new(backend: &str, describe: &str) -> RecordedEngine {
+        RecordedEngine {
+            backend: if backend == "gpu" { "gpu" } else { "cpu" },
+            describe: describe.to_string(),
+        }
+    }
+}
+
+impl crate::engine::Engine for RecordedEngine {
+    fn backend(&self) -> &'static str {
+        self.backend
+    }
+    fn describe(&self) -> String {
+        self.describe.clone()
+    }
+    fn run_batch(
+        &mut self,
+        _: &crate::physics::rollout::SimParams,
+        _: &[crate::setup::plan::ArmJob],
+        _: &crate::engine::progress::Progress,
+    ) -> anyhow::Result<Vec<crate::engine::ArmOutcomes>> {
+        anyhow::bail!("merge: a chunk is missing from the shards (no arm is run in a merge)")
+    }
+}
+
+/// The engine for a study: the recorded one for a merge, else `--backend`'s.
+pub fn engine_for(
+    a: &StudyArgs,
+    eargs: &crate::cli::args::EngineArgs,
+) -> anyhow::Result<(Box<dyn crate::engine::Engine>, Option<String>)> {
+    match &a.recorded_engine {
+        Some((b, d)) => Ok((Box::new(RecordedEngine::new(b, d)), None)),
+        None => crate::cli::args::select_engine(eargs),
+    }
 }

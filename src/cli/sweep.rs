@@ -7,9 +7,9 @@ use anyhow::bail;
 use clap::Args;
 use serde_json::json;
 
-use crate::cli::args::{select_engine, ConfigArgs, EngineArgs};
+use crate::cli::args::{ConfigArgs, EngineArgs};
 use crate::cli::stream::{self, Spec, Streamed};
-use crate::cli::study::{self, StudyArgs};
+use crate::cli::study::{self, Shard, StudyArgs};
 use crate::output::rows::{self as rows_out, RowsLayout};
 use crate::output::store::StudyDir;
 use crate::output::sweep as sweep_files;
@@ -94,9 +94,9 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     let points = sweep::build_points(&base, &axes, arms)?;
     let criterion = criterion(a, objective, &points)?;
     let heat = heatmap_spec(a, &axes, &criterion)?;
-    let (chunk, recorded, mode) = checks(a, &out, &base, &points)?;
+    let (chunk, recorded, mode, shard) = checks(a, &out, &base, &points)?;
     let warned = warn_once(&axes, &points);
-    let (mut eng, note) = select_engine(&a.engine)?;
+    let (mut eng, note) = study::engine_for(&a.study, &a.engine)?;
     if let Some(n) = &note {
         eprintln!("{n}");
     }
@@ -110,10 +110,14 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         mode,
         recorded,
     };
-    let spec = sweep_spec(&setup, eng.backend(), &plant)?;
+    let mut spec = sweep_spec(&setup, eng.backend(), &plant)?;
+    spec.shard = shard.map(|s| (s, spec.work.shard_chunks(s.index, s.count)));
     let t0 = Instant::now();
     let dir = StudyDir::new(&out);
     let res = stream::stream(eng.as_mut(), &spec, &dir, resume.is_some())?;
+    if spec.shard.is_some() {
+        return stream::finish_shard(&spec, &dir, &res, eng.as_ref());
+    }
     let verify = verify::verify_on_cpu(eng.backend(), &points, &res.sampled, a.engine.verify)?;
     let stats: Vec<PointStats> = points
         .iter()
@@ -151,22 +155,23 @@ fn checks(
     out: &Path,
     base: &Config,
     points: &[Point],
-) -> anyhow::Result<(u64, Option<serde_json::Value>, StatsMode)> {
+) -> anyhow::Result<(u64, Option<serde_json::Value>, StatsMode, Option<Shard>)> {
     let chunk = a.study.chunk_units()?;
     study::check_out_dir(out, &a.study)?;
     let recorded = match &a.study.resume {
         Some(d) => Some(study::resume_manifest(d, "sweep")?),
         None => None,
     };
+    let shard = study::shard_for(&a.study, recorded.as_ref())?;
     let k = points.iter().map(|p| p.plan.trials).max().unwrap_or(1);
     let units = points.len() as u64 * points[0].plan.arms;
     let mode = StatsMode::for_study(units, k, base.metrics.exact_values);
     let values = units.saturating_mul(StatsMode::values_per_arm(k));
-    let arm_trials = units.saturating_mul(k as u64);
+    let arm_trials = units.saturating_mul(k as u64) / shard.map_or(1, |s| s.count);
     let n = points.len() as u64;
     let rows = base.output.rows;
     study::check_fits(out, rows, arm_trials, values, mode, n, chunk * k as u64)?;
-    Ok((chunk, recorded, mode))
+    Ok((chunk, recorded, mode, shard))
 }
 
 /// What a sweep's spec is made of.
@@ -220,6 +225,7 @@ fn sweep_spec<'a>(
         manifest: man,
         quiet: a.engine.quiet,
         label: "sweep",
+        shard: None,
     })
 }
 
@@ -403,6 +409,34 @@ fn write_outputs(
             heat,
         },
     )?;
+    write_report(out, spec, d, &figs)?;
+    written.extend(
+        [
+            "points.csv",
+            "summary.csv",
+            "convergence.csv",
+            "best.json",
+            "report.md",
+        ]
+        .map(String::from),
+    );
+    written.extend(figs.iter().map(|f| f.file.clone()));
+    written.push("manifest.json".into());
+    man.insert("files".into(), json!(written));
+    files::write_json(
+        &out.join("manifest.json"),
+        &stream::finish_manifest(spec, man),
+    )
+}
+
+/// report.md, with the command as first given (a resumed or merged sweep's report is the
+/// uninterrupted one's).
+fn write_report(
+    out: &Path,
+    spec: &Spec,
+    d: &Finished,
+    figs: &[crate::output::figures::Figure],
+) -> anyhow::Result<()> {
     // The command as first given (a resumed sweep's report is the uninterrupted one's).
     let argv: Vec<String> = spec.manifest["resume"]["argv"]
         .as_array()
@@ -431,28 +465,12 @@ fn write_outputs(
             criterion: d.criterion,
             order: d.order,
             stability: d.stability,
-            figs: &figs,
+            figs: figs,
             top: 10,
         },
     );
     files::write_atomic(&out.join("report.md"), md.as_bytes())?;
-    written.extend(
-        [
-            "points.csv",
-            "summary.csv",
-            "convergence.csv",
-            "best.json",
-            "report.md",
-        ]
-        .map(String::from),
-    );
-    written.extend(figs.iter().map(|f| f.file.clone()));
-    written.push("manifest.json".into());
-    man.insert("files".into(), json!(written));
-    files::write_json(
-        &out.join("manifest.json"),
-        &stream::finish_manifest(spec, man),
-    )
+    Ok(())
 }
 
 /// manifest.json of a sweep.

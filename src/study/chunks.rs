@@ -117,6 +117,28 @@ impl<'a> WorkList<'a> {
         total
     }
 
+    /// The chunks of shard `i` of `n` (`i` from 1): a contiguous range, the shards balanced by
+    /// arm-steps (chunk `c` goes to the shard its first arm-step falls in).
+    pub fn shard_chunks(&self, i: u64, n: u64) -> Range<u64> {
+        let steps: Vec<u128> = (0..self.chunks())
+            .map(|c| self.chunk_steps(c) as u128)
+            .collect();
+        let total: u128 = steps.iter().sum::<u128>().max(1);
+        let mut start = 0u128;
+        let owners: Vec<u64> = steps
+            .iter()
+            .map(|s| {
+                let o = ((start * n as u128 / total) as u64).min(n - 1) + 1;
+                start += s;
+                o
+            })
+            .collect();
+        // Owners never decrease, so each shard's chunks are contiguous (maybe none).
+        let lo = owners.partition_point(|&o| o < i) as u64;
+        let hi = owners.partition_point(|&o| o <= i) as u64;
+        lo..hi
+    }
+
     /// Runs chunk `c`: consecutive units whose points share their `SimParams` and trial count
     /// go to the engine as one batch.
     pub fn run_chunk(
@@ -165,5 +187,34 @@ impl<'a> WorkList<'a> {
             engine_seconds,
             arm_steps: progress.done() - done0,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::setup::config::Config;
+
+    #[test]
+    fn shards_are_contiguous_disjoint_complete_and_balanced() {
+        let mut c = Config::default();
+        c.sim.arms = 1000;
+        let plan = Plan::new(c).unwrap();
+        let w = WorkList::run(&plan, 7);
+        for n in [1u64, 2, 3, 4, 7, 143, 200] {
+            let mut next = 0;
+            let mut sizes = Vec::new();
+            for i in 1..=n {
+                let r = w.shard_chunks(i, n);
+                assert_eq!(r.start, next, "shard {i}/{n} starts where {} ended", i - 1);
+                next = r.end;
+                sizes.push(r.end - r.start);
+            }
+            assert_eq!(next, w.chunks(), "{n} shards cover every chunk");
+            let (lo, hi) = (sizes.iter().min().unwrap(), sizes.iter().max().unwrap());
+            if n <= w.chunks() {
+                assert!(hi - lo <= 1, "{n} shards: sizes {sizes:?}");
+            }
+        }
     }
 }
