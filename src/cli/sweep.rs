@@ -465,7 +465,7 @@ fn write_report(
             criterion: d.criterion,
             order: d.order,
             stability: d.stability,
-            figs: figs,
+            figs,
             top: 10,
         },
     );
