@@ -439,3 +439,61 @@ fn peak_memory_does_not_grow_with_the_number_of_arms() {
         small / 1e6
     );
 }
+
+#[test]
+fn gpu_batches_of_several_chunks_give_the_same_bytes() {
+    let ok_gpu = ilcsweep::engine::gpu::GpuEngine::new(None, false).is_ok();
+    if !ok_gpu {
+        assert_ne!(
+            std::env::var("ILCSWEEP_REQUIRE_GPU").as_deref(),
+            Ok("1"),
+            "no GPU adapter"
+        );
+        eprintln!("skipped: no GPU adapter");
+        return;
+    }
+    let d = tempfile::tempdir().unwrap();
+    let mut args = run_args("150");
+    let n = args.len();
+    args[n - 2] = "gpu".into();
+    let (a, b, c) = (d.path().join("a"), d.path().join("b"), d.path().join("c"));
+    ok(&args, &["--verify", "3", "--chunk", "150"], &a);
+    // 22 chunks of 7 in one engine batch.
+    ok(&args, &["--verify", "3", "--chunk", "7"], &b);
+    same_files(
+        &a,
+        &b,
+        &[
+            "trials.csv",
+            "summary.csv",
+            "summary.json",
+            "hist_t_track.svg",
+        ],
+    );
+    // As if interrupted after 9 of the 22 chunks: the rest run again in one batch on resume,
+    // and the verify sample (kept in the states) is still checked in full.
+    ok(
+        &args,
+        &["--verify", "3", "--chunk", "7", "--rows", "none"],
+        &c,
+    );
+    let mut m = manifest(&c);
+    m["status"] = "interrupted".into();
+    std::fs::write(c.join("manifest.json"), m.to_string()).unwrap();
+    for f in ["summary.csv", "summary.json", "hist_t_track.svg"] {
+        std::fs::remove_file(c.join(f)).unwrap();
+    }
+    for k in 9..22 {
+        std::fs::remove_file(c.join(format!("chunks/{k:06}.state"))).unwrap();
+    }
+    let o = bin().args(["run", "--resume"]).arg(&c).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    same_files(&a, &c, &["summary.csv", "summary.json", "hist_t_track.svg"]);
+    assert_eq!(manifest(&c)["timings"]["chunks_resumed"], 9);
+    assert_eq!(
+        manifest(&c)["verify"]["arms"],
+        3,
+        "{}",
+        manifest(&c)["verify"]
+    );
+}

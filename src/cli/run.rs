@@ -60,6 +60,7 @@ pub fn cmd_run(
         &plan, eargs, rows_plant, chunk, mode, recorded, backend, &plant,
     )?;
     spec.shard = shard.map(|s| (s, spec.work.shard_chunks(s.index, s.count)));
+    spec.batch_arms = study::batch_arms(eng.as_ref());
     let t0 = Instant::now();
     let dir = StudyDir::new(&out);
     let res = stream::stream(eng.as_mut(), &spec, &dir, resume.is_some())?;
@@ -141,6 +142,7 @@ fn run_spec<'a>(
         quiet: eargs.quiet,
         label: "run",
         shard: None,
+        batch_arms: 0,
     };
     Ok(spec)
 }

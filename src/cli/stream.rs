@@ -38,6 +38,8 @@ pub struct Spec<'a> {
     pub label: &'static str,
     /// Shard I/N and its chunks, or `None` for the whole study.
     pub shard: Option<(Shard, Range<u64>)>,
+    /// Arms the engine wants in flight: that many consecutive chunks go to it at once.
+    pub batch_arms: u64,
 }
 
 /// A streamed study's results: every point's merged state, the verify sample's records and the
@@ -232,6 +234,18 @@ fn load_committed(
     Ok(committed)
 }
 
+/// The chunks to run, as ranges of consecutive chunks of at most `per` chunks.
+fn batches(todo: &[u64], per: u64) -> Vec<Range<u64>> {
+    let mut out: Vec<Range<u64>> = Vec::new();
+    for &c in todo {
+        match out.last_mut() {
+            Some(r) if r.end == c && r.end - r.start < per => r.end = c + 1,
+            _ => out.push(c..c + 1),
+        }
+    }
+    out
+}
+
 /// Runs every chunk of `spec` not yet committed in `dir` and returns the merged results.
 pub fn stream(
     engine: &mut dyn Engine,
@@ -273,11 +287,13 @@ pub fn stream(
         let w = s.spawn(|| writer(spec, dir, rx, &committed, acc));
         s.spawn(|| watch(spec, dir, &stop, &done, &committed, &progress));
         let mut run_err = None;
-        for c in todo {
-            match spec.work.run_chunk(engine, c, &progress) {
-                Ok(r) => {
-                    if tx.send(r).is_err() {
-                        break;
+        'run: for cs in batches(&todo, (spec.batch_arms / spec.work.chunk_size()).max(1)) {
+            match spec.work.run_chunks(engine, cs, &progress) {
+                Ok(rs) => {
+                    for r in rs {
+                        if tx.send(r).is_err() {
+                            break 'run;
+                        }
                     }
                 }
                 Err(e) => {

@@ -424,3 +424,13 @@ pub fn engine_for(
         None => crate::cli::args::select_engine(eargs),
     }
 }
+
+/// Arms the engine gets at once: the GPU engine's preferred batch (several chunks when it wants
+/// more arms in flight than a chunk holds); one chunk for the CPU engines, which need no more.
+pub fn batch_arms(engine: &dyn crate::engine::Engine) -> u64 {
+    if engine.backend() == "gpu" {
+        DEFAULT_CHUNK_UNITS
+    } else {
+        0
+    }
+}

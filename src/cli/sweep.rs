@@ -112,6 +112,7 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     };
     let mut spec = sweep_spec(&setup, eng.backend(), &plant)?;
     spec.shard = shard.map(|s| (s, spec.work.shard_chunks(s.index, s.count)));
+    spec.batch_arms = study::batch_arms(eng.as_ref());
     let t0 = Instant::now();
     let dir = StudyDir::new(&out);
     let res = stream::stream(eng.as_mut(), &spec, &dir, resume.is_some())?;
@@ -226,6 +227,7 @@ fn sweep_spec<'a>(
         quiet: a.engine.quiet,
         label: "sweep",
         shard: None,
+        batch_arms: 0,
     })
 }
 

@@ -147,8 +147,21 @@ impl<'a> WorkList<'a> {
         c: u64,
         progress: &Progress,
     ) -> anyhow::Result<ChunkResult> {
+        Ok(self.run_chunks(engine, c..c + 1, progress)?.remove(0))
+    }
+
+    /// Runs the consecutive chunks `cs` in as few engine batches as their points allow (an
+    /// engine that wants more arms in flight than a chunk holds gets several chunks at once),
+    /// and splits the results by chunk. The engine time and arm-steps are shared out by units
+    /// (they are timings, not results).
+    pub fn run_chunks(
+        &self,
+        engine: &mut dyn Engine,
+        cs: Range<u64>,
+        progress: &Progress,
+    ) -> anyhow::Result<Vec<ChunkResult>> {
         use rayon::prelude::*;
-        let units = self.chunk_units(c);
+        let units = self.chunk_units(cs.start).start..self.chunk_units(cs.end - 1).end;
         let mut records = Vec::with_capacity((units.end - units.start) as usize);
         let mut engine_seconds = 0.0;
         let done0 = progress.done();
@@ -180,13 +193,29 @@ impl<'a> WorkList<'a> {
             }
             u = end;
         }
-        Ok(ChunkResult {
-            index: c,
-            units,
-            records,
-            engine_seconds,
-            arm_steps: progress.done() - done0,
-        })
+        let steps = progress.done() - done0;
+        let n = (units.end - units.start).max(1);
+        let mut rest = records.into_iter();
+        let mut out = Vec::new();
+        let mut given = 0;
+        for c in cs.clone() {
+            let r = self.chunk_units(c);
+            let k = r.end - r.start;
+            let share = if c + 1 == cs.end {
+                steps - given
+            } else {
+                steps * k / n
+            };
+            given += share;
+            out.push(ChunkResult {
+                index: c,
+                units: r,
+                records: rest.by_ref().take(k as usize).collect(),
+                engine_seconds: engine_seconds * k as f64 / n as f64,
+                arm_steps: share,
+            });
+        }
+        Ok(out)
     }
 }
 
