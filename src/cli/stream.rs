@@ -314,12 +314,44 @@ pub fn stream(
         }
     });
     progress.finish();
+    if result.is_ok() {
+        watch_outputs(spec, dir, &committed.into_inner().unwrap_or_default(), stop);
+    }
     result
+}
+
+static OUTPUTS_DONE: AtomicBool = AtomicBool::new(false);
+
+/// After the last chunk: a signal while the outputs are written (or verified) still stops the
+/// command within moments, with exit code 130 and a manifest that resume accepts (every chunk
+/// is committed; resume writes the outputs again).
+fn watch_outputs(spec: &Spec, dir: &StudyDir, committed: &BTreeSet<u64>, stop: Arc<AtomicBool>) {
+    let m = manifest_with(spec, "interrupted", committed);
+    let path = dir.root.join("manifest.json");
+    let hint = format!(
+        "interrupted while writing the outputs; `ilcsweep {} --resume {}` writes them",
+        spec.label,
+        dir.root.display()
+    );
+    OUTPUTS_DONE.store(false, Ordering::SeqCst);
+    std::thread::spawn(move || loop {
+        if OUTPUTS_DONE.load(Ordering::SeqCst) {
+            return;
+        }
+        if stop.load(Ordering::Relaxed) {
+            let _ = files::write_json(&path, &m);
+            eprintln!("{hint}");
+            std::process::exit(130);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    });
 }
 
 /// The manifest of a finished study or shard (status `complete`; a shard's also lists the
 /// chunk ranges it holds, `coverage`).
 pub fn finish_manifest(spec: &Spec, extra: serde_json::Map<String, Value>) -> Value {
+    // From here on a signal no longer rewrites the manifest (the outputs are written).
+    OUTPUTS_DONE.store(true, Ordering::SeqCst);
     let range = spec
         .shard
         .as_ref()
