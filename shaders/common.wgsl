@@ -6,8 +6,12 @@
 // alike on purpose: change both together. Structs and constants must be kept in sync with
 // src/engine/gpu/types.rs.
 //
-// Numerics (docs/gpu.md): f32 throughout; sin/cos arguments reduced to [-pi, pi] first; time
-// computed from the integer step (t = f32(n) * dt); divergence detected by magnitude only.
+// Numerics (docs/gpu.md): f32 throughout; no builtin sin/cos (the project's own `sin_cos`,
+// exact reduction with or without FMA); time computed from the integer step (t = f32(n) * dt,
+// exact for n <= 2^24, which the host enforces); every finiteness and tolerance test, and every
+// running maximum, is done on bit patterns (integer operations), because WGSL lets a compiler
+// assume that no NaN or Inf occurs and wgpu compiles Metal with fast math: `!(a <= b)` may
+// become `a > b` and `max` may drop a NaN, but no rewrite changes an integer comparison.
 
 // Keep in sync with WORKGROUP_SIZE in src/engine/gpu/types.rs.
 const WORKGROUP_SIZE: u32 = 64u;
@@ -27,7 +31,6 @@ const STATUS_DIVERGED: u32 = 2u;
 
 const PI: f32 = 3.14159265358979323846;
 const TWO_PI: f32 = 6.28318530717958647692;
-const INV_TWO_PI: f32 = 0.15915494309189533577;
 
 // ---- structs shared with the host (keep in sync with src/engine/gpu/types.rs) ----
 
@@ -76,6 +79,7 @@ struct TrialInput {
 }
 
 // The per-arm state that persists between segments and trials; GpuArmState on the host.
+// `stamp`: the stamp of the last segment that ran on this arm (see Segment.stamp).
 struct ArmState {
     x: vec4<f32>,
     sup: vec2<f32>,
@@ -84,7 +88,7 @@ struct ArmState {
     end: vec2<f32>,
     last_bad: i32,
     status: u32,
-    _pad0: u32,
+    stamp: u32,
     _pad1: u32,
 }
 
@@ -103,11 +107,16 @@ struct Sim {
 }
 
 // The control steps [n0, n1) of one dispatch, of trial `trial`; GpuSegment on the host.
+// `stamp`: a number the host increases by one for every segment it submits. An arm runs the
+// segment only if its state carries the previous segment's stamp (or is fresh: stamp 0 at the
+// first segment of trial 0), and then stamps it with this one, so that a submission that did
+// not run (Metal reports a failed command buffer as completed) leaves a stale stamp that the
+// host sees in the readback, in this trial and in every later one.
 struct Segment {
     n0: u32,
     n1: u32,
     trial: u32,
-    _pad: u32,
+    stamp: u32,
 }
 
 // One chunk of arms: how many, and the layout of its stored command (the element of arm i
@@ -194,23 +203,24 @@ fn state_trig(x: vec4<f32>) -> Trig {
 
 // ---- src/physics/trajectory.rs ----
 
-// Multiplies by 1/(2 pi) where the host divides by 2 pi: the two can pick a different k only
-// when x is within rounding of an odd multiple of pi, where both results are valid angles.
-fn reduce_angle(x: f32) -> f32 {
-    return fma(-TWO_PI, round(x * INV_TWO_PI), x);
-}
+// (The host's `reduce_angle` has no twin here: `sin_cos` reduces by itself.)
 
-// (sin x.x, sin x.y, cos x.x, cos x.y) of two angles. The host calls an fdlibm `sin_cos`
-// (src/physics/real.rs) of the angle reduced to [-pi, pi] (`reduce_angle`); here one Cody-Waite
-// reduction r = x - k pi/2 (pi/2 split in two f32 parts) brings the angle straight to
-// |r| <= pi/4 (plus rounding for |x| near the divergence bound), which includes the reduction
-// to [-pi, pi] that WGSL's trig needs, and the minimax polynomials of Cephes' sinf (degree 7)
-// and cosf (degree 8) give both values within one f32 ulp for |x| <= 1e6 (measured: 1e-7
-// absolute): more accurate than WGSL's sin/cos (2^-11 absolute on [-pi, pi]) and, on lavapipe,
-// several times cheaper. The quadrant k mod 4 picks and signs the results by bit operations.
+// (sin x.x, sin x.y, cos x.x, cos x.y) of two angles: the project's own sin_cos, twin of
+// `sin_cos` in src/physics/trig.rs (keep in sync; the constants are its PIO2_1..3). The host's
+// f64 engine calls fdlibm's kernels (src/physics/real.rs) of the angle reduced to [-pi, pi]
+// (`reduce_angle`). Here one Cody-Waite reduction r = x - k pi/2 brings the angle straight to
+// |r| <= pi/4, with pi/2 in three f32 parts whose first two have trailing zero bits (8 and 11
+// significant bits): k * P1 and k * P2 are exact for |k| <= 2^13 (|x| <= 12,868 rad), so the
+// reduction gives the same r whether `fma` fuses or not (HLSL's mad and some SPIR-V drivers do
+// not fuse). The minimax polynomials of Cephes' sinf (degree 7) and cosf (degree 8) then give
+// both values within 1.8e-7 absolute, fused or not (tests/trig.rs emulates both): more
+// accurate than WGSL's sin/cos (2^-11 absolute, on [-pi, pi] only) and, on lavapipe, several
+// times cheaper. The quadrant k mod 4 picks and signs the results by bit operations.
 fn sin_cos(x: vec2<f32>) -> vec4<f32> {
-    let k = round(x * 0.63661977236758134308);
-    let r = fma(k, vec2<f32>(4.37113900018624283e-8), fma(k, vec2<f32>(-1.57079637050628662109375), x));
+    let k = round(x * 0.636619746685028076171875);
+    var r = fma(-k, vec2<f32>(1.5703125), x);
+    r = fma(-k, vec2<f32>(0.0004837512969970703125), r);
+    r = fma(-k, vec2<f32>(7.549790126404332113452255725860595703125e-8), r);
     let r2 = r * r;
     // Horner in fused multiply-adds (lavapipe splits them into a multiply and an add).
     var sp = fma(r2, vec2<f32>(-1.9515295891e-4), vec2<f32>(8.3321608736e-3));
@@ -244,8 +254,10 @@ fn desired(tr: Trajectory, t: f32) -> Desired {
     return Desired(tr.offset + tr.amplitude * sc.xy, tr.amplitude * tr.omega * sc.zw);
 }
 
+// The project's own sin_cos, not the builtin sin (2^-11, and loose on some vendors). The host
+// reduces with reduce_angle first (its f64 kernel wants it); sin_cos reduces by itself.
 fn disturbance(d: Disturbance, t: f32) -> vec2<f32> {
-    let s = sin(reduce_angle(d.omega * t + d.phase));
+    let s = sin_cos(vec2<f32>(d.omega * t + d.phase)).x;
     return d.constant + d.amplitude * s;
 }
 
@@ -255,24 +267,63 @@ fn has_sine(d: Disturbance) -> bool {
 
 // ---- src/physics/noise.rs ----
 
-fn pcg_hash(v: u32) -> u32 {
-    let state = v * 747796405u + 2891336453u;
-    let word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
-    return (word >> 22u) ^ word;
+// Philox4x32-10 (Random123): keep in sync with PHILOX_* in src/physics/noise.rs.
+const PHILOX_M0: u32 = 0xD2511F53u;
+const PHILOX_M1: u32 = 0xCD9E8D57u;
+const PHILOX_W0: u32 = 0x9E3779B9u;
+const PHILOX_W1: u32 = 0xBB67AE85u;
+
+// (high, low) words of the 64-bit product a * b, from 16-bit halves (WGSL has no 64-bit
+// integers); the host takes them from a u64 product.
+fn mulhilo(a: u32, b: u32) -> vec2<u32> {
+    let a0 = a & 0xffffu;
+    let a1 = a >> 16u;
+    let b0 = b & 0xffffu;
+    let b1 = b >> 16u;
+    let p01 = a0 * b1;
+    let p10 = a1 * b0;
+    let mid = ((a0 * b0) >> 16u) + (p01 & 0xffffu) + (p10 & 0xffffu);
+    let hi = a1 * b1 + (p01 >> 16u) + (p10 >> 16u) + (mid >> 16u);
+    return vec2<u32>(hi, a * b);
 }
 
-fn noise_hash(key: u32, arm: u32, trial: u32, step: u32, comp: u32) -> u32 {
-    var h = pcg_hash(key ^ pcg_hash(arm));
-    h = pcg_hash(h ^ trial);
-    return pcg_hash(h ^ (step * 4u + comp));
+fn philox_round(c: vec4<u32>, k: vec2<u32>) -> vec4<u32> {
+    let p0 = mulhilo(PHILOX_M0, c.x);
+    let p1 = mulhilo(PHILOX_M1, c.z);
+    return vec4<u32>(p1.x ^ c.y ^ k.x, p1.y, p0.x ^ c.w ^ k.y, p0.y);
 }
 
-fn gauss_from_hash(h: u32) -> f32 {
+fn philox4x32_10(ctr: vec4<u32>, key: vec2<u32>) -> vec4<u32> {
+    var c = philox_round(ctr, key);
+    var k = key;
+    for (var i = 1u; i < 10u; i++) {
+        k += vec2<u32>(PHILOX_W0, PHILOX_W1);
+        c = philox_round(c, k);
+    }
+    return c;
+}
+
+// Key (noise key, arm), counter (step, trial, 0, 0).
+fn noise_words(key: u32, arm: u32, trial: u32, step: u32) -> vec4<u32> {
+    return philox4x32_10(vec4<u32>(step, trial, 0u, 0u), vec2<u32>(key, arm));
+}
+
+// Box-Muller, both branches. The radicand is clamped at 0: WGSL allows log an absolute error of
+// 2^-21 near 1, so log(u1) for u1 just below 1 may come out positive, and sqrt of a negative is
+// NaN (which an arm without noise would then multiply by 0).
+fn gauss_pair(a: u32, b: u32) -> vec2<f32> {
     let scale = 1.0 / 16777216.0;
-    let u1 = f32((h >> 8u) + 1u) * scale;
-    let u2 = f32(pcg_hash(h) >> 8u) * scale;
-    let r = sqrt(-2.0 * log(u1));
-    return -r * cos(TWO_PI * u2 - PI);
+    let u1 = f32((a >> 8u) + 1u) * scale;
+    let u2 = f32(b >> 8u) * scale;
+    let r = sqrt(max(-2.0 * log(u1), 0.0));
+    let sc = sin_cos(vec2<f32>(TWO_PI * u2 - PI));
+    return vec2<f32>(-r * sc.z, -r * sc.x);
+}
+
+// The four standard normals (q1, q2, qd1, qd2) of one control step.
+fn noise_sample(key: u32, arm: u32, trial: u32, step: u32) -> vec4<f32> {
+    let w = noise_words(key, arm, trial, step);
+    return vec4<f32>(gauss_pair(w.x, w.y), gauss_pair(w.z, w.w));
 }
 
 // ---- src/physics/control.rs ----
@@ -362,10 +413,26 @@ fn integrate_step(p: ArmParams, dist: Disturbance, x: vec4<f32>, tr0: Trig, u: v
     return y;
 }
 
-// abs(x) <= bound is false for NaN in IEEE arithmetic; the magnitude test is what a compiler
-// that assumes no NaN still keeps.
+// |v| as bit patterns. Non-negative floats are ordered as their bit patterns, and every NaN
+// (0x7f800001 and up, once the sign is cleared) lies above +Inf (0x7f800000): comparisons and
+// maxima of these integers order NaN above everything, and no fast-math rewrite touches them.
+fn abs_bits2(v: vec2<f32>) -> vec2<u32> {
+    return bitcast<vec2<u32>>(v) & vec2<u32>(0x7fffffffu);
+}
+
+fn abs_bits4(v: vec4<f32>) -> vec4<u32> {
+    return bitcast<vec4<u32>>(v) & vec4<u32>(0x7fffffffu);
+}
+
+// Whether every component is within the bound (false for NaN and Inf), on bit patterns. The
+// host's twin compares floats, which is exact in Rust.
 fn state_ok(x: vec4<f32>, bound: f32) -> bool {
-    return all(abs(x) <= vec4<f32>(bound));
+    return all(abs_bits4(x) <= vec4<u32>(bitcast<u32>(bound)));
+}
+
+// Whether both components are finite, on bit patterns.
+fn finite2(v: vec2<f32>) -> bool {
+    return all(abs_bits2(v) < vec2<u32>(0x7f800000u));
 }
 
 struct MetricAcc {
@@ -375,14 +442,17 @@ struct MetricAcc {
     last_bad: i32,
 }
 
+// The maxima are taken on bit patterns (`sup`, `tail` are non-negative), so a NaN error is kept
+// (and turns the arm diverged in lane_finish) instead of being dropped by `max`; an error
+// beyond tol, NaN included, is an integer comparison too. Twin of metric_observe (keep in sync).
 fn metric_observe(acc: ptr<function, MetricAcc>, n: u32, e: vec2<f32>, tail_start: u32, tol: f32) {
-    let ae = abs(e);
-    (*acc).sup = max((*acc).sup, ae);
+    let ab = abs_bits2(e);
+    (*acc).sup = bitcast<vec2<f32>>(max(bitcast<vec2<u32>>((*acc).sup), ab));
     (*acc).sumsq += e * e;
     if (n >= tail_start) {
-        (*acc).tail = max((*acc).tail, ae);
+        (*acc).tail = bitcast<vec2<f32>>(max(bitcast<vec2<u32>>((*acc).tail), ab));
     }
-    if (ae.x > tol || ae.y > tol) {
+    if (any(ab > vec2<u32>(bitcast<u32>(tol)))) {
         (*acc).last_bad = i32(n);
     }
 }

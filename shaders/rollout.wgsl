@@ -60,6 +60,9 @@ struct Lane {
     i: u32,
     valid: bool,
     alive: bool,
+    // Whether the arm's state carries the previous segment's stamp (Segment.stamp); if not, the
+    // lane does nothing and leaves the stale stamp for the host to see.
+    chained: bool,
     x: vec4<f32>,
     acc: MetricAcc,
     // Index of the arm's element 0 in `stored`.
@@ -71,8 +74,9 @@ fn lane_start(i: u32) -> Lane {
     l.i = min(i, chunk.n_arms - 1u);
     l.valid = i < chunk.n_arms;
     let st = states[l.i];
+    l.chained = st.stamp + 1u == seg.stamp || (st.stamp == 0u && seg.n0 == 0u && seg.trial == 0u);
     // A diverged arm does no more work, in this trial or any later one.
-    l.alive = l.valid && st.status != STATUS_DIVERGED;
+    l.alive = l.valid && l.chained && st.status != STATUS_DIVERGED;
     if (seg.n0 == 0u) {
         l.x = inputs[l.i].x0;
         l.acc = MetricAcc(vec2<f32>(0.0), vec2<f32>(0.0), vec2<f32>(0.0), -1);
@@ -101,12 +105,9 @@ fn arm_step(l: ptr<function, Lane>, a: ArmSetup, inp: TrialInput, n: u32, prev: 
     var qm = q;
     var qdm = qd;
     if (NOISY) {
-        let g0 = gauss_from_hash(noise_hash(un.noise_key, a.sample, un.trial, n, 0u));
-        let g1 = gauss_from_hash(noise_hash(un.noise_key, a.sample, un.trial, n, 1u));
-        let g2 = gauss_from_hash(noise_hash(un.noise_key, a.sample, un.trial, n, 2u));
-        let g3 = gauss_from_hash(noise_hash(un.noise_key, a.sample, un.trial, n, 3u));
-        qm = q + vec2<f32>(g0, g1) * a.noise_q;
-        qdm = qd + vec2<f32>(g2, g3) * a.noise_qd;
+        let g = noise_sample(un.noise_key, a.sample, un.trial, n);
+        qm = q + g.xy * a.noise_q;
+        qdm = qd + g.zw * a.noise_qd;
     }
     let e = d.y - qm;
     let ed = d.yd - qdm;
@@ -135,13 +136,17 @@ fn arm_step(l: ptr<function, Lane>, a: ArmSetup, inp: TrialInput, n: u32, prev: 
     return next;
 }
 
-// Writes a lane's state back after the segment.
+// Writes a lane's state back after the segment, stamped with the segment's stamp; a lane that
+// is not chained writes nothing. Metrics that are not finite (on bit patterns) mark the arm
+// diverged, as the host's twin does.
 fn lane_finish(l: ptr<function, Lane>, a: ArmSetup) {
-    if (!(*l).valid) {
+    if (!(*l).valid || !(*l).chained) {
         return;
     }
     var st = states[(*l).i];
+    st.stamp = seg.stamp;
     if (st.status == STATUS_DIVERGED) {
+        states[(*l).i] = st;
         return;
     }
     if (!(*l).alive) {
@@ -157,8 +162,11 @@ fn lane_finish(l: ptr<function, Lane>, a: ArmSetup) {
         let d = desired(a.traj, t_end);
         let e_end = d.y - x.xy;
         metric_observe(&acc, sim.steps, e_end, sim.tail_start, sim.tol);
-        st.end = abs(e_end);
+        st.end = bitcast<vec2<f32>>(abs_bits2(e_end));
         st.status = STATUS_DONE;
+        if (!(finite2(acc.sup) && finite2(acc.sumsq) && finite2(acc.tail) && finite2(st.end))) {
+            st.status = STATUS_DIVERGED;
+        }
     }
     st.x = x;
     st.sup = acc.sup;

@@ -59,6 +59,14 @@ pub struct EngineArgs {
     /// Arms per GPU chunk (default: as many as the adapter's limits allow).
     #[arg(long, value_name = "N")]
     pub chunk_arms: Option<u64>,
+    /// GPU adapter to use: its number in `ilcsweep devices` (default: ILCSWEEP_ADAPTER, else the
+    /// best adapter; under Slurm, CUDA_VISIBLE_DEVICES or SLURM_LOCALID among identical GPUs).
+    #[arg(long, value_name = "N")]
+    pub adapter: Option<usize>,
+    /// Device memory the GPU engine's buffers may take, MiB (default: ILCSWEEP_GPU_MEMORY, else
+    /// 24 GiB on a discrete GPU, 2 GiB otherwise; halved automatically when allocation fails).
+    #[arg(long, value_name = "MIB")]
+    pub gpu_memory: Option<u64>,
     /// Arms of a GPU run re-run on the f64 CPU engine to check it (0 to skip).
     #[arg(long, value_name = "N", default_value_t = 8)]
     pub verify: u64,
@@ -69,7 +77,13 @@ pub struct EngineArgs {
 
 /// Picks the engine; returns it with a note to print (and record) when `auto` fell back.
 pub fn select_engine(args: &EngineArgs) -> anyhow::Result<(Box<dyn Engine>, Option<String>)> {
-    backend::select(args.backend, args.chunk_arms)
+    let gpu = crate::engine::gpu::GpuOptions {
+        chunk_arms: args.chunk_arms,
+        adapter: args.adapter,
+        memory_budget: args.gpu_memory.map(|m| m.saturating_mul(1 << 20)),
+        fallback: false,
+    };
+    backend::select(args.backend, &gpu)
 }
 
 /// Parses `q1,q2,qd1,qd2`.

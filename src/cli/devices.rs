@@ -16,15 +16,22 @@ pub fn cmd_devices() -> anyhow::Result<()> {
         println!("no GPU adapters found (install a Vulkan driver, e.g. Mesa lavapipe)");
         return Ok(());
     }
-    println!("name | backend | type | driver | max storage binding (MiB) | max buffer (MiB) | storage buffers/stage | workgroups/dim");
-    for a in &all {
+    println!("# | name | backend | type | vendor:device | PCI bus | driver | max storage binding (MiB) | max buffer (MiB) | storage buffers/stage | workgroups/dim");
+    for (n, a) in all.iter().enumerate() {
         let i = a.get_info();
         let l = a.limits();
         println!(
-            "{} | {:?} | {:?} | {} {} | {} | {} | {} | {}",
+            "{n} | {} | {:?} | {:?} | {:04x}:{:04x} | {} | {} {} | {} | {} | {} | {}",
             i.name,
             i.backend,
             i.device_type,
+            i.vendor,
+            i.device,
+            if i.device_pci_bus_id.is_empty() {
+                "-"
+            } else {
+                &i.device_pci_bus_id
+            },
             i.driver,
             i.driver_info,
             l.max_storage_buffer_binding_size >> 20,
@@ -33,8 +40,11 @@ pub fn cmd_devices() -> anyhow::Result<()> {
             l.max_compute_workgroups_per_dimension
         );
     }
-    match engine::gpu::choose_adapter(&inst) {
-        Ok(a) => println!("the GPU engine would use: {}", a.get_info().name),
+    match engine::gpu::choose_adapter(&inst, None) {
+        Ok((n, a)) => println!(
+            "the GPU engine would use: {n} ({}); pick another with --adapter N or ILCSWEEP_ADAPTER=N",
+            a.get_info().name
+        ),
         Err(e) => println!("the GPU engine would not run: {e}"),
     }
     Ok(())

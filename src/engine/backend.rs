@@ -15,24 +15,34 @@ pub enum Backend {
 }
 
 /// The engine for a `--backend` choice, and a note to print when `auto` fell back to the CPU.
+/// `gpu` says how to open the GPU engine (its `fallback` is set here). A bad adapter choice or
+/// memory budget is a usage error, whatever the backend.
 pub fn select(
     backend: Backend,
-    chunk_arms: Option<u64>,
+    gpu: &gpu::GpuOptions,
 ) -> anyhow::Result<(Box<dyn Engine>, Option<String>)> {
-    if chunk_arms == Some(0) {
+    if gpu.chunk_arms == Some(0) {
         crate::usage!("--chunk-arms 0: must be at least 1");
     }
+    if gpu.memory_budget == Some(0) {
+        crate::usage!("--gpu-memory 0: must be at least 1 MiB");
+    }
+    let open = |fallback: bool| {
+        gpu::GpuEngine::with_options(&gpu::GpuOptions {
+            fallback,
+            ..gpu.clone()
+        })
+    };
     match backend {
         Backend::Cpu => Ok((Box::new(cpu::CpuEngine::default()), None)),
-        Backend::Gpu => Ok((
-            Box::new(
-                gpu::GpuEngine::new(chunk_arms, false)
-                    .map_err(|e| anyhow::anyhow!("--backend gpu: {e}"))?,
-            ),
-            None,
-        )),
-        Backend::Auto => match gpu::GpuEngine::new(chunk_arms, true) {
+        Backend::Gpu => match open(false) {
             Ok(g) => Ok((Box::new(g), None)),
+            Err(gpu::GpuError::Adapter(m)) => crate::usage!("{m}"),
+            Err(e) => Err(anyhow::anyhow!("--backend gpu: {e}")),
+        },
+        Backend::Auto => match open(true) {
+            Ok(g) => Ok((Box::new(g), None)),
+            Err(gpu::GpuError::Adapter(m)) => crate::usage!("{m}"),
             Err(e) => Ok((
                 Box::new(cpu::CpuEngine::default()),
                 Some(format!(

@@ -15,6 +15,10 @@ use crate::engine::progress::Progress;
 use crate::physics::rollout::{SimParams, TrialOutcome};
 use crate::setup::plan::ArmJob;
 
+/// Arms per batch an engine asks for by default ([`Engine::preferred_chunk`]): the CPU
+/// engine's (host memory grows with it) and a CPU adapter's.
+pub const DEFAULT_BATCH_ARMS: u64 = 16_384;
+
 /// The outcomes of one arm, one per trial.
 pub type ArmOutcomes = Vec<TrialOutcome>;
 
@@ -39,5 +43,16 @@ pub trait Engine {
     /// A note on how the run went that the manifest should record (e.g. a fallback to the CPU).
     fn note(&self) -> Option<String> {
         None
+    }
+    /// Arms per `run_batch` call that keep this engine busy: the GPU engine's arms in flight
+    /// (262,144 on a discrete GPU), [`DEFAULT_BATCH_ARMS`] otherwise. Results do not depend on
+    /// it.
+    fn preferred_chunk(&self) -> u64 {
+        DEFAULT_BATCH_ARMS
+    }
+    /// The arms (sample-index ranges `[first, end)`) that ran on the CPU engine although the
+    /// engine is a GPU one: after a GPU failure under `--backend auto`. Empty otherwise.
+    fn arms_on_cpu(&self) -> Vec<(u64, u64)> {
+        Vec::new()
     }
 }

@@ -14,3 +14,4 @@ pub mod noise;
 pub mod real;
 pub mod rollout;
 pub mod trajectory;
+pub mod trig;

@@ -35,7 +35,9 @@ impl Real for f32 {
 
 /// `(sin x, cos x)` in the CPU hot path. For `f64` an inlined fdlibm kernel (Cody–Waite
 /// reduction by π/2, the minimax polynomials of fdlibm's `__kernel_sin`/`__kernel_cos`),
-/// within about 1 ulp of libm for |x| < 1e5 and libm beyond; for `f32`, libm.
+/// within about 1 ulp of libm for |x| < 1e5 and libm beyond; for `f32`, the shader's own
+/// `sin_cos` ([`crate::physics::trig::sin_cos`], unfused), so that the f32 CPU engine computes
+/// what a GPU without FMA computes.
 pub trait SinCos: Sized {
     fn sincos(self) -> (Self, Self);
     /// Round to nearest (halves away from zero) for |x| < 2^62, by truncation: one
@@ -46,7 +48,7 @@ pub trait SinCos: Sized {
 impl SinCos for f32 {
     #[inline(always)]
     fn sincos(self) -> (f32, f32) {
-        self.sin_cos()
+        crate::physics::trig::sin_cos::<crate::physics::trig::Unfused>(self)
     }
     #[inline(always)]
     fn rint(self) -> f32 {

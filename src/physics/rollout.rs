@@ -8,7 +8,7 @@ use nalgebra::{Vector2, Vector4};
 use crate::physics::control::{control_torque, ControllerKind};
 use crate::physics::law::{rectify_pulse, LawKind, Pulse};
 use crate::physics::model::{state_derivative, state_trig, trig, ArmParams, Trig};
-use crate::physics::noise::{gauss_from_hash, noise_hash};
+use crate::physics::noise::noise_sample;
 use crate::physics::real::Real;
 use crate::physics::trajectory::{desired, disturbance, Disturbance, Trajectory};
 
@@ -163,8 +163,19 @@ impl<T: Real> Default for MetricAcc<T> {
     }
 }
 
-/// Adds the true error `e` of sample `n` to the running metrics.
+/// The larger of `a` and `b` per component, NaN if either is: the shader's maxima on bit
+/// patterns (`metric_observe` in `shaders/common.wgsl`), where nalgebra's `sup` would drop a
+/// NaN `b`. (`a` is a running maximum, never NaN before a NaN `b`.)
 #[inline(always)]
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
+fn max_nan<T: Real>(a: Vector2<T>, b: Vector2<T>) -> Vector2<T> {
+    a.zip_map(&b, |a, b| if !(b <= a) { b } else { a })
+}
+
+/// Adds the true error `e` of sample `n` to the running metrics. A NaN error is kept in the
+/// maxima (and makes the trial diverged, [`metrics_finite`]) and counts as beyond tol.
+#[inline(always)]
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn metric_observe<T: Real>(
     acc: &mut MetricAcc<T>,
     n: u32,
@@ -173,14 +184,22 @@ pub fn metric_observe<T: Real>(
     tol: T,
 ) {
     let ae = e.abs();
-    acc.sup = acc.sup.sup(&ae);
+    acc.sup = max_nan(acc.sup, ae);
     acc.sumsq += e.component_mul(&e);
     if n >= tail_start {
-        acc.tail = acc.tail.sup(&ae);
+        acc.tail = max_nan(acc.tail, ae);
     }
-    if ae[0] > tol || ae[1] > tol {
+    if !(ae[0] <= tol && ae[1] <= tol) {
         acc.last_bad = n as i64;
     }
+}
+
+/// Whether a finished trial's accumulators and |e(T)| are all finite; if not the trial counts as
+/// diverged (twin of the `finite2` test in `lane_finish`, `shaders/rollout.wgsl`).
+pub fn metrics_finite<T: Real>(acc: &MetricAcc<T>, e_end: Vector2<T>) -> bool {
+    [acc.sup, acc.sumsq, acc.tail, e_end]
+        .iter()
+        .all(|v| v.iter().all(|c| c.is_finite()))
 }
 
 /// The metrics of a finished trial from its accumulator and its last error `e(T)`.
@@ -277,7 +296,9 @@ pub fn desired_table<T: Real>(
         .collect()
 }
 
-/// Whether every component of the state is within `bound` (false for NaN).
+/// Whether every component of the state is within `bound` (false for NaN: Rust's float
+/// comparisons are IEEE-exact; the shader's twin compares bit patterns, which a fast-math
+/// compiler cannot rewrite).
 #[inline(always)]
 pub fn state_ok<T: Real>(x: &Vector4<T>, bound: T) -> bool {
     x.iter().all(|c| c.abs() <= bound)
@@ -338,9 +359,9 @@ pub fn rollout_trial<T: Real>(
         // The measurement the controller sees.
         let tr = trig(q);
         let (qm, qdm, trm) = if noisy {
-            let g = |c: u32| gauss_from_hash::<T>(noise_hash(sim.noise_key, arm, trial, n, c));
-            let qm = q + Vector2::new(g(0), g(1)) * s.noise_q;
-            (qm, qd + Vector2::new(g(2), g(3)) * s.noise_qd, trig(qm))
+            let g = noise_sample::<T>(sim.noise_key, arm, trial, n);
+            let qm = q + Vector2::new(g[0], g[1]) * s.noise_q;
+            (qm, qd + Vector2::new(g[2], g[3]) * s.noise_qd, trig(qm))
         } else {
             (q, qd, tr)
         };
@@ -375,6 +396,9 @@ pub fn rollout_trial<T: Real>(
     let (yd, _) = yd_table[sim.steps as usize];
     let e_end = yd - Vector2::new(x[0], x[1]);
     metric_observe(&mut acc, sim.steps, e_end, sim.tail_start, tol);
+    if !metrics_finite(&acc, e_end) {
+        return TrialOutcome::Diverged;
+    }
     if let Some(f) = trace {
         f(&TraceRow {
             n: sim.steps,

@@ -62,7 +62,8 @@ pub fn desired_state0<T: Real>(tr: &Trajectory<T>) -> nalgebra::Vector4<T> {
 /// The disturbance torque `u_a(t)`, N·m.
 #[inline(always)]
 pub fn disturbance<T: Real>(d: &Disturbance<T>, t: T) -> Vector2<T> {
-    let s = reduce_angle(d.omega * t + d.phase).sin();
+    // The project's own sin_cos, as the shader (not libm's sin: one set of numerics).
+    let s = reduce_angle(d.omega * t + d.phase).sincos().0;
     d.constant + d.amplitude * s
 }
 

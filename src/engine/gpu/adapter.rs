@@ -36,6 +36,11 @@ pub enum GpuError {
     Alloc { bytes: u64, arms: u64, msg: String },
     #[error("GPU error (device lost?): {0}")]
     Lost(String),
+    /// A bad adapter choice (`--adapter`, `ILCSWEEP_ADAPTER`): a usage error.
+    #[error("{0}")]
+    Adapter(String),
+    #[error("sim.t_end / sim.dt: S = {0} control steps; the GPU engine counts time as f32(n)·dt, exact only up to 2^24 = 16777216 steps (use a larger sim.dt or --backend cpu)")]
+    StepsBeyondF32(u32),
 }
 
 /// A wgpu instance on the backends of `WGPU_BACKEND` (default: Vulkan, Metal, DX12).
@@ -76,56 +81,130 @@ pub fn adapters(inst: &wgpu::Instance) -> Vec<wgpu::Adapter> {
     pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()))
 }
 
-/// The adapter whose name contains `WGPU_ADAPTER_NAME` (case-insensitive) if set, otherwise the
-/// first of the best device type (discrete, integrated, virtual, CPU, other).
-pub fn choose_adapter(inst: &wgpu::Instance) -> Result<wgpu::Adapter, GpuError> {
-    let all = adapters(inst);
-    let names: Vec<String> = all.iter().map(|a| a.get_info().name).collect();
-    let filter = std::env::var("WGPU_ADAPTER_NAME")
-        .ok()
-        .filter(|s| !s.is_empty());
-    let rank = |t: wgpu::DeviceType| match t {
+/// The best device type first: discrete, integrated, virtual, CPU, other.
+fn rank(t: wgpu::DeviceType) -> u32 {
+    match t {
         wgpu::DeviceType::DiscreteGpu => 0,
         wgpu::DeviceType::IntegratedGpu => 1,
         wgpu::DeviceType::VirtualGpu => 2,
         wgpu::DeviceType::Cpu => 3,
         wgpu::DeviceType::Other => 4,
-    };
-    let mut cands: Vec<wgpu::Adapter> = match &filter {
-        Some(f) => {
-            let f = f.to_lowercase();
-            all.into_iter()
-                .filter(|a| a.get_info().name.to_lowercase().contains(&f))
-                .collect()
-        }
-        None => all,
-    };
-    cands.sort_by_key(|a| rank(a.get_info().device_type));
-    cands.into_iter().next().ok_or_else(|| {
-        let seen = if names.is_empty() {
+    }
+}
+
+/// The adapter the engine uses and its index in [`adapters`] (the numbers `ilcsweep devices`
+/// prints); see [`choose_index`].
+pub fn choose_adapter(
+    inst: &wgpu::Instance,
+    requested: Option<usize>,
+) -> Result<(usize, wgpu::Adapter), GpuError> {
+    let mut all = adapters(inst);
+    let infos: Vec<wgpu::AdapterInfo> = all.iter().map(|a| a.get_info()).collect();
+    let env = |k: &str| std::env::var(k).ok().filter(|s| !s.trim().is_empty());
+    let i = choose_index(&infos, requested, &env)?;
+    Ok((i, all.swap_remove(i)))
+}
+
+/// Which of the adapters `infos` to use, in this order:
+/// 1. `requested` (`--adapter N`), else `ILCSWEEP_ADAPTER=N`: that index (an error if there is
+///    none);
+/// 2. `WGPU_ADAPTER_NAME=substring` (case-insensitive): the best-ranked adapter whose name
+///    contains it;
+/// 3. otherwise the best device type (discrete, integrated, virtual, CPU, other); where several
+///    identical adapters (same name, type and backend) share the best place, as on a node with
+///    eight identical GPUs, the one given by the first entry of `CUDA_VISIBLE_DEVICES` if it is
+///    a number (Slurm sets it to the GPUs it bound to the task; Vulkan, Metal and DX12 ignore it
+///    and list every GPU), else by `SLURM_LOCALID` (the task's rank on its node), modulo their
+///    number; else the first. They are taken in PCI bus order where wgpu reports it, which is
+///    CUDA's order with `CUDA_DEVICE_ORDER=PCI_BUS_ID`.
+pub fn choose_index(
+    infos: &[wgpu::AdapterInfo],
+    requested: Option<usize>,
+    env: &dyn Fn(&str) -> Option<String>,
+) -> Result<usize, GpuError> {
+    let names = || {
+        if infos.is_empty() {
             "none".to_string()
         } else {
-            names.join(", ")
+            let v: Vec<String> = infos
+                .iter()
+                .enumerate()
+                .map(|(i, a)| format!("{i}: {}", a.name))
+                .collect();
+            v.join(", ")
+        }
+    };
+    let (src, req) = match requested {
+        Some(r) => ("--adapter", Some(r.to_string())),
+        None => ("ILCSWEEP_ADAPTER", env("ILCSWEEP_ADAPTER")),
+    };
+    if let Some(r) = req {
+        let r = r.trim();
+        return match r.parse::<usize>() {
+            Ok(i) if i < infos.len() => Ok(i),
+            _ => Err(GpuError::Adapter(format!(
+                "{src} {r}: no such adapter (adapters: {}; see `ilcsweep devices`)",
+                names()
+            ))),
         };
-        match filter {
+    }
+    let filter = env("WGPU_ADAPTER_NAME").map(|f| f.to_lowercase());
+    let mut cands: Vec<usize> = (0..infos.len())
+        .filter(|&i| match &filter {
+            Some(f) => infos[i].name.to_lowercase().contains(f),
+            None => true,
+        })
+        .collect();
+    cands.sort_by_key(|&i| rank(infos[i].device_type));
+    let Some(&best) = cands.first() else {
+        return Err(match filter {
             Some(f) => GpuError::NoAdapter(format!(
-                " whose name contains WGPU_ADAPTER_NAME={f:?} (adapters: {seen})"
+                " whose name contains WGPU_ADAPTER_NAME={f:?} (adapters: {})",
+                names()
             )),
             None => GpuError::NoAdapter(" (install a Vulkan driver, e.g. Mesa lavapipe)".into()),
-        }
+        });
+    };
+    let b = &infos[best];
+    let mut same: Vec<usize> = cands
+        .into_iter()
+        .filter(|&i| {
+            let a = &infos[i];
+            a.name == b.name && a.device_type == b.device_type && a.backend == b.backend
+        })
+        .collect();
+    if same.len() < 2 || filter.is_some() {
+        return Ok(best);
+    }
+    same.sort_by(|&x, &y| infos[x].device_pci_bus_id.cmp(&infos[y].device_pci_bus_id));
+    let first_number = |k: &str| {
+        env(k).and_then(|v| {
+            v.split(',')
+                .next()
+                .and_then(|s| s.trim().parse::<usize>().ok())
+        })
+    };
+    let pick = first_number("CUDA_VISIBLE_DEVICES").or_else(|| first_number("SLURM_LOCALID"));
+    Ok(match pick {
+        Some(p) => same[p % same.len()],
+        None => same[0],
     })
 }
 
 /// The adapter's identity and the limits that matter to this engine, as JSON.
-pub fn adapter_json(info: &wgpu::AdapterInfo, l: &wgpu::Limits) -> serde_json::Value {
+pub fn adapter_json(index: usize, info: &wgpu::AdapterInfo, l: &wgpu::Limits) -> serde_json::Value {
     json!({
+        "index": index,
         "name": info.name,
         "backend": format!("{:?}", info.backend),
         "device_type": format!("{:?}", info.device_type),
         "driver": info.driver,
         "driver_info": info.driver_info,
         "vendor": info.vendor,
+        "vendor_hex": format!("0x{:04x}", info.vendor),
         "device": info.device,
+        "device_hex": format!("0x{:04x}", info.device),
+        "device_pci_bus_id": info.device_pci_bus_id,
         "max_storage_buffer_binding_size": l.max_storage_buffer_binding_size,
         "max_buffer_size": l.max_buffer_size,
         "max_storage_buffers_per_shader_stage": l.max_storage_buffers_per_shader_stage,

@@ -7,7 +7,8 @@ use std::sync::{Arc, Mutex};
 use super::adapter::default_arms_per_invocation;
 use super::adapter::{self, adapter_json, choose_adapter, command_layout, instance, GpuError};
 use super::pipeline::{PipelineKey, Pipelines};
-use super::run::Runner;
+use super::run::{device_bytes_per_arm, Buffers, Runner};
+use super::sizing::{self, MAX_BINDING_BYTES, MAX_GPU_STEPS, MIN_ARMS_IN_FLIGHT};
 use super::types::*;
 use crate::engine::cpu::CpuEngine;
 use crate::engine::progress::Progress;
@@ -15,12 +16,30 @@ use crate::engine::{ArmOutcomes, Engine};
 use crate::physics::rollout::SimParams;
 use crate::setup::plan::ArmJob;
 
-/// The GPU engine: one device, one shader module, one pipeline per [`PipelineKey`] in use.
+/// How to open the GPU engine (`--chunk-arms`, `--adapter`, `--gpu-memory`, `--backend auto`).
+#[derive(Clone, Debug, Default)]
+pub struct GpuOptions {
+    /// Arms per chunk (one storage binding), when forced.
+    pub chunk_arms: Option<u64>,
+    /// The adapter's index in `ilcsweep devices` (else `ILCSWEEP_ADAPTER`, else the default
+    /// choice, [`super::adapter::choose_index`]).
+    pub adapter: Option<usize>,
+    /// Device-memory budget of the engine's buffers, bytes (else `ILCSWEEP_GPU_MEMORY` in MiB,
+    /// else [`sizing::default_memory_budget`]).
+    pub memory_budget: Option<u64>,
+    /// Run on the CPU engine if the GPU fails later (`--backend auto`).
+    pub fallback: bool,
+}
+
+/// The GPU engine: one device, one shader module, one pipeline per [`PipelineKey`] in use, one
+/// set of buffers reused by every batch that fits them.
 pub struct GpuEngine {
     device: wgpu::Device,
     queue: wgpu::Queue,
     /// The shader module, its layouts and the pipelines compiled so far.
     pipelines: Pipelines,
+    /// The adapter's index in [`super::adapters`] and its description.
+    index: usize,
     info: wgpu::AdapterInfo,
     limits: wgpu::Limits,
     /// Arms per chunk, when forced (`--chunk-arms`).
@@ -29,28 +48,65 @@ pub struct GpuEngine {
     errors: Arc<Mutex<Vec<String>>>,
     /// With `--backend auto`: run on the CPU engine after a GPU failure instead of failing.
     fallback: bool,
-    /// Set once the engine fell back to the CPU.
+    /// Set once the engine fell back to the CPU: the note (also printed on stderr).
     fell_back: Option<String>,
-    /// Arms run on the GPU so far (for the fallback note).
+    /// Arms run on the GPU so far.
     arms_on_gpu: u64,
+    /// The sample-index ranges `[first, last + 1)` of the arms run on the CPU engine after a
+    /// fallback.
+    cpu_ranges: Vec<(u64, u64)>,
+    /// Device-memory budget, bytes.
+    memory_budget: u64,
+    /// Arms in flight at most (the adapter type's target; halved after allocation failures).
+    flight: u64,
+    /// The buffers of the last group, reused while groups fit them.
+    bufs: Option<Buffers>,
+    /// The last segment stamp submitted.
+    stamp: u32,
     /// Layout of the stored command: arm-major on a CPU adapter, step-major on a GPU.
     cmd_layout: CommandLayout,
     /// Control steps per segment, when forced (tests); otherwise from
-    /// [`SUBMIT_ARM_STEPS`](super::sizing::SUBMIT_ARM_STEPS).
+    /// [`SUBMIT_ARM_SUBSTEPS`](super::sizing::SUBMIT_ARM_SUBSTEPS).
     segment_steps: Option<u32>,
     /// 1, or 2 on a CPU adapter (`PAIR` in `shaders/rollout.wgsl`).
     arms_per_invocation: u32,
 }
 
+/// `ILCSWEEP_GPU_MEMORY` (MiB), if set.
+fn env_memory_budget() -> Result<Option<u64>, GpuError> {
+    match std::env::var("ILCSWEEP_GPU_MEMORY") {
+        Ok(v) if !v.trim().is_empty() => match v.trim().parse::<u64>() {
+            Ok(m) if m >= 1 => Ok(Some(m << 20)),
+            _ => Err(GpuError::Adapter(format!(
+                "ILCSWEEP_GPU_MEMORY {v}: expected a whole number of MiB, at least 1"
+            ))),
+        },
+        _ => Ok(None),
+    }
+}
+
 impl GpuEngine {
-    /// Opens the adapter chosen by [`choose_adapter`], with its own limits for buffer sizes.
+    /// Opens the default adapter ([`choose_adapter`]) with its own limits for buffer sizes.
     /// `fallback`: run on the CPU engine if the GPU fails later (`--backend auto`).
     pub fn new(chunk_arms: Option<u64>, fallback: bool) -> Result<GpuEngine, GpuError> {
-        if chunk_arms == Some(0) {
+        GpuEngine::with_options(&GpuOptions {
+            chunk_arms,
+            fallback,
+            ..GpuOptions::default()
+        })
+    }
+
+    /// Opens the adapter `opts` choose, with its own limits for buffer sizes.
+    pub fn with_options(opts: &GpuOptions) -> Result<GpuEngine, GpuError> {
+        if opts.chunk_arms == Some(0) {
             return Err(GpuError::Chunk(0, "must be at least 1".into()));
         }
+        let memory = match opts.memory_budget {
+            Some(b) => Some(b),
+            None => env_memory_budget()?,
+        };
         let inst = instance();
-        let adapter = choose_adapter(&inst)?;
+        let (index, adapter) = choose_adapter(&inst, opts.adapter)?;
         let info = adapter.get_info();
         let al = adapter.limits();
         adapter::check_limits(&info.name, &al)?;
@@ -60,17 +116,24 @@ impl GpuEngine {
         let limits = device.limits();
         let cmd_layout = command_layout(&info);
         let arms_per_invocation = default_arms_per_invocation();
+        let memory_budget = memory.unwrap_or(sizing::default_memory_budget(info.device_type));
         let mut eng = GpuEngine {
             device,
             queue,
             pipelines,
+            index,
+            flight: sizing::target_arms_in_flight(info.device_type),
             info,
             limits,
-            chunk_arms,
+            chunk_arms: opts.chunk_arms,
             errors,
-            fallback,
+            fallback: opts.fallback,
             fell_back: None,
             arms_on_gpu: 0,
+            cpu_ranges: Vec::new(),
+            memory_budget,
+            bufs: None,
+            stamp: 0,
             cmd_layout,
             segment_steps: None,
             arms_per_invocation,
@@ -79,6 +142,28 @@ impl GpuEngine {
         eng.pipelines
             .pipeline(&eng.device, PipelineKey::startup(arms_per_invocation))?;
         Ok(eng)
+    }
+
+    /// The adapter's index in `ilcsweep devices`.
+    pub fn adapter_index(&self) -> usize {
+        self.index
+    }
+
+    /// The device-memory budget, bytes.
+    pub fn memory_budget(&self) -> u64 {
+        self.memory_budget
+    }
+
+    /// Arms in flight at `steps` control steps: the adapter's target, lowered by earlier
+    /// allocation failures, within the memory budget (at least [`MIN_ARMS_IN_FLIGHT`]).
+    pub fn arms_in_flight(&self, steps: u32) -> u64 {
+        let by_budget = self.memory_budget / device_bytes_per_arm(steps);
+        self.flight.min(by_budget).max(MIN_ARMS_IN_FLIGHT)
+    }
+
+    /// Sets the most arms in flight (tests: a halving is results-neutral). At least 1.
+    pub fn set_arms_in_flight(&mut self, n: u64) {
+        self.flight = n.max(1);
     }
 
     /// The adapter's description.
@@ -117,7 +202,10 @@ impl GpuEngine {
     /// device's limits), or why none fits.
     pub fn max_chunk_arms(&self, steps: u32) -> Result<u64, GpuError> {
         let l = &self.limits;
-        let bind = l.max_storage_buffer_binding_size.min(l.max_buffer_size);
+        let bind = l
+            .max_storage_buffer_binding_size
+            .min(l.max_buffer_size)
+            .min(MAX_BINDING_BYTES);
         let per_arm_cmd = command_bytes_per_arm(steps);
         if per_arm_cmd > bind {
             return Err(GpuError::HorizonTooLong {
@@ -160,37 +248,75 @@ impl GpuEngine {
         if jobs.is_empty() {
             return Ok(Vec::new());
         }
+        if sim.steps > MAX_GPU_STEPS {
+            return Err(GpuError::StepsBeyondF32(sim.steps));
+        }
         let chunk = self.chunk_size(sim.steps)?.min(jobs.len() as u64) as usize;
+        let mut flight = self.arms_in_flight(sim.steps).min(self.flight);
         let mut runner = Runner {
             device: &self.device,
             queue: &self.queue,
             errors: &self.errors,
             pipelines: &mut self.pipelines,
+            bufs: &mut self.bufs,
+            stamp: &mut self.stamp,
+            flight: &mut flight,
             cmd_layout: self.cmd_layout,
             segment_steps: self.segment_steps,
             arms_per_invocation: self.arms_per_invocation,
+            loop_cap: self.info.device_type == wgpu::DeviceType::Cpu,
         };
-        runner.run(sim, jobs, chunk, progress)
+        let out = runner.run(sim, jobs, chunk, progress);
+        // Remember a halving for later batches.
+        self.flight = self.flight.min(flight.max(1));
+        out
+    }
+
+    /// Falls back to the CPU engine after `e` (`--backend auto`): warns on stderr and keeps the
+    /// note for the manifest.
+    fn fall_back(&mut self, e: &GpuError) {
+        let note = format!(
+            "--backend auto: the GPU engine failed after {} arms ({e}); running the remaining arms on the f64 CPU engine (manifest: adapter.ran_on_cpu)",
+            self.arms_on_gpu
+        );
+        eprintln!("warning: {note}");
+        self.fell_back = Some(note);
+        self.bufs = None;
+    }
+
+    /// Records that `jobs` ran on the CPU engine (as sample-index ranges).
+    fn record_cpu(&mut self, jobs: &[ArmJob]) {
+        for j in jobs {
+            match self.cpu_ranges.last_mut() {
+                Some(r) if r.1 == j.sample => r.1 += 1,
+                _ => self.cpu_ranges.push((j.sample, j.sample + 1)),
+            }
+        }
     }
 }
 
 impl Engine for GpuEngine {
     fn backend(&self) -> &'static str {
         if self.fell_back.is_some() {
-            "cpu"
+            "gpu+cpu"
         } else {
             "gpu"
         }
     }
 
     fn describe(&self) -> String {
+        let gpu = format!(
+            "GPU engine (f32, adapter {}: {} via {:?}, {:?})",
+            self.index, self.info.name, self.info.backend, self.info.device_type
+        );
         if self.fell_back.is_some() {
-            return CpuEngine::default().describe();
+            return format!(
+                "{gpu} for {} arms, then {} for the rest after a GPU failure",
+                self.arms_on_gpu,
+                CpuEngine::default().describe()
+            );
         }
-        format!(
-            "GPU engine (f32, {} via {:?}, {:?})",
-            self.info.name, self.info.backend, self.info.device_type
-        )
+        gpu
     }
 
     fn run_batch(
@@ -206,21 +332,36 @@ impl Engine for GpuEngine {
                     return Ok(o);
                 }
                 Err(e) if self.fallback => {
-                    let note = format!(
-                        "--backend auto: the GPU engine failed after {} arms ({e}); running the rest on the CPU engine",
-                        self.arms_on_gpu
-                    );
-                    eprintln!("{note}");
-                    self.fell_back = Some(note);
+                    // The failed batch reruns whole on the CPU (its progress counts twice).
+                    self.fall_back(&e);
                 }
                 Err(e) => return Err(e.into()),
             }
         }
+        self.record_cpu(jobs);
         CpuEngine::default().run_batch(sim, jobs, progress)
     }
 
+    fn preferred_chunk(&self) -> u64 {
+        self.flight
+    }
+
+    fn arms_on_cpu(&self) -> Vec<(u64, u64)> {
+        self.cpu_ranges.clone()
+    }
+
+    /// The adapter (index, name, vendor, device id, driver, limits), the memory budget and arms
+    /// in flight, and after a fallback to the CPU (`--backend auto`) `ran_on_cpu`: the
+    /// sample-index ranges `[first, end)` the CPU engine ran, and `arms_on_gpu`.
     fn adapter_info(&self) -> Option<serde_json::Value> {
-        Some(adapter_json(&self.info, &self.limits))
+        let mut v = adapter_json(self.index, &self.info, &self.limits);
+        v["memory_budget"] = self.memory_budget.into();
+        v["arms_in_flight"] = self.flight.into();
+        if self.fell_back.is_some() {
+            v["arms_on_gpu"] = self.arms_on_gpu.into();
+            v["ran_on_cpu"] = serde_json::json!(self.cpu_ranges);
+        }
+        Some(v)
     }
 
     fn note(&self) -> Option<String> {

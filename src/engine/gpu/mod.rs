@@ -10,9 +10,12 @@
 //!   engine) and, after each trial, the read-back per-arm state, from which `metric_finish`
 //!   makes the metrics.
 //!
-//! Arms are split into chunks whose buffers each fit one storage binding; several chunks (up to
-//! [`MEMORY_BUDGET`] bytes of stored command) run together, each with its own bind group, and each
-//! trial is split into segments of control steps so that no submission runs long.
+//! Arms run in groups of arms in flight sized to the device (262,144 on a discrete GPU, within a
+//! device-memory budget, halved on an allocation failure), split into chunks whose buffers each
+//! fit one storage binding, each with its own bind group; the buffers are allocated once and
+//! reused. Each trial is split into segments of control steps so that no submission runs long,
+//! and every segment is stamped into the arms' state so that a submission that silently did not
+//! run is caught.
 //!
 //! The files, each importing only those before it: `types.rs` (the structs shared with the
 //! WGSL), `sizing.rs` (the memory budget, submission and segment sizes), `adapter.rs` (errors,
@@ -27,10 +30,11 @@ mod run;
 mod sizing;
 pub mod types;
 
-pub use self::adapter::{adapter_json, adapters, choose_adapter, instance, GpuError};
+pub use self::adapter::{adapter_json, adapters, choose_adapter, choose_index, instance, GpuError};
 pub use self::adapter::{command_layout, default_arms_per_invocation};
-pub use self::engine::GpuEngine;
+pub use self::engine::{GpuEngine, GpuOptions};
 pub use self::pipeline::{PipelineKey, SHADER_COMMON, SHADER_ROLLOUT};
-pub use self::run::finish;
-pub use self::sizing::{even_segment, max_segment_steps, LOOP_ITERATIONS};
-pub use self::sizing::{MEMORY_BUDGET, SUBMIT_ARM_STEPS};
+pub use self::run::{device_bytes_per_arm, finish};
+pub use self::sizing::{even_segment, max_segment_steps, segment_len, LOOP_ITERATIONS};
+pub use self::sizing::{MAX_BINDING_BYTES, MAX_GPU_STEPS, MIN_ARMS_IN_FLIGHT};
+pub use self::sizing::{MEMORY_BUDGET, MEMORY_BUDGET_DISCRETE, SUBMIT_ARM_SUBSTEPS};

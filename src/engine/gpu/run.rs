@@ -1,15 +1,13 @@
-//! Running a batch on the GPU: groups of chunks up to [`MEMORY_BUDGET`] bytes of stored command
-//! (fewer at once after an allocation failure), each chunk's buffers and bind group, every
-//! trial's segments (one submission each, all chunks dispatched in order), and the readback of
-//! the per-arm state into outcomes.
+//! Running a batch on the GPU: groups of arms in flight (halved on an allocation failure), the
+//! engine's buffers (allocated once and reused by every group and batch that fits them), every
+//! trial's segments (one submission each, all chunks dispatched in order, every segment stamped)
+//! and the readback of the per-arm state into outcomes, with the stamps checked.
 
 use std::sync::Mutex;
 
-use wgpu::util::DeviceExt;
-
 use super::adapter::{one_line, take_errors, GpuError};
 use super::pipeline::{entry, PipelineKey, Pipelines};
-use super::sizing::{even_segment, max_segment_steps, MEMORY_BUDGET, SUBMIT_ARM_STEPS};
+use super::sizing::{segment_len, MIN_ARMS_IN_FLIGHT};
 use super::types::*;
 use crate::engine::progress::Progress;
 use crate::engine::ArmOutcomes;
@@ -18,46 +16,77 @@ use crate::setup::plan::ArmJob;
 
 /// Bytes of one arm's state on the GPU (and in the readback buffer).
 const STATE_SIZE: u64 = std::mem::size_of::<GpuArmState>() as u64;
+const SETUP_SIZE: u64 = std::mem::size_of::<GpuArmSetup>() as u64;
+const INPUT_SIZE: u64 = std::mem::size_of::<GpuTrialInput>() as u64;
 
-/// The buffers of one chunk that a trial touches, and its bind group (which holds the rest:
-/// the setups, the chunk uniform, the stored command).
-struct ChunkBufs {
-    start: usize,
-    len: usize,
+/// Device bytes per arm in flight at `steps` control steps: stored command, setup, trial input,
+/// state and its readback.
+pub fn device_bytes_per_arm(steps: u32) -> u64 {
+    command_bytes_per_arm(steps) + SETUP_SIZE + INPUT_SIZE + 2 * STATE_SIZE
+}
+
+/// One chunk's buffers, for up to `cap` arms, and its bind group.
+struct Slot {
+    cap: usize,
+    setups: wgpu::Buffer,
+    chunk: wgpu::Buffer,
     inputs: wgpu::Buffer,
     state: wgpu::Buffer,
+    stored: wgpu::Buffer,
     bind: wgpu::BindGroup,
 }
 
-/// The buffers of a group: its chunks', and those the chunks share.
-struct GroupBufs {
-    chunks: Vec<ChunkBufs>,
+/// The engine's buffers: `slots` chunks of `cap` arms each at `steps` control steps, and what
+/// the chunks share. Kept by the engine between batches and reused while a batch fits.
+pub(super) struct Buffers {
+    steps: u32,
+    cap: usize,
+    slots: Vec<Slot>,
     /// Every arm's state after a trial, copied from the chunks' state buffers.
     readback: wgpu::Buffer,
     /// The segment uniform, rewritten before each segment.
     seg: wgpu::Buffer,
-    /// The simulation uniform (bound by every chunk; kept for the group's lifetime).
-    _sim: wgpu::Buffer,
+    /// The simulation uniform, rewritten before each group.
+    sim: wgpu::Buffer,
 }
 
-/// What a batch runs with: the engine's device, queue, error sink and pipelines, and its
-/// settings.
+impl Buffers {
+    /// Whether a group of `n` arms at `steps` in chunks of at most `chunk` arms fits these.
+    fn fits(&self, steps: u32, n: usize, chunk: usize) -> bool {
+        self.steps == steps
+            && self.cap >= chunk.min(n)
+            && self.cap <= chunk
+            && self.cap * self.slots.len() >= n
+    }
+}
+
+/// What a batch runs with: the engine's device, queue, error sink, pipelines, buffers and
+/// counters, and its settings.
 pub(super) struct Runner<'a> {
     pub device: &'a wgpu::Device,
     pub queue: &'a wgpu::Queue,
     /// Errors reported outside an error scope ([`super::adapter::error_sink`]).
     pub errors: &'a Mutex<Vec<String>>,
     pub pipelines: &'a mut Pipelines,
+    /// The engine's buffers, if allocated; replaced when a group does not fit them.
+    pub bufs: &'a mut Option<Buffers>,
+    /// The last segment stamp submitted ([`GpuSegment::stamp`]).
+    pub stamp: &'a mut u32,
+    /// Arms in flight at most; halved (and kept so) after an allocation failure.
+    pub flight: &'a mut u64,
     /// Layout of the stored command.
     pub cmd_layout: CommandLayout,
-    /// Control steps per segment, when forced; otherwise from [`SUBMIT_ARM_STEPS`].
+    /// Control steps per segment, when forced; otherwise from the submission budget.
     pub segment_steps: Option<u32>,
     /// 1 or 2 (`PAIR` in `shaders/rollout.wgsl`).
     pub arms_per_invocation: u32,
+    /// Whether llvmpipe's loop cap applies (a CPU adapter).
+    pub loop_cap: bool,
 }
 
 impl Runner<'_> {
-    /// Runs every trial of `jobs` (not empty) on the GPU, in chunks of `chunk` arms.
+    /// Runs every trial of `jobs` (not empty) on the GPU, `*flight` arms at a time, in chunks of
+    /// at most `chunk` arms (one storage binding each).
     pub(super) fn run(
         &mut self,
         sim: &SimParams,
@@ -65,44 +94,155 @@ impl Runner<'_> {
         chunk: usize,
         progress: &Progress,
     ) -> Result<Vec<ArmOutcomes>, GpuError> {
-        let cmd_per_chunk = chunk as u64 * command_bytes_per_arm(sim.steps);
-        let mut per_group = (MEMORY_BUDGET / cmd_per_chunk).max(1) as usize;
         let mut out = Vec::with_capacity(jobs.len());
         let mut start = 0;
         while start < jobs.len() {
-            let group = &jobs[start..(start + chunk * per_group).min(jobs.len())];
+            let n = (*self.flight as usize).min(jobs.len() - start);
+            let group = &jobs[start..start + n];
             let key = PipelineKey::new(sim, group, self.arms_per_invocation);
             let pipeline = self.pipelines.pipeline(self.device, key)?;
-            match self.run_group(sim, group, chunk, &pipeline, progress) {
-                Ok(o) => out.extend(o),
-                // Less device memory than the budget: fewer chunks at once (nothing ran yet).
-                Err(GpuError::Alloc { .. }) if per_group > 1 => {
-                    per_group /= 2;
+            if let Err(e) = self.ensure_buffers(sim.steps, n, chunk) {
+                // Less device memory than the budget: halve the arms in flight (nothing ran).
+                let floor = MIN_ARMS_IN_FLIGHT.min(jobs.len() as u64);
+                if *self.flight / 2 >= floor {
+                    *self.flight /= 2;
                     continue;
                 }
-                Err(e) => return Err(e),
+                return Err(below_floor(e, floor));
             }
-            start += group.len();
+            out.extend(self.run_group(sim, group, &pipeline, progress)?);
+            start += n;
         }
         Ok(out)
     }
 
-    /// Runs a group of chunks (each of `chunk` arms, the last maybe fewer) through every trial.
+    /// Makes sure the engine's buffers hold a group of `n` arms at `steps` in chunks of at most
+    /// `chunk`: keeps them if they do, else frees them and allocates new ones inside
+    /// out-of-memory and validation error scopes (a failure is [`GpuError::Alloc`]).
+    fn ensure_buffers(&mut self, steps: u32, n: usize, chunk: usize) -> Result<(), GpuError> {
+        if self.bufs.as_ref().is_some_and(|b| b.fits(steps, n, chunk)) {
+            return Ok(());
+        }
+        *self.bufs = None;
+        let d = self.device;
+        let cap = chunk.min(n);
+        let slots = n.div_ceil(cap);
+        let oom = d.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let val = d.push_error_scope(wgpu::ErrorFilter::Validation);
+        let buf = |label: &str, size: u64, usage: wgpu::BufferUsages| {
+            d.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+        use wgpu::BufferUsages as U;
+        let sim = buf("sim", 32, U::UNIFORM | U::COPY_DST);
+        let seg = buf("segment", 16, U::UNIFORM | U::COPY_DST);
+        let readback = buf(
+            "readback",
+            (slots * cap) as u64 * STATE_SIZE,
+            U::MAP_READ | U::COPY_DST,
+        );
+        let slots: Vec<Slot> = (0..slots)
+            .map(|_| self.slot(cap, steps, &sim, &seg))
+            .collect();
+        let val_err = pollster::block_on(val.pop());
+        let oom_err = pollster::block_on(oom.pop());
+        if let Some(e) = oom_err.or(val_err) {
+            return Err(GpuError::Alloc {
+                bytes: (slots.len() * cap) as u64 * device_bytes_per_arm(steps),
+                arms: n as u64,
+                msg: one_line(&e.to_string()),
+            });
+        }
+        take_errors(self.errors)?;
+        *self.bufs = Some(Buffers {
+            steps,
+            cap,
+            slots,
+            readback,
+            seg,
+            sim,
+        });
+        Ok(())
+    }
+
+    /// Creates one chunk's buffers for `cap` arms at `steps` and its bind group.
+    fn slot(&self, cap: usize, steps: u32, sim: &wgpu::Buffer, seg: &wgpu::Buffer) -> Slot {
+        use wgpu::BufferUsages as U;
+        let d = self.device;
+        let buf = |label: &str, size: u64, usage: wgpu::BufferUsages| {
+            d.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+        let n = cap as u64;
+        let setups = buf("arms", n * SETUP_SIZE, U::STORAGE | U::COPY_DST);
+        let chunk = buf("chunk", 16, U::UNIFORM | U::COPY_DST);
+        let inputs = buf("inputs", n * INPUT_SIZE, U::STORAGE | U::COPY_DST);
+        let state = buf(
+            "state",
+            n * STATE_SIZE,
+            U::STORAGE | U::COPY_SRC | U::COPY_DST,
+        );
+        let stored = buf(
+            "stored command",
+            n * command_bytes_per_arm(steps),
+            U::STORAGE | U::COPY_DST,
+        );
+        let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("rollout"),
+            layout: self.pipelines.bind_group_layout(),
+            entries: &[
+                entry(0, sim),
+                entry(1, seg),
+                entry(2, &chunk),
+                entry(3, &setups),
+                entry(4, &inputs),
+                entry(5, &state),
+                entry(6, &stored),
+            ],
+        });
+        Slot {
+            cap,
+            setups,
+            chunk,
+            inputs,
+            state,
+            stored,
+            bind,
+        }
+    }
+
+    /// Runs a group of arms (at most the buffers' capacity) through every trial.
     fn run_group(
-        &self,
+        &mut self,
         sim: &SimParams,
         jobs: &[ArmJob],
-        chunk: usize,
         pipeline: &wgpu::ComputePipeline,
         progress: &Progress,
     ) -> Result<Vec<ArmOutcomes>, GpuError> {
         let n = jobs.len();
         let steps = sim.steps;
         let trials = jobs[0].inputs.len();
-        let bufs = self.group_buffers(sim, jobs, chunk)?;
-        let seg_len = self.segment_len(sim.substeps, steps, n);
+        let bufs = self.bufs.take().expect("buffers ensured");
+        let used = self.write_group(&bufs, sim, jobs);
+        let seg_len = segment_len(
+            self.segment_steps,
+            n as u64,
+            steps,
+            sim.substeps,
+            self.arms_per_invocation,
+            self.loop_cap,
+        );
         let mut outcomes: Vec<ArmOutcomes> = vec![Vec::with_capacity(trials); n];
         let mut diverged = vec![false; n];
+        let mut result = Ok(());
         for trial in 0..trials {
             let active = diverged.iter().filter(|d| !**d).count();
             if active == 0 {
@@ -115,178 +255,84 @@ impl Runner<'_> {
             let mut n0 = 0u32;
             while n0 < steps {
                 let n1 = (n0 + seg_len).min(steps);
+                *self.stamp = self.stamp.wrapping_add(1);
                 let seg = GpuSegment {
                     n0,
                     n1,
                     trial: trial as u32,
-                    _pad: 0,
+                    stamp: *self.stamp,
                 };
-                self.run_segment(&bufs, pipeline, &seg, n1 == steps);
+                let clear = trial == 0 && n0 == 0;
+                self.run_segment(&bufs, &used, pipeline, &seg, clear, n1 == steps);
                 n0 = n1;
             }
-            let states = self.read_states(&bufs.readback)?;
-            record_trial(&states, jobs, sim, trial, &mut diverged, &mut outcomes)?;
+            result = self.read_states(&bufs.readback, n).and_then(|states| {
+                record_trial(
+                    &states,
+                    jobs,
+                    sim,
+                    trial,
+                    *self.stamp,
+                    &mut diverged,
+                    &mut outcomes,
+                )
+            });
+            if result.is_err() {
+                break;
+            }
             progress.add(steps as u64 * active as u64);
         }
-        Ok(outcomes)
+        *self.bufs = Some(bufs);
+        result.map(|_| outcomes)
     }
 
-    /// Creates the buffers and bind groups of a group (chunks of `chunk` arms of `jobs`) inside
-    /// out-of-memory and validation error scopes: a failure is [`GpuError::Alloc`], which
-    /// [`Runner::run`] answers with fewer chunks at once.
-    fn group_buffers(
-        &self,
-        sim: &SimParams,
-        jobs: &[ArmJob],
-        chunk: usize,
-    ) -> Result<GroupBufs, GpuError> {
-        let d = self.device;
-        let n = jobs.len();
-        let cmd_bytes = n as u64 * command_bytes_per_arm(sim.steps);
-
-        let oom = d.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let val = d.push_error_scope(wgpu::ErrorFilter::Validation);
-        let sim_buf = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("sim"),
-            contents: bytemuck::bytes_of(&GpuSim::from(sim)),
-            usage: wgpu::BufferUsages::UNIFORM,
-        });
-        let seg_buf = d.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("segment"),
-            size: std::mem::size_of::<GpuSegment>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let readback = d.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size: n as u64 * STATE_SIZE,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let chunks: Vec<ChunkBufs> = jobs
-            .chunks(chunk)
-            .enumerate()
-            .map(|(c, cj)| self.chunk_buffers(cj, c * chunk, sim.steps, &sim_buf, &seg_buf))
-            .collect();
-        let val_err = pollster::block_on(val.pop());
-        let oom_err = pollster::block_on(oom.pop());
-        if let Some(e) = oom_err.or(val_err) {
-            return Err(GpuError::Alloc {
-                bytes: cmd_bytes,
-                arms: n as u64,
-                msg: one_line(&e.to_string()),
-            });
-        }
-        take_errors(self.errors)?;
-        Ok(GroupBufs {
-            chunks,
-            readback,
-            seg: seg_buf,
-            _sim: sim_buf,
-        })
-    }
-
-    /// Creates one chunk's buffers (`jobs`, the arms from `start` on) and its bind group.
-    fn chunk_buffers(
-        &self,
-        jobs: &[ArmJob],
-        start: usize,
-        steps: u32,
-        sim_buf: &wgpu::Buffer,
-        seg_buf: &wgpu::Buffer,
-    ) -> ChunkBufs {
-        let d = self.device;
-        let len = jobs.len();
-        let setups: Vec<GpuArmSetup> = jobs
-            .iter()
-            .map(|j| GpuArmSetup::new(&j.setup, j.sample))
-            .collect();
-        let setup_buf = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("arms"),
-            contents: bytemuck::cast_slice(&setups),
-            usage: wgpu::BufferUsages::STORAGE,
-        });
-        let chunk_buf = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("chunk"),
-            contents: bytemuck::bytes_of(&GpuChunk::new(
-                len as u32,
-                steps,
+    /// Writes a group's uniforms and setups; returns the arms of each slot in use.
+    fn write_group(&self, bufs: &Buffers, sim: &SimParams, jobs: &[ArmJob]) -> Vec<usize> {
+        let q = self.queue;
+        q.write_buffer(&bufs.sim, 0, bytemuck::bytes_of(&GpuSim::from(sim)));
+        let mut used = Vec::new();
+        for (s, cj) in bufs.slots.iter().zip(jobs.chunks(bufs.cap)) {
+            let setups: Vec<GpuArmSetup> = cj
+                .iter()
+                .map(|j| GpuArmSetup::new(&j.setup, j.sample))
+                .collect();
+            q.write_buffer(&s.setups, 0, bytemuck::cast_slice(&setups));
+            let c = GpuChunk::new(
+                cj.len() as u32,
+                sim.steps,
                 self.cmd_layout,
                 self.arms_per_invocation,
-            )),
-            usage: wgpu::BufferUsages::UNIFORM,
-        });
-        let inputs = d.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("inputs"),
-            size: len as u64 * std::mem::size_of::<GpuTrialInput>() as u64,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        // wgpu zero-initialises buffers: status RUNNING, stored command v_{-1} = 0.
-        let state = d.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("state"),
-            size: len as u64 * STATE_SIZE,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        });
-        let stored = d.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("stored command"),
-            size: len as u64 * command_bytes_per_arm(steps),
-            usage: wgpu::BufferUsages::STORAGE,
-            mapped_at_creation: false,
-        });
-        let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("rollout"),
-            layout: self.pipelines.bind_group_layout(),
-            entries: &[
-                entry(0, sim_buf),
-                entry(1, seg_buf),
-                entry(2, &chunk_buf),
-                entry(3, &setup_buf),
-                entry(4, &inputs),
-                entry(5, &state),
-                entry(6, &stored),
-            ],
-        });
-        ChunkBufs {
-            start,
-            len,
-            inputs,
-            state,
-            bind,
+            );
+            q.write_buffer(&s.chunk, 0, bytemuck::bytes_of(&c));
+            used.push(cj.len());
         }
-    }
-
-    /// The control steps per segment for a group of `n` arms: the forced number or as many as
-    /// [`SUBMIT_ARM_STEPS`] allows, within [`max_segment_steps`], made even ([`even_segment`]).
-    fn segment_len(&self, substeps: u32, steps: u32, n: usize) -> u32 {
-        let seg_max = max_segment_steps(substeps, self.arms_per_invocation).min(steps);
-        let seg_len = match self.segment_steps {
-            Some(s) => s.clamp(1, seg_max),
-            None => (SUBMIT_ARM_STEPS / n as u64).clamp(1, seg_max as u64) as u32,
-        };
-        even_segment(seg_len, steps)
+        used
     }
 
     /// Writes each chunk's trial inputs of trial `trial`.
-    fn write_inputs(&self, bufs: &GroupBufs, jobs: &[ArmJob], trial: usize) {
-        for c in &bufs.chunks {
-            let inp: Vec<GpuTrialInput> = jobs[c.start..c.start + c.len]
+    fn write_inputs(&self, bufs: &Buffers, jobs: &[ArmJob], trial: usize) {
+        for (s, cj) in bufs.slots.iter().zip(jobs.chunks(bufs.cap)) {
+            let inp: Vec<GpuTrialInput> = cj
                 .iter()
                 .map(|j| GpuTrialInput::from(&j.inputs[trial]))
                 .collect();
             self.queue
-                .write_buffer(&c.inputs, 0, bytemuck::cast_slice(&inp));
+                .write_buffer(&s.inputs, 0, bytemuck::cast_slice(&inp));
         }
     }
 
-    /// Submits one segment `seg`: every chunk's dispatch in one compute pass, then, after the
-    /// trial's `last` segment, the copy of every chunk's state into the readback buffer.
+    /// Submits one segment `seg` on the slots in use (`used[i]` arms in slot i): with `clear`
+    /// (a group's first segment) the zeroing of their state (status RUNNING, stamp 0) and stored
+    /// command (v_{−1} = 0) first, in the same command buffer; every chunk's dispatch in one
+    /// compute pass; then, after the trial's `last` segment, the copy of every chunk's state
+    /// into the readback buffer.
     fn run_segment(
         &self,
-        bufs: &GroupBufs,
+        bufs: &Buffers,
+        used: &[usize],
         pipeline: &wgpu::ComputePipeline,
         seg: &GpuSegment,
+        clear: bool,
         last: bool,
     ) {
         let d = self.device;
@@ -295,35 +341,43 @@ impl Runner<'_> {
         let mut enc = d.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("segment"),
         });
+        let slots = || bufs.slots.iter().zip(used.iter().copied());
+        if clear {
+            for (s, len) in slots() {
+                enc.clear_buffer(&s.state, 0, Some(len as u64 * STATE_SIZE));
+                let cmd = len as u64 * command_bytes_per_arm(bufs.steps);
+                enc.clear_buffer(&s.stored, 0, Some(cmd));
+            }
+        }
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("rollout"),
                 timestamp_writes: None,
             });
             pass.set_pipeline(pipeline);
-            for c in &bufs.chunks {
-                pass.set_bind_group(0, &c.bind, &[]);
-                let lanes = (c.len as u32).div_ceil(self.arms_per_invocation);
+            for (s, len) in slots() {
+                pass.set_bind_group(0, &s.bind, &[]);
+                let lanes = (len as u32).div_ceil(self.arms_per_invocation);
                 pass.dispatch_workgroups(lanes.div_ceil(WORKGROUP_SIZE), 1, 1);
             }
         }
         if last {
-            for c in &bufs.chunks {
+            for (i, (s, len)) in slots().enumerate() {
                 enc.copy_buffer_to_buffer(
-                    &c.state,
+                    &s.state,
                     0,
                     &bufs.readback,
-                    c.start as u64 * STATE_SIZE,
-                    c.len as u64 * STATE_SIZE,
+                    (i * s.cap) as u64 * STATE_SIZE,
+                    len as u64 * STATE_SIZE,
                 );
             }
         }
         self.queue.submit([enc.finish()]);
     }
 
-    /// Waits for the submitted work, then maps the readback buffer: every arm's state.
-    fn read_states(&self, readback: &wgpu::Buffer) -> Result<Vec<GpuArmState>, GpuError> {
-        let slice = readback.slice(..);
+    /// Waits for the submitted work, then maps the readback buffer: the first `n` arms' state.
+    fn read_states(&self, readback: &wgpu::Buffer, n: usize) -> Result<Vec<GpuArmState>, GpuError> {
+        let slice = readback.slice(..n as u64 * STATE_SIZE);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
@@ -346,22 +400,55 @@ impl Runner<'_> {
     }
 }
 
-/// Appends trial `trial`'s outcome to every arm's `outcomes` from the read-back `states`: an arm
-/// that diverged in an earlier trial stays diverged; one neither done nor diverged is an error.
+/// The error for an allocation that failed even at the floor of arms in flight.
+fn below_floor(e: GpuError, floor: u64) -> GpuError {
+    match e {
+        GpuError::Alloc { bytes, arms, msg } => GpuError::Alloc {
+            bytes,
+            arms,
+            msg: format!(
+                "{msg} (arms in flight already halved to the floor of {floor}; lower sim.t_end / sim.dt or --gpu-memory, or use --backend cpu)"
+            ),
+        },
+        e => e,
+    }
+}
+
+/// Appends trial `trial`'s outcome to every arm's `outcomes` from the read-back `states` (arms in
+/// slot order, which is job order): every arm must carry the last segment's `stamp` (a stale
+/// one means a submission did not run, and the readback is an earlier trial's); an arm that
+/// diverged in an earlier trial stays diverged; one neither done nor diverged is an error.
 fn record_trial(
     states: &[GpuArmState],
     jobs: &[ArmJob],
     sim: &SimParams,
     trial: usize,
+    stamp: u32,
     diverged: &mut [bool],
     outcomes: &mut [ArmOutcomes],
 ) -> Result<(), GpuError> {
-    for (i, s) in states.iter().enumerate() {
+    for (i, s) in states.iter().enumerate().take(jobs.len()) {
+        if s.stamp != stamp {
+            return Err(GpuError::Lost(format!(
+                "arm {} of trial {trial}: the GPU's state carries segment stamp {}, not {stamp}: a submission did not run although the device reported no error",
+                jobs[i].sample, s.stamp
+            )));
+        }
         if diverged[i] || s.status == STATUS_DIVERGED {
             diverged[i] = true;
             outcomes[i].push(TrialOutcome::Diverged);
         } else if s.status == STATUS_DONE {
-            outcomes[i].push(TrialOutcome::Done(finish(s, sim)));
+            // The shader marks non-finite metrics diverged; checked again here in IEEE
+            // arithmetic, as the CPU engine does (`metrics_finite`).
+            let finite = [s.sup, s.sumsq, s.tail, s.end]
+                .iter()
+                .all(|v| v.iter().all(|c| c.is_finite()));
+            if finite {
+                outcomes[i].push(TrialOutcome::Done(finish(s, sim)));
+            } else {
+                diverged[i] = true;
+                outcomes[i].push(TrialOutcome::Diverged);
+            }
         } else {
             return Err(GpuError::Lost(format!(
                 "arm {} of trial {trial} did not finish (status {})",

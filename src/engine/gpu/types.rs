@@ -156,7 +156,8 @@ pub struct GpuArmState {
     pub end: [f32; 2],
     pub last_bad: i32,
     pub status: u32,
-    pub _pad0: u32,
+    /// The stamp of the last segment that ran on this arm ([`GpuSegment::stamp`]).
+    pub stamp: u32,
     pub _pad1: u32,
 }
 
@@ -198,7 +199,11 @@ pub struct GpuSegment {
     pub n0: u32,
     pub n1: u32,
     pub trial: u32,
-    pub _pad: u32,
+    /// One more than the previous segment's (the engine counts them): an arm runs the segment
+    /// only if its state carries the previous stamp, or is fresh at the first segment of trial 0,
+    /// and is then stamped with this one. A submission that silently did not run leaves stale
+    /// stamps, which the host finds in the readback (`record_trial`).
+    pub stamp: u32,
 }
 
 /// One chunk's size and the layout of its stored command: the `vec4<f32>` of arm `i` holding
