@@ -213,7 +213,7 @@ fn state_trig(x: vec4<f32>) -> Trig {
 // significant bits): k * P1 and k * P2 are exact for |k| <= 2^13 (|x| <= 12,868 rad), so the
 // reduction gives the same r whether `fma` fuses or not (HLSL's mad and some SPIR-V drivers do
 // not fuse). The minimax polynomials of Cephes' sinf (degree 7) and cosf (degree 8) then give
-// both values within 1.8e-7 absolute, fused or not (tests/trig.rs emulates both): more
+// both values within 1.2e-7 absolute (one f32 ulp at 1), fused or not (tests/trig.rs emulates both): more
 // accurate than WGSL's sin/cos (2^-11 absolute, on [-pi, pi] only) and, on lavapipe, several
 // times cheaper. The quadrant k mod 4 picks and signs the results by bit operations.
 fn sin_cos(x: vec2<f32>) -> vec4<f32> {

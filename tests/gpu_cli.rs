@@ -233,3 +233,125 @@ fn no_error_lines_without_xdg_runtime_dir() {
     );
     assert_eq!(error_lines(&out.stderr), Vec::<String>::new());
 }
+
+#[test]
+fn devices_numbers_the_adapters_and_adapter_picks_one() {
+    if !have_gpu() {
+        return;
+    }
+    let out = bin().arg("devices").output().unwrap();
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(s.lines().any(|l| l.starts_with("0 | ")), "{s}");
+    assert!(s.contains("the GPU engine would use: 0"), "{s}");
+    let dir = tempfile::tempdir().unwrap();
+    let args = [
+        "run",
+        "--arms",
+        "4",
+        "--trials",
+        "1",
+        "--set",
+        "sim.t_end=0.5",
+        "-q",
+    ];
+    bin()
+        .args(args)
+        .args([
+            "--backend",
+            "gpu",
+            "--adapter",
+            "0",
+            "--verify",
+            "0",
+            "--out",
+        ])
+        .arg(dir.path())
+        .assert()
+        .success();
+    let m = manifest(dir.path());
+    for k in ["index", "name", "vendor", "device", "driver"] {
+        assert!(!m["adapter"][k].is_null(), "{k}: {m}");
+    }
+    assert_eq!(m["adapter"]["index"], 0);
+    // No such adapter: one line naming the flag (or the variable), exit 2, whatever the backend.
+    for (flag, env) in [(Some("99"), None), (None, Some("99"))] {
+        let mut c = bin();
+        c.args(args).arg("--out").arg(dir.path());
+        if let Some(f) = flag {
+            c.args(["--adapter", f]);
+        }
+        if let Some(e) = env {
+            c.env("ILCSWEEP_ADAPTER", e);
+        }
+        let out = c.output().unwrap();
+        assert_eq!(out.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&out.stderr);
+        let want = if flag.is_some() {
+            "--adapter 99"
+        } else {
+            "ILCSWEEP_ADAPTER 99"
+        };
+        assert!(
+            err.contains(want) && err.trim().lines().count() == 1,
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn a_gpu_failure_under_auto_warns_and_the_manifest_says_where_arms_ran() {
+    if !have_gpu() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let args = [
+        "run",
+        "--arms",
+        "6",
+        "--trials",
+        "1",
+        "--set",
+        "sim.t_end=0.5",
+        "-q",
+    ];
+    let out = bin()
+        .env("ILCSWEEP_GPU_FAIL_AFTER", "0")
+        .args(args)
+        .args(["--verify", "2", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("warning: --backend auto: the GPU engine failed after 0 arms"),
+        "{err}"
+    );
+    let m = manifest(dir.path());
+    assert_eq!(m["backend"], "gpu+cpu", "{m}");
+    assert_eq!(
+        m["adapter"]["ran_on_cpu"],
+        serde_json::json!([[0, 6]]),
+        "{m}"
+    );
+    assert!(
+        m["backend_note"].as_str().unwrap().contains("failed"),
+        "{m}"
+    );
+    // Still verified (not skipped as a CPU run would be).
+    assert_eq!(m["verify"]["arms"], 2, "{m}");
+    // --backend gpu: one line, exit 1.
+    let out = bin()
+        .env("ILCSWEEP_GPU_FAIL_AFTER", "0")
+        .args(args)
+        .args(["--backend", "gpu", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("injected failure") && err.trim().lines().count() == 1,
+        "{err}"
+    );
+}

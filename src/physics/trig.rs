@@ -21,12 +21,12 @@
 #![allow(clippy::excessive_precision)]
 
 /// Largest absolute error of [`sin_cos`] against the exact values for |x| ≤ 40 rad (3t at
-/// T = 10 s is 30), fused or not: 1.5 f32 ulps at 1. Measured (tests/trig.rs, 2·10^5 angles):
-/// 8.9e-8 fused, 1.0e-7 unfused.
-pub const SIN_COS_ERR: f32 = 1.8e-7;
-/// Largest absolute error for |x| ≤ [`SIN_COS_EXACT_RANGE`], fused or not. Measured: 9.9e-8
-/// fused, 1.1e-7 unfused.
-pub const SIN_COS_ERR_WIDE: f32 = 1.8e-7;
+/// T = 10 s is 30), fused or not: one f32 ulp at 1. Measured (tests/trig.rs, 2·10^5 angles):
+/// 8.8e-8 fused, 9.0e-8 unfused (the two-part π/2 it replaces: 1.7e-6 unfused).
+pub const SIN_COS_ERR: f32 = 1.2e-7;
+/// Largest absolute error for |x| ≤ [`SIN_COS_EXACT_RANGE`], fused or not. Measured: 9.0e-8
+/// fused, 9.2e-8 unfused.
+pub const SIN_COS_ERR_WIDE: f32 = 1.2e-7;
 /// |x| up to which the reduction is exact without FMA: |k| ≤ 2^13, k·P1 and k·P2 exact. Beyond
 /// it an unfused reduction loses about |x|·2^-25 (a fused one stays exact to |k| ≤ 2^16).
 pub const SIN_COS_EXACT_RANGE: f32 = 12_868.0;

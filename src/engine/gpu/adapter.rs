@@ -349,3 +349,89 @@ pub fn default_arms_per_invocation() -> u32 {
 pub(super) fn one_line(s: &str) -> String {
     s.split_whitespace().collect::<Vec<_>>().join(" ")
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn info(name: &str, t: wgpu::DeviceType, bus: &str) -> wgpu::AdapterInfo {
+        wgpu::AdapterInfo {
+            name: name.into(),
+            device_pci_bus_id: bus.into(),
+            ..wgpu::AdapterInfo::new(t, wgpu::Backend::Vulkan)
+        }
+    }
+
+    fn pick(
+        infos: &[wgpu::AdapterInfo],
+        req: Option<usize>,
+        env: &[(&str, &str)],
+    ) -> Result<usize, GpuError> {
+        let env: Vec<(String, String)> = env
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect();
+        choose_index(infos, req, &|k: &str| {
+            env.iter().find(|(e, _)| e == k).map(|(_, v)| v.clone())
+        })
+    }
+
+    #[test]
+    fn adapters_by_index_name_type_and_slurm() {
+        use wgpu::DeviceType::*;
+        let cpu = info("llvmpipe", Cpu, "");
+        let h = |bus: &str| info("NVIDIA H100", DiscreteGpu, bus);
+        // Eight identical GPUs, listed out of bus order, after a CPU adapter.
+        let buses = [
+            "0000:c1", "0000:01", "0000:41", "0000:81", "0000:e1", "0000:21", "0000:61", "0000:a1",
+        ];
+        let mut all = vec![cpu];
+        all.extend(buses.iter().map(|b| h(b)));
+        // Default: the first GPU in bus order (0000:01, index 2).
+        assert_eq!(pick(&all, None, &[]).unwrap(), 2);
+        // --adapter and ILCSWEEP_ADAPTER; --adapter wins.
+        assert_eq!(
+            pick(&all, Some(0), &[("ILCSWEEP_ADAPTER", "5")]).unwrap(),
+            0
+        );
+        assert_eq!(pick(&all, None, &[("ILCSWEEP_ADAPTER", "5")]).unwrap(), 5);
+        let e = pick(&all, Some(9), &[]).unwrap_err().to_string();
+        assert!(
+            e.starts_with("--adapter 9: no such adapter") && e.contains("8: NVIDIA H100"),
+            "{e}"
+        );
+        let e = pick(&all, None, &[("ILCSWEEP_ADAPTER", "x")])
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("ILCSWEEP_ADAPTER x:"), "{e}");
+        // Slurm: CUDA_VISIBLE_DEVICES's first entry (in bus order), else SLURM_LOCALID.
+        assert_eq!(
+            pick(&all, None, &[("CUDA_VISIBLE_DEVICES", "3,4")]).unwrap(),
+            7
+        ); // bus order 3: 0000:61
+        assert_eq!(pick(&all, None, &[("SLURM_LOCALID", "1")]).unwrap(), 6); // 0000:21
+        assert_eq!(pick(&all, None, &[("SLURM_LOCALID", "9")]).unwrap(), 6); // modulo 8
+        assert_eq!(
+            pick(
+                &all,
+                None,
+                &[("CUDA_VISIBLE_DEVICES", "0"), ("SLURM_LOCALID", "5")]
+            )
+            .unwrap(),
+            2
+        );
+        // One GPU: Slurm's variables change nothing; a name filter wins over them.
+        let two = vec![info("llvmpipe", Cpu, ""), h("0000:01")];
+        assert_eq!(pick(&two, None, &[("SLURM_LOCALID", "3")]).unwrap(), 1);
+        assert_eq!(
+            pick(
+                &all,
+                None,
+                &[("WGPU_ADAPTER_NAME", "llvm"), ("SLURM_LOCALID", "3")]
+            )
+            .unwrap(),
+            0
+        );
+        assert!(pick(&[], None, &[]).is_err());
+    }
+}

@@ -70,6 +70,12 @@ pub struct GpuEngine {
     segment_steps: Option<u32>,
     /// 1, or 2 on a CPU adapter (`PAIR` in `shaders/rollout.wgsl`).
     arms_per_invocation: u32,
+    /// Fault injection for tests (`ILCSWEEP_GPU_FAIL_AFTER=N`, [`GpuEngine::set_fail_after`]): a
+    /// batch that would take the arms run on the GPU beyond N fails as a lost device would.
+    fail_after: Option<u64>,
+    /// Device bytes an allocation may take at most, for tests
+    /// ([`GpuEngine::set_alloc_limit`]): a larger one fails as out-of-memory would.
+    alloc_limit: Option<u64>,
 }
 
 /// `ILCSWEEP_GPU_MEMORY` (MiB), if set.
@@ -137,11 +143,27 @@ impl GpuEngine {
             cmd_layout,
             segment_steps: None,
             arms_per_invocation,
+            fail_after: std::env::var("ILCSWEEP_GPU_FAIL_AFTER")
+                .ok()
+                .and_then(|v| v.trim().parse().ok()),
+            alloc_limit: None,
         };
         // Compile the paper's pipeline now, so that a shader problem shows at startup.
         eng.pipelines
             .pipeline(&eng.device, PipelineKey::startup(arms_per_invocation))?;
         Ok(eng)
+    }
+
+    pub(super) fn device(&self) -> &wgpu::Device {
+        &self.device
+    }
+
+    pub(super) fn queue(&self) -> &wgpu::Queue {
+        &self.queue
+    }
+
+    pub(super) fn error_list(&self) -> &Mutex<Vec<String>> {
+        &self.errors
     }
 
     /// The adapter's index in `ilcsweep devices`.
@@ -159,6 +181,20 @@ impl GpuEngine {
     pub fn arms_in_flight(&self, steps: u32) -> u64 {
         let by_budget = self.memory_budget / device_bytes_per_arm(steps);
         self.flight.min(by_budget).max(MIN_ARMS_IN_FLIGHT)
+    }
+
+    /// Fault injection (tests): fail, as a lost device would, any batch that would take the
+    /// arms run on the GPU beyond `arms` (`None`: never). `ILCSWEEP_GPU_FAIL_AFTER` sets it.
+    pub fn set_fail_after(&mut self, arms: Option<u64>) {
+        self.fail_after = arms;
+    }
+
+    /// Simulates a device with less memory (tests): an allocation of more than `bytes` of
+    /// buffers fails as out-of-memory would (`None`: the device decides). Frees the engine's
+    /// buffers, so that the next batch allocates under the limit.
+    pub fn set_alloc_limit(&mut self, bytes: Option<u64>) {
+        self.alloc_limit = bytes;
+        self.bufs = None;
     }
 
     /// Sets the most arms in flight (tests: a halving is results-neutral). At least 1.
@@ -251,6 +287,13 @@ impl GpuEngine {
         if sim.steps > MAX_GPU_STEPS {
             return Err(GpuError::StepsBeyondF32(sim.steps));
         }
+        if let Some(n) = self.fail_after {
+            if self.arms_on_gpu + jobs.len() as u64 > n {
+                return Err(GpuError::Lost(format!(
+                    "injected failure (ILCSWEEP_GPU_FAIL_AFTER={n})"
+                )));
+            }
+        }
         let chunk = self.chunk_size(sim.steps)?.min(jobs.len() as u64) as usize;
         let mut flight = self.arms_in_flight(sim.steps).min(self.flight);
         let mut runner = Runner {
@@ -265,6 +308,7 @@ impl GpuEngine {
             segment_steps: self.segment_steps,
             arms_per_invocation: self.arms_per_invocation,
             loop_cap: self.info.device_type == wgpu::DeviceType::Cpu,
+            alloc_limit: self.alloc_limit,
         };
         let out = runner.run(sim, jobs, chunk, progress);
         // Remember a halving for later batches.

@@ -82,6 +82,8 @@ pub(super) struct Runner<'a> {
     pub arms_per_invocation: u32,
     /// Whether llvmpipe's loop cap applies (a CPU adapter).
     pub loop_cap: bool,
+    /// Tests: allocations beyond this many bytes fail as out-of-memory would.
+    pub alloc_limit: Option<u64>,
 }
 
 impl Runner<'_> {
@@ -127,6 +129,14 @@ impl Runner<'_> {
         let d = self.device;
         let cap = chunk.min(n);
         let slots = n.div_ceil(cap);
+        let bytes = (slots * cap) as u64 * device_bytes_per_arm(steps);
+        if let Some(limit) = self.alloc_limit.filter(|&l| bytes > l) {
+            return Err(GpuError::Alloc {
+                bytes,
+                arms: n as u64,
+                msg: format!("simulated out-of-memory: more than {limit} bytes"),
+            });
+        }
         let oom = d.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
         let val = d.push_error_scope(wgpu::ErrorFilter::Validation);
         let buf = |label: &str, size: u64, usage: wgpu::BufferUsages| {
@@ -152,7 +162,7 @@ impl Runner<'_> {
         let oom_err = pollster::block_on(oom.pop());
         if let Some(e) = oom_err.or(val_err) {
             return Err(GpuError::Alloc {
-                bytes: (slots.len() * cap) as u64 * device_bytes_per_arm(steps),
+                bytes,
                 arms: n as u64,
                 msg: one_line(&e.to_string()),
             });
@@ -470,4 +480,53 @@ pub fn finish(s: &GpuArmState, sim: &SimParams) -> crate::physics::rollout::Tria
         last_bad: s.last_bad as i64,
     };
     metric_finish(&acc, v(s.end), sim)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan() -> crate::setup::plan::Plan {
+        let sets = ["sim.arms=3".to_string(), "sim.t_end=0.2".to_string()];
+        let (cfg, _) = crate::setup::table::load(None, "paper", &sets).unwrap();
+        crate::setup::plan::Plan::new(cfg).unwrap()
+    }
+
+    fn done(stamp: u32) -> GpuArmState {
+        GpuArmState {
+            status: STATUS_DONE,
+            stamp,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_stale_stamp_is_an_error_not_a_result() {
+        let p = plan();
+        let jobs: Vec<ArmJob> = (0..3).map(|a| p.job(a)).collect();
+        let mut div = vec![false; 3];
+        let mut out: Vec<ArmOutcomes> = vec![Vec::new(); 3];
+        let fresh = [done(7), done(7), done(7)];
+        record_trial(&fresh, &jobs, &p.sim, 0, 7, &mut div, &mut out).unwrap();
+        assert!(out.iter().all(|o| matches!(o[0], TrialOutcome::Done(_))));
+        // Arm 1 still carries the previous trial's stamp: its submission did not run.
+        let stale = [done(9), done(7), done(9)];
+        let err = record_trial(&stale, &jobs, &p.sim, 1, 9, &mut div, &mut out).unwrap_err();
+        assert!(err.to_string().contains("stamp 7, not 9"), "{err}");
+    }
+
+    #[test]
+    fn non_finite_metrics_are_diverged() {
+        let p = plan();
+        let jobs: Vec<ArmJob> = (0..3).map(|a| p.job(a)).collect();
+        let mut div = vec![false; 3];
+        let mut out: Vec<ArmOutcomes> = vec![Vec::new(); 3];
+        let mut s = [done(1), done(1), done(1)];
+        s[0].sup[1] = f32::NAN;
+        s[2].sumsq[0] = f32::INFINITY;
+        record_trial(&s, &jobs, &p.sim, 0, 1, &mut div, &mut out).unwrap();
+        assert_eq!(div, [true, false, true]);
+        assert!(matches!(out[0][0], TrialOutcome::Diverged));
+        assert!(matches!(out[1][0], TrialOutcome::Done(_)));
+    }
 }
