@@ -41,13 +41,49 @@ pub fn cmd_devices() -> anyhow::Result<()> {
         );
     }
     match engine::gpu::choose_adapter(&inst, None) {
-        Ok((n, a)) => println!(
-            "the GPU engine would use: {n} ({}); pick another with --adapter N or ILCSWEEP_ADAPTER=N",
-            a.get_info().name
-        ),
+        Ok((n, a)) => {
+            println!(
+                "the GPU engine would use: {n} ({}); pick another with --adapter N or ILCSWEEP_ADAPTER=N",
+                a.get_info().name
+            );
+            print_numerics(n);
+        }
         Err(e) => println!("the GPU engine would not run: {e}"),
     }
     Ok(())
+}
+
+/// One dispatch on adapter `n`: what WGSL leaves to the implementation (docs/gpu.md).
+fn print_numerics(n: usize) {
+    let opts = engine::gpu::GpuOptions {
+        adapter: Some(n),
+        ..Default::default()
+    };
+    let r = engine::gpu::GpuEngine::with_options(&opts).and_then(|g| g.numerics());
+    match r {
+        Ok(m) => {
+            let logs: Vec<String> = m
+                .log_near_one
+                .iter()
+                .map(|(k, v)| format!("{k}:{v:e}"))
+                .collect();
+            println!(
+                "numerics of adapter {n}: log(1 - k*2^-24) for k = {} (exact -k*5.96e-8; WGSL allows 4.8e-7); fma fused: {}; a*b+c contracted: {}",
+                logs.join(" "),
+                yes(m.fma_fused),
+                yes(m.mul_add_contracted)
+            );
+        }
+        Err(e) => println!("numerics of adapter {n}: probe failed: {e}"),
+    }
+}
+
+fn yes(b: bool) -> &'static str {
+    if b {
+        "yes"
+    } else {
+        "no"
+    }
 }
 
 pub fn cmd_check(cfg: &ConfigArgs, arms: u64, chunk_arms: Option<u64>) -> anyhow::Result<()> {

@@ -194,6 +194,19 @@ pub fn metric_observe<T: Real>(
     }
 }
 
+/// A finished trial's outcome: its metrics, or diverged if they are not finite.
+pub fn trial_outcome<T: Real>(
+    acc: &MetricAcc<T>,
+    e_end: Vector2<T>,
+    sim: &SimParams,
+) -> TrialOutcome {
+    if metrics_finite(acc, e_end) {
+        TrialOutcome::Done(metric_finish(acc, e_end, sim))
+    } else {
+        TrialOutcome::Diverged
+    }
+}
+
 /// Whether a finished trial's accumulators and |e(T)| are all finite; if not the trial counts as
 /// diverged (twin of the `finite2` test in `lane_finish`, `shaders/rollout.wgsl`).
 pub fn metrics_finite<T: Real>(acc: &MetricAcc<T>, e_end: Vector2<T>) -> bool {
@@ -396,9 +409,6 @@ pub fn rollout_trial<T: Real>(
     let (yd, _) = yd_table[sim.steps as usize];
     let e_end = yd - Vector2::new(x[0], x[1]);
     metric_observe(&mut acc, sim.steps, e_end, sim.tail_start, tol);
-    if !metrics_finite(&acc, e_end) {
-        return TrialOutcome::Diverged;
-    }
     if let Some(f) = trace {
         f(&TraceRow {
             n: sim.steps,
@@ -413,7 +423,7 @@ pub fn rollout_trial<T: Real>(
             window: input.window,
         });
     }
-    TrialOutcome::Done(metric_finish(&acc, e_end, sim))
+    trial_outcome(&acc, e_end, sim)
 }
 
 /// The learning law at one control step: from the stored command `prev` (`v_{j−1}(t)`, or for

@@ -5,8 +5,8 @@
 //! `ilcsweep devices` and `scripts/device-check.sh` print.
 
 use super::adapter::{one_line, take_errors, GpuError};
+use super::engine::GpuEngine;
 use super::pipeline::SHADER_COMMON;
-use super::GpuEngine;
 
 /// The probe entry points, appended to `shaders/common.wgsl`. Each reads words from `pin` and
 /// writes words to `pout`; `n` items, one invocation each.
@@ -202,9 +202,12 @@ impl GpuEngine {
     pub fn numerics(&self) -> Result<Numerics, GpuError> {
         // a = b = 1 + 2^-12, c = -(1 + 2^-11): a·b = 1 + 2^-11 + 2^-24 exactly, which rounds
         // (a tie, to even) to 1 + 2^-11: fused 2^-24, unfused 0.
+        // And a = 1 + 2^-23, b = 1 - 2^-23, c = -1: a·b = 1 - 2^-46 rounds to 1: fused -2^-46.
         let a = 1.0f32 + f32::powi(2.0, -12);
         let c = -(1.0f32 + f32::powi(2.0, -11));
+        let (a2, b2) = (1.0f32 + f32::EPSILON, 1.0f32 - f32::EPSILON);
         let mut input = vec![a.to_bits(), a.to_bits(), c.to_bits()];
+        input.extend([a2.to_bits(), b2.to_bits(), (-1.0f32).to_bits()]);
         let ks: Vec<u32> = (1..=8).collect();
         for &k in &ks {
             let u = 1.0f32 - k as f32 * f32::powi(2.0, -24);
@@ -216,10 +219,10 @@ impl GpuEngine {
             log_near_one: ks
                 .iter()
                 .enumerate()
-                .map(|(i, &k)| (k, f(out[3 * (i + 1) + 2])))
+                .map(|(i, &k)| (k, f(out[3 * (i + 2) + 2])))
                 .collect(),
-            fma_fused: f(out[0]) != 0.0,
-            mul_add_contracted: f(out[1]) != 0.0,
+            fma_fused: f(out[0]) != 0.0 || f(out[3]) != 0.0,
+            mul_add_contracted: f(out[1]) != 0.0 || f(out[4]) != 0.0,
         })
     }
 }
