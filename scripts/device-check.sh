@@ -9,8 +9,8 @@
 #   3. throughput at 16,384, 131,072 and 262,144 arms (`ilcsweep bench` where it exists, else
 #      `ilcsweep run --backend gpu --verify 0`).
 # Under 5 minutes on an H100. On a CPU adapter (lavapipe: CI runs this script) the workload is
-# shortened (T = 1 s, 3 trials in the checks, 1 trial at 0.2 s in the throughput runs, GPU engine
-# only) so that it adds under 2 minutes.
+# shortened (T = 1 s: 3 trials in the checks, 1 trial in the throughput runs, GPU engine only)
+# so that it adds under 2 minutes.
 # A check beyond tolerance is recorded, not fatal (the paper preset over many trials is
 # ill-conditioned, docs/gpu.md); the script fails only if a command cannot run at all.
 # ILCSWEEP_BIN overrides the binary (default target/release/ilcsweep, built if missing);
@@ -49,7 +49,7 @@ logs=$(printf '%s' "$numerics" | sed -n 's/.*for k = \(.*\) (exact.*/\1/p')
 if [ "$adapter_type" = "Cpu" ]; then
   mode=short
   check_sets=(--trials 3 --set sim.t_end=1)
-  bench_sets=(--trials 1 --set sim.t_end=0.2)
+  bench_sets=(--trials 1 --set sim.t_end=1)
 else
   mode=full
   check_sets=(--trials 3)
@@ -112,7 +112,8 @@ for arms in 16384 131072 262144; do
   t1=$(date +%s.%N)
   secs=$(awk -v a="$t0" -v b="$t1" 'BEGIN{printf "%.1f", b-a}')
   bench_json+="${bench_json:+,}{\"arms\":$arms,\"arm_steps_per_s\":${rate:-null},\"arms_in_flight\":${flight:-null},\"seconds\":$secs}"
-  bench_md+="| $arms | ${rate:-?} | ${flight:-?} | $secs |"$'\n'
+  rate_md=$(awk -v r="${rate:-0}" 'BEGIN{printf "%.3g", r}')
+  bench_md+="| $arms | $rate_md | ${flight:-?} | $secs |"$'\n'
 done
 
 t_end=$(date +%s)

@@ -214,11 +214,13 @@ fn allocation_failure_halves_arms_in_flight_and_fails_below_the_floor() {
     let p = plan(&["sim.arms=300", "sim.trials=2", "sim.t_end=0.2"]);
     let js = jobs(&p);
     let want = run(&mut *g, &p, &js);
-    // A device with room for 100 arms: 16,384 → … → 64 arms in flight, five groups.
+    // A device with room for 100 arms: the group of 300 halves to 150, then 75 arms in flight
+    // (four groups), with the same results bit for bit; the halving is kept for later batches.
     let per_arm = ilcsweep::engine::gpu::device_bytes_per_arm(p.sim.steps);
     g.set_alloc_limit(Some(100 * per_arm));
     assert_eq!(run(&mut *g, &p, &js), want);
-    assert_eq!(g.preferred_chunk(), 64);
+    assert_eq!(g.preferred_chunk(), 75);
+    assert_eq!(run(&mut *g, &p, &js), want);
     // Room for 10 arms: below the floor of 64, one line naming it.
     g.set_arms_in_flight(16_384);
     g.set_alloc_limit(Some(10 * per_arm));

@@ -94,7 +94,8 @@ pub fn cmd_check(cfg: &ConfigArgs, arms: u64, chunk_arms: Option<u64>) -> anyhow
     let mut gpu = engine::gpu::GpuEngine::new(chunk_arms, false)
         .map_err(|e| anyhow::anyhow!("check needs the GPU engine: {e}"))?;
     let mut cpu = engine::cpu::CpuEngine::default();
-    let g = runner::run_plan(&mut gpu, &plan, runner::DEFAULT_CHUNK, &Progress::hidden())?;
+    let batch = gpu.preferred_chunk();
+    let g = runner::run_plan(&mut gpu, &plan, batch, &Progress::hidden())?;
     let c = runner::run_plan(&mut cpu, &plan, runner::DEFAULT_CHUNK, &Progress::hidden())?;
     let mut c32 = engine::cpu::CpuEngine {
         precision: engine::cpu::Precision::F32,

@@ -295,7 +295,8 @@ impl GpuEngine {
             }
         }
         let chunk = self.chunk_size(sim.steps)?.min(jobs.len() as u64) as usize;
-        let mut flight = self.arms_in_flight(sim.steps).min(self.flight);
+        let start = self.arms_in_flight(sim.steps);
+        let mut flight = start;
         let mut runner = Runner {
             device: &self.device,
             queue: &self.queue,
@@ -311,8 +312,10 @@ impl GpuEngine {
             alloc_limit: self.alloc_limit,
         };
         let out = runner.run(sim, jobs, chunk, progress);
-        // Remember a halving for later batches.
-        self.flight = self.flight.min(flight.max(1));
+        // Remember a halving (not the budget's limit at this S) for later batches.
+        if flight < start {
+            self.flight = flight.max(1);
+        }
         out
     }
 

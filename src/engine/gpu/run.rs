@@ -106,8 +106,8 @@ impl Runner<'_> {
             if let Err(e) = self.ensure_buffers(sim.steps, n, chunk) {
                 // Less device memory than the budget: halve the arms in flight (nothing ran).
                 let floor = MIN_ARMS_IN_FLIGHT.min(jobs.len() as u64);
-                if *self.flight / 2 >= floor {
-                    *self.flight /= 2;
+                if n as u64 / 2 >= floor {
+                    *self.flight = n as u64 / 2;
                     continue;
                 }
                 return Err(below_floor(e, floor));
