@@ -293,14 +293,21 @@ fn philox_round(c: vec4<u32>, k: vec2<u32>) -> vec4<u32> {
     return vec4<u32>(p1.x ^ c.y ^ k.x, p1.y, p0.x ^ c.w ^ k.y, p0.y);
 }
 
+// The ten rounds written out, not a loop: llvmpipe counts the iterations of inner loops against
+// its limit of 65,535 per invocation (sizing.rs, LOOP_ITERATIONS), and whether a compiler
+// unrolls a loop is up to it.
 fn philox4x32_10(ctr: vec4<u32>, key: vec2<u32>) -> vec4<u32> {
+    let w = vec2<u32>(PHILOX_W0, PHILOX_W1);
     var c = philox_round(ctr, key);
-    var k = key;
-    for (var i = 1u; i < 10u; i++) {
-        k += vec2<u32>(PHILOX_W0, PHILOX_W1);
-        c = philox_round(c, k);
-    }
-    return c;
+    c = philox_round(c, key + w);
+    c = philox_round(c, key + 2u * w);
+    c = philox_round(c, key + 3u * w);
+    c = philox_round(c, key + 4u * w);
+    c = philox_round(c, key + 5u * w);
+    c = philox_round(c, key + 6u * w);
+    c = philox_round(c, key + 7u * w);
+    c = philox_round(c, key + 8u * w);
+    return philox_round(c, key + 9u * w);
 }
 
 // Key (noise key, arm), counter (step, trial, 0, 0).

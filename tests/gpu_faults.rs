@@ -308,3 +308,23 @@ fn a_gpu_failure_under_auto_finishes_on_the_cpu_and_records_where() {
         "{err}"
     );
 }
+
+#[test]
+fn long_noisy_trials_with_few_arms_agree() {
+    // Few arms make long segments (up to llvmpipe's loop cap on a CPU adapter); the noise
+    // generator must not add loop iterations that the cap does not count.
+    let Some(mut g) = gpu("long_noisy_trials_with_few_arms_agree") else {
+        return;
+    };
+    let p = plan(&[
+        "sim.arms=3",
+        "sim.trials=1",
+        "sim.t_end=30",
+        "plant.noise_q=0.001",
+    ]);
+    let js = jobs(&p);
+    let go = run(&mut *g, &p, &js);
+    let co = run(&mut CpuEngine::default(), &p, &js);
+    let d = deviation(&p, &js, &go, &co);
+    assert!(d.ok() && d.trials_compared == 3, "{}", d.table());
+}
