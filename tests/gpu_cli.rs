@@ -274,9 +274,14 @@ fn devices_numbers_the_adapters_and_adapter_picks_one() {
     }
     assert_eq!(m["adapter"]["index"], 0);
     // No such adapter: one line naming the flag (or the variable), exit 2, whatever the backend.
-    for (flag, env) in [(Some("99"), None), (None, Some("99"))] {
+    for (i, (flag, env)) in [(Some("99"), None), (None, Some("99"))]
+        .into_iter()
+        .enumerate()
+    {
         let mut c = bin();
-        c.args(args).arg("--out").arg(dir.path());
+        c.args(args)
+            .arg("--out")
+            .arg(dir.path().join(format!("bad{i}")));
         if let Some(f) = flag {
             c.args(["--adapter", f]);
         }
@@ -345,7 +350,7 @@ fn a_gpu_failure_under_auto_warns_and_the_manifest_says_where_arms_ran() {
         .env("ILCSWEEP_GPU_FAIL_AFTER", "0")
         .args(args)
         .args(["--backend", "gpu", "--out"])
-        .arg(dir.path())
+        .arg(dir.path().join("gpu"))
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
