@@ -59,6 +59,8 @@ pub struct GpuEngine {
     memory_budget: u64,
     /// Arms in flight at most (the adapter type's target; halved after allocation failures).
     flight: u64,
+    /// The arms in flight of the last batch (within the memory budget at its S).
+    last_flight: Option<u64>,
     /// The buffers of the last group, reused while groups fit them.
     bufs: Option<Buffers>,
     /// The last segment stamp submitted.
@@ -129,6 +131,7 @@ impl GpuEngine {
             pipelines,
             index,
             flight: sizing::target_arms_in_flight(info.device_type),
+            last_flight: None,
             info,
             limits,
             chunk_arms: opts.chunk_arms,
@@ -316,6 +319,7 @@ impl GpuEngine {
         if flight < start {
             self.flight = flight.max(1);
         }
+        self.last_flight = Some(flight.min(jobs.len() as u64));
         out
     }
 
@@ -397,13 +401,14 @@ impl Engine for GpuEngine {
         self.cpu_ranges.clone()
     }
 
-    /// The adapter (index, name, vendor, device id, driver, limits), the memory budget and arms
-    /// in flight, and after a fallback to the CPU (`--backend auto`) `ran_on_cpu`: the
+    /// The adapter (index, name, vendor, device id, driver, limits), the memory budget, the arms
+    /// in flight at most and in the last batch, and after a fallback to the CPU (`--backend auto`) `ran_on_cpu`: the
     /// sample-index ranges `[first, end)` the CPU engine ran, and `arms_on_gpu`.
     fn adapter_info(&self) -> Option<serde_json::Value> {
         let mut v = adapter_json(self.index, &self.info, &self.limits);
         v["memory_budget"] = self.memory_budget.into();
-        v["arms_in_flight"] = self.flight.into();
+        v["arms_in_flight_max"] = self.flight.into();
+        v["arms_in_flight"] = self.last_flight.into();
         if self.fell_back.is_some() {
             v["arms_on_gpu"] = self.arms_on_gpu.into();
             v["ran_on_cpu"] = serde_json::json!(self.cpu_ranges);
