@@ -93,7 +93,8 @@ pub enum Command {
     /// Joins the shards of one study (`run`/`sweep --shard I/N`) into the unsharded run's
     /// outputs, byte for byte (docs/cluster.md).
     Merge(crate::cli::merge::MergeArgs),
-    /// Lists the GPU adapters wgpu sees (choose one with WGPU_ADAPTER_NAME=substring).
+    /// Lists the GPU adapters wgpu sees, numbered, and probes the chosen one's arithmetic
+    /// (choose one with --adapter N or ILCSWEEP_ADAPTER=N on any command).
     Devices,
     /// Runs arms on the GPU and on the f64 CPU reference and prints the largest deviations;
     /// exits non-zero beyond tolerance.

@@ -74,6 +74,7 @@ pub fn cmd_run(
     extra.insert("engine".into(), json!(eng.describe()));
     extra.insert("backend_note".into(), json!(eng.note().or(note)));
     extra.insert("adapter".into(), json!(eng.adapter_info()));
+    extra.insert("arms_on_cpu".into(), json!(eng.arms_on_cpu()));
     extra.insert("verify".into(), verify);
     let written = write_run_files(&dir, &spec, &stats, &res, t0, extra)?;
     print_run_table(&stats);

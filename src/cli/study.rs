@@ -428,8 +428,8 @@ pub fn engine_for(
 /// Arms the engine gets at once: the GPU engine's preferred batch (several chunks when it wants
 /// more arms in flight than a chunk holds); one chunk for the CPU engines, which need no more.
 pub fn batch_arms(engine: &dyn crate::engine::Engine) -> u64 {
-    if engine.backend() == "gpu" {
-        DEFAULT_CHUNK_UNITS
+    if engine.backend().starts_with("gpu") {
+        engine.preferred_chunk()
     } else {
         0
     }

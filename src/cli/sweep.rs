@@ -138,6 +138,8 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         stability: stability.as_ref(),
         backend: eng.backend(),
         engine: eng.describe(),
+        adapter: eng.adapter_info(),
+        arms_on_cpu: eng.arms_on_cpu(),
         note,
         warned,
         arms,
@@ -257,6 +259,9 @@ struct Finished<'a> {
     stability: Option<&'a Stability>,
     backend: &'static str,
     engine: String,
+    /// The adapter (manifest.json) and the arms that ran on the CPU after a GPU failure.
+    adapter: Option<serde_json::Value>,
+    arms_on_cpu: Vec<(u64, u64)>,
     note: Option<String>,
     warned: Vec<String>,
     arms: u64,
@@ -499,6 +504,8 @@ fn manifest(
     man.insert("max_diverged".into(), json!(d.criterion.max_diverged));
     man.insert("backend".into(), json!(d.backend));
     man.insert("engine".into(), json!(d.engine));
+    man.insert("adapter".into(), json!(d.adapter));
+    man.insert("arms_on_cpu".into(), json!(d.arms_on_cpu));
     man.insert("backend_note".into(), json!(d.note));
     man.insert("warnings".into(), json!(d.warned));
     man.insert("verify".into(), verify);

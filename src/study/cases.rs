@@ -263,7 +263,8 @@ pub fn run_cases(
     let progress = Progress::new(total, !quiet, "reproduce");
     let mut out = Vec::new();
     for (case, plan) in cases.into_iter().zip(plans) {
-        let res = runner::run_plan(engine, &plan, runner::DEFAULT_CHUNK, &progress)?;
+        let batch = engine.preferred_chunk();
+        let res = runner::run_plan(engine, &plan, batch, &progress)?;
         let (v, ok, _) = crate::study::verify::verify_quiet(engine, &plan, &res.records, verify)?;
         out.push(CaseRun {
             case,
