@@ -421,7 +421,18 @@ fn peak_memory_does_not_grow_with_the_number_of_arms() {
                 "sim.t_end=0.02",
             ])
             .args(["--set", "law.h=0.01"])
-            .args(["--rows", "none", "--backend", "cpu", "-q", "--out"])
+            // Chunks of 4,096 arms: the chunks in flight (their timing varies) stay small
+            // beside what the test looks for, growth with the number of arms.
+            .args([
+                "--rows",
+                "none",
+                "--backend",
+                "cpu",
+                "-q",
+                "--chunk",
+                "4096",
+                "--out",
+            ])
             .arg(&out)
             .output()
             .unwrap();

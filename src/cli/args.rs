@@ -77,10 +77,21 @@ pub struct EngineArgs {
 
 /// Picks the engine; returns it with a note to print (and record) when `auto` fell back.
 pub fn select_engine(args: &EngineArgs) -> anyhow::Result<(Box<dyn Engine>, Option<String>)> {
+    select_engine_for(args, None)
+}
+
+/// [`select_engine`], with the `[engine]` keys of `config` where no flag overrides them.
+pub fn select_engine_for(
+    args: &EngineArgs,
+    config: Option<&crate::setup::config::Config>,
+) -> anyhow::Result<(Box<dyn Engine>, Option<String>)> {
+    let mib = args
+        .gpu_memory
+        .or(config.and_then(|c| c.engine.gpu_memory_mib));
     let gpu = crate::engine::gpu::GpuOptions {
         chunk_arms: args.chunk_arms,
         adapter: args.adapter,
-        memory_budget: args.gpu_memory.map(|m| m.saturating_mul(1 << 20)),
+        memory_budget: mib.map(|m| m.saturating_mul(1 << 20)),
         fallback: false,
     };
     backend::select(args.backend, &gpu)

@@ -50,7 +50,7 @@ pub fn cmd_run(
     for w in &plan.warnings {
         eprintln!("warning: {w}");
     }
-    let (mut eng, note) = study::engine_for(sargs, eargs)?;
+    let (mut eng, note) = study::engine_for(sargs, eargs, &plan.config)?;
     if let Some(n) = &note {
         eprintln!("{n}");
     }

@@ -248,6 +248,11 @@ pub fn identity(
     mode: StatsMode,
     backend: &str,
 ) -> Value {
+    let mut config = config;
+    // [engine] says how the engines run, not what they compute.
+    if let Some(o) = config.as_object_mut() {
+        o.remove("engine");
+    }
     json!({
         "tool": "ilcsweep",
         "version": env!("CARGO_PKG_VERSION"),
@@ -418,10 +423,11 @@ impl crate::engine::Engine for RecordedEngine {
 pub fn engine_for(
     a: &StudyArgs,
     eargs: &crate::cli::args::EngineArgs,
+    config: &crate::setup::config::Config,
 ) -> anyhow::Result<(Box<dyn crate::engine::Engine>, Option<String>)> {
     match &a.recorded_engine {
         Some((b, d)) => Ok((Box::new(RecordedEngine::new(b, d)), None)),
-        None => crate::cli::args::select_engine(eargs),
+        None => crate::cli::args::select_engine_for(eargs, Some(config)),
     }
 }
 

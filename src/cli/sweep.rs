@@ -96,7 +96,7 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     let heat = heatmap_spec(a, &axes, &criterion)?;
     let (chunk, recorded, mode, shard) = checks(a, &out, &base, &points)?;
     let warned = warn_once(&axes, &points);
-    let (mut eng, note) = study::engine_for(&a.study, &a.engine)?;
+    let (mut eng, note) = study::engine_for(&a.study, &a.engine, &base)?;
     if let Some(n) = &note {
         eprintln!("{n}");
     }

@@ -28,6 +28,7 @@ pub struct Config {
     pub metrics: MetricsConfig,
     pub sweep: SweepConfig,
     pub output: OutputConfig,
+    pub engine: EngineConfig,
 }
 
 /// Which form of eq. 32 the arm uses.
@@ -403,6 +404,17 @@ impl Default for OutputConfig {
     fn default() -> Self {
         OutputConfig { rows: Rows::Csv }
     }
+}
+
+/// `[engine]`: how the engines run, never what they compute (no result depends on these keys,
+/// so resume and merge do not compare them).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EngineConfig {
+    /// Device memory the GPU engine's buffers may take, MiB (`--gpu-memory` wins; unset: the
+    /// ILCSWEEP_GPU_MEMORY variable, else the device's default).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gpu_memory_mib: Option<u64>,
 }
 
 /// A configuration problem, naming the key and the bad value.

@@ -12,6 +12,7 @@ use crate::setup::config::{preset, Config, ConfigError, NominalConfig};
 pub fn schema() -> toml::Table {
     let mut c = Config::default();
     c.law.pulse = Pulse::Averaged;
+    c.engine.gpu_memory_mib = Some(2048);
     let a = c.arm.params();
     c.nominal = NominalConfig {
         m1: Some(a.m1),

@@ -210,6 +210,13 @@ pub fn validate_sim(c: &Config) -> Result<u32, ConfigError> {
 
 /// The initial-state spreads and the metrics' tolerances.
 pub fn validate_init_metrics(c: &Config) -> Result<(), ConfigError> {
+    if c.engine.gpu_memory_mib == Some(0) {
+        return Err(ConfigError::invalid(
+            "engine.gpu_memory_mib",
+            0,
+            "must be at least 1 (MiB), or left out for the device's default",
+        ));
+    }
     for (k, v) in [
         ("init.half_width", c.init.half_width),
         ("init.sigma", c.init.sigma),
