@@ -1,7 +1,7 @@
 //! The engine a user chooses (`--backend`) and how it is opened: the GPU when an adapter is
-//! found, else the f64 CPU reference, with a note saying so.
+//! found, else the f64 CPU lane engine, with a note saying so.
 
-use crate::engine::{cpu, gpu, Engine};
+use crate::engine::{cpu, gpu, lanes, Engine};
 
 /// Which engine runs the arms.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -10,8 +10,10 @@ pub enum Backend {
     Auto,
     /// The GPU engine (wgpu); an error if no adapter is found.
     Gpu,
-    /// The f64 CPU reference engine.
+    /// The f64 CPU engine, several arms per thread in SIMD lanes (same results as `cpu-scalar`).
     Cpu,
+    /// The f64 CPU reference engine, one arm per thread in scalar code (the readable reference).
+    CpuScalar,
 }
 
 /// The engine for a `--backend` choice, and a note to print when `auto` fell back to the CPU.
@@ -23,7 +25,8 @@ pub fn select(
         crate::usage!("--chunk-arms 0: must be at least 1");
     }
     match backend {
-        Backend::Cpu => Ok((Box::new(cpu::CpuEngine::default()), None)),
+        Backend::Cpu => Ok((Box::new(lanes::LaneEngine::default()), None)),
+        Backend::CpuScalar => Ok((Box::new(cpu::CpuEngine::default()), None)),
         Backend::Gpu => Ok((
             Box::new(
                 gpu::GpuEngine::new(chunk_arms, false)
@@ -34,7 +37,7 @@ pub fn select(
         Backend::Auto => match gpu::GpuEngine::new(chunk_arms, true) {
             Ok(g) => Ok((Box::new(g), None)),
             Err(e) => Ok((
-                Box::new(cpu::CpuEngine::default()),
+                Box::new(lanes::LaneEngine::default()),
                 Some(format!(
                     "--backend auto: no usable GPU ({e}); running on the CPU engine"
                 )),

@@ -1,5 +1,6 @@
-//! The CPU reference engine: every arm's trials in turn with [`rollout_trial`], arms in
-//! parallel with rayon. Generic over the float type: f64 is the reference, f32 separates
+//! The CPU scalar reference engine (`--backend cpu-scalar`): every arm's trials in turn with
+//! [`rollout_trial`], arms in parallel with rayon; the readable reference that the lane engine
+//! ([`super::lanes`], `--backend cpu`) must match bit for bit. Generic over the float type: f64 is the reference, f32 separates
 //! rounding from bugs when comparing with the GPU.
 
 use nalgebra::Vector2;
@@ -7,12 +8,12 @@ use rayon::prelude::*;
 
 use super::{ArmOutcomes, Engine};
 use crate::engine::progress::Progress;
-use crate::physics::real::Real;
+use crate::physics::real::RealScalar;
 use crate::physics::rollout::{desired_table, rollout_trial, SimParams, TrialInput, TrialOutcome};
 use crate::setup::plan::ArmJob;
 
 /// Runs all trials of one arm, reusing `stored` for its command (reset to `v_{−1} = 0`).
-pub fn run_arm<T: Real>(
+pub fn run_arm<T: RealScalar>(
     sim: &SimParams,
     job: &ArmJob,
     stored: &mut Vec<Vector2<T>>,
@@ -48,7 +49,7 @@ pub fn run_arm<T: Real>(
 }
 
 /// A trial input in another float type.
-pub fn cast_input<T: Real>(i: &TrialInput<f64>) -> TrialInput<T> {
+pub fn cast_input<T: RealScalar>(i: &TrialInput<f64>) -> TrialInput<T> {
     TrialInput {
         x0: i.x0.map(T::lit),
         rect: i.rect.map(T::lit),
@@ -78,7 +79,7 @@ impl Default for CpuEngine {
 }
 
 impl CpuEngine {
-    fn run_typed<T: Real>(
+    fn run_typed<T: RealScalar>(
         &self,
         sim: &SimParams,
         jobs: &[ArmJob],
@@ -103,7 +104,7 @@ impl Engine for CpuEngine {
             Precision::F32 => "f32",
         };
         format!(
-            "CPU reference engine ({p}, {} threads)",
+            "CPU scalar reference engine ({p}, {} threads)",
             rayon::current_num_threads()
         )
     }

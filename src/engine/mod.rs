@@ -9,6 +9,7 @@ pub mod backend;
 pub mod compare;
 pub mod cpu;
 pub mod gpu;
+pub mod lanes;
 pub mod progress;
 
 use crate::engine::progress::Progress;

@@ -104,11 +104,11 @@ pub fn rectify_window(rectify: Rectify, a: f64, h: f64, trial: u32) -> f64 {
 /// Eq. 14: `φ(t) = (2/w)(1 − t/w)` on `[0, w]`, 0 after (unit area), with `w = h/a^j` (1/s).
 #[inline(always)]
 pub fn rectify_phi<T: Real>(t: T, window: T) -> T {
-    if window > T::zero() && t < window {
-        T::lit(2.0) / window * (T::one() - t / window)
-    } else {
-        T::zero()
-    }
+    T::when(
+        window.greater(T::zero()) & t.less(window),
+        || T::lit(2.0) / window * (T::one() - t / window),
+        T::zero,
+    )
 }
 
 /// The mean of eq. 14's `φ` over the control period `[t, t + dt)`, with `φ = 0` outside
@@ -121,17 +121,21 @@ pub fn rectify_phi<T: Real>(t: T, window: T) -> T {
 /// multiply-adds. Twin of `rectify_mean` in `shaders/common.wgsl` (keep in sync).
 #[inline(always)]
 pub fn rectify_mean<T: Real>(t: T, dt: T, window: T) -> T {
-    if window > T::zero() && t < window {
-        let r = window - t;
-        if r >= dt {
-            T::lit(2.0) / window * ((r - T::lit(0.5) * dt) / window)
-        } else {
-            let f = r / window;
-            f * f / dt
-        }
-    } else {
-        T::zero()
-    }
+    T::when(
+        window.greater(T::zero()) & t.less(window),
+        || {
+            let r = window - t;
+            T::when(
+                r.greater_eq(dt),
+                || T::lit(2.0) / window * ((r - T::lit(0.5) * dt) / window),
+                || {
+                    let f = r / window;
+                    f * f / dt
+                },
+            )
+        },
+        T::zero,
+    )
 }
 
 /// The rectifying pulse the law holds over the control period starting at `t_n = t`: eq. 14

@@ -8,7 +8,7 @@
 
 use nalgebra::{Matrix2, Vector2, Vector4};
 
-use crate::physics::real::Real;
+use crate::physics::real::{Real, RealScalar};
 
 /// Physical parameters of the arm (eq. 33 by default). SI units throughout.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -48,9 +48,9 @@ impl ArmParams<f64> {
     };
 }
 
-impl<T: Real> ArmParams<T> {
+impl<T: RealScalar> ArmParams<T> {
     /// The same parameters in another float type.
-    pub fn cast<U: Real>(&self) -> ArmParams<U> {
+    pub fn cast<U: RealScalar>(&self) -> ArmParams<U> {
         let c = |x: T| U::lit(x.to_f64());
         ArmParams {
             m1: c(self.m1),
@@ -74,6 +74,19 @@ pub struct Trig<T> {
     pub c2: T,
     /// cos(q1 + q2)
     pub c12: T,
+}
+
+impl<T: Real> Trig<T> {
+    /// `a` in the lanes of `m`, else `b`.
+    #[inline(always)]
+    pub fn select(m: T::Mask, a: Trig<T>, b: Trig<T>) -> Trig<T> {
+        Trig {
+            c1: T::select(m, a.c1, b.c1),
+            s2: T::select(m, a.s2, b.s2),
+            c2: T::select(m, a.c2, b.c2),
+            c12: T::select(m, a.c12, b.c12),
+        }
+    }
 }
 
 /// `sin`/`cos` of the joint angles (two `sin_cos` calls; cos(q1+q2) by the sum formula).

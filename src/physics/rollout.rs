@@ -2,6 +2,12 @@
 //! metrics, generic over the float type. This is the CPU reference; `shaders/rollout.wgsl`
 //! mirrors it function for function (`integrate_step`, `rk4_step`, `metric_observe`,
 //! `control_step`, `rollout_trial`).
+//!
+//! [`rollout_lanes`] is written over [`Real`], so it runs one arm in `f64`/`f32` and several
+//! arms at once in SIMD lanes ([`F64s`](crate::physics::lanes::F64s)); what differs between
+//! lanes (divergence, the noise switch, the disturbance's sine) goes through masks, and a
+//! diverged lane keeps stepping from its initial state, its results ignored, until every lane
+//! has diverged. [`rollout_trial`] is the scalar entry point.
 
 use nalgebra::{Vector2, Vector4};
 
@@ -9,7 +15,7 @@ use crate::physics::control::{control_torque, ControllerKind};
 use crate::physics::law::{rectify_pulse, LawKind, Pulse};
 use crate::physics::model::{state_derivative, state_trig, trig, ArmParams, Trig};
 use crate::physics::noise::{gauss_from_hash, noise_hash};
-use crate::physics::real::Real;
+use crate::physics::real::{Mask, Real, RealScalar};
 use crate::physics::trajectory::{desired, disturbance, Disturbance, Trajectory};
 
 /// Everything numeric that may differ from arm to arm (a sweep's grid point, a Monte Carlo
@@ -36,9 +42,9 @@ pub struct ArmSetup<T> {
     pub noise_qd: T,
 }
 
-impl<T: Real> ArmSetup<T> {
+impl<T: RealScalar> ArmSetup<T> {
     /// The same setup in another float type.
-    pub fn cast<U: Real>(&self) -> ArmSetup<U> {
+    pub fn cast<U: RealScalar>(&self) -> ArmSetup<U> {
         let v = |x: Vector2<T>| Vector2::new(U::lit(x[0].to_f64()), U::lit(x[1].to_f64()));
         let s = |x: T| U::lit(x.to_f64());
         ArmSetup {
@@ -138,12 +144,12 @@ impl TrialOutcome {
 
 /// Running metrics of a trial (twin of `MetricAcc` / `metric_observe` in WGSL).
 #[derive(Clone, Copy, Debug)]
-pub struct MetricAcc<T> {
+pub struct MetricAcc<T: Real> {
     pub sup: Vector2<T>,
     pub sumsq: Vector2<T>,
     pub tail: Vector2<T>,
-    /// Last sample index with an error beyond tol, -1 if none yet.
-    pub last_bad: i64,
+    /// Last sample index with an error beyond tol, -1 if none yet (per lane).
+    pub last_bad: T::Index,
 }
 
 impl<T: Real> MetricAcc<T> {
@@ -152,7 +158,18 @@ impl<T: Real> MetricAcc<T> {
             sup: Vector2::zeros(),
             sumsq: Vector2::zeros(),
             tail: Vector2::zeros(),
-            last_bad: -1,
+            last_bad: T::index_none(),
+        }
+    }
+
+    /// Lane `i`'s accumulator.
+    pub fn lane(&self, i: usize) -> MetricAcc<T::Scalar> {
+        let v = |x: Vector2<T>| Vector2::new(x[0].lane(i), x[1].lane(i));
+        MetricAcc {
+            sup: v(self.sup),
+            sumsq: v(self.sumsq),
+            tail: v(self.tail),
+            last_bad: T::index_lane(self.last_bad, i),
         }
     }
 }
@@ -172,19 +189,22 @@ pub fn metric_observe<T: Real>(
     tail_start: u32,
     tol: T,
 ) {
-    let ae = e.abs();
-    acc.sup = acc.sup.sup(&ae);
+    let ae = Vector2::new(e[0].abs(), e[1].abs());
+    let sup = |a: Vector2<T>| Vector2::new(a[0].max(ae[0]), a[1].max(ae[1]));
+    acc.sup = sup(acc.sup);
     acc.sumsq += e.component_mul(&e);
     if n >= tail_start {
-        acc.tail = acc.tail.sup(&ae);
+        acc.tail = sup(acc.tail);
     }
-    if ae[0] > tol || ae[1] > tol {
-        acc.last_bad = n as i64;
-    }
+    T::index_mark(
+        &mut acc.last_bad,
+        ae[0].greater(tol) | ae[1].greater(tol),
+        n as i64,
+    );
 }
 
 /// The metrics of a finished trial from its accumulator and its last error `e(T)`.
-pub fn metric_finish<T: Real>(
+pub fn metric_finish<T: RealScalar>(
     acc: &MetricAcc<T>,
     e_end: Vector2<T>,
     sim: &SimParams,
@@ -206,7 +226,7 @@ pub fn metric_finish<T: Real>(
             (acc.sumsq[1].to_f64() / samples).sqrt(),
         ],
         tail: f(acc.tail),
-        end: f(e_end.abs()),
+        end: f(Vector2::new(e_end[0].abs(), e_end[1].abs())),
         t_track,
     }
 }
@@ -225,11 +245,9 @@ pub fn rk4_step<T: Real>(
 ) -> Vector4<T> {
     let half = T::lit(0.5) * h;
     let (ua0, ua1, ua2) = if dist.has_sine() {
-        (
-            disturbance(dist, t),
-            disturbance(dist, t + half),
-            disturbance(dist, t + h),
-        )
+        let sine = dist.sine_mask();
+        let ua = |t: T| select2(sine, disturbance(dist, t), dist.constant);
+        (ua(t), ua(t + half), ua(t + h))
     } else {
         (dist.constant, dist.constant, dist.constant)
     };
@@ -277,10 +295,30 @@ pub fn desired_table<T: Real>(
         .collect()
 }
 
-/// Whether every component of the state is within `bound` (false for NaN).
+/// Whether every component of the state is within `bound` (false for NaN), per lane.
 #[inline(always)]
-pub fn state_ok<T: Real>(x: &Vector4<T>, bound: T) -> bool {
-    x.iter().all(|c| c.abs() <= bound)
+pub fn state_ok<T: Real>(x: &Vector4<T>, bound: T) -> T::Mask {
+    x[0].abs().less_eq(bound)
+        & x[1].abs().less_eq(bound)
+        & x[2].abs().less_eq(bound)
+        & x[3].abs().less_eq(bound)
+}
+
+/// `a` in the lanes of `m`, else `b`.
+#[inline(always)]
+pub fn select2<T: Real>(m: T::Mask, a: Vector2<T>, b: Vector2<T>) -> Vector2<T> {
+    Vector2::new(T::select(m, a[0], b[0]), T::select(m, a[1], b[1]))
+}
+
+/// `a` in the lanes of `m`, else `b`.
+#[inline(always)]
+pub fn select4<T: Real>(m: T::Mask, a: Vector4<T>, b: Vector4<T>) -> Vector4<T> {
+    Vector4::new(
+        T::select(m, a[0], b[0]),
+        T::select(m, a[1], b[1]),
+        T::select(m, a[2], b[2]),
+        T::select(m, a[3], b[3]),
+    )
 }
 
 /// Where a trace's samples go.
@@ -311,7 +349,7 @@ pub struct TraceRow<T> {
 /// stored command `stored` (one `v` per control step) in place, as the learning law says.
 /// `yd_table` is [`desired_table`] of the arm's trajectory. `trace`, if given, receives every
 /// sample. Returns the trial's outcome.
-pub fn rollout_trial<T: Real>(
+pub fn rollout_trial<T: RealScalar>(
     sim: &SimParams,
     arm_setup: &ArmSetup<T>,
     input: &TrialInput<T>,
@@ -319,13 +357,55 @@ pub fn rollout_trial<T: Real>(
     trial: u32,
     stored: &mut [Vector2<T>],
     yd_table: &[(Vector2<T>, Vector2<T>)],
-    mut trace: Option<TraceSink<'_, T>>,
+    trace: Option<TraceSink<'_, T>>,
 ) -> TrialOutcome {
+    let end = rollout_lanes(
+        sim,
+        arm_setup,
+        input,
+        &[arm],
+        trial,
+        stored,
+        yd_table,
+        true,
+        trace,
+    );
+    if end.alive {
+        TrialOutcome::Done(metric_finish(&end.acc, end.e_end, sim))
+    } else {
+        TrialOutcome::Diverged
+    }
+}
+
+/// How a trial ended in each lane: whether the lane stayed within the bound, its metrics and
+/// its last error `e(T)` (meaningless in a lane that diverged).
+#[derive(Clone, Copy, Debug)]
+pub struct LaneEnd<T: Real> {
+    pub alive: T::Mask,
+    pub acc: MetricAcc<T>,
+    pub e_end: Vector2<T>,
+}
+
+/// [`rollout_trial`] for `T::LANES` arms at once (`arms[i]` is lane `i`'s global index): lanes
+/// not in `alive` (diverged in an earlier trial) are stepped but not reported. A lane leaves
+/// `alive` when its state leaves the bound; it then steps on from its initial state, so that
+/// nothing in it overflows; the trial stops when no lane is left. Inlined so that the lane
+/// engine compiles it inside its AVX-512/AVX2 functions.
+#[inline(always)]
+pub fn rollout_lanes<T: Real>(
+    sim: &SimParams,
+    arm_setup: &ArmSetup<T>,
+    input: &TrialInput<T>,
+    arms: &[u32],
+    trial: u32,
+    stored: &mut [Vector2<T>],
+    yd_table: &[(Vector2<T>, Vector2<T>)],
+    mut alive: T::Mask,
+    mut trace: Option<TraceSink<'_, T>>,
+) -> LaneEnd<T> {
     let s = arm_setup;
-    let dt = T::lit(sim.dt);
-    let tol = T::lit(sim.tol);
-    let bound = T::lit(sim.bound);
-    let noisy = s.noise_q != T::zero() || s.noise_qd != T::zero();
+    let (dt, tol, bound) = (T::lit(sim.dt), T::lit(sim.tol), T::lit(sim.bound));
+    let noisy = s.noise_q.not_eq(T::zero()) | s.noise_qd.not_eq(T::zero());
     let mut x = input.x0;
     let mut acc = MetricAcc::new();
     for n in 0..sim.steps {
@@ -337,13 +417,7 @@ pub fn rollout_trial<T: Real>(
         metric_observe(&mut acc, n, e_true, sim.tail_start, tol);
         // The measurement the controller sees.
         let tr = trig(q);
-        let (qm, qdm, trm) = if noisy {
-            let g = |c: u32| gauss_from_hash::<T>(noise_hash(sim.noise_key, arm, trial, n, c));
-            let qm = q + Vector2::new(g(0), g(1)) * s.noise_q;
-            (qm, qd + Vector2::new(g(2), g(3)) * s.noise_qd, trig(qm))
-        } else {
-            (q, qd, tr)
-        };
+        let (qm, qdm, trm) = measure(sim, s, noisy, arms, trial, n, q, qd, tr);
         let e = yd - qm;
         let ed = ydd - qdm;
         let learn = s.gamma_p.component_mul(&e) + s.gamma_d.component_mul(&ed);
@@ -366,10 +440,16 @@ pub fn rollout_trial<T: Real>(
                 window: input.window,
             });
         }
-        x = integrate_step(&s.plant, &s.dist, &x, &tr, u, t, dt, sim.substeps);
-        if !state_ok(&x, bound) {
-            return TrialOutcome::Diverged;
+        let next_x = integrate_step(&s.plant, &s.dist, &x, &tr, u, t, dt, sim.substeps);
+        alive = alive & state_ok(&next_x, bound);
+        if !alive.any() {
+            return LaneEnd {
+                alive,
+                acc,
+                e_end: Vector2::zeros(),
+            };
         }
+        x = select4(alive, next_x, input.x0);
     }
     let t_end = T::lit(sim.steps as f64) * dt;
     let (yd, _) = yd_table[sim.steps as usize];
@@ -389,7 +469,35 @@ pub fn rollout_trial<T: Real>(
             window: input.window,
         });
     }
-    TrialOutcome::Done(metric_finish(&acc, e_end, sim))
+    LaneEnd { alive, acc, e_end }
+}
+
+/// The measured `q`, `q̇` and `trig(q)` the controller sees at step `n`: the true ones plus the
+/// measurement noise in the lanes of `noisy`, where `tr = trig(q)`.
+#[inline(always)]
+fn measure<T: Real>(
+    sim: &SimParams,
+    s: &ArmSetup<T>,
+    noisy: T::Mask,
+    arms: &[u32],
+    trial: u32,
+    n: u32,
+    q: Vector2<T>,
+    qd: Vector2<T>,
+    tr: Trig<T>,
+) -> (Vector2<T>, Vector2<T>, Trig<T>) {
+    if !noisy.any() {
+        return (q, qd, tr);
+    }
+    let g = |c: u32| {
+        T::from_lanes(|i| {
+            gauss_from_hash::<T::Scalar>(noise_hash(sim.noise_key, arms[i], trial, n, c))
+        })
+    };
+    let qm = q + Vector2::new(g(0), g(1)) * s.noise_q;
+    let qdm = qd + Vector2::new(g(2), g(3)) * s.noise_qd;
+    let trm = Trig::select(noisy, trig(qm), tr);
+    (select2(noisy, qm, q), select2(noisy, qdm, qd), trm)
 }
 
 /// The learning law at one control step: from the stored command `prev` (`v_{j−1}(t)`, or for

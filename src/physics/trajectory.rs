@@ -5,7 +5,7 @@
 
 use nalgebra::Vector2;
 
-use crate::physics::real::Real;
+use crate::physics::real::{Mask, Real};
 
 /// Per joint `y_d(t) = offset + amplitude · sin(omega · t + phase)`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -67,9 +67,16 @@ pub fn disturbance<T: Real>(d: &Disturbance<T>, t: T) -> Vector2<T> {
 }
 
 impl<T: Real> Disturbance<T> {
-    /// Whether the sinusoidal part is switched on (saves three `sin` per RK4 step when off).
+    /// Whether the sinusoidal part is switched on (saves three `sin` per RK4 step when off);
+    /// for lanes, in any lane.
     #[inline(always)]
     pub fn has_sine(&self) -> bool {
-        self.amplitude[0] != T::zero() || self.amplitude[1] != T::zero()
+        self.sine_mask().any()
+    }
+
+    /// The lanes whose sinusoidal part is switched on.
+    #[inline(always)]
+    pub fn sine_mask(&self) -> T::Mask {
+        self.amplitude[0].not_eq(T::zero()) | self.amplitude[1].not_eq(T::zero())
     }
 }

@@ -1,0 +1,291 @@
+//! The lane engine, `--backend cpu`: the f64 reference physics run on several arms at once
+//! in SIMD lanes ([`F64s`]), blocks of arms in parallel with rayon.
+//!
+//! Each rayon task takes a block of `N` arms, gathers their setups and inputs lane by lane and
+//! runs [`rollout_lanes`] over the block's trials. The instruction set is chosen at run time
+//! (pulp's safe target-feature dispatch, as the crate forbids `unsafe`): AVX-512 with
+//! `N = 16` (two 8-lane vectors per operation: two independent dependency chains, which hides
+//! the latency of the RK4 stages; 32 was slower, spilling registers), else AVX2 with `N = 8`
+//! (two 4-lane vectors; FMA is available there but never used for contraction, so results do
+//! not change), else baseline x86-64 with `N = 4`. A block's last lanes, when the jobs do not
+//! fill it, repeat its first arm and are dropped.
+//!
+//! Lane `i` computes bit for bit what [`CpuEngine`](super::cpu::CpuEngine) (now
+//! `--backend cpu-scalar`, the readable reference) computes for that arm: same operations in
+//! the same order (`physics/lanes.rs`); tests/lanes.rs compares the two on every metric, for
+//! several block fills.
+
+use nalgebra::{Vector2, Vector4};
+use rayon::prelude::*;
+
+use super::{ArmOutcomes, Engine};
+use crate::engine::progress::Progress;
+use crate::physics::lanes::F64s;
+use crate::physics::model::ArmParams;
+use crate::physics::real::{Mask, Real};
+use crate::physics::rollout::{
+    desired_table, metric_finish, rollout_lanes, ArmSetup, SimParams, TrialInput, TrialOutcome,
+};
+use crate::physics::trajectory::{Disturbance, Trajectory};
+use crate::setup::plan::ArmJob;
+
+/// The instruction set the lane engine runs on.
+#[derive(Clone, Copy, Debug)]
+pub enum Isa {
+    /// AVX-512 (x86-64-v4): blocks of 16 arms, 8 per vector.
+    Avx512(pulp::x86::V4),
+    /// AVX2 + FMA (x86-64-v3): blocks of 8 arms, 4 per vector.
+    Avx2(pulp::x86::V3),
+    /// Baseline x86-64 (or another architecture): blocks of 4 arms.
+    Portable,
+}
+
+impl Isa {
+    /// The best the CPU offers.
+    pub fn detect() -> Isa {
+        if let Some(s) = pulp::x86::V4::try_new() {
+            return Isa::Avx512(s);
+        }
+        if let Some(s) = pulp::x86::V3::try_new() {
+            return Isa::Avx2(s);
+        }
+        Isa::Portable
+    }
+
+    /// Arms per block.
+    pub fn lanes(self) -> usize {
+        match self {
+            Isa::Avx512(_) => 16,
+            Isa::Avx2(_) => 8,
+            Isa::Portable => 4,
+        }
+    }
+
+    /// Its name in `describe()` and in `bench`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Avx512(_) => "AVX-512",
+            Isa::Avx2(_) => "AVX2",
+            Isa::Portable => "portable",
+        }
+    }
+}
+
+/// The lane-parallel f64 CPU engine.
+#[derive(Clone, Copy, Debug)]
+pub struct LaneEngine {
+    isa: Isa,
+}
+
+impl Default for LaneEngine {
+    fn default() -> Self {
+        LaneEngine { isa: Isa::detect() }
+    }
+}
+
+impl LaneEngine {
+    /// The engine on the portable path whatever the CPU (for tests of the fallback).
+    pub fn portable() -> Self {
+        LaneEngine { isa: Isa::Portable }
+    }
+
+    /// The engine on the AVX2 path, if the CPU has it (for tests: AVX-512 is preferred).
+    pub fn avx2() -> Option<Self> {
+        pulp::x86::V3::try_new().map(|s| LaneEngine { isa: Isa::Avx2(s) })
+    }
+
+    /// The instruction set it runs on.
+    pub fn isa(&self) -> Isa {
+        self.isa
+    }
+}
+
+impl Engine for LaneEngine {
+    fn backend(&self) -> &'static str {
+        "cpu"
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "CPU lane engine (f64, {}, {} arms per block, {} threads)",
+            self.isa.name(),
+            self.isa.lanes(),
+            rayon::current_num_threads()
+        )
+    }
+
+    fn run_batch(
+        &mut self,
+        sim: &SimParams,
+        jobs: &[ArmJob],
+        progress: &Progress,
+    ) -> anyhow::Result<Vec<ArmOutcomes>> {
+        let blocks: Vec<Vec<ArmOutcomes>> = match self.isa {
+            Isa::Avx512(simd) => jobs
+                .par_chunks(16)
+                .map_init(Vec::new, |st, b| {
+                    pulp::Simd::vectorize(simd, Block::<16>(sim, b, st, progress))
+                })
+                .collect(),
+            Isa::Avx2(simd) => jobs
+                .par_chunks(8)
+                .map_init(Vec::new, |st, b| {
+                    pulp::Simd::vectorize(simd, Block::<8>(sim, b, st, progress))
+                })
+                .collect(),
+            Isa::Portable => jobs
+                .par_chunks(4)
+                .map_init(Vec::new, |st, b| run_block::<4>(sim, b, st, progress))
+                .collect(),
+        };
+        Ok(blocks.into_iter().flatten().collect())
+    }
+}
+
+/// One block's work, for pulp to run inside a function compiled for its instruction set: all
+/// of it is inlined there (`#[inline(always)]` down to the physics' leaves), so that the
+/// compiler vectorises the lane loops with those instructions.
+struct Block<'a, const N: usize>(
+    &'a SimParams,
+    &'a [ArmJob],
+    &'a mut Vec<Vector2<F64s<N>>>,
+    &'a Progress,
+);
+
+impl<const N: usize> pulp::WithSimd for Block<'_, N> {
+    type Output = Vec<ArmOutcomes>;
+
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _: S) -> Self::Output {
+        run_block::<N>(self.0, self.1, self.2, self.3)
+    }
+}
+
+/// Runs every trial of up to `N` arms in lanes; one outcome list per job of `block`.
+#[inline(always)]
+fn run_block<const N: usize>(
+    sim: &SimParams,
+    block: &[ArmJob],
+    stored: &mut Vec<Vector2<F64s<N>>>,
+    progress: &Progress,
+) -> Vec<ArmOutcomes> {
+    let job = |i: usize| &block[if i < block.len() { i } else { 0 }];
+    let setup: ArmSetup<F64s<N>> = gather_setup(|i| &job(i).setup);
+    let table = gather_table::<N>(sim, block);
+    let arms: [u32; N] = std::array::from_fn(|i| job(i).sample as u32);
+    stored.clear();
+    stored.resize(sim.steps as usize, Vector2::zeros());
+    let trials = block[0].inputs.len();
+    let mut out: Vec<ArmOutcomes> = block.iter().map(|_| Vec::with_capacity(trials)).collect();
+    let mut alive = <F64s<N> as Real>::Mask::splat(true);
+    for j in 0..trials {
+        if !alive.any() {
+            out.iter_mut().for_each(|o| o.push(TrialOutcome::Diverged));
+            continue;
+        }
+        let input = gather_input(|i| &job(i).inputs[j]);
+        let end = rollout_lanes(
+            sim, &setup, &input, &arms, j as u32, stored, &table, alive, None,
+        );
+        let live = (0..block.len()).filter(|&i| alive.lane(i)).count() as u64;
+        progress.add(live * sim.steps as u64);
+        for (i, o) in out.iter_mut().enumerate() {
+            o.push(if end.alive.lane(i) {
+                let e = Vector2::new(end.e_end[0].lane(i), end.e_end[1].lane(i));
+                TrialOutcome::Done(metric_finish(&end.acc.lane(i), e, sim))
+            } else {
+                TrialOutcome::Diverged
+            });
+        }
+        alive = end.alive;
+    }
+    out
+}
+
+/// The desired trajectory table of each arm (as the scalar engine computes it), lane by lane.
+fn gather_table<const N: usize>(
+    sim: &SimParams,
+    block: &[ArmJob],
+) -> Vec<(Vector2<F64s<N>>, Vector2<F64s<N>>)> {
+    let tables: Vec<_> = block
+        .iter()
+        .map(|j| desired_table(&j.setup.traj, sim.dt, sim.steps))
+        .collect();
+    let lane = |i: usize| &tables[if i < tables.len() { i } else { 0 }];
+    (0..=sim.steps as usize)
+        .map(|n| {
+            let (mut y0, mut y1, mut v0, mut v1) = ([0.0; N], [0.0; N], [0.0; N], [0.0; N]);
+            for i in 0..N {
+                let (y, v) = lane(i)[n];
+                (y0[i], y1[i], v0[i], v1[i]) = (y[0], y[1], v[0], v[1]);
+            }
+            (
+                Vector2::new(F64s(y0), F64s(y1)),
+                Vector2::new(F64s(v0), F64s(v1)),
+            )
+        })
+        .collect()
+}
+
+/// `Vector2` whose lane `i` is `f(i)`.
+fn v2<T: Real>(f: impl Fn(usize) -> Vector2<T::Scalar>) -> Vector2<T> {
+    Vector2::new(T::from_lanes(|i| f(i)[0]), T::from_lanes(|i| f(i)[1]))
+}
+
+/// The trial input whose lane `i` is `f(i)`.
+fn gather_input<'a, T: Real<Scalar = f64>>(
+    f: impl Fn(usize) -> &'a TrialInput<f64>,
+) -> TrialInput<T> {
+    let x0 = |c: usize| T::from_lanes(|i| f(i).x0[c]);
+    TrialInput {
+        x0: Vector4::new(x0(0), x0(1), x0(2), x0(3)),
+        rect: v2(|i| f(i).rect),
+        window: T::from_lanes(|i| f(i).window),
+    }
+}
+
+/// The arm parameters whose lane `i` are `f(i)`'s.
+fn gather_params<'a, T: Real<Scalar = f64>>(
+    f: impl Fn(usize) -> &'a ArmParams<f64>,
+) -> ArmParams<T> {
+    let g = |k: fn(&ArmParams<f64>) -> f64| T::from_lanes(|i| k(f(i)));
+    ArmParams {
+        m1: g(|p| p.m1),
+        m2: g(|p| p.m2),
+        l1: g(|p| p.l1),
+        l2: g(|p| p.l2),
+        lc1: g(|p| p.lc1),
+        lc2: g(|p| p.lc2),
+        i1: g(|p| p.i1),
+        i2: g(|p| p.i2),
+        g: g(|p| p.g),
+    }
+}
+
+/// The arm setup whose lane `i` is `f(i)`.
+fn gather_setup<'a, T: Real<Scalar = f64>>(
+    f: impl Fn(usize) -> &'a ArmSetup<f64> + Copy,
+) -> ArmSetup<T> {
+    let s = |k: fn(&ArmSetup<f64>) -> f64| T::from_lanes(|i| k(f(i)));
+    ArmSetup {
+        plant: gather_params(|i| &f(i).plant),
+        nominal: gather_params(|i| &f(i).nominal),
+        traj: Trajectory {
+            amplitude: v2(|i| f(i).traj.amplitude),
+            omega: v2(|i| f(i).traj.omega),
+            phase: v2(|i| f(i).traj.phase),
+            offset: v2(|i| f(i).traj.offset),
+        },
+        dist: Disturbance {
+            constant: v2(|i| f(i).dist.constant),
+            amplitude: v2(|i| f(i).dist.amplitude),
+            omega: s(|a| a.dist.omega),
+            phase: s(|a| a.dist.phase),
+        },
+        ua_hat: v2(|i| f(i).ua_hat),
+        gamma_p: v2(|i| f(i).gamma_p),
+        gamma_d: v2(|i| f(i).gamma_d),
+        noise_q: s(|a| a.noise_q),
+        noise_qd: s(|a| a.noise_qd),
+    }
+}
