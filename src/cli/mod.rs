@@ -5,6 +5,7 @@
 //! orchestration in a file of its own (arguments → plan → study → statistics → outputs).
 
 mod args;
+mod bench;
 mod devices;
 mod plot;
 mod reproduce;
@@ -85,6 +86,9 @@ pub enum Command {
     /// Redraws and overlays finished runs and sweeps from their files (no rerun): bands over
     /// trials, a sweep's heatmap and profiles, any metric, slices (--at h=0.05), log axes.
     Plot(crate::cli::plot::PlotArgs),
+    /// Times the standard workload (paper preset, 16,384 arms, T = 10 s, 3 trials) on every
+    /// engine side by side: arm-steps/s, s per trial, peak host memory, GPU buffer bytes.
+    Bench(crate::cli::bench::BenchArgs),
     /// Lists the GPU adapters wgpu sees (choose one with WGPU_ADAPTER_NAME=substring).
     Devices,
     /// Runs arms on the GPU and on the f64 CPU reference and prints the largest deviations;
@@ -143,6 +147,7 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
         } => crate::cli::reproduce::cmd_reproduce(&out, arms, seed, literal_only, &engine),
         Command::Sweep(args) => cmd_sweep(&args),
         Command::Plot(args) => crate::cli::plot::cmd_plot(&args),
+        Command::Bench(args) => crate::cli::bench::cmd_bench(&args),
         Command::Devices => cmd_devices(),
         Command::Check {
             cfg,

@@ -1,6 +1,6 @@
 //! Engines: what runs a batch of arm jobs and returns every trial's outcome. The [`Engine`]
 //! trait, the [`Backend`](backend::Backend) a user chooses and its selection ([`backend`]); the f64 CPU reference
-//! ([`cpu::CpuEngine`]), the GPU engine that mirrors it in WGSL ([`gpu::GpuEngine`]), the
+//! ([`cpu::CpuEngine`], scalar) and its lane-parallel twin ([`lanes::LaneEngine`]), the GPU engine that mirrors it in WGSL ([`gpu::GpuEngine`]), the
 //! tolerances between the two ([`compare`]) and the progress bar engines advance ([`progress`]).
 //!
 //! May use: `physics`, `setup`. Knows nothing of studies, statistics, files or the command line.
@@ -39,6 +39,11 @@ pub trait Engine {
     }
     /// A note on how the run went that the manifest should record (e.g. a fallback to the CPU).
     fn note(&self) -> Option<String> {
+        None
+    }
+    /// The bytes of GPU buffers a batch of `arms` arms with these parameters holds at once
+    /// (`ilcsweep bench`); `None` for an engine that holds none.
+    fn gpu_buffer_bytes(&self, _sim: &SimParams, _arms: u64) -> Option<u64> {
         None
     }
 }

@@ -226,4 +226,14 @@ impl Engine for GpuEngine {
     fn note(&self) -> Option<String> {
         self.fell_back.clone()
     }
+
+    fn gpu_buffer_bytes(&self, sim: &SimParams, arms: u64) -> Option<u64> {
+        // One chunk's buffers (run.rs): stored command, setups, trial inputs, state, readback.
+        let n = self.chunk_size(sim.steps).ok()?.min(arms);
+        let per_arm = command_bytes_per_arm(sim.steps)
+            + (std::mem::size_of::<GpuArmSetup>()
+                + std::mem::size_of::<GpuTrialInput>()
+                + 2 * std::mem::size_of::<GpuArmState>()) as u64;
+        Some(n * per_arm)
+    }
 }
