@@ -80,7 +80,7 @@ pub fn cmd_reproduce(
     Ok(())
 }
 
-/// The cases whose GPU verify sample is beyond tolerance, with one warning line naming them.
+/// The cases where the GPU disagrees with f64 (verify's comparison), with one warning line naming them.
 fn warn_beyond_tolerance(results: &[CaseResult]) -> Vec<String> {
     let beyond: Vec<String> = results
         .iter()
@@ -89,8 +89,8 @@ fn warn_beyond_tolerance(results: &[CaseResult]) -> Vec<String> {
         .collect();
     if !beyond.is_empty() {
         eprintln!(
-            "warning: in {} of {} cases the GPU's verify sample differs from the f64 CPU reference beyond tolerance \
-             (f32 rounding amplified in ill-conditioned cases; manifest.json has the deviations): {}",
+            "warning: in {} of {} cases the GPU disagrees with the f64 CPU reference (arm by arm in a well-conditioned \
+             case, by distribution in a chaotic one; manifest.json verify has the comparison): {}",
             beyond.len(),
             results.len(),
             beyond.join(", ")

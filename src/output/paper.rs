@@ -280,19 +280,27 @@ fn verify_note(results: &[CaseResult], meta: &serde_json::Value) -> String {
         .first()
         .and_then(|r| r.verify.0["arms"].as_u64())
         .unwrap_or(0);
+    let by_dist = results
+        .iter()
+        .filter(|r| r.verify.0["comparison"] == "distribution")
+        .count();
+    let dist_arms = results
+        .iter()
+        .find_map(|r| r.verify.0["distribution"]["arms"].as_u64())
+        .unwrap_or(0);
     let mut s = format!(
-        "The runs are on the GPU engine (f32). In every case {n} sampled arms were re-run on the f64 CPU reference \
-         (`manifest.json`, `verify`): within the tolerances of `docs/gpu.md` in {} of {} cases.",
+        "The runs are on the GPU engine (f32). In every case {n} sampled arms were re-run on the f64 CPU reference, \
+         and again with every x(0) moved by 1e-9 (`manifest.json`, `verify`): in {} cases f64 stays within the \
+         tolerances of `docs/gpu.md` of itself, and the GPU was compared arm by arm; in {by_dist} cases (chaotic: f64 \
+         departs from itself beyond them) it was compared by distribution over {dist_arms} arms, per trial (t* by a \
+         two-sample Kolmogorov–Smirnov test, the diverged share by Newcombe's interval, 1% family-wise). GPU and f64 \
+         agree in {} of {} cases.",
+        results.len() - by_dist,
         results.len() - beyond.len(),
         results.len()
     );
     if !beyond.is_empty() {
-        s.push_str(&format!(
-            " Beyond them in {}: cases whose error grows from trial to trial toward divergence, where f32 rounding is \
-             amplified: `ilcsweep check` on such a configuration shows the f32 CPU engine departing from f64 as far as the \
-             GPU does, so this is rounding, not a bug.",
-            beyond.join(", ")
-        ));
+        s.push_str(&format!(" They disagree in {}.", beyond.join(", ")));
     }
     s
 }

@@ -1,7 +1,8 @@
 //! Verification of GPU results against the f64 CPU reference: a sample of a run's or a sweep's
 //! arms re-run on the CPU engine, with the deviations and a verdict for manifest.json.
 
-use crate::engine::{compare, cpu};
+use crate::engine::compare;
+use crate::study::chaos;
 
 use crate::engine::progress::Progress;
 use crate::engine::Engine;
@@ -88,10 +89,11 @@ pub fn sweep_sample(points: usize, arms: u64, n: u64) -> Vec<(usize, u64)> {
         .collect()
 }
 
-/// Re-runs up to `n` arms of a GPU run on the f64 CPU engine and reports the largest deviation
-/// (JSON for manifest.json), warning on stderr beyond tolerance. Nothing to do for a CPU run.
-/// `records` holds at least the arms of [`sample_arms`]`(plan.arms, n)` (a streamed run keeps
-/// only those).
+/// Re-runs up to `n` arms of a GPU run on the f64 CPU engine and compares them with the GPU's,
+/// arm by arm in a well-conditioned case and by distribution in a chaotic one ([`chaos`]):
+/// JSON for manifest.json, and a warning on stderr where they disagree. Nothing to do for a CPU
+/// run. `records` holds at least the arms of [`sample_arms`]`(plan.arms, n)` (a streamed run
+/// keeps only those; see [`arms_to_keep`] for a chaotic case's distribution).
 pub fn verify_sample(
     engine: &dyn Engine,
     plan: &Plan,
@@ -99,9 +101,14 @@ pub fn verify_sample(
     n: u64,
 ) -> anyhow::Result<serde_json::Value> {
     let (v, ok, arms) = verify_quiet(engine, plan, records, n)?;
-    if !ok {
+    if !ok && v["comparison"] == "distribution" {
         eprintln!(
-            "warning: on {arms} sampled arms the GPU run differs from the f64 CPU reference beyond tolerance in {} of {} metric values and {} divergence flags; see manifest.json verify (an ill-conditioned configuration amplifies f32 rounding: `ilcsweep check` tells the two apart, docs/gpu.md)",
+            "warning: the GPU run's t* or diverged share differ in distribution from the f64 CPU reference over {} arms (a chaotic case, compared by distribution); see manifest.json verify",
+            v["distribution"]["arms"]
+        );
+    } else if !ok {
+        eprintln!(
+            "warning: on {arms} sampled arms the GPU run differs from the f64 CPU reference beyond tolerance in {} of {} metric values and {} divergence flags, in a well-conditioned case (f64 with x(0) moved by 1e-9 stays within tolerance); see manifest.json verify (docs/gpu.md)",
             v["values_beyond_tolerance"],
             v["trials_compared"].as_u64().unwrap_or(0) * 9,
             v["divergence_flags_disagree"]
@@ -110,26 +117,37 @@ pub fn verify_sample(
     Ok(v)
 }
 
-/// [`verify_sample`] without the warning: the JSON report, whether it is within tolerance, and
-/// how many arms were compared.
+/// The arms whose records verify may read: the sample of `n`, and the arms of a comparison by
+/// distribution.
+pub fn arms_to_keep(arms: u64, n: u64) -> Vec<u64> {
+    let mut v = sample_arms(arms, n);
+    if n > 0 {
+        v.extend(sample_arms(arms, chaos::DIST_ARMS));
+        v.sort_unstable();
+        v.dedup();
+    }
+    v
+}
+
+/// [`verify_sample`] without the warning: the JSON report, whether GPU and f64 agree (arm by
+/// arm, or by distribution in a chaotic case), and how many arms were compared arm by arm.
 pub fn verify_quiet(
     engine: &dyn Engine,
     plan: &Plan,
     records: &[ArmRecord],
     n: u64,
 ) -> anyhow::Result<(serde_json::Value, bool, usize)> {
+    use serde_json::json;
     if engine.backend() == "cpu" || n == 0 {
         let note = if n == 0 {
             "skipped (--verify 0)"
         } else {
             "not needed: the run is on the CPU reference"
         };
-        return Ok((serde_json::json!({"arms": 0, "note": note}), true, 0));
+        return Ok((json!({"arms": 0, "note": note}), true, 0));
     }
     let arms = sample_arms(plan.arms, n);
-    let jobs: Vec<_> = arms.iter().map(|&a| plan.job(a)).collect();
-    let mut cpu = cpu::CpuEngine::default();
-    let outs = cpu.run_batch(&plan.sim, &jobs, &Progress::hidden())?;
+    let outs = chaos::run_f64(plan, &arms, 0.0)?;
     let mut dev = compare::Deviation::new(plan.sim.dt);
     for (&a, c) in arms.iter().zip(&outs) {
         let rec = records
@@ -138,7 +156,28 @@ pub fn verify_quiet(
             .ok_or_else(|| anyhow::anyhow!("verify: arm {a} missing from the run's records"))?;
         dev.add(a, &rec.outcomes, c);
     }
+    let (chaotic, moved) = chaos::sensitivity(plan, &arms, &outs)?;
     let mut v = dev.to_json();
-    v["sampled_arms"] = serde_json::json!(arms);
-    Ok((v, dev.ok(), arms.len()))
+    v["sampled_arms"] = json!(arms);
+    v["sensitivity"] = json!({
+        "perturbation": chaos::PERTURBATION,
+        "chaotic": chaotic,
+        "f64_vs_moved_f64": {
+            "values_beyond_tolerance": moved.beyond,
+            "divergence_flags_disagree": moved.flag_mismatch.len(),
+            "max_abs": moved.to_json()["max_abs"],
+        },
+        "rule": "chaotic when f64 with every x_j(0) moved by the perturbation departs from f64 beyond the tolerance",
+    });
+    let ok = if chaotic {
+        let (d, agree) = chaos::by_distribution(plan, records)?;
+        v["comparison"] = json!("distribution");
+        v["distribution"] = d;
+        agree
+    } else {
+        v["comparison"] = json!("arm-by-arm");
+        dev.ok()
+    };
+    v["agrees"] = json!(ok);
+    Ok((v, ok, arms.len()))
 }

@@ -1,0 +1,93 @@
+//! Verify that tells chaos from error (study::chaos): the sensitivity run classifies cases,
+//! the comparison by distribution agrees with itself and catches a different law, and a GPU
+//! run is compared the way its case calls for.
+
+use ilcsweep::engine::gpu::GpuEngine;
+use ilcsweep::engine::lanes::LaneEngine;
+use ilcsweep::engine::progress::Progress;
+use ilcsweep::setup::plan::Plan;
+use ilcsweep::setup::table;
+use ilcsweep::study::chaos;
+use ilcsweep::study::runner::{self, RunResult};
+use ilcsweep::study::verify;
+
+fn plan(sets: &[&str]) -> Plan {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let (cfg, _) = table::load(None, "paper", &sets).unwrap();
+    Plan::new(cfg).unwrap()
+}
+
+fn run_cpu(p: &Plan) -> RunResult {
+    let mut e = LaneEngine::default();
+    runner::run_plan(&mut e, p, runner::DEFAULT_CHUNK, &Progress::hidden()).unwrap()
+}
+
+/// Unstable direct torque (Γ = 200, sampled feedback gain 3.6): rounding grows without bound.
+const CHAOTIC: [&str; 5] = [
+    "sim.t_end=1",
+    "sim.trials=3",
+    "controller.kind=direct",
+    "sim.substeps=4",
+    "law.rectify=none",
+];
+
+#[test]
+fn sensitivity_tells_a_stable_case_from_an_amplifying_one() {
+    let stable = plan(&["sim.arms=8", "sim.t_end=1", "sim.trials=3"]);
+    let arms = verify::sample_arms(8, 8);
+    let out = chaos::run_f64(&stable, &arms, 0.0).unwrap();
+    let (chaotic, dev) = chaos::sensitivity(&stable, &arms, &out).unwrap();
+    assert!(!chaotic, "{}", dev.table());
+    let mut sets = vec!["sim.arms=8"];
+    sets.extend(CHAOTIC);
+    let wild = plan(&sets);
+    let out = chaos::run_f64(&wild, &arms, 0.0).unwrap();
+    let (chaotic, dev) = chaos::sensitivity(&wild, &arms, &out).unwrap();
+    assert!(chaotic, "{}", dev.table());
+}
+
+#[test]
+fn distribution_comparison_agrees_with_itself_and_catches_another_law() {
+    let sets = [
+        "sim.arms=300",
+        "sim.t_end=2",
+        "sim.trials=3",
+        "plant.mismatch=0.2",
+    ];
+    let p = plan(&sets);
+    let same = run_cpu(&p);
+    let (v, agree) = chaos::by_distribution(&p, &same.records).unwrap();
+    assert!(agree, "{v}");
+    assert_eq!(v["arms"], 256, "{v}");
+    // The same arms under the comparison law (no rectifying term): t* is seconds later.
+    let other: Vec<&str> = sets.iter().copied().chain(["law.rectify=none"]).collect();
+    let r = run_cpu(&plan(&other));
+    let (v, agree) = chaos::by_distribution(&p, &r.records).unwrap();
+    assert!(!agree, "{v}");
+    assert_eq!(v["per_trial"][1]["agree"], false, "{v}");
+}
+
+#[test]
+fn gpu_verify_says_which_comparison_it_made() {
+    let g = match GpuEngine::new(None, false) {
+        Ok(g) => g,
+        Err(e) if std::env::var("ILCSWEEP_REQUIRE_GPU").as_deref() == Ok("1") => {
+            panic!("ILCSWEEP_REQUIRE_GPU=1 but the GPU engine cannot start: {e}")
+        }
+        Err(_) => return,
+    };
+    let mut g = g;
+    let stable = plan(&["sim.arms=16", "sim.t_end=1", "sim.trials=3"]);
+    let r = runner::run_plan(&mut g, &stable, runner::DEFAULT_CHUNK, &Progress::hidden()).unwrap();
+    let (v, ok, _) = verify::verify_quiet(&g, &stable, &r.records, 4).unwrap();
+    assert_eq!(v["comparison"], "arm-by-arm", "{v}");
+    assert!(ok, "{v}");
+    let mut sets = vec!["sim.arms=256"];
+    sets.extend(CHAOTIC);
+    let wild = plan(&sets);
+    let r = runner::run_plan(&mut g, &wild, runner::DEFAULT_CHUNK, &Progress::hidden()).unwrap();
+    let (v, ok, _) = verify::verify_quiet(&g, &wild, &r.records, 8).unwrap();
+    assert_eq!(v["comparison"], "distribution", "{v}");
+    assert_eq!(v["distribution"]["arms"], 256, "{v}");
+    assert!(ok, "{v}");
+}
