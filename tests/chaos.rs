@@ -36,13 +36,13 @@ fn sensitivity_tells_a_stable_case_from_an_amplifying_one() {
     let stable = plan(&["sim.arms=8", "sim.t_end=1", "sim.trials=3"]);
     let arms = verify::sample_arms(8, 8);
     let out = chaos::run_f64(&stable, &arms, 0.0).unwrap();
-    let (chaotic, dev) = chaos::sensitivity(&stable, &arms, &out).unwrap();
+    let (chaotic, dev, _) = chaos::sensitivity(&stable, &arms, &out).unwrap();
     assert!(!chaotic, "{}", dev.table());
     let mut sets = vec!["sim.arms=8"];
     sets.extend(CHAOTIC);
     let wild = plan(&sets);
     let out = chaos::run_f64(&wild, &arms, 0.0).unwrap();
-    let (chaotic, dev) = chaos::sensitivity(&wild, &arms, &out).unwrap();
+    let (chaotic, dev, _) = chaos::sensitivity(&wild, &arms, &out).unwrap();
     assert!(chaotic, "{}", dev.table());
 }
 

@@ -290,9 +290,9 @@ fn verify_note(results: &[CaseResult], meta: &serde_json::Value) -> String {
         .unwrap_or(0);
     let mut s = format!(
         "The runs are on the GPU engine (f32). In every case {n} sampled arms were re-run on the f64 CPU reference, \
-         and again with every x(0) moved by 1e-9 (`manifest.json`, `verify`): in {} cases f64 stays within the \
-         tolerances of `docs/gpu.md` of itself, and the GPU was compared arm by arm; in {by_dist} cases (chaotic: f64 \
-         departs from itself beyond them) it was compared by distribution over {dist_arms} arms, per trial (t* by a \
+         again with every x(0) moved by 1e-9, and on the f32 CPU engine (`manifest.json`, `verify`): in {} cases f64 \
+         stays within the tolerances of `docs/gpu.md` of itself (its departure scaled to f32 rounding) and so does f32, \
+         and the GPU was compared arm by arm; in {by_dist} cases (chaotic: they depart beyond them) it was compared by distribution over {dist_arms} arms, per trial (t* by a \
          two-sample Kolmogorov–Smirnov test, the diverged share by Newcombe's interval, 1% family-wise). GPU and f64 \
          agree in {} of {} cases.",
         results.len() - by_dist,

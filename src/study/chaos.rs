@@ -2,7 +2,10 @@
 //! arm only where the dynamics do not amplify rounding. So before comparing arm by arm, verify
 //! measures the case's sensitivity: it re-runs the sampled arms on the f64 engine with every
 //! initial state x_j(0) moved by [`PERTURBATION`] and compares f64 with itself under the same
-//! tolerances (`engine::compare`).
+//! tolerances (`engine::compare`), the departure scaled up to the size of f32's rounding
+//! ([`F32_SCALE`]: a 1e-9 shift is 60 times smaller than what the GPU's rounding does).
+//! It also runs the same arms on the f32 CPU engine (the same code in f32): a case where f32
+//! departs from f64 beyond tolerance amplifies f32 rounding, whatever the GPU does.
 //! - Within tolerance: the case is well-conditioned, and the GPU is compared arm by arm.
 //! - Beyond: the case is chaotic (f64 departs from itself as far as the tolerance allows the
 //!   GPU to depart), and the GPU is compared by distribution over at least [`DIST_ARMS`] arms,
@@ -14,14 +17,14 @@
 
 use serde_json::json;
 
-use crate::engine::compare::Deviation;
+use crate::engine::compare::{self, Deviation};
+use crate::engine::cpu::{CpuEngine, Precision};
 use crate::engine::lanes::LaneEngine;
 use crate::engine::progress::Progress;
 use crate::engine::{ArmOutcomes, Engine};
-use crate::physics::rollout::TrialOutcome;
+use crate::physics::rollout::{metric_values, TrialOutcome};
 use crate::setup::plan::Plan;
 use crate::study::runner::ArmRecord;
-use crate::study::verify::sample_arms;
 
 /// The shift of every component of every x_j(0) for the sensitivity run (rad, rad/s).
 pub const PERTURBATION: f64 = 1e-9;
@@ -47,19 +50,62 @@ pub fn run_f64(plan: &Plan, arms: &[u64], shift: f64) -> anyhow::Result<Vec<ArmO
     LaneEngine::default().run_batch(&plan.sim, &jobs, &Progress::hidden())
 }
 
-/// Whether a 1e-9 shift of x(0) moves f64 beyond tolerance on `arms`, whose unshifted f64
-/// outcomes are `f64_out`; with the deviation report.
+/// The factor from [`PERTURBATION`] to the size of f32's rounding (2⁻²⁴, the GPU's unit
+/// roundoff): how far f64 departs from itself is scaled by it before it is held against the
+/// tolerance, so that "chaotic" means "a perturbation the size of the GPU's rounding would move
+/// f64 beyond tolerance" (linear amplification; t* is compared unscaled, in whole steps).
+pub const F32_SCALE: f64 = 5.960_464_477_539_063e-8 / PERTURBATION;
+
+/// Whether the case amplifies rounding beyond tolerance on `arms` (whose unshifted f64
+/// outcomes are `f64_out`): f64 with x(0) moved by [`PERTURBATION`], its departure scaled by
+/// [`F32_SCALE`], beyond the tolerance of `engine::compare` in some value, or a divergence flag
+/// changed; or the f32 CPU engine (the same code in f32) beyond tolerance of f64. With the
+/// (unscaled) deviation reports of moved f64 and of f32, against f64.
 pub fn sensitivity(
     plan: &Plan,
     arms: &[u64],
     f64_out: &[ArmOutcomes],
-) -> anyhow::Result<(bool, Deviation)> {
+) -> anyhow::Result<(bool, Deviation, Deviation)> {
     let moved = run_f64(plan, arms, PERTURBATION)?;
     let mut dev = Deviation::new(plan.sim.dt);
+    let mut amplified = false;
     for ((&a, m), c) in arms.iter().zip(&moved).zip(f64_out) {
         dev.add(a, m, c);
+        for (mo, co) in m.iter().zip(c) {
+            let (Some(mo), Some(co)) = (mo.metrics(), co.metrics()) else {
+                continue;
+            };
+            let (mv, cv) = (metric_values(mo), metric_values(co));
+            for k in 0..9 {
+                let scale = if k == 8 { 1.0 } else { F32_SCALE };
+                let d = (mv[k] - cv[k]).abs() * scale;
+                amplified |= !compare::within(k, cv[k] + d, cv[k], plan.sim.dt);
+            }
+        }
     }
-    Ok((!dev.ok(), dev))
+    // The same code in f32 on the CPU: if it departs from f64 beyond tolerance, the case
+    // amplifies f32 rounding whatever the GPU does.
+    let mut f32_engine = CpuEngine {
+        precision: Precision::F32,
+    };
+    let jobs: Vec<_> = arms.iter().map(|&a| plan.job(a)).collect();
+    let f32_out = f32_engine.run_batch(&plan.sim, &jobs, &Progress::hidden())?;
+    let mut f32_dev = Deviation::new(plan.sim.dt);
+    for ((&a, f), c) in arms.iter().zip(&f32_out).zip(f64_out) {
+        f32_dev.add(a, f, c);
+    }
+    let chaotic = amplified || !dev.flag_mismatch.is_empty() || !f32_dev.ok();
+    Ok((chaotic, dev, f32_dev))
+}
+
+/// The arms a verify sample of `n` re-runs: `n` (at most all) evenly spaced over `0..arms`.
+pub fn sample_arms(arms: u64, n: u64) -> Vec<u64> {
+    let m = n.min(arms);
+    match m {
+        0 => Vec::new(),
+        1 => vec![0],
+        _ => (0..m).map(|k| k * (arms - 1) / (m - 1)).collect(),
+    }
 }
 
 /// Compares the GPU's records with f64 by distribution (see the module doc): the JSON report

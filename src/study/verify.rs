@@ -68,15 +68,7 @@ pub fn verify_on_cpu(
     Ok(v)
 }
 
-/// The arms a verify sample of `n` re-runs: `n` (at most all) evenly spaced over `0..arms`.
-pub fn sample_arms(arms: u64, n: u64) -> Vec<u64> {
-    let m = n.min(arms);
-    match m {
-        0 => Vec::new(),
-        1 => vec![0],
-        _ => (0..m).map(|k| k * (arms - 1) / (m - 1)).collect(),
-    }
-}
+pub use crate::study::chaos::sample_arms;
 
 /// The (point, arm) pairs [`verify_on_cpu`] re-runs for a sweep of `points` points of `arms`
 /// arms: sample `k` of `n` is at point `k·points/n`, arm `k mod arms`.
@@ -156,7 +148,7 @@ pub fn verify_quiet(
             .ok_or_else(|| anyhow::anyhow!("verify: arm {a} missing from the run's records"))?;
         dev.add(a, &rec.outcomes, c);
     }
-    let (chaotic, moved) = chaos::sensitivity(plan, &arms, &outs)?;
+    let (chaotic, moved, f32_dev) = chaos::sensitivity(plan, &arms, &outs)?;
     let mut v = dev.to_json();
     v["sampled_arms"] = json!(arms);
     v["sensitivity"] = json!({
@@ -167,7 +159,13 @@ pub fn verify_quiet(
             "divergence_flags_disagree": moved.flag_mismatch.len(),
             "max_abs": moved.to_json()["max_abs"],
         },
-        "rule": "chaotic when f64 with every x_j(0) moved by the perturbation departs from f64 beyond the tolerance",
+        "f32_scale": chaos::F32_SCALE,
+        "f32_cpu_vs_f64": {
+            "values_beyond_tolerance": f32_dev.beyond,
+            "divergence_flags_disagree": f32_dev.flag_mismatch.len(),
+            "max_abs": f32_dev.to_json()["max_abs"],
+        },
+        "rule": "chaotic when f64 with every x_j(0) moved by the perturbation departs from f64, times f32_scale (to the size of f32 rounding; t* unscaled), beyond the tolerance, or a divergence flag changes; or the f32 CPU engine beyond the tolerance of f64",
     });
     let ok = if chaotic {
         let (d, agree) = chaos::by_distribution(plan, records)?;
