@@ -23,7 +23,7 @@ fn paper_plan(arms: u64, extra: &[&str]) -> Plan {
     Plan::new(cfg).expect("valid plan")
 }
 
-fn engines() -> [(&'static str, fn() -> Box<dyn Engine>); 2] {
+fn engines() -> [(&'static str, fn() -> Box<dyn Engine + Send>); 2] {
     [
         ("cpu-scalar", || Box::new(CpuEngine::default())),
         ("cpu", || Box::new(LaneEngine::default())),
