@@ -23,7 +23,10 @@ fn paper_plan(arms: u64, extra: &[&str]) -> Plan {
     Plan::new(cfg).expect("valid plan")
 }
 
-fn engines() -> [(&'static str, fn() -> Box<dyn Engine + Send>); 2] {
+/// A CPU engine by its `--backend` name.
+type MakeEngine = fn() -> Box<dyn Engine + Send>;
+
+fn engines() -> [(&'static str, MakeEngine); 2] {
     [
         ("cpu-scalar", || Box::new(CpuEngine::default())),
         ("cpu", || Box::new(LaneEngine::default())),
