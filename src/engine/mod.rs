@@ -1,6 +1,6 @@
 //! Engines: what runs a batch of arm jobs and returns every trial's outcome. The [`Engine`]
 //! trait, the [`Backend`](backend::Backend) a user chooses and its selection ([`backend`]); the f64 CPU reference
-//! ([`cpu::CpuEngine`]), the GPU engine that mirrors it in WGSL ([`gpu::GpuEngine`]), the
+//! ([`cpu::CpuEngine`], scalar) and its lane-parallel twin ([`lanes::LaneEngine`]), the GPU engine that mirrors it in WGSL ([`gpu::GpuEngine`]), the
 //! tolerances between the two ([`compare`]) and the progress bar engines advance ([`progress`]).
 //!
 //! May use: `physics`, `setup`. Knows nothing of studies, statistics, files or the command line.
@@ -9,6 +9,7 @@ pub mod backend;
 pub mod compare;
 pub mod cpu;
 pub mod gpu;
+pub mod lanes;
 pub mod progress;
 
 use crate::engine::progress::Progress;
@@ -54,5 +55,10 @@ pub trait Engine {
     /// engine is a GPU one: after a GPU failure under `--backend auto`. Empty otherwise.
     fn arms_on_cpu(&self) -> Vec<(u64, u64)> {
         Vec::new()
+    }
+    /// The bytes of GPU buffers a batch of `arms` arms with these parameters holds at once
+    /// (`ilcsweep bench`); `None` for an engine that holds none.
+    fn gpu_buffer_bytes(&self, _sim: &SimParams, _arms: u64) -> Option<u64> {
+        None
     }
 }
