@@ -33,8 +33,10 @@ use crate::setup::plan::ArmJob;
 #[derive(Clone, Copy, Debug)]
 pub enum Isa {
     /// AVX-512 (x86-64-v4): blocks of 16 arms, 8 per vector.
+    #[cfg(target_arch = "x86_64")]
     Avx512(pulp::x86::V4),
     /// AVX2 + FMA (x86-64-v3): blocks of 8 arms, 4 per vector.
+    #[cfg(target_arch = "x86_64")]
     Avx2(pulp::x86::V3),
     /// Baseline x86-64 (or another architecture): blocks of 4 arms.
     Portable,
@@ -43,11 +45,14 @@ pub enum Isa {
 impl Isa {
     /// The best the CPU offers.
     pub fn detect() -> Isa {
-        if let Some(s) = pulp::x86::V4::try_new() {
-            return Isa::Avx512(s);
-        }
-        if let Some(s) = pulp::x86::V3::try_new() {
-            return Isa::Avx2(s);
+        #[cfg(target_arch = "x86_64")]
+        {
+            if let Some(s) = pulp::x86::V4::try_new() {
+                return Isa::Avx512(s);
+            }
+            if let Some(s) = pulp::x86::V3::try_new() {
+                return Isa::Avx2(s);
+            }
         }
         Isa::Portable
     }
@@ -55,7 +60,9 @@ impl Isa {
     /// Arms per block.
     pub fn lanes(self) -> usize {
         match self {
+            #[cfg(target_arch = "x86_64")]
             Isa::Avx512(_) => 16,
+            #[cfg(target_arch = "x86_64")]
             Isa::Avx2(_) => 8,
             Isa::Portable => 4,
         }
@@ -64,7 +71,9 @@ impl Isa {
     /// Its name in `describe()` and in `bench`.
     pub fn name(self) -> &'static str {
         match self {
+            #[cfg(target_arch = "x86_64")]
             Isa::Avx512(_) => "AVX-512",
+            #[cfg(target_arch = "x86_64")]
             Isa::Avx2(_) => "AVX2",
             Isa::Portable => "portable",
         }
@@ -91,7 +100,10 @@ impl LaneEngine {
 
     /// The engine on the AVX2 path, if the CPU has it (for tests: AVX-512 is preferred).
     pub fn avx2() -> Option<Self> {
-        pulp::x86::V3::try_new().map(|s| LaneEngine { isa: Isa::Avx2(s) })
+        #[cfg(target_arch = "x86_64")]
+        return pulp::x86::V3::try_new().map(|s| LaneEngine { isa: Isa::Avx2(s) });
+        #[cfg(not(target_arch = "x86_64"))]
+        None
     }
 
     /// The instruction set it runs on.
@@ -121,12 +133,14 @@ impl Engine for LaneEngine {
         progress: &Progress,
     ) -> anyhow::Result<Vec<ArmOutcomes>> {
         let blocks: Vec<Vec<ArmOutcomes>> = match self.isa {
+            #[cfg(target_arch = "x86_64")]
             Isa::Avx512(simd) => jobs
                 .par_chunks(16)
                 .map_init(Vec::new, |st, b| {
                     pulp::Simd::vectorize(simd, Block::<16>(sim, b, st, progress))
                 })
                 .collect(),
+            #[cfg(target_arch = "x86_64")]
             Isa::Avx2(simd) => jobs
                 .par_chunks(8)
                 .map_init(Vec::new, |st, b| {
@@ -145,6 +159,7 @@ impl Engine for LaneEngine {
 /// One block's work, for pulp to run inside a function compiled for its instruction set: all
 /// of it is inlined there (`#[inline(always)]` down to the physics' leaves), so that the
 /// compiler vectorises the lane loops with those instructions.
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 struct Block<'a, const N: usize>(
     &'a SimParams,
     &'a [ArmJob],
