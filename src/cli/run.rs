@@ -135,7 +135,7 @@ fn run_spec<'a>(
             with_point: false,
             plant: rows_plant.then_some(plant),
         },
-        sampled: verify::sample_arms(plan.arms, eargs.verify)
+        sampled: verify::arms_to_keep(plan.arms, eargs.verify)
             .into_iter()
             .map(|a| (0, a))
             .collect(),

@@ -180,8 +180,8 @@ impl<T: Real> Default for MetricAcc<T> {
     }
 }
 
-/// The most lanes a lane type holds (`F64s<8>`, AVX-512).
-pub const MAX_LANES: usize = 8;
+/// The most lanes a lane type holds (`F64s<16>`: two AVX-512 vectors).
+pub const MAX_LANES: usize = 16;
 
 /// The larger of `a` and `b` per lane, NaN if `b` is: the shader's maxima on bit patterns
 /// (`metric_observe` in `shaders/common.wgsl`), where `max` would drop a NaN. (`a` is a running
@@ -525,6 +525,7 @@ fn measure<T: Real>(
         return (q, qd, tr);
     }
     // One Philox block per lane gives its four components (twin of `noise_sample` in WGSL).
+    assert!(T::LANES <= MAX_LANES, "a lane type of more than {MAX_LANES} lanes");
     let mut w = [[<T::Scalar as num_traits::Zero>::zero(); 4]; MAX_LANES];
     for (i, wi) in w.iter_mut().enumerate().take(T::LANES) {
         *wi = noise_sample::<T::Scalar>(sim.noise_key, arms[i], trial, n);
