@@ -525,7 +525,10 @@ fn measure<T: Real>(
         return (q, qd, tr);
     }
     // One Philox block per lane gives its four components (twin of `noise_sample` in WGSL).
-    assert!(T::LANES <= MAX_LANES, "a lane type of more than {MAX_LANES} lanes");
+    assert!(
+        T::LANES <= MAX_LANES,
+        "a lane type of more than {MAX_LANES} lanes"
+    );
     let mut w = [[<T::Scalar as num_traits::Zero>::zero(); 4]; MAX_LANES];
     for (i, wi) in w.iter_mut().enumerate().take(T::LANES) {
         *wi = noise_sample::<T::Scalar>(sim.noise_key, arms[i], trial, n);
