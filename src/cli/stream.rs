@@ -234,6 +234,15 @@ fn load_committed(
     Ok(committed)
 }
 
+/// Sets the flag when dropped.
+struct SetOnDrop<'a>(&'a AtomicBool);
+
+impl Drop for SetOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}
+
 /// The chunks to run, as ranges of consecutive chunks of at most `per` chunks.
 fn batches(todo: &[u64], per: u64) -> Vec<Range<u64>> {
     let mut out: Vec<Range<u64>> = Vec::new();
@@ -283,6 +292,9 @@ pub fn stream(
     let stop = stop_flag()?;
     let done = AtomicBool::new(false);
     let result = std::thread::scope(|s| {
+        // Stops the watcher however this closure ends (a panic included: the scope waits for
+        // its threads, and a watcher left running would hang the process).
+        let _stop_watcher = SetOnDrop(&done);
         let (tx, rx) = sync_channel::<ChunkResult>(0);
         let w = s.spawn(|| writer(spec, dir, rx, &committed, acc));
         s.spawn(|| watch(spec, dir, &stop, &done, &committed, &progress));
