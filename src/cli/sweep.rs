@@ -127,7 +127,11 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         .collect();
     let order = ranking::rank(&criterion, &stats);
     let stability = ranking::stability(&criterion, &stats, &order, 5);
+    let rows: Vec<_> = res.states.iter().map(|s| s.arm_rows()).collect();
+    let inferred = sweep_files::Inferred::new(&criterion, &stats, &rows, &order, 10);
+    drop(rows);
     let done = Finished {
+        inferred: &inferred,
         base: &base,
         axes: &axes,
         points: &points,
@@ -255,6 +259,7 @@ struct Finished<'a> {
     order: &'a [usize],
     criterion: &'a Criterion,
     stability: Option<&'a Stability>,
+    inferred: &'a sweep_files::Inferred,
     backend: &'static str,
     engine: String,
     note: Option<String>,
@@ -389,7 +394,7 @@ fn write_outputs(
         d.stats,
         d.criterion,
         d.order,
-        10,
+        d.inferred,
         d.stability,
     );
     let wall = d.t0.elapsed().as_secs_f64();
@@ -468,7 +473,7 @@ fn write_report(
             order: d.order,
             stability: d.stability,
             figs,
-            top: 10,
+            inferred: d.inferred,
         },
     );
     files::write_atomic(&out.join("report.md"), md.as_bytes())?;
@@ -511,7 +516,7 @@ fn manifest(
 fn print_ranking(d: &Finished, out: &Path) {
     let c = d.criterion;
     println!(
-        "rank  point  objective {} ({}, {})  n  diverged  never  params",
+        "rank  point  objective {} ({}, {})  95% interval  ≈best  n  diverged  never  params",
         c.objective.name(),
         c.objective.unit(),
         c.trials_text()
@@ -524,11 +529,14 @@ fn print_ranking(d: &Finished, out: &Path) {
             (v, _) => v.map_or("-".to_string(), crate::output::plot::fmt_num),
         };
         let ts = ps.trials.get(c.shown_trial(ps.trials.len()));
+        let inf = d.inferred.rows.get(r);
         println!(
-            "{:>4}  {:>5}  {:>12}  {:>4}  {:>7}  {:>5}  {}",
+            "{:>4}  {:>5}  {:>12}  {:>18}  {:>5}  {:>4}  {:>7}  {:>5}  {}",
             r + 1,
             i,
             value,
+            sweep_report::ci_text(inf).replace('∞', "inf"),
+            sweep_report::same_text(inf),
             c.arms(ps),
             ts.map_or("-".into(), |t| study_figures::pct(t.diverged_fraction())),
             ts.map_or("-".into(), |t| study_figures::pct(t.never_fraction())),
@@ -544,5 +552,8 @@ fn print_ranking(d: &Finished, out: &Path) {
         d.run.engine_seconds,
         d.rate(),
         out.display()
+    );
+    println!(
+        "≈: not distinguishably worse than the best on the same arms (paired bootstrap; best.json `intervals`)"
     );
 }

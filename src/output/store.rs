@@ -21,7 +21,7 @@ use crate::stats::state::PointState;
 use crate::study::runner::ArmRecord;
 
 /// The version of the `.state` format; a directory with another is refused by resume and merge.
-pub const STATE_FORMAT: u32 = 1;
+pub const STATE_FORMAT: u32 = 2;
 const MAGIC: &[u8; 8] = b"ILCSTATE";
 
 /// An arm's record as stored (the verify sample's arms, so that a resumed or merged GPU study

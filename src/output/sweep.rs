@@ -3,7 +3,9 @@
 use crate::output::summary::{self, num_json};
 use crate::output::{files, run};
 use crate::stats::convergence::PointStats;
+use crate::stats::interval::{self, Inference};
 use crate::stats::objective::{diverged_fraction, metric_stat, Criterion, Over};
+use crate::stats::paired::ArmRow;
 use crate::stats::ranking::{Stability, TIES};
 use crate::study::grid::Axis;
 use crate::study::runner::ArmRecord;
@@ -90,7 +92,13 @@ pub fn convergence_csv(
 /// One point's entry in best.json: the objective's value, whether the point is feasible, and
 /// at the shown trial the shares of arms diverged and never tracked and how many arms the
 /// value rests on.
-pub fn point_json(axes: &[Axis], p: &Point, ps: &PointStats, c: &Criterion) -> serde_json::Value {
+pub fn point_json(
+    axes: &[Axis],
+    p: &Point,
+    ps: &PointStats,
+    c: &Criterion,
+    inf: Option<&Inference>,
+) -> serde_json::Value {
     use serde_json::json;
     let params: serde_json::Map<String, serde_json::Value> = axes
         .iter()
@@ -106,6 +114,10 @@ pub fn point_json(axes: &[Axis], p: &Point, ps: &PointStats, c: &Criterion) -> s
         "point": p.index,
         "params": params,
         "objective_value": num_json(c.value(ps)),
+        "objective_ci95": inf.and_then(|x| x.interval.as_ref()).map(|i| json!([num_json(Some(i.lo)), num_json(Some(i.hi))])),
+        "objective_ci_method": inf.and_then(|x| x.interval.as_ref()).map(|i| i.method),
+        "indistinguishable_from_best": inf.and_then(|x| x.indistinguishable),
+        "worse_than_best_share": inf.and_then(|x| x.worse_share),
         "feasible": c.feasible(ps),
         "objective_arms": c.arms(ps),
         "trial": shown.map(|t| t.trial + 1),
@@ -146,6 +158,42 @@ pub fn stability_json(st: Option<&Stability>) -> serde_json::Value {
     }
 }
 
+/// The inference of a ranking's top rows and how it was made (or why it is unavailable).
+pub struct Inferred {
+    /// The first rows of the ranking, best first.
+    pub rows: Vec<Inference>,
+    /// The methods, in words, and what is unavailable.
+    pub note: String,
+}
+
+impl Inferred {
+    /// The inference of the first `top` points of `order`; `rows[i]` are point `i`'s arms
+    /// sorted by arm, when the study kept them (the exact mode).
+    pub fn new(
+        c: &Criterion,
+        stats: &[PointStats],
+        rows: &[Option<Vec<ArmRow>>],
+        order: &[usize],
+        top: usize,
+    ) -> Inferred {
+        let mut note = interval::method_text(c);
+        if rows.iter().any(Option::is_none) {
+            note.push_str(&format!(
+                ". {}",
+                if c.objective == crate::stats::objective::Objective::Diverged {
+                    "The paired test is unavailable: the study's per-arm values exceed metrics.exact_values (its statistics are sketched), and only the exact mode keeps them"
+                } else {
+                    "Unavailable (null): the study's per-arm values exceed metrics.exact_values (its statistics are sketched), and only the exact mode keeps them for intervals and the paired test; raise metrics.exact_values or use fewer arms"
+                }
+            ));
+        }
+        Inferred {
+            rows: interval::ranking_inference(c, stats, rows, order, top),
+            note,
+        }
+    }
+}
+
 /// best.json: the criterion, the best point, the ranking's top `top` points and the ranking's
 /// stability across trials.
 pub fn best_json(
@@ -154,12 +202,18 @@ pub fn best_json(
     stats: &[PointStats],
     c: &Criterion,
     order: &[usize],
-    top: usize,
+    inference: &Inferred,
     stability: Option<&Stability>,
 ) -> serde_json::Value {
     use serde_json::json;
-    let entry = |i: usize| point_json(axes, &points[i], &stats[i], c);
-    let ranking: Vec<serde_json::Value> = order.iter().take(top).map(|&i| entry(i)).collect();
+    let entry =
+        |r: usize, i: usize| point_json(axes, &points[i], &stats[i], c, inference.rows.get(r));
+    let ranking: Vec<serde_json::Value> = order
+        .iter()
+        .take(inference.rows.len())
+        .enumerate()
+        .map(|(r, &i)| entry(r, i))
+        .collect();
     let trial = match (c.trial, c.over) {
         (Some(j), _) => json!(j + 1),
         (None, Over::Single) => json!("last"),
@@ -177,7 +231,9 @@ pub fn best_json(
         "minimised": true,
         "ties": TIES,
         "feasible_points": stats.iter().filter(|s| c.feasible(s)).count(),
-        "best": order.first().map(|&i| entry(i)),
+        "best": order.first().map(|&i| entry(0, i)),
+        "intervals": inference.note,
+        "indistinguishable_from_best": order.iter().zip(&inference.rows).filter(|(_, x)| x.indistinguishable == Some(true)).map(|(i, _)| *i).collect::<Vec<_>>(),
         "ranking": ranking,
         "stability": stability_json(stability),
     })

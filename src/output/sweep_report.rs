@@ -3,8 +3,10 @@
 use std::fmt::Write as _;
 
 use crate::output::figures::Figure;
+use crate::output::sweep::Inferred;
 use crate::output::{plot, study_figures};
 use crate::stats::convergence::PointStats;
+use crate::stats::interval::Inference;
 use crate::stats::objective::{self, Criterion};
 use crate::stats::ranking::{Stability, TIES};
 use crate::study::grid::{self, Axis};
@@ -30,7 +32,25 @@ pub struct ReportData<'a> {
     pub order: &'a [usize],
     pub stability: Option<&'a Stability>,
     pub figs: &'a [Figure],
-    pub top: usize,
+    /// The top rows' intervals and paired comparisons (their count is the table's length).
+    pub inferred: &'a Inferred,
+}
+
+/// A 95% interval for the report: "[lo, hi]", or "n/a" when unavailable.
+pub fn ci_text(i: Option<&Inference>) -> String {
+    match i.and_then(|x| x.interval.as_ref()) {
+        Some(iv) => format!("[{}, {}]", f3(Some(iv.lo)), f3(Some(iv.hi))),
+        None => "n/a".into(),
+    }
+}
+
+/// Whether a row is indistinguishable from the best: "≈", "", or "n/a".
+pub fn same_text(i: Option<&Inference>) -> &'static str {
+    match i.and_then(|x| x.indistinguishable) {
+        Some(true) => "≈",
+        Some(false) => "",
+        None => "n/a",
+    }
 }
 
 /// A value for the report: "–" undefined, "∞" infinite, else three significant digits.
@@ -98,10 +118,11 @@ pub fn report_md(info: &ReportInfo, d: &ReportData) -> String {
         let _ = write!(head, " {} |", a.name);
         rule.push_str("---:|");
     }
-    head.push_str(" objective | n | diverged | never | t* p50 (s) | t* p95 (s) | tail p95 (rad) | converged | itc p50 | ratio p50 (from trial 3) | ρ eq. 16 | ρ U-model |");
-    rule.push_str("---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    head.push_str(" objective | 95% interval | ≈ best | n | diverged | never | t* p50 (s) | t* p95 (s) | tail p95 (rad) | converged | itc p50 | ratio p50 (from trial 3) | ρ eq. 16 | ρ U-model |");
+    rule.push_str("---:|---:|:---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     let _ = writeln!(s, "{head}\n{rule}");
-    for (rank, &i) in d.order.iter().take(d.top).enumerate() {
+    for (rank, &i) in d.order.iter().take(d.inferred.rows.len()).enumerate() {
+        let inf = d.inferred.rows.get(rank);
         let ps = &d.stats[i];
         let ts = ps.trials.get(c.shown_trial(ps.trials.len()));
         let st =
@@ -116,8 +137,10 @@ pub fn report_md(info: &ReportInfo, d: &ReportData) -> String {
         };
         let _ = write!(
             row,
-            " {} | {} | {} | {} | {} | {} | {} | {}/{} | {} | {} | {} | {} |",
+            " {} | {} | {} | {} | {} | {} | {} | {} | {} | {}/{} | {} | {} | {} | {} |",
             value,
+            ci_text(inf),
+            same_text(inf),
             c.arms(ps),
             ts.map_or("–".into(), |t| study_figures::pct(t.diverged_fraction())),
             ts.map_or("–".into(), |t| study_figures::pct(t.never_fraction())),
@@ -150,11 +173,13 @@ pub fn report_md(info: &ReportInfo, d: &ReportData) -> String {
          `converged`: arms whose tail error stays below ε = metrics.epsilon from some trial on, of all arms; \
          `itc p50`: median iterations to converge (learning iterations before the first trial from which the tail error stays below ε; never = ∞); \
          `ratio p50`: median over arms of the geometric mean of the per-trial contraction ratios e_j / e_(j−1) of the tail error from trial 3 on (the first drop left out; with it: convergence.csv `ratio_gm_*`). \
+         `95% interval`, `≈ best` (≈: not distinguishably worse than the best on the same arms; n/a: unavailable): {}. \
          Every point: points.csv; per trial: summary.csv; convergence: convergence.csv.\n",
         match c.over {
             objective::Over::Single => "the objective's trial".to_string(),
             _ => "the last trial".to_string(),
-        }
+        },
+        d.inferred.note
     );
     stability_md(&mut s, d);
     let _ = writeln!(s, "## Plots\n");

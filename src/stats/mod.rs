@@ -6,7 +6,9 @@
 
 pub mod claims;
 pub mod convergence;
+pub mod interval;
 pub mod objective;
+pub mod paired;
 pub mod ranking;
 pub mod sketch;
 pub mod state;

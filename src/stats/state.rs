@@ -13,6 +13,7 @@ use crate::setup::plan::Plan;
 use crate::stats::convergence::{
     contraction_ratio, itc_value, iterations_to_converge, ratio_geomean, Convergence, PointStats,
 };
+use crate::stats::paired::{ArmRow, ArmRows};
 use crate::stats::sketch::{Dist, DistKind};
 use crate::stats::summary::Summary;
 use crate::stats::trial::{never_tracked, TrialStats, T_TRACK};
@@ -166,6 +167,9 @@ pub struct PointState {
     /// Per arm, the geometric mean of its contraction ratios from trial 2 and from trial 3.
     pub ratio_gm: Dist,
     pub ratio_gm_from3: Dist,
+    /// Every arm's values for paired comparisons and intervals ([`ArmRows`]); only in the exact
+    /// mode.
+    pub rows: Option<ArmRows>,
 }
 
 impl PointState {
@@ -180,6 +184,7 @@ impl PointState {
             itc_finished: Dist::new(mode.kind(true)),
             ratio_gm: Dist::new(mode.kind(false)),
             ratio_gm_from3: Dist::new(mode.kind(false)),
+            rows: (mode == StatsMode::Exact).then(ArmRows::default),
         }
     }
 
@@ -210,6 +215,9 @@ impl PointState {
         if let Some(g) = ratio_geomean(r, 2, k) {
             self.ratio_gm_from3.push(g);
         }
+        if let Some(rows) = &mut self.rows {
+            rows.add(r, tol, eps);
+        }
     }
 
     pub fn merge(&mut self, o: &PointState) {
@@ -223,6 +231,14 @@ impl PointState {
         self.itc_finished.merge(&o.itc_finished);
         self.ratio_gm.merge(&o.ratio_gm);
         self.ratio_gm_from3.merge(&o.ratio_gm_from3);
+        if let (Some(a), Some(b)) = (&mut self.rows, &o.rows) {
+            a.merge(b);
+        }
+    }
+
+    /// Every arm's values sorted by arm (`None` in the sketched mode).
+    pub fn arm_rows(&self) -> Option<Vec<ArmRow>> {
+        self.rows.as_ref().map(ArmRows::sorted)
     }
 
     /// The point's statistics; `rho` is (ρ of eq. 16 as printed, with the U-model's B).
