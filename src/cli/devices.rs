@@ -16,15 +16,22 @@ pub fn cmd_devices() -> anyhow::Result<()> {
         println!("no GPU adapters found (install a Vulkan driver, e.g. Mesa lavapipe)");
         return Ok(());
     }
-    println!("name | backend | type | driver | max storage binding (MiB) | max buffer (MiB) | storage buffers/stage | workgroups/dim");
-    for a in &all {
+    println!("# | name | backend | type | vendor:device | PCI bus | driver | max storage binding (MiB) | max buffer (MiB) | storage buffers/stage | workgroups/dim");
+    for (n, a) in all.iter().enumerate() {
         let i = a.get_info();
         let l = a.limits();
         println!(
-            "{} | {:?} | {:?} | {} {} | {} | {} | {} | {}",
+            "{n} | {} | {:?} | {:?} | {:04x}:{:04x} | {} | {} {} | {} | {} | {} | {}",
             i.name,
             i.backend,
             i.device_type,
+            i.vendor,
+            i.device,
+            if i.device_pci_bus_id.is_empty() {
+                "-"
+            } else {
+                &i.device_pci_bus_id
+            },
             i.driver,
             i.driver_info,
             l.max_storage_buffer_binding_size >> 20,
@@ -33,11 +40,50 @@ pub fn cmd_devices() -> anyhow::Result<()> {
             l.max_compute_workgroups_per_dimension
         );
     }
-    match engine::gpu::choose_adapter(&inst) {
-        Ok(a) => println!("the GPU engine would use: {}", a.get_info().name),
+    match engine::gpu::choose_adapter(&inst, None) {
+        Ok((n, a)) => {
+            println!(
+                "the GPU engine would use: {n} ({}); pick another with --adapter N or ILCSWEEP_ADAPTER=N",
+                a.get_info().name
+            );
+            print_numerics(n);
+        }
         Err(e) => println!("the GPU engine would not run: {e}"),
     }
     Ok(())
+}
+
+/// One dispatch on adapter `n`: what WGSL leaves to the implementation (docs/gpu.md).
+fn print_numerics(n: usize) {
+    let opts = engine::gpu::GpuOptions {
+        adapter: Some(n),
+        ..Default::default()
+    };
+    let r = engine::gpu::GpuEngine::with_options(&opts).and_then(|g| g.numerics());
+    match r {
+        Ok(m) => {
+            let logs: Vec<String> = m
+                .log_near_one
+                .iter()
+                .map(|(k, v)| format!("{k}:{v:e}"))
+                .collect();
+            println!(
+                "numerics of adapter {n}: log(1 - k*2^-24) for k = {} (exact -k*5.96e-8; WGSL allows 4.8e-7); fma fused: {}; a*b+c contracted: {}",
+                logs.join(" "),
+                yes(m.fma_fused),
+                yes(m.mul_add_contracted)
+            );
+        }
+        Err(e) => println!("numerics of adapter {n}: probe failed: {e}"),
+    }
+}
+
+fn yes(b: bool) -> &'static str {
+    if b {
+        "yes"
+    } else {
+        "no"
+    }
 }
 
 pub fn cmd_check(cfg: &ConfigArgs, arms: u64, chunk_arms: Option<u64>) -> anyhow::Result<()> {
@@ -48,7 +94,8 @@ pub fn cmd_check(cfg: &ConfigArgs, arms: u64, chunk_arms: Option<u64>) -> anyhow
     let mut gpu = engine::gpu::GpuEngine::new(chunk_arms, false)
         .map_err(|e| anyhow::anyhow!("check needs the GPU engine: {e}"))?;
     let mut cpu = engine::cpu::CpuEngine::default();
-    let g = runner::run_plan(&mut gpu, &plan, runner::DEFAULT_CHUNK, &Progress::hidden())?;
+    let batch = gpu.preferred_chunk();
+    let g = runner::run_plan(&mut gpu, &plan, batch, &Progress::hidden())?;
     let c = runner::run_plan(&mut cpu, &plan, runner::DEFAULT_CHUNK, &Progress::hidden())?;
     let mut c32 = engine::cpu::CpuEngine {
         precision: engine::cpu::Precision::F32,
