@@ -561,6 +561,6 @@ fn print_ranking(d: &Finished, out: &Path) {
         out.display()
     );
     println!(
-        "≈: not distinguishably worse than the best on the same arms (paired bootstrap; best.json `intervals`)"
+        "≈: not distinguishably worse than the best on the same arms (paired permutation test, p ≤ 2.5%; best.json `intervals`)"
     );
 }

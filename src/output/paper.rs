@@ -268,7 +268,10 @@ pub fn report_md(
 
 /// What the report says about the check of a GPU run against the f64 reference.
 fn verify_note(results: &[CaseResult], meta: &serde_json::Value) -> String {
-    if !meta["backend"].as_str().is_some_and(|b| b.starts_with("gpu")) {
+    if !meta["backend"]
+        .as_str()
+        .is_some_and(|b| b.starts_with("gpu"))
+    {
         return "The runs are on the f64 CPU reference engine.".to_string();
     }
     let beyond: Vec<String> = results

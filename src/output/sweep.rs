@@ -117,7 +117,7 @@ pub fn point_json(
         "objective_ci95": inf.and_then(|x| x.interval.as_ref()).map(|i| json!([num_json(Some(i.lo)), num_json(Some(i.hi))])),
         "objective_ci_method": inf.and_then(|x| x.interval.as_ref()).map(|i| i.method),
         "indistinguishable_from_best": inf.and_then(|x| x.indistinguishable),
-        "worse_than_best_share": inf.and_then(|x| x.worse_share),
+        "paired_p_value": inf.and_then(|x| x.p_value),
         "feasible": c.feasible(ps),
         "objective_arms": c.arms(ps),
         "trial": shown.map(|t| t.trial + 1),

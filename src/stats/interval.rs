@@ -12,10 +12,10 @@
 //! - An objective over several components (the worse joint of `tail`, `--objective-over worst`
 //!   or `mean`) combines the components' intervals the same way as their values (max or mean of
 //!   the ends): each end bounds the combined value when every component's interval holds.
-//! - **Indistinguishable from the best**: a paired bootstrap on the same arms (common random
-//!   numbers): `B` resamples of the arm indices, the same for both points; a point is
-//!   distinguishably worse when its objective is strictly above the best's in at least 97.5% of
-//!   them (a one-sided 2.5% test, the upper half of a two-sided 95% one), else indistinguishable.
+//! - **Indistinguishable from the best**: a paired permutation test on the same arms (common
+//!   random numbers; [`Paired`]): a point is distinguishably worse when the one-sided p-value of
+//!   its objective's excess over the best's is at most 2.5%/(points − 1) (Bonferroni: the best
+//!   is chosen after the fact), else indistinguishable.
 //!
 //! Everything here is computed from [`ArmRow`]s sorted by arm, with seeds fixed, so the results
 //! are the same however the arms were split into chunks, resumes and shards.
@@ -36,9 +36,6 @@ pub fn resamples_for(n: usize) -> usize {
         250
     }
 }
-
-/// The share of resamples above which a point is distinguishably worse than the best.
-pub const WORSE_SHARE: f64 = 0.975;
 
 /// The seed of the resamples (any fixed number: results must not depend on the run).
 const BOOT_SEED: u64 = 0x0001_c5ee_b007;
@@ -282,40 +279,110 @@ fn bootstrap(c: &Criterion, rows: Vec<ArmRow>, k: usize) -> Option<Interval> {
     })
 }
 
-/// The paired comparison of points against the best on the same arms.
+/// The paired comparison of points against the best on the same arms: a permutation test.
+///
+/// Under the null hypothesis the two points' values on each arm are exchangeable (the same
+/// point twice), so swapping them on any set of arms leaves the distribution unchanged. The
+/// statistic is the objective's difference (point − best; +∞ when only the point's is +∞, 0 when
+/// both are); its p-value is the share of swaps (all 2^n for n ≤ 10 arms, else 1,000 random ones
+/// and the identity, fixed seeds) whose statistic is at least the observed one. Exact for any
+/// objective, +∞ included; with n arms the smallest p-value is 2^−n, so at most 5 arms never
+/// tell points apart.
+///
+/// The best is chosen after the fact from `m` points, so each comparison is made at the
+/// Bonferroni level [`ALPHA`]`/(m − 1)`, with enough random swaps to reach it (at most 20,000).
 pub struct Paired {
     best: Vec<ArmRow>,
-    boot: Vec<f64>,
     k: usize,
+    /// The level of each comparison.
+    pub level: f64,
+    swaps: usize,
+}
+
+/// The one-sided level of the paired test: worse when p ≤ 2.5%.
+pub const ALPHA: f64 = 0.025;
+
+/// Arms up to which the permutation test enumerates every swap.
+const EXACT_SWAPS: usize = 10;
+
+/// The objective difference `a − b` on the extended reals (undefined counts as +∞).
+fn difference(a: Option<f64>, b: Option<f64>) -> f64 {
+    let (a, b) = (key(a), key(b));
+    if a == b {
+        0.0
+    } else {
+        a - b
+    }
 }
 
 impl Paired {
-    /// Prepares the comparison with the best point's rows (sorted by arm) and its trials.
-    pub fn new(c: &Criterion, best: Vec<ArmRow>, k: usize) -> Paired {
-        let boot = boot_values(c, &best, k);
-        Paired { best, boot, k }
+    /// Prepares the comparison with the best point's rows (sorted by arm), its trials and the
+    /// number of points the best was chosen from.
+    pub fn new(_c: &Criterion, best: Vec<ArmRow>, k: usize, points: usize) -> Paired {
+        let level = ALPHA / points.saturating_sub(1).max(1) as f64;
+        let swaps = ((20.0 / level).ceil() as usize).clamp(1000, 20_000);
+        Paired {
+            best,
+            k,
+            level,
+            swaps,
+        }
     }
 
-    /// The share of resamples in which `rows` (sorted by arm) have a strictly larger objective
-    /// than the best's; `None` when the two points do not hold the same arms.
-    pub fn worse_share(&self, c: &Criterion, rows: &[ArmRow]) -> Option<f64> {
-        let same = rows.len() == self.best.len()
-            && rows.iter().zip(&self.best).all(|(a, b)| a.arm == b.arm);
-        if !same || rows.is_empty() {
+    /// The p-value of "`rows` (sorted by arm) are worse than the best"; `None` when the two points
+    /// do not hold the same arms.
+    pub fn p_value(&self, c: &Criterion, rows: &[ArmRow]) -> Option<f64> {
+        let n = rows.len();
+        let same = n == self.best.len() && rows.iter().zip(&self.best).all(|(a, b)| a.arm == b.arm);
+        if !same || n == 0 {
             return None;
         }
-        let mine = boot_values(c, rows, self.k);
-        let worse = mine
-            .iter()
-            .zip(&self.boot)
-            .filter(|(a, b)| a.total_cmp(b).is_gt())
-            .count();
-        Some(worse as f64 / mine.len() as f64)
+        let stat = |swap: &dyn Fn(usize) -> bool| {
+            let (mut x, mut y): (Vec<&ArmRow>, Vec<&ArmRow>) = (Vec::new(), Vec::new());
+            for i in 0..n {
+                let (p, b) = if swap(i) {
+                    (&self.best[i], &rows[i])
+                } else {
+                    (&rows[i], &self.best[i])
+                };
+                x.push(p);
+                y.push(b);
+            }
+            difference(objective_of(c, &x, self.k), objective_of(c, &y, self.k))
+        };
+        let observed = stat(&|_| false);
+        let (mut at_least, mut total) = (0usize, 0usize);
+        if n <= EXACT_SWAPS {
+            for m in 0..(1u32 << n) {
+                total += 1;
+                if stat(&|i| m >> i & 1 == 1) >= observed {
+                    at_least += 1;
+                }
+            }
+        } else {
+            at_least += 1;
+            total += 1;
+            for b in 0..self.swaps {
+                let mut r = ChaCha8Rng::seed_from_u64(BOOT_SEED ^ ((b as u64) << 24) ^ n as u64);
+                let flips: Vec<bool> = (0..n).map(|_| r.random_bool(0.5)).collect();
+                total += 1;
+                if stat(&|i| flips[i]) >= observed {
+                    at_least += 1;
+                }
+            }
+        }
+        Some(at_least as f64 / total as f64)
+    }
+
+    /// Whether `rows` are distinguishably worse than the best (p ≤ the level; `None`: not the
+    /// same arms).
+    pub fn worse(&self, c: &Criterion, rows: &[ArmRow]) -> Option<bool> {
+        self.p_value(c, rows).map(|p| p <= self.level)
     }
 
     /// Whether `rows` are indistinguishable from the best (`None`: not the same arms).
     pub fn indistinguishable(&self, c: &Criterion, rows: &[ArmRow]) -> Option<bool> {
-        self.worse_share(c, rows).map(|s| s < WORSE_SHARE)
+        self.worse(c, rows).map(|w| !w)
     }
 }
 
@@ -324,8 +391,8 @@ impl Paired {
 pub struct Inference {
     /// The objective's 95% interval (`None`: unavailable, the arms' values were not kept).
     pub interval: Option<Interval>,
-    /// The share of paired resamples in which the point is strictly worse than the best.
-    pub worse_share: Option<f64>,
+    /// The paired test's p-value of "worse than the best" (`None`: unavailable; the best: 1).
+    pub p_value: Option<f64>,
     /// Not distinguishably worse than the best on the same arms (the best itself: true; an
     /// infeasible point: false; `None`: unavailable).
     pub indistinguishable: Option<bool>,
@@ -342,7 +409,11 @@ pub fn ranking_inference(
 ) -> Vec<Inference> {
     let k = |i: usize| stats[i].trials.len();
     let best = order.first().copied();
-    let paired = best.and_then(|b| rows[b].clone().map(|r| Paired::new(c, r, k(b))));
+    let paired = best.and_then(|b| {
+        rows[b]
+            .clone()
+            .map(|r| Paired::new(c, r, k(b), stats.len()))
+    });
     order
         .iter()
         .take(top)
@@ -351,20 +422,21 @@ pub fn ranking_inference(
             let counts: Vec<(usize, usize)> =
                 ps.trials.iter().map(|t| (t.diverged, t.arms)).collect();
             let interval = interval(c, &counts, rows[i].as_deref(), k(i));
-            let worse_share = match (&paired, &rows[i]) {
-                (Some(p), Some(r)) => p.worse_share(c, r),
+            let p_value = match (&paired, &rows[i]) {
+                (Some(p), Some(r)) => p.p_value(c, r),
                 _ => None,
             };
+            let worse = paired.as_ref().zip(p_value).map(|(t, p)| p <= t.level);
             let indistinguishable = if !c.feasible(ps) {
                 Some(false)
             } else if Some(i) == best {
                 Some(true)
             } else {
-                worse_share.map(|s| s < WORSE_SHARE)
+                worse.map(|w| !w)
             };
             Inference {
                 interval,
-                worse_share,
+                p_value,
                 indistinguishable,
             }
         })
@@ -383,9 +455,8 @@ pub fn method_text(c: &Criterion) -> String {
     };
     format!(
         "95% interval: {interval}; over several joints or trials the ends combine as the values do. \
-         Indistinguishable from the best: paired bootstrap on the same arms (the same resamples of arm indices for both points); \
-         a point is distinguishably worse when its objective is strictly above the best's in at least {:.1}% of the resamples",
-        WORSE_SHARE * 100.0
+         Indistinguishable from the best: a paired permutation test on the same arms (the two points' values swapped arm by arm: every swap up to 10 arms, else 1,000 random ones; fixed seeds) \
+         of the objective's excess over the best's; distinguishably worse when its one-sided p-value is at most {ALPHA}/(points − 1) (Bonferroni: the best is chosen from all points; up to 20,000 random swaps to reach that level; at most 5 arms never tell points apart)"
     )
 }
 
@@ -525,13 +596,18 @@ mod tests {
     fn paired_test_tells_worse_from_same() {
         let c = crit("p50-t-track", Over::Single, None, None);
         let best = state(&records(64, 1, 0.0)).arm_rows().unwrap();
-        let p = Paired::new(&c, best.clone(), 3);
+        let p = Paired::new(&c, best.clone(), 3, 2);
         assert_eq!(p.indistinguishable(&c, &best), Some(true));
         let worse = state(&records(64, 1, 0.3)).arm_rows().unwrap();
         assert_eq!(p.indistinguishable(&c, &worse), Some(false));
-        // Paired: the same arms shifted by a little in every arm are worse in every resample.
-        let shifted = state(&records(64, 1, 0.001)).arm_rows().unwrap();
-        assert_eq!(p.worse_share(&c, &shifted), Some(1.0));
+        assert!(p.p_value(&c, &worse).unwrap() <= 0.001);
+        // Five arms never tell points apart: 2 of the 32 swaps give the observed difference or
+        // more (itself and one that swaps no arm that matters), p ≥ 1/32 > 2.5%.
+        let five = state(&records(5, 1, 0.0)).arm_rows().unwrap();
+        let p5 = Paired::new(&c, five, 3, 2);
+        let far = state(&records(5, 1, 5.0)).arm_rows().unwrap();
+        assert_eq!(p5.worse(&c, &far), Some(false));
+        assert!(p5.p_value(&c, &far).unwrap() >= 1.0 / 32.0);
         // Other draws of the same distribution are not told apart.
         let again = state(&records(64, 7, 0.0)).arm_rows().unwrap();
         assert_eq!(p.indistinguishable(&c, &again), Some(true));

@@ -9,6 +9,7 @@ pub mod convergence;
 pub mod interval;
 pub mod objective;
 pub mod paired;
+pub mod race;
 pub mod ranking;
 pub mod sketch;
 pub mod state;

@@ -28,6 +28,9 @@ pub struct WorkList<'a> {
     arms: u64,
     /// Units per chunk.
     chunk: u64,
+    /// The sample index of every point's first arm (a tune round adds arms after the earlier
+    /// rounds'; 0 otherwise).
+    first_arm: u64,
 }
 
 /// What one chunk produced.
@@ -51,6 +54,7 @@ impl<'a> WorkList<'a> {
             order: vec![0],
             arms: plan.arms,
             chunk: chunk.max(1),
+            first_arm: 0,
         }
     }
 
@@ -61,7 +65,15 @@ impl<'a> WorkList<'a> {
             order: batch_groups(points).into_iter().flatten().collect(),
             arms,
             chunk: chunk.max(1),
+            first_arm: 0,
         }
+    }
+
+    /// The same units with every point's arms numbered from sample `first` on (arms
+    /// `first .. first + arms`).
+    pub fn from_arm(mut self, first: u64) -> WorkList<'a> {
+        self.first_arm = first;
+        self
     }
 
     pub fn units(&self) -> u64 {
@@ -84,13 +96,16 @@ impl<'a> WorkList<'a> {
 
     /// The (point, arm) of unit `u`.
     pub fn unit(&self, u: u64) -> (usize, u64) {
-        (self.order[(u / self.arms) as usize], u % self.arms)
+        (
+            self.order[(u / self.arms) as usize],
+            self.first_arm + u % self.arms,
+        )
     }
 
     /// The unit of (point, arm).
     pub fn unit_of(&self, point: usize, arm: u64) -> u64 {
         let pos = self.order.iter().position(|&p| p == point).unwrap_or(0);
-        pos as u64 * self.arms + arm
+        pos as u64 * self.arms + (arm - self.first_arm)
     }
 
     pub fn plan(&self, point: usize) -> &Plan {

@@ -12,4 +12,5 @@ pub mod replay;
 pub mod runner;
 pub mod sweep;
 pub mod trace;
+pub mod tune;
 pub mod verify;

@@ -31,7 +31,19 @@ pub fn build_points(
     axes: &[Axis],
     arms_per_point: u64,
 ) -> Result<Vec<Point>, SweepError> {
-    let pts = grid_points(axes);
+    let points = points_at(base, axes, grid_points(axes), arms_per_point)?;
+    check_axes_matter(axes, &points)?;
+    Ok(points)
+}
+
+/// Validates the points of `base` at the given axis values (one vector per point, in the axes'
+/// order; a tune's candidates), with `sim.arms = arms_per_point`.
+pub fn points_at(
+    base: &Config,
+    axes: &[Axis],
+    pts: Vec<Vec<f64>>,
+    arms_per_point: u64,
+) -> Result<Vec<Point>, SweepError> {
     let total = pts.len() as u128 * arms_per_point as u128;
     if arms_per_point == 0 || total > u32::MAX as u128 {
         return Err(SweepError::BadArms(arms_per_point, total));
@@ -65,7 +77,6 @@ pub fn build_points(
             })
         })
         .collect::<Result<Vec<_>, _>>()?;
-    check_axes_matter(axes, &points)?;
     Ok(points)
 }
 

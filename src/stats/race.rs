@@ -1,0 +1,331 @@
+//! The race of `ilcsweep tune`: rounds of successive halving with common random numbers and
+//! the elimination rule (docs/tune.md).
+//!
+//! **Rule.** After each round every candidate still in the race rests on the same arms. They
+//! are ranked as a sweep ranks its points (`ranking::rank`); the first is the leader. A
+//! candidate is dropped as **worse** when the paired permutation test on those arms finds it
+//! worse than the leader at one-sided p ≤ 2.5%/(m − 1) for m candidates (`stats::interval`), or when it is infeasible and the leader is not (`--max-diverged`). Of the others, the best half (rounded
+//! up) go on (**halving**). The race stops when one candidate is left, when the next round does
+//! not fit the budget of arm-steps, or after the last round allowed.
+
+use std::ops::Range;
+
+use crate::stats::convergence::PointStats;
+use crate::stats::interval::{self, Interval, Paired};
+use crate::stats::objective::Criterion;
+use crate::stats::ranking;
+use crate::stats::state::PointState;
+use crate::study::tune::Schedule;
+
+/// What one round did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Round {
+    /// From 0.
+    pub round: usize,
+    /// The arms (sample indices) this round added; every candidate rests on `0..arms.end`.
+    pub arms: Range<u64>,
+    /// The candidates that ran, best first.
+    pub ranked: Vec<usize>,
+    /// Per candidate of `ranked`: its objective over `0..arms.end`, its 95% interval and the
+    /// paired test's p-value of "worse than the leader".
+    pub values: Vec<Option<f64>>,
+    pub intervals: Vec<Option<Interval>>,
+    pub p_value: Vec<Option<f64>>,
+    pub dropped_worse: Vec<usize>,
+    pub dropped_halving: Vec<usize>,
+    /// The candidates that go on, best first.
+    pub survivors: Vec<usize>,
+    /// Arm-steps the engine simulated in this round.
+    pub arm_steps: u64,
+}
+
+impl Round {
+    pub fn leader(&self) -> usize {
+        self.ranked[0]
+    }
+}
+
+/// Why the race stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stop {
+    OneLeft,
+    Budget,
+    MaxRounds,
+}
+
+impl Stop {
+    pub fn text(self) -> &'static str {
+        match self {
+            Stop::OneLeft => "one candidate left",
+            Stop::Budget => "budget spent (the next round does not fit)",
+            Stop::MaxRounds => "the last round allowed (--max-rounds) ran",
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Stop::OneLeft => "one-left",
+            Stop::Budget => "budget",
+            Stop::MaxRounds => "max-rounds",
+        }
+    }
+}
+
+/// A finished race.
+pub struct Race {
+    pub rounds: Vec<Round>,
+    pub stop: Stop,
+    /// Every candidate's merged state over the arms it ran (`None`: never ran).
+    pub states: Vec<Option<PointState>>,
+    pub arm_steps: u64,
+}
+
+impl Race {
+    /// The last round's leader: the tuned candidate.
+    pub fn best(&self) -> usize {
+        self.rounds.last().map_or(0, Round::leader)
+    }
+
+    /// The last round a candidate ran in (0-based), if any.
+    pub fn reached(&self, cand: usize) -> Option<usize> {
+        self.rounds.iter().rposition(|r| r.ranked.contains(&cand))
+    }
+}
+
+/// What a race needs to know.
+pub struct RaceSpec<'a> {
+    pub criterion: &'a Criterion,
+    pub candidates: usize,
+    pub schedule: Schedule,
+    /// The most arm-steps the rounds may plan in all (`None`: no limit).
+    pub budget: Option<u64>,
+    /// Planned arm-steps of one arm of a candidate (trials × steps).
+    pub arm_cost: &'a dyn Fn(usize) -> u64,
+    pub max_rounds: usize,
+    /// (ρ of eq. 16, with the U-model's B) of a candidate, for its statistics.
+    pub rho: &'a dyn Fn(usize) -> (f64, f64),
+}
+
+/// The planned arm-steps of round `r` for `alive`.
+pub fn round_cost(spec: &RaceSpec, r: usize, alive: &[usize]) -> u64 {
+    let n = spec.schedule.arms(r);
+    alive
+        .iter()
+        .map(|&c| (spec.arm_cost)(c) * (n.end - n.start))
+        .sum()
+}
+
+/// Runs the race: `run(round, alive, arms)` simulates the arms `arms` of every candidate in
+/// `alive` (as one batch) and returns their states (in `alive`'s order) and the arm-steps spent.
+pub fn race<F>(spec: &RaceSpec, mut run: F) -> anyhow::Result<Race>
+where
+    F: FnMut(usize, &[usize], Range<u64>) -> anyhow::Result<(Vec<PointState>, u64)>,
+{
+    let mut alive: Vec<usize> = (0..spec.candidates).collect();
+    let mut states: Vec<Option<PointState>> = vec![None; spec.candidates];
+    let mut rounds = Vec::new();
+    let (mut planned, mut spent) = (0u64, 0u64);
+    let stop = loop {
+        let r = rounds.len();
+        if r >= spec.max_rounds {
+            break Stop::MaxRounds;
+        }
+        let cost = round_cost(spec, r, &alive);
+        if spec.budget.is_some_and(|b| planned + cost > b) {
+            break Stop::Budget;
+        }
+        planned += cost;
+        let arms = spec.schedule.arms(r);
+        let (new, steps) = run(r, &alive, arms.clone())?;
+        spent += steps;
+        for (&c, s) in alive.iter().zip(new) {
+            match &mut states[c] {
+                Some(old) => old.merge(&s),
+                slot => *slot = Some(s),
+            }
+        }
+        let round = eliminate(spec, r, arms, &alive, &states, steps);
+        alive = round.survivors.clone();
+        rounds.push(round);
+        if alive.len() <= 1 {
+            break Stop::OneLeft;
+        }
+    };
+    Ok(Race {
+        rounds,
+        stop,
+        states,
+        arm_steps: spent,
+    })
+}
+
+/// Ranks the candidates of a round and applies the rule of the module's documentation.
+fn eliminate(
+    spec: &RaceSpec,
+    r: usize,
+    arms: Range<u64>,
+    alive: &[usize],
+    states: &[Option<PointState>],
+    arm_steps: u64,
+) -> Round {
+    let c = spec.criterion;
+    let st = |i: usize| states[i].as_ref().expect("a candidate that ran");
+    let stats: Vec<PointStats> = alive.iter().map(|&i| st(i).finish((spec.rho)(i))).collect();
+    let order = ranking::rank(c, &stats);
+    let ranked: Vec<usize> = order.iter().map(|&k| alive[k]).collect();
+    let rows: Vec<Option<Vec<_>>> = ranked.iter().map(|&i| st(i).arm_rows()).collect();
+    let k = |pos: usize| stats[order[pos]].trials.len();
+    let leader_feasible = c.feasible(&stats[order[0]]);
+    let paired = rows[0]
+        .clone()
+        .map(|b| Paired::new(c, b, k(0), ranked.len()));
+    let mut values = Vec::new();
+    let mut intervals = Vec::new();
+    let mut p_value = Vec::new();
+    let (mut dropped_worse, mut rest) = (Vec::new(), Vec::new());
+    for (pos, &cand) in ranked.iter().enumerate() {
+        let ps = &stats[order[pos]];
+        let counts: Vec<(usize, usize)> = ps.trials.iter().map(|t| (t.diverged, t.arms)).collect();
+        values.push(c.value(ps));
+        intervals.push(interval::interval(c, &counts, rows[pos].as_deref(), k(pos)));
+        let p = match (&paired, &rows[pos]) {
+            (Some(t), Some(rw)) if pos > 0 => t.p_value(c, rw),
+            _ => (pos == 0).then_some(1.0),
+        };
+        p_value.push(p);
+        let level = paired.as_ref().map_or(0.0, |t| t.level);
+        let worse = p.is_some_and(|p| p <= level) || (leader_feasible && !c.feasible(ps));
+        if worse && pos > 0 {
+            dropped_worse.push(cand);
+        } else {
+            rest.push(cand);
+        }
+    }
+    let keep = Schedule::keep(alive.len());
+    let dropped_halving = rest.split_off(keep.min(rest.len()));
+    Round {
+        round: r,
+        arms,
+        ranked,
+        values,
+        intervals,
+        p_value,
+        dropped_worse,
+        dropped_halving,
+        survivors: rest,
+        arm_steps,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::physics::rollout::{TrialMetrics, TrialOutcome};
+    use crate::stats::objective::{Objective, Over};
+    use crate::stats::state::StatsMode;
+    use crate::study::runner::ArmRecord;
+    use nalgebra::Vector4;
+    use rand::{Rng, SeedableRng};
+
+    /// A synthetic objective: candidate `c`'s t* on arm `a` is `1 + (c − 11)²/100` plus the
+    /// arm's noise (the same for every candidate: common random numbers) plus the candidate's
+    /// own on that arm. The optimum is candidate 11.
+    fn synthetic(cands: &[usize], arms: Range<u64>) -> Vec<PointState> {
+        cands
+            .iter()
+            .map(|&c| {
+                let mut s = PointState::new(1, StatsMode::Exact);
+                for a in arms.clone() {
+                    let mut arm_rng = rand_chacha::ChaCha8Rng::seed_from_u64(a);
+                    let mut own = rand_chacha::ChaCha8Rng::seed_from_u64(a * 1000 + c as u64);
+                    let d = c as f64 - 11.0;
+                    let t = 1.0
+                        + d * d / 100.0
+                        + arm_rng.random_range(0.0..0.5)
+                        + own.random_range(0.0..0.3);
+                    let rec = ArmRecord {
+                        arm: a,
+                        x0: vec![Vector4::zeros()],
+                        outcomes: vec![TrialOutcome::Done(TrialMetrics {
+                            t_track: t,
+                            ..Default::default()
+                        })],
+                    };
+                    s.add(&rec, 1.0, 0.1);
+                }
+                s
+            })
+            .collect()
+    }
+
+    fn spec<'a>(c: &'a Criterion, budget: Option<u64>) -> RaceSpec<'a> {
+        RaceSpec {
+            criterion: c,
+            candidates: 32,
+            schedule: Schedule { n0: 4 },
+            budget,
+            arm_cost: &|_| 10,
+            max_rounds: 20,
+            rho: &|_| (0.0, 0.0),
+        }
+    }
+
+    fn crit() -> Criterion {
+        Criterion {
+            objective: Objective::parse("p50-t-track").unwrap(),
+            trial: None,
+            over: Over::Single,
+            max_diverged: None,
+        }
+    }
+
+    #[test]
+    fn the_race_finds_the_known_optimum() {
+        let c = crit();
+        let mut calls = Vec::new();
+        let race = race(&spec(&c, None), |r, alive, arms| {
+            calls.push((r, alive.len(), arms.clone()));
+            let s = synthetic(alive, arms.clone());
+            Ok((s, alive.len() as u64 * (arms.end - arms.start) * 10))
+        })
+        .unwrap();
+        assert_eq!(race.stop, Stop::OneLeft);
+        // The optimum or a neighbour (true objective within 0.04 of the optimum's, where the
+        // candidates span 4.0 and one arm's own noise 0.3).
+        assert!(race.best().abs_diff(11) <= 2, "{}", race.best());
+        // Every round ran its candidates on the arms after the last round's, all at once.
+        assert_eq!(calls[0], (0, 32, 0..4));
+        assert_eq!(calls[1].2, 4..12);
+        for w in race.rounds.windows(2) {
+            // The next round runs exactly this round's survivors, at most half of them.
+            let mut next = w[1].ranked.clone();
+            let mut surv = w[0].survivors.clone();
+            next.sort();
+            surv.sort();
+            assert_eq!(next, surv);
+            assert!(surv.len() <= Schedule::keep(w[0].ranked.len()));
+        }
+        let spent: u64 = race.rounds.iter().map(|r| r.arm_steps).sum();
+        assert_eq!(spent, race.arm_steps);
+    }
+
+    #[test]
+    fn the_budget_stops_the_race() {
+        let c = crit();
+        // Round 0 costs 32 × 4 × 10 = 1,280, round 1 16 × 8 × 10 = 1,280, round 2 at most
+        // 8 × 16 × 10 = 1,280: a budget of 3,000 allows two rounds.
+        let race = race(&spec(&c, Some(3000)), |_, alive, arms| {
+            Ok((synthetic(alive, arms), 0))
+        })
+        .unwrap();
+        assert_eq!(race.stop, Stop::Budget);
+        assert_eq!(race.rounds.len(), 2);
+        // Four arms never tell candidates apart: round 0 only halves.
+        assert!(race.rounds[0].dropped_worse.is_empty());
+        assert_eq!(race.rounds[0].survivors.len(), 16);
+        // On 12 arms a candidate far from the optimum is worse, and the optimum is still in.
+        let r1 = &race.rounds[1];
+        assert!(!r1.dropped_worse.is_empty());
+        assert!(r1.survivors.contains(&11), "{:?}", r1.survivors);
+    }
+}
