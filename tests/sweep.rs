@@ -312,7 +312,9 @@ fn summary_agrees_with_trials_csv() {
 
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("![convergence.svg](convergence.svg)"));
-    assert!(report.contains("| rank | point | gamma | a | objective | n | diverged | never |"));
+    assert!(report.contains(
+        "| rank | point | gamma | a | objective | 95% interval | ≈ best | n | diverged | never |"
+    ));
     let svg = std::fs::read_to_string(out.join("heatmap.svg")).unwrap();
     assert!(svg.contains("<text") && svg.contains("gamma"));
 }
@@ -626,7 +628,8 @@ fn a_mostly_diverged_point_ranks_behind_every_point_that_tracks() {
             .lines()
             .find(|l| l.starts_with("| 6 |"))
             .unwrap_or_else(|| panic!("no 6th row in {report}"));
-        assert!(row.contains("| ∞ | 32 | 96.9% |"), "{row}");
+        // A value of +∞ has the interval [∞, ∞] and is not the best's equal.
+        assert!(row.contains("| ∞ | [∞, ∞] |  | 32 | 96.9% |"), "{row}");
         assert!(stdout.lines().nth(5).unwrap().contains("inf"), "{stdout}");
         assert!(stdout.contains("96.9%"), "{stdout}");
         let heat = svg_texts(&out.join("heatmap.svg"));
@@ -806,4 +809,46 @@ fn bad_objective_flags_are_one_line_errors() {
         ],
         "--objective itc-p50",
     );
+}
+
+#[test]
+fn rankings_carry_intervals_and_say_when_they_are_unavailable() {
+    let d = tempfile::tempdir().unwrap();
+    let best = |extra: &[&str], name: &str| -> serde_json::Value {
+        let out = d.path().join(name);
+        let o = Command::cargo_bin("ilcsweep")
+            .unwrap()
+            .args(["sweep", "--grid", "gamma=50,200", "--arms-per-point", "24"])
+            .args([
+                "--set",
+                "sim.t_end=2",
+                "--set",
+                "law.a=1",
+                "--objective",
+                "p50-t-track",
+            ])
+            .args(extra)
+            .args(["--backend", "cpu", "-q", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_str(&std::fs::read_to_string(out.join("best.json")).unwrap()).unwrap()
+    };
+    let b = best(&[], "exact");
+    let top = &b["best"];
+    assert_eq!(top["objective_ci_method"], "order-statistic");
+    let ci = top["objective_ci95"].as_array().unwrap();
+    let v = top["objective_value"].as_f64().unwrap();
+    let (lo, hi) = (
+        ci[0].as_f64().unwrap(),
+        ci[1].as_f64().unwrap_or(f64::INFINITY),
+    );
+    assert!(lo <= v && v <= hi, "{v} not in [{lo}, {hi}]");
+    assert_eq!(top["indistinguishable_from_best"], true);
+    assert!(b["ranking"][1]["paired_p_value"].is_number());
+    // Sketched statistics keep no per-arm values: no interval, and best.json says why.
+    let s = best(&["--set", "metrics.exact_values=10"], "sketched");
+    assert!(s["best"]["objective_ci95"].is_null());
+    assert!(s["intervals"].as_str().unwrap().contains("exact_values"));
 }

@@ -14,6 +14,7 @@ mod stream;
 mod study;
 mod sweep;
 mod trace;
+mod tune;
 mod validate;
 
 use std::path::PathBuf;
@@ -65,6 +66,9 @@ pub enum Command {
     Trace(TraceArgs),
     /// A grid sweep: every grid point a Monte Carlo run over the same sampled arms (docs/sweep.md).
     Sweep(SweepArgs),
+    /// Tunes gains by racing: successive halving with common random numbers over a space
+    /// (--space gamma=20:400:log) or a grid, with intervals on the result (docs/tune.md).
+    Tune(crate::cli::tune::TuneArgs),
     /// Checks a configuration and prints it resolved, with the stability check and ρ of eq. 16.
     Validate {
         #[command(flatten)]
@@ -169,6 +173,24 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
                 None => cmd_sweep(&args),
             }
         }
+        Command::Tune(args) => match (
+            &args.study.resume,
+            args.space.is_empty() && args.grid.is_empty(),
+        ) {
+            (Some(dir), true) => {
+                let m = crate::cli::study::resume_manifest(dir, "tune")?;
+                let argv = crate::cli::study::resume_argv(&m, dir);
+                let cli = Cli::try_parse_from(&argv).map_err(|e| {
+                    crate::setup::config::ConfigError::Usage(format!(
+                        "--resume {}: the recorded command does not parse: {}",
+                        dir.display(),
+                        e.to_string().lines().next().unwrap_or_default()
+                    ))
+                })?;
+                dispatch(cli.command)
+            }
+            _ => crate::cli::tune::cmd_tune(&args),
+        },
         Command::Plot(args) => crate::cli::plot::cmd_plot(&args),
         Command::Merge(args) => match crate::cli::merge::cmd_merge(&args)? {
             None => Ok(()),

@@ -92,7 +92,7 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     let obj_name = a.objective.clone().unwrap_or(base.sweep.objective.clone());
     let objective = Objective::parse(&obj_name)?;
     let points = sweep::build_points(&base, &axes, arms)?;
-    let criterion = criterion(a, objective, &points)?;
+    let criterion = sweep_criterion(a, objective, &points)?;
     let heat = heatmap_spec(a, &axes, &criterion)?;
     let (chunk, recorded, mode, shard) = checks(a, &out, &base, &points)?;
     let warned = warn_once(&axes, &points);
@@ -127,9 +127,7 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         .collect();
     let order = ranking::rank(&criterion, &stats);
     let stability = ranking::stability(&criterion, &stats, &order, 5);
-    let rows: Vec<_> = res.states.iter().map(|s| s.arm_rows()).collect();
-    let inferred = sweep_files::Inferred::new(&criterion, &stats, &rows, &order, 10);
-    drop(rows);
+    let inferred = inferred(&criterion, &stats, &res, &order);
     let done = Finished {
         inferred: &inferred,
         base: &base,
@@ -153,6 +151,24 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     dir.remove_rows()?;
     print_ranking(&done, &out);
     Ok(())
+}
+
+/// The sweep's criterion from its flags.
+fn sweep_criterion(a: &SweepArgs, o: Objective, points: &[Point]) -> anyhow::Result<Criterion> {
+    let (j, over, md) = (a.objective_trial, &a.objective_over, a.max_diverged);
+    criterion(o, j, over, md, points)
+}
+
+/// The intervals and paired comparisons of the ranking's top ten (from every arm's values,
+/// sorted by arm, when the study kept them).
+fn inferred(
+    c: &Criterion,
+    stats: &[PointStats],
+    res: &Streamed,
+    order: &[usize],
+) -> sweep_files::Inferred {
+    let rows: Vec<_> = res.states.iter().map(|s| s.arm_rows()).collect();
+    sweep_files::Inferred::new(c, stats, &rows, order, 10)
 }
 
 /// The checks before any work: `--chunk`, `--out` (or the study to resume), the statistics
@@ -282,15 +298,18 @@ impl Finished<'_> {
 
 /// `--objective-trial`, `--objective-over` and `--max-diverged` around the objective, checked
 /// against the points (J at most the fewest trials any point has).
-fn criterion(a: &SweepArgs, objective: Objective, points: &[Point]) -> anyhow::Result<Criterion> {
-    let over = Over::parse(&a.objective_over).ok_or_else(|| {
-        anyhow::anyhow!(
-            "--objective-over {}: expected single, worst or mean",
-            a.objective_over
-        )
+pub(crate) fn criterion(
+    objective: Objective,
+    objective_trial: Option<u32>,
+    objective_over: &str,
+    max_diverged: Option<f64>,
+    points: &[Point],
+) -> anyhow::Result<Criterion> {
+    let over = Over::parse(objective_over).ok_or_else(|| {
+        anyhow::anyhow!("--objective-over {objective_over}: expected single, worst or mean")
     })?;
     let k = points.iter().map(|p| p.plan.trials).min().unwrap_or(1);
-    let trial = match a.objective_trial {
+    let trial = match objective_trial {
         Some(j) if j == 0 || j > k => bail!(
             "--objective-trial {j}: trials are numbered 1 to {k} (sim.trials{})",
             if points.iter().any(|p| p.plan.trials != k) {
@@ -308,7 +327,7 @@ fn criterion(a: &SweepArgs, objective: Objective, points: &[Point]) -> anyhow::R
             objective.name()
         );
     }
-    if let Some(f) = a.max_diverged {
+    if let Some(f) = max_diverged {
         if !(0.0..=1.0).contains(&f) {
             bail!("--max-diverged {f}: expected a share of arms from 0 to 1");
         }
@@ -317,7 +336,7 @@ fn criterion(a: &SweepArgs, objective: Objective, points: &[Point]) -> anyhow::R
         objective,
         trial,
         over,
-        max_diverged: a.max_diverged,
+        max_diverged,
     })
 }
 

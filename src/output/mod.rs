@@ -20,3 +20,4 @@ pub mod study_figures;
 pub mod summary;
 pub mod sweep;
 pub mod sweep_report;
+pub mod tune;

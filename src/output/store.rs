@@ -227,8 +227,11 @@ impl StudyDir {
 }
 
 /// The files a run or sweep writes into its directory (removed by `--force`).
-const OWN_FILES: [&str; 12] = [
+const OWN_FILES: [&str; 15] = [
     "manifest.json",
+    "candidates.csv",
+    "rounds.csv",
+    "race.svg",
     "trials.csv",
     "trials.parquet",
     "summary.csv",
@@ -267,6 +270,7 @@ pub fn check_out(dir: &Path, force: bool) -> Result<(), ConfigError> {
     };
     let mut targets: Vec<PathBuf> = OWN_FILES.iter().map(|f| dir.join(f)).collect();
     targets.push(dir.join("chunks"));
+    targets.push(dir.join("rounds"));
     if let Ok(d) = std::fs::read_dir(dir) {
         targets.extend(
             d.flatten()

@@ -77,7 +77,10 @@ pub struct Race {
     pub stop: Stop,
     /// Every candidate's merged state over the arms it ran (`None`: never ran).
     pub states: Vec<Option<PointState>>,
+    /// Arm-steps the engine simulated (a diverged arm's skipped trials not counted).
     pub arm_steps: u64,
+    /// Arm-steps the rounds planned (arms × trials × steps): what the budget counts.
+    pub planned: u64,
 }
 
 impl Race {
@@ -156,6 +159,7 @@ where
         stop,
         states,
         arm_steps: spent,
+        planned,
     })
 }
 

@@ -162,7 +162,18 @@ fn draw_line(chart: &mut XyChart<'_, '_>, l: &Line, log_floor: Option<f64>) -> a
             .draw_series(pts.iter().map(|p| Circle::new(*p, 4, c.filled())))
             .map_err(perr)?;
     }
-    if l.dashed {
+    // A line without a label has no legend entry (e.g. the eliminated candidates of a race).
+    if l.label.is_empty() {
+        if l.dashed {
+            chart
+                .draw_series(DashedLineSeries::new(pts, 8, 5, c.stroke_width(1)))
+                .map_err(perr)?;
+        } else {
+            chart
+                .draw_series(LineSeries::new(pts, c.stroke_width(1)))
+                .map_err(perr)?;
+        }
+    } else if l.dashed {
         chart
             .draw_series(DashedLineSeries::new(pts, 8, 5, c.stroke_width(2)))
             .map_err(perr)?

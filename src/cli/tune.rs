@@ -1,0 +1,398 @@
+//! `ilcsweep tune`: successive halving with common random numbers over a space of gains
+//! (docs/tune.md). Each round is a streamed sweep of its candidates over the arms it adds,
+//! committed in `rounds/NN/` of `--out` (so `--resume` reloads the rounds already done and
+//! finishes the one in progress); the race and its rule are `stats::race`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::Args;
+use serde_json::json;
+
+use crate::cli::args::{ConfigArgs, EngineArgs};
+use crate::cli::stream::{self, Spec};
+use crate::cli::study::{self, StudyArgs};
+use crate::engine::Engine;
+use crate::output::files;
+use crate::output::rows::RowsLayout;
+use crate::output::store::StudyDir;
+use crate::output::tune::{self as tune_out, TuneData};
+use crate::setup::config::{Config, Rows};
+use crate::setup::table;
+use crate::stats::objective::{Criterion, Objective};
+use crate::stats::race::{self, RaceSpec};
+use crate::stats::state::{PointState, StatsMode};
+use crate::study::chunks::WorkList;
+use crate::study::grid::{self, Axis};
+use crate::study::sweep::{self, Point};
+use crate::study::tune::{self as design, Schedule};
+
+/// Options of `tune`.
+#[derive(Args, Debug)]
+pub struct TuneArgs {
+    #[command(flatten)]
+    pub cfg: ConfigArgs,
+    /// A dimension of the space KEY=LO:HI[:log]: KEY as `sweep --grid` takes it (gamma, a, h,
+    /// gamma_p1, any numeric key path); log samples log(value) uniformly (repeatable).
+    #[arg(long = "space", value_name = "KEY=LO:HI[:log]")]
+    pub space: Vec<String>,
+    /// Candidates from a grid instead of a design: KEY=VALUES as `sweep --grid` (repeatable).
+    #[arg(long = "grid", value_name = "KEY=VALUES")]
+    pub grid: Vec<String>,
+    /// Candidates of the Latin-hypercube design.
+    #[arg(long, default_value_t = 64)]
+    pub candidates: usize,
+    /// Seed of the design (default: sim.seed).
+    #[arg(long, value_name = "S")]
+    pub design_seed: Option<u64>,
+    /// Arms every candidate runs in the first round; each later round adds twice the last's.
+    #[arg(long, default_value_t = 4, value_name = "N")]
+    pub first_arms: u64,
+    /// The most arm-steps (arms × trials × steps, planned) the rounds may use in all.
+    #[arg(long, value_name = "ARM-STEPS")]
+    pub budget: Option<u64>,
+    /// The most rounds.
+    #[arg(long, default_value_t = 12, value_name = "R")]
+    pub max_rounds: usize,
+    /// What the race minimises, as `sweep --objective` (default: sweep.objective).
+    #[arg(long, value_name = "OBJECTIVE")]
+    pub objective: Option<String>,
+    /// As `sweep --objective-trial`.
+    #[arg(long, value_name = "J")]
+    pub objective_trial: Option<u32>,
+    /// As `sweep --objective-over`.
+    #[arg(long, value_name = "single|worst|mean", default_value = "single")]
+    pub objective_over: String,
+    /// As `sweep --max-diverged`.
+    #[arg(long, value_name = "FRACTION")]
+    pub max_diverged: Option<f64>,
+    #[command(flatten)]
+    pub study: StudyArgs,
+    #[command(flatten)]
+    pub engine: EngineArgs,
+    /// Output directory.
+    #[arg(long, default_value = "out/tune")]
+    pub out: PathBuf,
+}
+
+/// The candidates: their axes (values per candidate), points and the design in words.
+struct Candidates {
+    axes: Vec<Axis>,
+    points: Vec<Point>,
+    design: String,
+}
+
+/// `--space` (a Latin hypercube) or `--grid` (its points), validated before any work.
+fn candidates(a: &TuneArgs, base: &Config) -> anyhow::Result<Candidates> {
+    let n0 = a.first_arms;
+    if !a.space.is_empty() && !a.grid.is_empty() {
+        crate::usage!("--space and --grid: give one of them (a design over a space, or a grid)");
+    }
+    if a.space.is_empty() && a.grid.is_empty() {
+        crate::usage!("tune: give the space (--space KEY=LO:HI[:log], repeatable) or a --grid");
+    }
+    if a.grid.is_empty() {
+        if a.candidates < 2 {
+            crate::usage!("--candidates {}: need at least 2", a.candidates);
+        }
+        let dims = a
+            .space
+            .iter()
+            .map(|s| design::parse_space(s))
+            .collect::<Result<Vec<_>, _>>()?;
+        let seed = a.design_seed.unwrap_or(base.sim.seed);
+        let values = design::latin_hypercube(&dims, a.candidates, seed);
+        let axes = design::candidate_axes(&dims, &values);
+        let points = sweep::points_at(base, &axes, values, n0)?;
+        let design = format!(
+            "Latin hypercube of {} candidates, seed {seed}",
+            a.candidates
+        );
+        return Ok(Candidates {
+            axes,
+            points,
+            design,
+        });
+    }
+    let grid_axes = a
+        .grid
+        .iter()
+        .map(|g| grid::parse_grid_arg(g))
+        .collect::<Result<Vec<_>, _>>()?;
+    let grid_axes = grid::combine_axes(Vec::new(), grid_axes)?;
+    let points = sweep::build_points(base, &grid_axes, n0)?;
+    let values: Vec<Vec<f64>> = points.iter().map(|p| p.values.clone()).collect();
+    let axes = grid_axes
+        .iter()
+        .enumerate()
+        .map(|(k, ax)| Axis {
+            values: values.iter().map(|v| v[k]).collect(),
+            ..ax.clone()
+        })
+        .collect();
+    Ok(Candidates {
+        axes,
+        design: format!("the {} points of the grid", points.len()),
+        points,
+    })
+}
+
+/// The flags checked before anything else.
+fn check_flags(a: &TuneArgs) -> anyhow::Result<()> {
+    if a.study.shard.is_some() || a.study.shards.is_some() {
+        crate::usage!(
+            "--shard: tune runs its rounds itself; a round can be sharded by hand (docs/tune.md)"
+        );
+    }
+    if a.first_arms == 0 {
+        crate::usage!("--first-arms 0: need at least one arm");
+    }
+    Ok(())
+}
+
+/// `ilcsweep tune`: space → candidates (validated) → rounds (each one streamed engine batch)
+/// → the race's files.
+pub fn cmd_tune(a: &TuneArgs) -> anyhow::Result<()> {
+    check_flags(a)?;
+    let out: PathBuf = a.study.resume.clone().unwrap_or_else(|| a.out.clone());
+    let (base, _) = table::load(a.cfg.config.as_deref(), &a.cfg.preset, &a.cfg.overrides())?;
+    let obj_name = a.objective.clone().unwrap_or(base.sweep.objective.clone());
+    let cands = candidates(a, &base)?;
+    let (j, over, md) = (a.objective_trial, &a.objective_over, a.max_diverged);
+    let objective = Objective::parse(&obj_name)?;
+    let criterion = crate::cli::sweep::criterion(objective, j, over, md, &cands.points)?;
+    let plan = |c: usize| &cands.points[c].plan;
+    let arm_cost = |c: usize| plan(c).trials as u64 * plan(c).sim.steps as u64;
+    let rho = |c: usize| (plan(c).rho.eq16, plan(c).rho.u_model);
+    let spec = RaceSpec {
+        criterion: &criterion,
+        candidates: cands.points.len(),
+        schedule: Schedule { n0: a.first_arms },
+        budget: a.budget,
+        arm_cost: &arm_cost,
+        max_rounds: a.max_rounds,
+        rho: &rho,
+    };
+    let all: Vec<usize> = (0..cands.points.len()).collect();
+    let first = race::round_cost(&spec, 0, &all);
+    if let Some(b) = a.budget.filter(|b| *b < first) {
+        crate::usage!("--budget {b}: the first round alone needs {first} arm-steps ({} candidates × {} arms × trials × steps)", all.len(), a.first_arms);
+    }
+    let chunk = a.study.chunk_units()?;
+    let (mut eng, note) = study::engine_for(&a.study, &a.engine)?;
+    let ident = tune_identity(a, &base, &cands, &criterion, chunk, eng.backend())?;
+    let recorded = prepare_out(&out, a, &ident)?;
+    if let Some(n) = &note {
+        eprintln!("{n}");
+    }
+    let t0 = Instant::now();
+    let mut engine_s = 0.0;
+    let race = race::race(&spec, |r, alive, arms| {
+        let dir = out.join("rounds").join(format!("{:02}", r + 1));
+        let (states, steps, secs) =
+            run_round(eng.as_mut(), &cands.points, alive, arms, chunk, &dir, a)?;
+        engine_s += secs;
+        Ok((states, steps))
+    })?;
+    let stats: Vec<_> = (race.states.iter().enumerate())
+        .map(|(c, s)| s.as_ref().map(|s| s.finish(rho(c))))
+        .collect();
+    let d = TuneData {
+        axes: &cands.axes,
+        race: &race,
+        criterion: &criterion,
+        stats: &stats,
+        design: &cands.design,
+        budget: a.budget,
+    };
+    let man = json!({
+        "identity": ident,
+        "resume": recorded.unwrap_or_else(study::resume_record),
+        "backend": eng.backend(),
+        "engine": eng.describe(),
+        "timings": {"wall_s": t0.elapsed().as_secs_f64(), "engine_s": engine_s},
+    });
+    write_outputs(&out, &d, man.as_object().cloned().unwrap_or_default())?;
+    print_summary(&d, &criterion, &out);
+    Ok(())
+}
+
+/// A tune's identity: everything its results depend on (resume compares it).
+fn tune_identity(
+    a: &TuneArgs,
+    base: &Config,
+    cands: &Candidates,
+    c: &Criterion,
+    chunk: u64,
+    backend: &str,
+) -> anyhow::Result<serde_json::Value> {
+    let config = serde_json::to_value(base)?;
+    let candidates: Vec<_> = (cands.axes.iter())
+        .map(|x| json!({"name": x.name, "values": x.values}))
+        .collect();
+    let extra = json!({
+        "candidates": candidates,
+        "first_arms": a.first_arms,
+        "budget": a.budget,
+        "max_rounds": a.max_rounds,
+        "objective": c.objective.name(),
+        "objective_over": c.over.name(),
+        "objective_trial": c.trial,
+        "max_diverged": c.max_diverged,
+    });
+    let mode = StatsMode::Exact;
+    Ok(study::identity("tune", config, extra, chunk, mode, backend))
+}
+
+/// Checks `--out` (or the study to resume, whose identity must be this one) and writes the
+/// starting manifest; returns the recorded command of a resumed tune.
+fn prepare_out(
+    out: &Path,
+    a: &TuneArgs,
+    ident: &serde_json::Value,
+) -> anyhow::Result<Option<serde_json::Value>> {
+    let recorded = match &a.study.resume {
+        Some(d) => {
+            let m = study::resume_manifest(d, "tune")?;
+            study::check_identity(d, &m["identity"], ident)?;
+            Some(m["resume"].clone())
+        }
+        None => {
+            study::check_out_dir(out, &a.study)?;
+            None
+        }
+    };
+    std::fs::create_dir_all(out)?;
+    let m = json!({
+        "tool": "ilcsweep",
+        "command": "tune",
+        "status": "running",
+        "identity": ident,
+        "resume": recorded.clone().unwrap_or_else(study::resume_record),
+    });
+    files::write_json(&out.join("manifest.json"), &m)?;
+    Ok(recorded)
+}
+
+/// Runs one round: the candidates `alive` over `arms`, as one streamed sweep in `dir`
+/// (resumed from what is committed there). Returns their states, the arm-steps and the engine
+/// seconds.
+fn run_round(
+    eng: &mut dyn Engine,
+    points: &[Point],
+    alive: &[usize],
+    arms: std::ops::Range<u64>,
+    chunk: u64,
+    dir: &Path,
+    a: &TuneArgs,
+) -> anyhow::Result<(Vec<PointState>, u64, f64)> {
+    let round: Vec<Point> = alive
+        .iter()
+        .enumerate()
+        .map(|(i, &c)| Point {
+            index: i,
+            ..points[c].clone()
+        })
+        .collect();
+    let n = arms.end - arms.start;
+    let mut man = serde_json::Map::new();
+    man.insert("command".into(), json!("tune-round"));
+    man.insert("candidates".into(), json!(alive));
+    man.insert("arms".into(), json!([arms.start, arms.end]));
+    let spec = Spec {
+        work: WorkList::sweep(&round, n, chunk).from_arm(arms.start),
+        points: round.len(),
+        mode: StatsMode::Exact,
+        rows: Rows::None,
+        layout: RowsLayout {
+            with_point: true,
+            plant: None,
+        },
+        sampled: Default::default(),
+        manifest: man,
+        quiet: a.engine.quiet,
+        label: "tune",
+        shard: None,
+        batch_arms: study::batch_arms(eng),
+    };
+    let sd = StudyDir::new(dir);
+    let res = stream::stream(eng, &spec, &sd, true)?;
+    files::write_json(
+        &dir.join("manifest.json"),
+        &stream::finish_manifest(&spec, serde_json::Map::new()),
+    )?;
+    Ok((res.states, res.arm_steps, res.engine_seconds))
+}
+
+/// candidates.csv, rounds.csv, best.json, the plots, report.md and manifest.json.
+fn write_outputs(
+    out: &Path,
+    d: &TuneData,
+    mut man: serde_json::Map<String, serde_json::Value>,
+) -> anyhow::Result<()> {
+    files::write_atomic(&out.join("candidates.csv"), &tune_out::candidates_csv(d)?)?;
+    files::write_atomic(&out.join("rounds.csv"), &tune_out::rounds_csv(d)?)?;
+    files::write_json(&out.join("best.json"), &tune_out::best_json(d))?;
+    let mut figs = vec![tune_out::race_plot(out, d)?];
+    figs.extend(tune_out::survivors_plot(out, d)?);
+    let argv: Vec<String> = man["resume"]["argv"]
+        .as_array()
+        .map(|v| {
+            v.iter()
+                .filter_map(|x| x.as_str().map(String::from))
+                .collect()
+        })
+        .unwrap_or_default();
+    let md = tune_out::report_md(d, &argv, &figs);
+    files::write_atomic(&out.join("report.md"), md.as_bytes())?;
+    man.insert("tool".into(), json!("ilcsweep"));
+    man.insert("command".into(), json!("tune"));
+    man.insert("status".into(), json!("complete"));
+    man.insert("arm_steps".into(), json!(d.race.arm_steps));
+    man.insert("arm_steps_planned".into(), json!(d.race.planned));
+    man.insert("budget".into(), json!(d.budget));
+    man.insert("stop".into(), json!(d.race.stop.name()));
+    man.insert("stop_reason".into(), json!(d.race.stop.text()));
+    man.insert("rounds".into(), json!(d.race.rounds.len()));
+    man.insert("best".into(), json!(d.race.best()));
+    let mut written: Vec<String> = ["candidates.csv", "rounds.csv", "best.json", "report.md"]
+        .map(String::from)
+        .to_vec();
+    written.extend(figs.iter().map(|f| f.file.clone()));
+    written.push("manifest.json".into());
+    man.insert("files".into(), json!(written));
+    files::write_json(&out.join("manifest.json"), &serde_json::Value::Object(man))
+}
+
+/// The rounds and the best candidate on stdout.
+fn print_summary(d: &TuneData, c: &Criterion, out: &Path) {
+    println!(
+        "round  arms  candidates  leader  objective {} ({})  dropped worse/halving",
+        c.objective.name(),
+        c.objective.unit()
+    );
+    for r in &d.race.rounds {
+        println!(
+            "{:>5}  {:>4}  {:>10}  {:>6}  {:>12}  {}/{}",
+            r.round + 1,
+            r.arms.end,
+            r.ranked.len(),
+            r.leader(),
+            r.values[0].map_or("-".into(), crate::output::plot::fmt_num),
+            r.dropped_worse.len(),
+            r.dropped_halving.len()
+        );
+    }
+    let best = d.race.best();
+    let label = grid::point_label(
+        d.axes,
+        &d.axes.iter().map(|a| a.values[best]).collect::<Vec<_>>(),
+    );
+    println!(
+        "best: candidate {best} ({label}); stopped: {}; {} arm-steps{}; wrote {}",
+        d.race.stop.text(),
+        d.race.arm_steps,
+        d.budget.map_or(String::new(), |b| format!(" of {b}")),
+        out.display()
+    );
+}
