@@ -179,7 +179,7 @@ pub fn cmd_tune(a: &TuneArgs) -> anyhow::Result<()> {
         crate::usage!("--budget {b}: the first round alone needs {first} arm-steps ({} candidates × {} arms × trials × steps)", all.len(), a.first_arms);
     }
     let chunk = a.study.chunk_units()?;
-    let (mut eng, note) = study::engine_for(&a.study, &a.engine)?;
+    let (mut eng, note) = study::engine_for(&a.study, &a.engine, &base)?;
     let ident = tune_identity(a, &base, &cands, &criterion, chunk, eng.backend())?;
     let recorded = prepare_out(&out, a, &ident)?;
     if let Some(n) = &note {
