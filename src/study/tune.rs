@@ -139,7 +139,8 @@ mod tests {
     fn space_parses_like_a_grid_axis() {
         let d = parse_space("gamma=20:400:log").unwrap();
         assert!(d.log && d.lo == 20.0 && d.hi == 400.0);
-        assert_eq!(d.axis.targets.len(), 4);
+        // law.gamma_p and law.gamma_d, every joint.
+        assert_eq!(d.axis.targets.len(), 2);
         assert!((d.at(0.5) - (20.0f64 * 400.0).sqrt()).abs() < 1e-9);
         assert!(!parse_space("a=1:4").unwrap().log);
         for bad in [
