@@ -137,6 +137,8 @@ fn bad_input_is_one_line_and_writes_nothing() {
             "--candidates 1",
         ),
         (vec![], "--space"),
+        (vec!["--space", "a=1:2", "--shard", "1/2"], "--shard 1/2"),
+        (vec!["--space", "a=1:2", "--rows", "csv"], "--rows csv"),
     ] {
         let out = d.path().join("x");
         let o = bin()

@@ -302,7 +302,8 @@ pub fn check_fits(
         Rows::None => 0,
     };
     let state_bytes = match mode {
-        StatsMode::Exact => values * 8,
+        // The values, and every arm's values again for intervals and the paired test.
+        StatsMode::Exact => values * 16,
         StatsMode::Sketched => points * 64 * 1024,
     };
     // The rows are written twice for a moment: the chunks', then the assembled file.

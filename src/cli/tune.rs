@@ -139,9 +139,20 @@ fn candidates(a: &TuneArgs, base: &Config) -> anyhow::Result<Candidates> {
 
 /// The flags checked before anything else.
 fn check_flags(a: &TuneArgs) -> anyhow::Result<()> {
-    if a.study.shard.is_some() || a.study.shards.is_some() {
+    if let Some(s) = &a.study.shard {
         crate::usage!(
-            "--shard: tune runs its rounds itself; a round can be sharded by hand (docs/tune.md)"
+            "--shard {s}: tune does not shard (each round needs the one before; docs/tune.md)"
+        );
+    }
+    if let Some(n) = a.study.shards {
+        crate::usage!(
+            "--shards {n}: tune does not shard (each round needs the one before; docs/tune.md)"
+        );
+    }
+    if let Some(r) = a.study.rows.filter(|r| *r != Rows::None) {
+        crate::usage!(
+            "--rows {}: tune keeps no per-arm rows (its rounds' states are in rounds/NN/)",
+            r.name()
         );
     }
     if a.first_arms == 0 {
