@@ -347,7 +347,7 @@ pub fn report_md(d: &TuneData, argv: &[String], figs: &[Figure]) -> String {
             r.arms.end,
             r.ranked.len(),
             r.leader(),
-            cell(&num_json(r.values[0])),
+            val_text(r.values[0]),
             iv_text(r.intervals[0].as_ref()),
             r.dropped_worse.len(),
             r.dropped_halving.len(),
@@ -371,7 +371,7 @@ pub fn report_md(d: &TuneData, argv: &[String], figs: &[Figure]) -> String {
                 if cand == d.race.best() { " (best)" } else { "" },
                 grid::point_label(d.axes, &point_values(d.axes, cand)),
                 last.arms.end,
-                cell(&num_json(last.values[pos])),
+                val_text(last.values[pos]),
                 iv_text(last.intervals[pos].as_ref()),
                 last.p_value[pos].map_or("–".into(), plot::fmt_num)
             );
@@ -390,6 +390,10 @@ fn iv_text(i: Option<&Interval>) -> String {
         Some(i) => format!("[{}, {}]", num_text(i.lo), num_text(i.hi)),
         None => "n/a".into(),
     }
+}
+
+fn val_text(v: Option<f64>) -> String {
+    v.filter(|x| !x.is_nan()).map_or("–".into(), num_text)
 }
 
 fn num_text(v: f64) -> String {
