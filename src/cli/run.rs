@@ -144,6 +144,7 @@ fn run_spec<'a>(
         label: "run",
         shard: None,
         batch_arms: 0,
+        resume_dir: None,
     };
     Ok(spec)
 }

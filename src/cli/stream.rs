@@ -40,6 +40,9 @@ pub struct Spec<'a> {
     pub shard: Option<(Shard, Range<u64>)>,
     /// Arms the engine wants in flight: that many consecutive chunks go to it at once.
     pub batch_arms: u64,
+    /// The directory `--resume` takes after an interruption, when not the study's own (a tune
+    /// round's is the tune's `--out`).
+    pub resume_dir: Option<std::path::PathBuf>,
 }
 
 /// A streamed study's results: every point's merged state, the verify sample's records and the
@@ -200,7 +203,7 @@ fn watch(
                 spec.work.chunks(),
                 dir.root.display(),
                 spec.label,
-                dir.root.display()
+                spec.resume_dir.as_deref().unwrap_or(&dir.root).display()
             );
             std::process::exit(130);
         }

@@ -250,6 +250,7 @@ fn sweep_spec<'a>(
         label: "sweep",
         shard: None,
         batch_arms: 0,
+        resume_dir: None,
     })
 }
 

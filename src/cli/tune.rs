@@ -325,6 +325,7 @@ fn run_round(
         label: "tune",
         shard: None,
         batch_arms: study::batch_arms(eng),
+        resume_dir: dir.parent().and_then(Path::parent).map(Path::to_path_buf),
     };
     let sd = StudyDir::new(dir);
     let res = stream::stream(eng, &spec, &sd, true)?;
