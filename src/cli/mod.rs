@@ -5,6 +5,7 @@
 //! orchestration in a file of its own (arguments → plan → study → statistics → outputs).
 
 mod args;
+mod bench;
 mod devices;
 mod merge;
 mod plot;
@@ -94,6 +95,9 @@ pub enum Command {
     /// Redraws and overlays finished runs and sweeps from their files (no rerun): bands over
     /// trials, a sweep's heatmap and profiles, any metric, slices (--at h=0.05), log axes.
     Plot(crate::cli::plot::PlotArgs),
+    /// Times the standard workload (paper preset, 16,384 arms, T = 10 s, 3 trials) on every
+    /// engine side by side: arm-steps/s, s per trial, peak host memory, GPU buffer bytes.
+    Bench(crate::cli::bench::BenchArgs),
     /// Joins the shards of one study (`run`/`sweep --shard I/N`) into the unsharded run's
     /// outputs, byte for byte (docs/cluster.md).
     Merge(crate::cli::merge::MergeArgs),
@@ -196,6 +200,7 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             None => Ok(()),
             Some((m, out)) => dispatch(merged_command(&m, &out, args.quiet)?),
         },
+        Command::Bench(args) => crate::cli::bench::cmd_bench(&args),
         Command::Devices => cmd_devices(),
         Command::Check {
             cfg,

@@ -2,6 +2,12 @@
 //! metrics, generic over the float type. This is the CPU reference; `shaders/rollout.wgsl`
 //! mirrors it function for function (`integrate_step`, `rk4_step`, `metric_observe`,
 //! `control_step`, `rollout_trial`).
+//!
+//! [`rollout_lanes`] is written over [`Real`], so it runs one arm in `f64`/`f32` and several
+//! arms at once in SIMD lanes ([`F64s`](crate::physics::lanes::F64s)); what differs between
+//! lanes (divergence, the noise switch, the disturbance's sine) goes through masks, and a
+//! diverged lane keeps stepping from its initial state, its results ignored, until every lane
+//! has diverged. [`rollout_trial`] is the scalar entry point.
 
 use nalgebra::{Vector2, Vector4};
 
@@ -9,7 +15,7 @@ use crate::physics::control::{control_torque, ControllerKind};
 use crate::physics::law::{rectify_pulse, LawKind, Pulse};
 use crate::physics::model::{state_derivative, state_trig, trig, ArmParams, Trig};
 use crate::physics::noise::noise_sample;
-use crate::physics::real::Real;
+use crate::physics::real::{Mask, Real, RealScalar};
 use crate::physics::trajectory::{desired, disturbance, Disturbance, Trajectory};
 
 /// Everything numeric that may differ from arm to arm (a sweep's grid point, a Monte Carlo
@@ -36,9 +42,9 @@ pub struct ArmSetup<T> {
     pub noise_qd: T,
 }
 
-impl<T: Real> ArmSetup<T> {
+impl<T: RealScalar> ArmSetup<T> {
     /// The same setup in another float type.
-    pub fn cast<U: Real>(&self) -> ArmSetup<U> {
+    pub fn cast<U: RealScalar>(&self) -> ArmSetup<U> {
         let v = |x: Vector2<T>| Vector2::new(U::lit(x[0].to_f64()), U::lit(x[1].to_f64()));
         let s = |x: T| U::lit(x.to_f64());
         ArmSetup {
@@ -138,12 +144,12 @@ impl TrialOutcome {
 
 /// Running metrics of a trial (twin of `MetricAcc` / `metric_observe` in WGSL).
 #[derive(Clone, Copy, Debug)]
-pub struct MetricAcc<T> {
+pub struct MetricAcc<T: Real> {
     pub sup: Vector2<T>,
     pub sumsq: Vector2<T>,
     pub tail: Vector2<T>,
-    /// Last sample index with an error beyond tol, -1 if none yet.
-    pub last_bad: i64,
+    /// Last sample index with an error beyond tol, -1 if none yet (per lane).
+    pub last_bad: T::Index,
 }
 
 impl<T: Real> MetricAcc<T> {
@@ -152,7 +158,18 @@ impl<T: Real> MetricAcc<T> {
             sup: Vector2::zeros(),
             sumsq: Vector2::zeros(),
             tail: Vector2::zeros(),
-            last_bad: -1,
+            last_bad: T::index_none(),
+        }
+    }
+
+    /// Lane `i`'s accumulator.
+    pub fn lane(&self, i: usize) -> MetricAcc<T::Scalar> {
+        let v = |x: Vector2<T>| Vector2::new(x[0].lane(i), x[1].lane(i));
+        MetricAcc {
+            sup: v(self.sup),
+            sumsq: v(self.sumsq),
+            tail: v(self.tail),
+            last_bad: T::index_lane(self.last_bad, i),
         }
     }
 }
@@ -163,19 +180,20 @@ impl<T: Real> Default for MetricAcc<T> {
     }
 }
 
-/// The larger of `a` and `b` per component, NaN if either is: the shader's maxima on bit
-/// patterns (`metric_observe` in `shaders/common.wgsl`), where nalgebra's `sup` would drop a
-/// NaN `b`. (`a` is a running maximum, never NaN before a NaN `b`.)
+/// The most lanes a lane type holds (`F64s<8>`, AVX-512).
+pub const MAX_LANES: usize = 8;
+
+/// The larger of `a` and `b` per lane, NaN if `b` is: the shader's maxima on bit patterns
+/// (`metric_observe` in `shaders/common.wgsl`), where `max` would drop a NaN. (`a` is a running
+/// maximum, never NaN before a NaN `b`.)
 #[inline(always)]
-#[allow(clippy::neg_cmp_op_on_partial_ord)]
-fn max_nan<T: Real>(a: Vector2<T>, b: Vector2<T>) -> Vector2<T> {
-    a.zip_map(&b, |a, b| if !(b <= a) { b } else { a })
+fn max_nan<T: Real>(a: T, b: T) -> T {
+    T::select(b.less_eq(a), a, b)
 }
 
 /// Adds the true error `e` of sample `n` to the running metrics. A NaN error is kept in the
 /// maxima (and makes the trial diverged, [`metrics_finite`]) and counts as beyond tol.
 #[inline(always)]
-#[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn metric_observe<T: Real>(
     acc: &mut MetricAcc<T>,
     n: u32,
@@ -183,19 +201,22 @@ pub fn metric_observe<T: Real>(
     tail_start: u32,
     tol: T,
 ) {
-    let ae = e.abs();
-    acc.sup = max_nan(acc.sup, ae);
+    let ae = Vector2::new(e[0].abs(), e[1].abs());
+    let sup = |a: Vector2<T>| Vector2::new(max_nan(a[0], ae[0]), max_nan(a[1], ae[1]));
+    acc.sup = sup(acc.sup);
     acc.sumsq += e.component_mul(&e);
     if n >= tail_start {
-        acc.tail = max_nan(acc.tail, ae);
+        acc.tail = sup(acc.tail);
     }
-    if !(ae[0] <= tol && ae[1] <= tol) {
-        acc.last_bad = n as i64;
-    }
+    T::index_mark(
+        &mut acc.last_bad,
+        !(ae[0].less_eq(tol) & ae[1].less_eq(tol)),
+        n as i64,
+    );
 }
 
 /// A finished trial's outcome: its metrics, or diverged if they are not finite.
-pub fn trial_outcome<T: Real>(
+pub fn trial_outcome<T: RealScalar>(
     acc: &MetricAcc<T>,
     e_end: Vector2<T>,
     sim: &SimParams,
@@ -209,14 +230,14 @@ pub fn trial_outcome<T: Real>(
 
 /// Whether a finished trial's accumulators and |e(T)| are all finite; if not the trial counts as
 /// diverged (twin of the `finite2` test in `lane_finish`, `shaders/rollout.wgsl`).
-pub fn metrics_finite<T: Real>(acc: &MetricAcc<T>, e_end: Vector2<T>) -> bool {
+pub fn metrics_finite<T: RealScalar>(acc: &MetricAcc<T>, e_end: Vector2<T>) -> bool {
     [acc.sup, acc.sumsq, acc.tail, e_end]
         .iter()
-        .all(|v| v.iter().all(|c| c.is_finite()))
+        .all(|v| v.iter().all(|c| c.to_f64().is_finite()))
 }
 
 /// The metrics of a finished trial from its accumulator and its last error `e(T)`.
-pub fn metric_finish<T: Real>(
+pub fn metric_finish<T: RealScalar>(
     acc: &MetricAcc<T>,
     e_end: Vector2<T>,
     sim: &SimParams,
@@ -238,7 +259,7 @@ pub fn metric_finish<T: Real>(
             (acc.sumsq[1].to_f64() / samples).sqrt(),
         ],
         tail: f(acc.tail),
-        end: f(e_end.abs()),
+        end: f(Vector2::new(e_end[0].abs(), e_end[1].abs())),
         t_track,
     }
 }
@@ -257,11 +278,9 @@ pub fn rk4_step<T: Real>(
 ) -> Vector4<T> {
     let half = T::lit(0.5) * h;
     let (ua0, ua1, ua2) = if dist.has_sine() {
-        (
-            disturbance(dist, t),
-            disturbance(dist, t + half),
-            disturbance(dist, t + h),
-        )
+        let sine = dist.sine_mask();
+        let ua = |t: T| select2(sine, disturbance(dist, t), dist.constant);
+        (ua(t), ua(t + half), ua(t + h))
     } else {
         (dist.constant, dist.constant, dist.constant)
     };
@@ -309,12 +328,32 @@ pub fn desired_table<T: Real>(
         .collect()
 }
 
-/// Whether every component of the state is within `bound` (false for NaN: Rust's float
-/// comparisons are IEEE-exact; the shader's twin compares bit patterns, which a fast-math
-/// compiler cannot rewrite).
+/// Whether every component of the state is within `bound`, per lane (false for NaN: Rust's
+/// float comparisons are IEEE-exact; the shader's twin compares bit patterns, which a
+/// fast-math compiler cannot rewrite).
 #[inline(always)]
-pub fn state_ok<T: Real>(x: &Vector4<T>, bound: T) -> bool {
-    x.iter().all(|c| c.abs() <= bound)
+pub fn state_ok<T: Real>(x: &Vector4<T>, bound: T) -> T::Mask {
+    x[0].abs().less_eq(bound)
+        & x[1].abs().less_eq(bound)
+        & x[2].abs().less_eq(bound)
+        & x[3].abs().less_eq(bound)
+}
+
+/// `a` in the lanes of `m`, else `b`.
+#[inline(always)]
+pub fn select2<T: Real>(m: T::Mask, a: Vector2<T>, b: Vector2<T>) -> Vector2<T> {
+    Vector2::new(T::select(m, a[0], b[0]), T::select(m, a[1], b[1]))
+}
+
+/// `a` in the lanes of `m`, else `b`.
+#[inline(always)]
+pub fn select4<T: Real>(m: T::Mask, a: Vector4<T>, b: Vector4<T>) -> Vector4<T> {
+    Vector4::new(
+        T::select(m, a[0], b[0]),
+        T::select(m, a[1], b[1]),
+        T::select(m, a[2], b[2]),
+        T::select(m, a[3], b[3]),
+    )
 }
 
 /// Where a trace's samples go.
@@ -345,7 +384,7 @@ pub struct TraceRow<T> {
 /// stored command `stored` (one `v` per control step) in place, as the learning law says.
 /// `yd_table` is [`desired_table`] of the arm's trajectory. `trace`, if given, receives every
 /// sample. Returns the trial's outcome.
-pub fn rollout_trial<T: Real>(
+pub fn rollout_trial<T: RealScalar>(
     sim: &SimParams,
     arm_setup: &ArmSetup<T>,
     input: &TrialInput<T>,
@@ -353,13 +392,55 @@ pub fn rollout_trial<T: Real>(
     trial: u32,
     stored: &mut [Vector2<T>],
     yd_table: &[(Vector2<T>, Vector2<T>)],
-    mut trace: Option<TraceSink<'_, T>>,
+    trace: Option<TraceSink<'_, T>>,
 ) -> TrialOutcome {
+    let end = rollout_lanes(
+        sim,
+        arm_setup,
+        input,
+        &[arm],
+        trial,
+        stored,
+        yd_table,
+        true,
+        trace,
+    );
+    if end.alive {
+        trial_outcome(&end.acc, end.e_end, sim)
+    } else {
+        TrialOutcome::Diverged
+    }
+}
+
+/// How a trial ended in each lane: whether the lane stayed within the bound, its metrics and
+/// its last error `e(T)` (meaningless in a lane that diverged).
+#[derive(Clone, Copy, Debug)]
+pub struct LaneEnd<T: Real> {
+    pub alive: T::Mask,
+    pub acc: MetricAcc<T>,
+    pub e_end: Vector2<T>,
+}
+
+/// [`rollout_trial`] for `T::LANES` arms at once (`arms[i]` is lane `i`'s global index): lanes
+/// not in `alive` (diverged in an earlier trial) are stepped but not reported. A lane leaves
+/// `alive` when its state leaves the bound; it then steps on from its initial state, so that
+/// nothing in it overflows; the trial stops when no lane is left. Inlined so that the lane
+/// engine compiles it inside its AVX-512/AVX2 functions.
+#[inline(always)]
+pub fn rollout_lanes<T: Real>(
+    sim: &SimParams,
+    arm_setup: &ArmSetup<T>,
+    input: &TrialInput<T>,
+    arms: &[u32],
+    trial: u32,
+    stored: &mut [Vector2<T>],
+    yd_table: &[(Vector2<T>, Vector2<T>)],
+    mut alive: T::Mask,
+    mut trace: Option<TraceSink<'_, T>>,
+) -> LaneEnd<T> {
     let s = arm_setup;
-    let dt = T::lit(sim.dt);
-    let tol = T::lit(sim.tol);
-    let bound = T::lit(sim.bound);
-    let noisy = s.noise_q != T::zero() || s.noise_qd != T::zero();
+    let (dt, tol, bound) = (T::lit(sim.dt), T::lit(sim.tol), T::lit(sim.bound));
+    let noisy = s.noise_q.not_eq(T::zero()) | s.noise_qd.not_eq(T::zero());
     let mut x = input.x0;
     let mut acc = MetricAcc::new();
     for n in 0..sim.steps {
@@ -371,13 +452,7 @@ pub fn rollout_trial<T: Real>(
         metric_observe(&mut acc, n, e_true, sim.tail_start, tol);
         // The measurement the controller sees.
         let tr = trig(q);
-        let (qm, qdm, trm) = if noisy {
-            let g = noise_sample::<T>(sim.noise_key, arm, trial, n);
-            let qm = q + Vector2::new(g[0], g[1]) * s.noise_q;
-            (qm, qd + Vector2::new(g[2], g[3]) * s.noise_qd, trig(qm))
-        } else {
-            (q, qd, tr)
-        };
+        let (qm, qdm, trm) = measure(sim, s, noisy, arms, trial, n, q, qd, tr);
         let e = yd - qm;
         let ed = ydd - qdm;
         let learn = s.gamma_p.component_mul(&e) + s.gamma_d.component_mul(&ed);
@@ -400,10 +475,16 @@ pub fn rollout_trial<T: Real>(
                 window: input.window,
             });
         }
-        x = integrate_step(&s.plant, &s.dist, &x, &tr, u, t, dt, sim.substeps);
-        if !state_ok(&x, bound) {
-            return TrialOutcome::Diverged;
+        let next_x = integrate_step(&s.plant, &s.dist, &x, &tr, u, t, dt, sim.substeps);
+        alive = alive & state_ok(&next_x, bound);
+        if !alive.any() {
+            return LaneEnd {
+                alive,
+                acc,
+                e_end: Vector2::zeros(),
+            };
         }
+        x = select4(alive, next_x, input.x0);
     }
     let t_end = T::lit(sim.steps as f64) * dt;
     let (yd, _) = yd_table[sim.steps as usize];
@@ -423,7 +504,36 @@ pub fn rollout_trial<T: Real>(
             window: input.window,
         });
     }
-    trial_outcome(&acc, e_end, sim)
+    LaneEnd { alive, acc, e_end }
+}
+
+/// The measured `q`, `q̇` and `trig(q)` the controller sees at step `n`: the true ones plus the
+/// measurement noise in the lanes of `noisy`, where `tr = trig(q)`.
+#[inline(always)]
+fn measure<T: Real>(
+    sim: &SimParams,
+    s: &ArmSetup<T>,
+    noisy: T::Mask,
+    arms: &[u32],
+    trial: u32,
+    n: u32,
+    q: Vector2<T>,
+    qd: Vector2<T>,
+    tr: Trig<T>,
+) -> (Vector2<T>, Vector2<T>, Trig<T>) {
+    if !noisy.any() {
+        return (q, qd, tr);
+    }
+    // One Philox block per lane gives its four components (twin of `noise_sample` in WGSL).
+    let mut w = [[<T::Scalar as num_traits::Zero>::zero(); 4]; MAX_LANES];
+    for (i, wi) in w.iter_mut().enumerate().take(T::LANES) {
+        *wi = noise_sample::<T::Scalar>(sim.noise_key, arms[i], trial, n);
+    }
+    let g = |c: usize| T::from_lanes(|i| w[i][c]);
+    let qm = q + Vector2::new(g(0), g(1)) * s.noise_q;
+    let qdm = qd + Vector2::new(g(2), g(3)) * s.noise_qd;
+    let trm = Trig::select(noisy, trig(qm), tr);
+    (select2(noisy, qm, q), select2(noisy, qdm, qd), trm)
 }
 
 /// The learning law at one control step: from the stored command `prev` (`v_{j−1}(t)`, or for
