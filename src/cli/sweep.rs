@@ -92,7 +92,7 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     let obj_name = a.objective.clone().unwrap_or(base.sweep.objective.clone());
     let objective = Objective::parse(&obj_name)?;
     let points = sweep::build_points(&base, &axes, arms)?;
-    let criterion = criterion(a, objective, &points)?;
+    let criterion = sweep_criterion(a, objective, &points)?;
     let heat = heatmap_spec(a, &axes, &criterion)?;
     let (chunk, recorded, mode, shard) = checks(a, &out, &base, &points)?;
     let warned = warn_once(&axes, &points);
@@ -127,7 +127,9 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         .collect();
     let order = ranking::rank(&criterion, &stats);
     let stability = ranking::stability(&criterion, &stats, &order, 5);
+    let inferred = inferred(&criterion, &stats, &res, &order);
     let done = Finished {
+        inferred: &inferred,
         base: &base,
         axes: &axes,
         points: &points,
@@ -149,6 +151,24 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     dir.remove_rows()?;
     print_ranking(&done, &out);
     Ok(())
+}
+
+/// The sweep's criterion from its flags.
+fn sweep_criterion(a: &SweepArgs, o: Objective, points: &[Point]) -> anyhow::Result<Criterion> {
+    let (j, over, md) = (a.objective_trial, &a.objective_over, a.max_diverged);
+    criterion(o, j, over, md, points)
+}
+
+/// The intervals and paired comparisons of the ranking's top ten (from every arm's values,
+/// sorted by arm, when the study kept them).
+fn inferred(
+    c: &Criterion,
+    stats: &[PointStats],
+    res: &Streamed,
+    order: &[usize],
+) -> sweep_files::Inferred {
+    let rows: Vec<_> = res.states.iter().map(|s| s.arm_rows()).collect();
+    sweep_files::Inferred::new(c, stats, &rows, order, 10)
 }
 
 /// The checks before any work: `--chunk`, `--out` (or the study to resume), the statistics
@@ -230,6 +250,7 @@ fn sweep_spec<'a>(
         label: "sweep",
         shard: None,
         batch_arms: 0,
+        resume_dir: None,
     })
 }
 
@@ -257,6 +278,7 @@ struct Finished<'a> {
     order: &'a [usize],
     criterion: &'a Criterion,
     stability: Option<&'a Stability>,
+    inferred: &'a sweep_files::Inferred,
     backend: &'static str,
     engine: String,
     /// The adapter (manifest.json) and the arms that ran on the CPU after a GPU failure.
@@ -277,15 +299,18 @@ impl Finished<'_> {
 
 /// `--objective-trial`, `--objective-over` and `--max-diverged` around the objective, checked
 /// against the points (J at most the fewest trials any point has).
-fn criterion(a: &SweepArgs, objective: Objective, points: &[Point]) -> anyhow::Result<Criterion> {
-    let over = Over::parse(&a.objective_over).ok_or_else(|| {
-        anyhow::anyhow!(
-            "--objective-over {}: expected single, worst or mean",
-            a.objective_over
-        )
+pub(crate) fn criterion(
+    objective: Objective,
+    objective_trial: Option<u32>,
+    objective_over: &str,
+    max_diverged: Option<f64>,
+    points: &[Point],
+) -> anyhow::Result<Criterion> {
+    let over = Over::parse(objective_over).ok_or_else(|| {
+        anyhow::anyhow!("--objective-over {objective_over}: expected single, worst or mean")
     })?;
     let k = points.iter().map(|p| p.plan.trials).min().unwrap_or(1);
-    let trial = match a.objective_trial {
+    let trial = match objective_trial {
         Some(j) if j == 0 || j > k => bail!(
             "--objective-trial {j}: trials are numbered 1 to {k} (sim.trials{})",
             if points.iter().any(|p| p.plan.trials != k) {
@@ -303,7 +328,7 @@ fn criterion(a: &SweepArgs, objective: Objective, points: &[Point]) -> anyhow::R
             objective.name()
         );
     }
-    if let Some(f) = a.max_diverged {
+    if let Some(f) = max_diverged {
         if !(0.0..=1.0).contains(&f) {
             bail!("--max-diverged {f}: expected a share of arms from 0 to 1");
         }
@@ -312,7 +337,7 @@ fn criterion(a: &SweepArgs, objective: Objective, points: &[Point]) -> anyhow::R
         objective,
         trial,
         over,
-        max_diverged: a.max_diverged,
+        max_diverged,
     })
 }
 
@@ -394,7 +419,7 @@ fn write_outputs(
         d.stats,
         d.criterion,
         d.order,
-        10,
+        d.inferred,
         d.stability,
     );
     let wall = d.t0.elapsed().as_secs_f64();
@@ -473,7 +498,7 @@ fn write_report(
             order: d.order,
             stability: d.stability,
             figs,
-            top: 10,
+            inferred: d.inferred,
         },
     );
     files::write_atomic(&out.join("report.md"), md.as_bytes())?;
@@ -518,7 +543,7 @@ fn manifest(
 fn print_ranking(d: &Finished, out: &Path) {
     let c = d.criterion;
     println!(
-        "rank  point  objective {} ({}, {})  n  diverged  never  params",
+        "rank  point  objective {} ({}, {})  95% interval  ≈best  n  diverged  never  params",
         c.objective.name(),
         c.objective.unit(),
         c.trials_text()
@@ -531,11 +556,14 @@ fn print_ranking(d: &Finished, out: &Path) {
             (v, _) => v.map_or("-".to_string(), crate::output::plot::fmt_num),
         };
         let ts = ps.trials.get(c.shown_trial(ps.trials.len()));
+        let inf = d.inferred.rows.get(r);
         println!(
-            "{:>4}  {:>5}  {:>12}  {:>4}  {:>7}  {:>5}  {}",
+            "{:>4}  {:>5}  {:>12}  {:>18}  {:>5}  {:>4}  {:>7}  {:>5}  {}",
             r + 1,
             i,
             value,
+            sweep_report::ci_text(inf).replace('∞', "inf"),
+            sweep_report::same_text(inf),
             c.arms(ps),
             ts.map_or("-".into(), |t| study_figures::pct(t.diverged_fraction())),
             ts.map_or("-".into(), |t| study_figures::pct(t.never_fraction())),
@@ -551,5 +579,8 @@ fn print_ranking(d: &Finished, out: &Path) {
         d.run.engine_seconds,
         d.rate(),
         out.display()
+    );
+    println!(
+        "≈: not distinguishably worse than the best on the same arms (paired permutation test, p ≤ 2.5%; best.json `intervals`)"
     );
 }

@@ -21,7 +21,7 @@ use crate::stats::state::PointState;
 use crate::study::runner::ArmRecord;
 
 /// The version of the `.state` format; a directory with another is refused by resume and merge.
-pub const STATE_FORMAT: u32 = 1;
+pub const STATE_FORMAT: u32 = 2;
 const MAGIC: &[u8; 8] = b"ILCSTATE";
 
 /// An arm's record as stored (the verify sample's arms, so that a resumed or merged GPU study
@@ -227,8 +227,11 @@ impl StudyDir {
 }
 
 /// The files a run or sweep writes into its directory (removed by `--force`).
-const OWN_FILES: [&str; 12] = [
+const OWN_FILES: [&str; 15] = [
     "manifest.json",
+    "candidates.csv",
+    "rounds.csv",
+    "race.svg",
     "trials.csv",
     "trials.parquet",
     "summary.csv",
@@ -267,6 +270,7 @@ pub fn check_out(dir: &Path, force: bool) -> Result<(), ConfigError> {
     };
     let mut targets: Vec<PathBuf> = OWN_FILES.iter().map(|f| dir.join(f)).collect();
     targets.push(dir.join("chunks"));
+    targets.push(dir.join("rounds"));
     if let Ok(d) = std::fs::read_dir(dir) {
         targets.extend(
             d.flatten()

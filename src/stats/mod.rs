@@ -6,7 +6,10 @@
 
 pub mod claims;
 pub mod convergence;
+pub mod interval;
 pub mod objective;
+pub mod paired;
+pub mod race;
 pub mod ranking;
 pub mod sketch;
 pub mod state;
