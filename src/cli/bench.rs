@@ -190,10 +190,7 @@ fn reset_peak() {
     let _ = std::fs::write("/proc/self/clear_refs", "5");
 }
 
-/// VmHWM of /proc/self/status, bytes.
+/// VmHWM of /proc/self/status, bytes (the one reader, in `cli::study`).
 fn peak_host_bytes() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
+    crate::cli::study::peak_rss_bytes()
 }

@@ -160,17 +160,22 @@ pub fn resume_manifest(dir: &Path, command: &str) -> Result<Value, ConfigError> 
     Ok(m)
 }
 
-/// The argv to re-parse for `--resume DIR` given alone: the one recorded, with its config file
-/// resolved from the directory it was run in, and `--out DIR --resume DIR`.
-pub fn resume_argv(m: &Value, dir: &Path) -> Vec<String> {
-    let argv: Vec<String> = m["resume"]["argv"]
+/// The recorded argv of a manifest's `resume` record (empty when there is none).
+pub fn recorded_argv(resume: &Value) -> Vec<String> {
+    resume["argv"]
         .as_array()
         .map(|a| {
             a.iter()
                 .filter_map(|v| v.as_str().map(String::from))
                 .collect()
         })
-        .unwrap_or_default();
+        .unwrap_or_default()
+}
+
+/// The argv to re-parse for `--resume DIR` given alone: the one recorded, with its config file
+/// resolved from the directory it was run in, and `--out DIR --resume DIR`.
+pub fn resume_argv(m: &Value, dir: &Path) -> Vec<String> {
+    let argv = recorded_argv(&m["resume"]);
     let mut out = argv;
     let d = dir.display().to_string();
     out.extend(["--out".into(), d.clone(), "--resume".into(), d]);

@@ -470,14 +470,7 @@ fn write_report(
     figs: &[crate::output::figures::Figure],
 ) -> anyhow::Result<()> {
     // The command as first given (a resumed sweep's report is the uninterrupted one's).
-    let argv: Vec<String> = spec.manifest["resume"]["argv"]
-        .as_array()
-        .map(|a| {
-            a.iter()
-                .filter_map(|v| v.as_str().map(String::from))
-                .collect()
-        })
-        .unwrap_or_default();
+    let argv = study::recorded_argv(&spec.manifest["resume"]);
     let toml_text = toml::to_string(d.base).unwrap_or_default();
     let info = sweep_report::ReportInfo {
         backend: d.backend,

@@ -347,14 +347,7 @@ fn write_outputs(
     files::write_json(&out.join("best.json"), &tune_out::best_json(d))?;
     let mut figs = vec![tune_out::race_plot(out, d)?];
     figs.extend(tune_out::survivors_plot(out, d)?);
-    let argv: Vec<String> = man["resume"]["argv"]
-        .as_array()
-        .map(|v| {
-            v.iter()
-                .filter_map(|x| x.as_str().map(String::from))
-                .collect()
-        })
-        .unwrap_or_default();
+    let argv = crate::cli::study::recorded_argv(&man["resume"]);
     let md = tune_out::report_md(d, &argv, &figs);
     files::write_atomic(&out.join("report.md"), md.as_bytes())?;
     man.insert("tool".into(), json!("ilcsweep"));
