@@ -1,7 +1,7 @@
 //! `ilcsweep tune` through the real binary: on the paper's preset over a grid whose exhaustive
 //! sweep's best is known, the race finds a candidate the sweep's paired test cannot tell from
-//! that best, with at most a quarter of the sweep's arm-steps; resume and chunking give the same
-//! files; bad input is one line and exit 2 with nothing written.
+//! that best, with at most a quarter of the sweep's arm-steps; resume, chunking and shards give
+//! the same files; bad input is one line and exit 2 with nothing written.
 
 use std::path::Path;
 
@@ -137,7 +137,23 @@ fn bad_input_is_one_line_and_writes_nothing() {
             "--candidates 1",
         ),
         (vec![], "--space"),
-        (vec!["--space", "a=1:2", "--shard", "1/2"], "--shard 1/2"),
+        (
+            vec!["--space", "a=1:2", "--shard", "1/2", "--force"],
+            "--force with --shard",
+        ),
+        (vec!["--space", "a=1:2", "--shard", "3/2"], "--shard 3/2"),
+        (
+            // Every arm's values, exact, over 12 rounds of 4,096 × 10⁶ units: far past memory.
+            vec![
+                "--space",
+                "a=1:2",
+                "--candidates",
+                "4096",
+                "--first-arms",
+                "1000000",
+            ],
+            "--first-arms",
+        ),
         (vec!["--space", "a=1:2", "--rows", "csv"], "--rows csv"),
     ] {
         let out = d.path().join("x");
@@ -153,5 +169,132 @@ fn bad_input_is_one_line_and_writes_nothing() {
         assert_eq!(err.trim().lines().count(), 1, "{err}");
         assert!(err.contains(want), "{args:?}: {err}");
         assert!(!out.exists(), "{args:?}");
+    }
+}
+
+/// The last line a command printed on stdout.
+fn last_line(o: &std::process::Output) -> String {
+    let s = String::from_utf8_lossy(&o.stdout);
+    s.lines().last().unwrap_or_default().to_string()
+}
+
+/// Every file under `dir` (relative path, bytes), to see that a command wrote nothing.
+fn tree(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                todo.push(p);
+            } else {
+                let rel = p.strip_prefix(dir).unwrap().display().to_string();
+                out.push((rel, std::fs::read(&p).unwrap()));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn shards_of_a_tune_share_its_directory_and_give_the_same_files() {
+    let d = tempfile::tempdir().unwrap();
+    let (whole, sh) = (d.path().join("whole"), d.path().join("sharded"));
+    let t = [
+        "tune",
+        "--space",
+        "gamma=20:400:log",
+        "--space",
+        "a=1:2",
+        "--candidates",
+        "12",
+        "--set",
+        "sim.trials=4",
+        "--chunk",
+        "5",
+    ];
+    run(&t, &whole);
+    let shard = |i: u32| {
+        let o = bin()
+            .args(t)
+            .args(["--shard", &format!("{i}/3")])
+            .args(SHORT)
+            .arg(&sh)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        last_line(&o)
+    };
+    let dry = || {
+        let o = bin()
+            .args(["tune", "--dry-run", "--resume"])
+            .arg(&sh)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        last_line(&o)
+    };
+    // Round 1 in three shards, shard 2 interrupted after its first chunk (its others removed)
+    // and run again: it resumes its part.
+    for i in 1..=3 {
+        shard(i);
+    }
+    let chunks = sh.join("rounds/01/chunks");
+    let n = std::fs::read_dir(&chunks).unwrap().count();
+    assert_eq!(n, 10, "round 1: 12 candidates × 4 arms in chunks of 5");
+    let own2: Vec<_> = (5..7)
+        .map(|c| chunks.join(format!("{c:06}.state")))
+        .collect();
+    for p in &own2 {
+        std::fs::remove_file(p).unwrap();
+    }
+    assert!(dry().starts_with("next: round 1"), "{}", dry());
+    assert!(shard(2).contains("which completed it"));
+    // A dry run reads and writes nothing.
+    let before = tree(&sh);
+    assert!(dry().starts_with("next: round 2"), "{}", dry());
+    assert_eq!(before, tree(&sh));
+    // The later rounds: the shards again, until the race is over.
+    let mut arrays = 1;
+    while !dry().starts_with("next: none") {
+        for i in 1..=3 {
+            shard(i);
+        }
+        arrays += 1;
+        assert!(arrays <= 8, "the race never ended: {}", dry());
+    }
+    // Another tune in the same directory is refused, naming what differs.
+    let o = bin()
+        .args(t)
+        .args(["--set", "sim.seed=9", "--shard", "1/3"])
+        .args(SHORT)
+        .arg(&sh)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("sim.seed"), "{err}");
+    // The finish: no arm runs, and every file is the whole tune's.
+    let o = bin()
+        .args(["tune", "-q", "--resume"])
+        .arg(&sh)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rounds = json(&whole.join("manifest.json"))["rounds"]
+        .as_u64()
+        .unwrap();
+    assert_eq!(arrays, rounds, "one pass of the shards per round");
+    for f in [
+        "candidates.csv",
+        "rounds.csv",
+        "best.json",
+        "report.md",
+        "race.svg",
+        "convergence.svg",
+    ] {
+        let read = |dir: &Path| std::fs::read(dir.join(f)).unwrap();
+        assert_eq!(read(&whole), read(&sh), "{f}");
     }
 }

@@ -2,9 +2,11 @@
 # A real single-host Slurm, started as root: munged, slurmctld and slurmd with a one-node
 # slurm.conf naming this host. It submits a study as a 4-task job array with the dependent
 # merge (scripts/slurm/submit.sh), waits for both, runs the same study unsharded, compares the
-# two, and stops the daemons it started, by their PIDs.
+# two; then does the same for a tune (a chain of 3-task arrays, one per round, and the job that
+# writes its outputs); and stops the daemons it started, by their PIDs.
 #
-#   scripts/slurm/local-test.sh OUT      → OUT/merged (the merge), OUT/single (unsharded)
+#   scripts/slurm/local-test.sh OUT      → OUT/merged (the merge), OUT/single (unsharded),
+#                                          OUT/tune/tune (the sharded tune), OUT/tune-single
 #
 # Needs root and Debian's slurm-wlm and munge (installed here if missing). Where they cannot be
 # had, it prints one line saying why and exits 0. ILCSWEEP is the binary (default:
@@ -115,4 +117,25 @@ for f in trials.csv summary.csv convergence.csv points.csv best.json report.md; 
 done
 [ $status = 0 ] && echo "merged (4 Slurm array tasks) = single: byte-identical" \
   || echo "merged and single differ" >&2
+
+# The tune: 12 candidates, 3 shards per round, on the CPU engine.
+tune=(tune --space gamma=20:400:log --space a=1:2 --candidates 12 --trials 4
+      --set sim.t_end=2 --chunk 5 --backend cpu)
+t0=$(date +%s)
+"$root/scripts/slurm/submit.sh" --wait -- --cpus-per-task=1 3 "$out/tune" "${tune[@]}" \
+  || { status=1; tail -3 "$out"/tune/ilcsweep-tune-*.out >&2 || true; }
+rounds=$(ls "$out/tune/tune/rounds" 2>/dev/null | wc -l)
+echo "tune chain finished in $(( $(date +%s) - t0 )) s ($rounds rounds, each a 3-task array)"
+"$bin" "${tune[@]}" -q --out "$out/tune-single" >/dev/null
+same=0
+for f in candidates.csv rounds.csv best.json report.md race.svg convergence.svg; do
+  if cmp -s "$out/tune-single/$f" "$out/tune/tune/$f"; then
+    echo "same   $f"
+  else
+    echo "DIFFER $f"
+    same=1
+  fi
+done
+[ $same = 0 ] && echo "tune (3 Slurm tasks per round) = single tune: byte-identical" \
+  || { echo "the sharded and the single tune differ" >&2; status=1; }
 exit $status

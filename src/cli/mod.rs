@@ -16,6 +16,7 @@ mod study;
 mod sweep;
 mod trace;
 mod tune;
+mod tune_rounds;
 mod validate;
 
 use std::path::PathBuf;
@@ -181,18 +182,7 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             &args.study.resume,
             args.space.is_empty() && args.grid.is_empty(),
         ) {
-            (Some(dir), true) => {
-                let m = crate::cli::study::resume_manifest(dir, "tune")?;
-                let argv = crate::cli::study::resume_argv(&m, dir);
-                let cli = Cli::try_parse_from(&argv).map_err(|e| {
-                    crate::setup::config::ConfigError::Usage(format!(
-                        "--resume {}: the recorded command does not parse: {}",
-                        dir.display(),
-                        e.to_string().lines().next().unwrap_or_default()
-                    ))
-                })?;
-                dispatch(cli.command)
-            }
+            (Some(dir), true) => dispatch(bare_tune_resume(&args, dir)?),
             _ => crate::cli::tune::cmd_tune(&args),
         },
         Command::Plot(args) => crate::cli::plot::cmd_plot(&args),
@@ -208,6 +198,32 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             chunk_arms,
         } => cmd_check(&cfg, arms, chunk_arms),
     }
+}
+
+/// `tune --resume DIR` without the space: the command recorded in DIR, re-parsed, resuming into
+/// DIR, with this invocation's shard, `--dry-run` and `-q`.
+fn bare_tune_resume(
+    args: &crate::cli::tune::TuneArgs,
+    dir: &std::path::Path,
+) -> anyhow::Result<Command> {
+    let m = crate::cli::study::resume_manifest(dir, "tune")?;
+    let argv = crate::cli::study::resume_argv(&m, dir);
+    let cli = Cli::try_parse_from(&argv).map_err(|e| {
+        crate::setup::config::ConfigError::Usage(format!(
+            "--resume {}: the recorded command does not parse: {}",
+            dir.display(),
+            e.to_string().lines().next().unwrap_or_default()
+        ))
+    })?;
+    let cwd = m["resume"]["cwd"].as_str().map(PathBuf::from);
+    let mut cmd = with_config_dir(cli.command, cwd);
+    if let Command::Tune(t) = &mut cmd {
+        t.study.shard.clone_from(&args.study.shard);
+        t.study.shards = args.study.shards;
+        t.dry_run |= args.dry_run;
+        t.engine.quiet |= args.engine.quiet;
+    }
+    Ok(cmd)
 }
 
 /// For `--resume DIR` given without a configuration: the command recorded in DIR, re-parsed,
@@ -293,6 +309,7 @@ fn with_config_dir(mut cmd: Command, cwd: Option<PathBuf>) -> Command {
     match &mut cmd {
         Command::Run { cfg, .. } => fix(cfg),
         Command::Sweep(a) => fix(&mut a.cfg),
+        Command::Tune(a) => fix(&mut a.cfg),
         _ => {}
     }
     cmd

@@ -145,6 +145,7 @@ fn run_spec<'a>(
         shard: None,
         batch_arms: 0,
         resume_dir: None,
+        shared: false,
     };
     Ok(spec)
 }

@@ -43,6 +43,41 @@ pub struct Spec<'a> {
     /// The directory `--resume` takes after an interruption, when not the study's own (a tune
     /// round's is the tune's `--out`).
     pub resume_dir: Option<std::path::PathBuf>,
+    /// The directory is shared by every shard of the work (a sharded tune's round): the other
+    /// shards' chunks are left alone, and this shard's manifest is `shard-I-of-N.json`.
+    pub shared: bool,
+}
+
+impl Spec<'_> {
+    /// Where this study's (or shard's) manifest goes in `dir`.
+    pub fn manifest_path(&self, dir: &StudyDir) -> std::path::PathBuf {
+        match (&self.shard, self.shared) {
+            (Some((sh, _)), true) => dir
+                .root
+                .join(format!("shard-{}-of-{}.json", sh.index, sh.count)),
+            _ => dir.root.join("manifest.json"),
+        }
+    }
+
+    /// The chunks this invocation runs: its shard's, or all.
+    fn own_chunks(&self) -> Range<u64> {
+        self.shard
+            .as_ref()
+            .map_or(0..self.work.chunks(), |(_, r)| r.clone())
+    }
+
+    /// The command that resumes this study after an interruption.
+    fn resume_hint(&self, dir: &StudyDir) -> String {
+        let shard = match (&self.shard, self.shared) {
+            (Some((sh, _)), true) => format!(" --shard {}/{}", sh.index, sh.count),
+            _ => String::new(),
+        };
+        format!(
+            "ilcsweep {} --resume {}{shard}",
+            self.label,
+            self.resume_dir.as_deref().unwrap_or(&dir.root).display()
+        )
+    }
 }
 
 /// A streamed study's results: every point's merged state, the verify sample's records and the
@@ -196,14 +231,13 @@ fn watch(
             let c = committed.lock().unwrap_or_else(|e| e.into_inner());
             progress.finish();
             let m = manifest_with(spec, "interrupted", &c);
-            let _ = files::write_json(&dir.root.join("manifest.json"), &m);
+            let _ = files::write_json(&spec.manifest_path(dir), &m);
             eprintln!(
-                "interrupted: {} of {} chunks are committed in {}; `ilcsweep {} --resume {}` finishes the work",
+                "interrupted: {} of {} chunks are committed in {}; `{}` finishes the work",
                 c.len(),
                 spec.work.chunks(),
                 dir.root.display(),
-                spec.label,
-                spec.resume_dir.as_deref().unwrap_or(&dir.root).display()
+                spec.resume_hint(dir)
             );
             std::process::exit(130);
         }
@@ -211,30 +245,67 @@ fn watch(
     }
 }
 
-/// Loads the chunks committed in `dir` (resume), checking that they are this study's.
+/// Loads the chunks committed in `dir` (resume), checking that they are this study's. In a
+/// shared directory only this shard's chunks are loaded (and cleaned); the others' are theirs.
 fn load_committed(
     spec: &Spec,
     dir: &StudyDir,
     acc: &mut Streamed,
 ) -> anyhow::Result<BTreeSet<u64>> {
-    dir.clean_partial()?;
-    let committed = dir.committed()?;
+    let own = spec.own_chunks();
+    if spec.shared {
+        dir.clean_partial_of(&own)?;
+    } else {
+        dir.clean_partial()?;
+    }
+    let mut committed = dir.committed()?;
+    if spec.shared {
+        committed.retain(|c| own.contains(c));
+    }
     for &c in &committed {
         let st = dir.load(c)?;
-        let want = spec.work.chunk_units(c);
-        let mine = spec.shard.as_ref().is_none_or(|(_, r)| r.contains(&c));
-        if c >= spec.work.chunks() || st.units != (want.start, want.end) || !mine {
+        check_chunk(spec, dir, c, &st)?;
+        if !own.contains(&c) {
             anyhow::bail!(
-                "--resume {}: chunk {c} holds units {}..{}, not this study's",
-                dir.root.display(),
-                st.units.0,
-                st.units.1
+                "--resume {}: chunk {c} is not this shard's",
+                dir.root.display()
             );
         }
         acc.absorb(&st);
     }
     acc.resumed = committed.len() as u64;
     Ok(committed)
+}
+
+/// Refuses a committed chunk that is not this study's chunk `c`.
+fn check_chunk(spec: &Spec, dir: &StudyDir, c: u64, st: &ChunkState) -> anyhow::Result<()> {
+    let want = spec.work.chunk_units(c);
+    if c >= spec.work.chunks() || st.units != (want.start, want.end) {
+        anyhow::bail!(
+            "--resume {}: chunk {c} holds units {}..{}, not this study's",
+            dir.root.display(),
+            st.units.0,
+            st.units.1
+        );
+    }
+    Ok(())
+}
+
+/// Every chunk's results when every chunk of `spec` is committed in `dir` (by any shard), read
+/// in chunk order without writing anything; `None` while some are missing.
+pub fn load_complete(spec: &Spec, dir: &StudyDir) -> anyhow::Result<Option<Streamed>> {
+    let committed = dir.committed()?;
+    if (0..spec.work.chunks()).any(|c| !committed.contains(&c)) {
+        return Ok(None);
+    }
+    let mut acc = Streamed::new(spec);
+    for c in 0..spec.work.chunks() {
+        let st = dir.load(c)?;
+        check_chunk(spec, dir, c, &st)?;
+        acc.absorb(&st);
+    }
+    acc.resumed = acc.chunks;
+    Ok(Some(acc))
 }
 
 /// Sets the flag when dropped.
@@ -272,7 +343,7 @@ pub fn stream(
     } else {
         BTreeSet::new()
     };
-    let manifest = dir.root.join("manifest.json");
+    let manifest = spec.manifest_path(dir);
     files::write_json(&manifest, &manifest_with(spec, "running", &done_chunks))?;
     let total: u64 = (0..spec.work.chunks())
         .map(|c| spec.work.chunk_steps(c))
@@ -286,11 +357,9 @@ pub fn stream(
         progress = progress.with_arm_size(sizes[0]);
     }
     progress.add(acc.arm_steps);
-    let range = spec
-        .shard
-        .as_ref()
-        .map_or(0..spec.work.chunks(), |(_, r)| r.clone());
-    let todo: Vec<u64> = range.filter(|c| !done_chunks.contains(c)).collect();
+    let todo: Vec<u64> = (spec.own_chunks())
+        .filter(|c| !done_chunks.contains(c))
+        .collect();
     let committed = Mutex::new(done_chunks);
     let stop = stop_flag()?;
     let done = AtomicBool::new(false);
@@ -342,11 +411,10 @@ static OUTPUTS_DONE: AtomicBool = AtomicBool::new(false);
 /// is committed; resume writes the outputs again).
 fn watch_outputs(spec: &Spec, dir: &StudyDir, committed: &BTreeSet<u64>, stop: Arc<AtomicBool>) {
     let m = manifest_with(spec, "interrupted", committed);
-    let path = dir.root.join("manifest.json");
+    let path = spec.manifest_path(dir);
     let hint = format!(
-        "interrupted while writing the outputs; `ilcsweep {} --resume {}` writes them",
-        spec.label,
-        dir.root.display()
+        "interrupted while writing the outputs; `{}` writes them",
+        spec.resume_hint(dir)
     );
     OUTPUTS_DONE.store(false, Ordering::SeqCst);
     std::thread::spawn(move || loop {
@@ -367,10 +435,7 @@ fn watch_outputs(spec: &Spec, dir: &StudyDir, committed: &BTreeSet<u64>, stop: A
 pub fn finish_manifest(spec: &Spec, extra: serde_json::Map<String, Value>) -> Value {
     // From here on a signal no longer rewrites the manifest (the outputs are written).
     OUTPUTS_DONE.store(true, Ordering::SeqCst);
-    let range = spec
-        .shard
-        .as_ref()
-        .map_or(0..spec.work.chunks(), |(_, r)| r.clone());
+    let range = spec.own_chunks();
     let mut m = manifest_with(spec, "complete", &range.clone().collect());
     if let Value::Object(o) = &mut m {
         if spec.shard.is_some() {
@@ -397,10 +462,7 @@ pub fn finish_shard(
         "timings".into(),
         json!({"engine_s": res.engine_seconds, "arm_steps": res.arm_steps}),
     );
-    files::write_json(
-        &dir.root.join("manifest.json"),
-        &finish_manifest(spec, extra),
-    )?;
+    files::write_json(&spec.manifest_path(dir), &finish_manifest(spec, extra))?;
     let (sh, r) = spec.shard.as_ref().expect("a shard");
     println!(
         "shard {}/{}: chunks {}..{} of {} committed in {}; `ilcsweep merge` the shards' directories",

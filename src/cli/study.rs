@@ -286,7 +286,7 @@ const PARQUET_ROW_BYTES: u64 = 110;
 /// Host bytes per arm of a chunk in flight, per trial (job, outcomes, rows being encoded).
 const HOST_BYTES_PER_ARM_TRIAL: u64 = 700;
 
-fn gib(b: u64) -> String {
+pub fn gib(b: u64) -> String {
     format!("{:.2} GiB", b as f64 / (1u64 << 30) as f64)
 }
 
@@ -353,7 +353,7 @@ pub fn check_fits(
 }
 
 /// MemAvailable of /proc/meminfo, bytes (None where there is none).
-fn mem_available() -> Option<u64> {
+pub fn mem_available() -> Option<u64> {
     let s = std::fs::read_to_string("/proc/meminfo").ok()?;
     let line = s.lines().find(|l| l.starts_with("MemAvailable:"))?;
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;

@@ -251,6 +251,7 @@ fn sweep_spec<'a>(
         shard: None,
         batch_arms: 0,
         resume_dir: None,
+        shared: false,
     })
 }
 

@@ -10,19 +10,15 @@ use clap::Args;
 use serde_json::json;
 
 use crate::cli::args::{ConfigArgs, EngineArgs};
-use crate::cli::stream::{self, Spec};
 use crate::cli::study::{self, StudyArgs};
-use crate::engine::Engine;
+use crate::cli::tune_rounds::{self, LazyEngine, Mode, Pending, Rounds};
 use crate::output::files;
-use crate::output::rows::RowsLayout;
-use crate::output::store::StudyDir;
 use crate::output::tune::{self as tune_out, TuneData};
 use crate::setup::config::{Config, Rows};
 use crate::setup::table;
 use crate::stats::objective::{Criterion, Objective};
 use crate::stats::race::{self, RaceSpec};
-use crate::stats::state::{PointState, StatsMode};
-use crate::study::chunks::WorkList;
+use crate::stats::state::StatsMode;
 use crate::study::grid::{self, Axis};
 use crate::study::sweep::{self, Point};
 use crate::study::tune::{self as design, Schedule};
@@ -66,6 +62,10 @@ pub struct TuneArgs {
     /// As `sweep --max-diverged`.
     #[arg(long, value_name = "FRACTION")]
     pub max_diverged: Option<f64>,
+    /// Reads the rounds committed in --out (or --resume DIR) and prints what runs next (its last
+    /// line starts `next: none` once the race is over); runs no arm, writes nothing.
+    #[arg(long)]
+    pub dry_run: bool,
     #[command(flatten)]
     pub study: StudyArgs,
     #[command(flatten)]
@@ -139,14 +139,9 @@ fn candidates(a: &TuneArgs, base: &Config) -> anyhow::Result<Candidates> {
 
 /// The flags checked before anything else.
 fn check_flags(a: &TuneArgs) -> anyhow::Result<()> {
-    if let Some(s) = &a.study.shard {
+    if a.study.force && (a.study.shard.is_some() || a.study.shards.is_some()) {
         crate::usage!(
-            "--shard {s}: tune does not shard (each round needs the one before; docs/tune.md)"
-        );
-    }
-    if let Some(n) = a.study.shards {
-        crate::usage!(
-            "--shards {n}: tune does not shard (each round needs the one before; docs/tune.md)"
+            "--force with --shard: the shards share --out, and one shard would remove the others' work; empty it yourself"
         );
     }
     if let Some(r) = a.study.rows.filter(|r| *r != Rows::None) {
@@ -161,10 +156,83 @@ fn check_flags(a: &TuneArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// How this invocation treats the rounds: `--dry-run`, a shard, or the whole tune.
+fn mode(a: &TuneArgs) -> anyhow::Result<Mode> {
+    if a.dry_run {
+        return Ok(Mode::DryRun);
+    }
+    Ok(a.study.shard()?.map_or(Mode::Whole, Mode::Shard))
+}
+
+/// The most values the rounds keep in memory (every arm's, exact): the rounds as halving plans
+/// them (eliminations only remove work), within the budget and `--max-rounds`.
+fn planned_values(spec: &RaceSpec, trials: u32) -> u64 {
+    let (mut alive, mut planned, mut units) = (spec.candidates, 0u64, 0u64);
+    for r in 0..spec.max_rounds {
+        let all: Vec<usize> = (0..alive).collect();
+        let cost = race::round_cost(spec, r, &all);
+        if spec.budget.is_some_and(|b| planned + cost > b) || alive == 0 {
+            break;
+        }
+        planned += cost;
+        let n = spec.schedule.arms(r);
+        units = units.saturating_add(alive as u64 * (n.end - n.start));
+        if alive <= 1 {
+            break;
+        }
+        alive = Schedule::keep(alive);
+    }
+    units.saturating_mul(StatsMode::values_per_arm(trials))
+}
+
+/// The budget against the first round's cost, and the memory and disk the rounds need.
+fn check_size(a: &TuneArgs, spec: &RaceSpec, cands: &Candidates, out: &Path) -> anyhow::Result<()> {
+    let all: Vec<usize> = (0..cands.points.len()).collect();
+    let first = race::round_cost(spec, 0, &all);
+    if let Some(b) = a.budget.filter(|b| *b < first) {
+        crate::usage!("--budget {b}: the first round alone needs {first} arm-steps ({} candidates × {} arms × trials × steps)", all.len(), a.first_arms);
+    }
+    let trials = (cands.points.iter().map(|p| p.plan.trials).max()).unwrap_or(1);
+    check_fits(out, planned_values(spec, trials))
+}
+
+/// Refuses a tune whose rounds' states (every arm's values, kept exactly for the intervals and
+/// the paired tests; `values` at most) would not fit in host memory or on the disk of `out`.
+fn check_fits(out: &Path, values: u64) -> anyhow::Result<()> {
+    // Each value twice (the metric's and the per-arm rows'), 8 bytes each; in memory, the
+    // race's merged states and a round's being loaded.
+    let state = values.saturating_mul(16);
+    let fewer = "use fewer --candidates, fewer --first-arms, a --budget or fewer --max-rounds";
+    if let Some(avail) = study::mem_available().filter(|a| state.saturating_mul(2) > *a) {
+        crate::usage!(
+            "tune: the rounds' statistics (every arm's values, exact) need about {} of host memory, and {} is available; {fewer}",
+            study::gib(state.saturating_mul(2)),
+            study::gib(avail)
+        );
+    }
+    let mut probe = out.to_path_buf();
+    while !probe.exists() {
+        probe = match probe.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+    }
+    if let Some(free) = fs4::available_space(&probe).ok().filter(|f| state > *f) {
+        crate::usage!(
+            "--out {}: the rounds' chunk states need about {} of disk, and {} is free there; {fewer}",
+            out.display(),
+            study::gib(state),
+            study::gib(free)
+        );
+    }
+    Ok(())
+}
+
 /// `ilcsweep tune`: space → candidates (validated) → rounds (each one streamed engine batch)
-/// → the race's files.
+/// → the race's files. A shard runs its part of one round; a dry run reads and prints.
 pub fn cmd_tune(a: &TuneArgs) -> anyhow::Result<()> {
     check_flags(a)?;
+    let mode = mode(a)?;
     let out: PathBuf = a.study.resume.clone().unwrap_or_else(|| a.out.clone());
     let (base, _) = table::load(a.cfg.config.as_deref(), &a.cfg.preset, &a.cfg.overrides())?;
     let obj_name = a.objective.clone().unwrap_or(base.sweep.objective.clone());
@@ -184,27 +252,40 @@ pub fn cmd_tune(a: &TuneArgs) -> anyhow::Result<()> {
         max_rounds: a.max_rounds,
         rho: &rho,
     };
-    let all: Vec<usize> = (0..cands.points.len()).collect();
-    let first = race::round_cost(&spec, 0, &all);
-    if let Some(b) = a.budget.filter(|b| *b < first) {
-        crate::usage!("--budget {b}: the first round alone needs {first} arm-steps ({} candidates × {} arms × trials × steps)", all.len(), a.first_arms);
-    }
     let chunk = a.study.chunk_units()?;
-    let (mut eng, note) = study::engine_for(&a.study, &a.engine, &base)?;
-    let ident = tune_identity(a, &base, &cands, &criterion, chunk, eng.backend())?;
-    let recorded = prepare_out(&out, a, &ident)?;
-    if let Some(n) = &note {
-        eprintln!("{n}");
-    }
+    check_size(a, &spec, &cands, &out)?;
+    let joined = existing(&out, a, mode)?;
+    let recorded_engine = joined.as_ref().map(|m| {
+        let s = |v: &serde_json::Value| v.as_str().unwrap_or_default().to_string();
+        (s(&m["identity"]["backend"]), s(&m["engine"]))
+    });
+    let mut eng = LazyEngine::new(&a.study, &a.engine, &base, recorded_engine)?;
+    let ident = tune_identity(a, &base, &cands, &criterion, chunk, &eng.backend())?;
+    let recorded = prepare_out(&out, &ident, joined.as_ref(), mode, &eng.describe())?;
     let t0 = Instant::now();
-    let mut engine_s = 0.0;
-    let race = race::race(&spec, |r, alive, arms| {
-        let dir = out.join("rounds").join(format!("{:02}", r + 1));
-        let (states, steps, secs) =
-            run_round(eng.as_mut(), &cands.points, alive, arms, chunk, &dir, a)?;
-        engine_s += secs;
-        Ok((states, steps))
-    })?;
+    let mut rounds = Rounds {
+        out: &out,
+        points: &cands.points,
+        chunk,
+        quiet: a.engine.quiet,
+        mode,
+        ran: None,
+        engine_s: 0.0,
+    };
+    let race = match race::race(&spec, |r, alive, arms| rounds.run(&mut eng, r, alive, arms)) {
+        Ok(race) if mode == Mode::Whole => race,
+        Ok(race) => {
+            tune_rounds::say_over(&race, mode, &out);
+            return Ok(());
+        }
+        Err(e) => match e.downcast_ref::<Pending>() {
+            Some(p) => {
+                tune_rounds::say_pending(p, mode, &out);
+                return Ok(());
+            }
+            None => return Err(e),
+        },
+    };
     let stats: Vec<_> = (race.states.iter().enumerate())
         .map(|(c, s)| s.as_ref().map(|s| s.finish(rho(c))))
         .collect();
@@ -221,7 +302,7 @@ pub fn cmd_tune(a: &TuneArgs) -> anyhow::Result<()> {
         "resume": recorded.unwrap_or_else(study::resume_record),
         "backend": eng.backend(),
         "engine": eng.describe(),
-        "timings": {"wall_s": t0.elapsed().as_secs_f64(), "engine_s": engine_s},
+        "timings": {"wall_s": t0.elapsed().as_secs_f64(), "engine_s": rounds.engine_s},
     });
     write_outputs(&out, &d, man.as_object().cloned().unwrap_or_default())?;
     print_summary(&d, &criterion, &out);
@@ -255,24 +336,44 @@ fn tune_identity(
     Ok(study::identity("tune", config, extra, chunk, mode, backend))
 }
 
-/// Checks `--out` (or the study to resume, whose identity must be this one) and writes the
-/// starting manifest; returns the recorded command of a resumed tune.
+/// The manifest of the tune this invocation continues: `--resume DIR`'s, or, for a shard or a
+/// dry run, the tune already in `--out` (a sibling shard's); `None` for a new tune, whose
+/// `--out` must be empty.
+fn existing(out: &Path, a: &TuneArgs, mode: Mode) -> anyhow::Result<Option<serde_json::Value>> {
+    if let Some(d) = &a.study.resume {
+        return Ok(Some(study::resume_manifest(d, "tune")?));
+    }
+    if mode != Mode::Whole {
+        if let Some(m) = tune_rounds::joined_manifest(out)? {
+            return Ok(Some(m));
+        }
+    }
+    if mode != Mode::DryRun {
+        study::check_out_dir(out, &a.study)?;
+    }
+    Ok(None)
+}
+
+/// Checks the identity of the tune being continued (`joined`) and writes the starting manifest
+/// (a shard or a dry run joining a tune leaves it as it is); returns the recorded command of a
+/// continued tune.
 fn prepare_out(
     out: &Path,
-    a: &TuneArgs,
     ident: &serde_json::Value,
+    joined: Option<&serde_json::Value>,
+    mode: Mode,
+    engine: &str,
 ) -> anyhow::Result<Option<serde_json::Value>> {
-    let recorded = match &a.study.resume {
-        Some(d) => {
-            let m = study::resume_manifest(d, "tune")?;
-            study::check_identity(d, &m["identity"], ident)?;
+    let recorded = match joined {
+        Some(m) => {
+            study::check_identity(out, &m["identity"], ident)?;
             Some(m["resume"].clone())
         }
-        None => {
-            study::check_out_dir(out, &a.study)?;
-            None
-        }
+        None => None,
     };
+    if mode == Mode::DryRun || (joined.is_some() && mode != Mode::Whole) {
+        return Ok(recorded);
+    }
     std::fs::create_dir_all(out)?;
     let m = json!({
         "tool": "ilcsweep",
@@ -280,60 +381,10 @@ fn prepare_out(
         "status": "running",
         "identity": ident,
         "resume": recorded.clone().unwrap_or_else(study::resume_record),
+        "engine": engine,
     });
     files::write_json(&out.join("manifest.json"), &m)?;
     Ok(recorded)
-}
-
-/// Runs one round: the candidates `alive` over `arms`, as one streamed sweep in `dir`
-/// (resumed from what is committed there). Returns their states, the arm-steps and the engine
-/// seconds.
-fn run_round(
-    eng: &mut dyn Engine,
-    points: &[Point],
-    alive: &[usize],
-    arms: std::ops::Range<u64>,
-    chunk: u64,
-    dir: &Path,
-    a: &TuneArgs,
-) -> anyhow::Result<(Vec<PointState>, u64, f64)> {
-    let round: Vec<Point> = alive
-        .iter()
-        .enumerate()
-        .map(|(i, &c)| Point {
-            index: i,
-            ..points[c].clone()
-        })
-        .collect();
-    let n = arms.end - arms.start;
-    let mut man = serde_json::Map::new();
-    man.insert("command".into(), json!("tune-round"));
-    man.insert("candidates".into(), json!(alive));
-    man.insert("arms".into(), json!([arms.start, arms.end]));
-    let spec = Spec {
-        work: WorkList::sweep(&round, n, chunk).from_arm(arms.start),
-        points: round.len(),
-        mode: StatsMode::Exact,
-        rows: Rows::None,
-        layout: RowsLayout {
-            with_point: true,
-            plant: None,
-        },
-        sampled: Default::default(),
-        manifest: man,
-        quiet: a.engine.quiet,
-        label: "tune",
-        shard: None,
-        batch_arms: study::batch_arms(eng),
-        resume_dir: dir.parent().and_then(Path::parent).map(Path::to_path_buf),
-    };
-    let sd = StudyDir::new(dir);
-    let res = stream::stream(eng, &spec, &sd, true)?;
-    files::write_json(
-        &dir.join("manifest.json"),
-        &stream::finish_manifest(&spec, serde_json::Map::new()),
-    )?;
-    Ok((res.states, res.arm_steps, res.engine_seconds))
 }
 
 /// candidates.csv, rounds.csv, best.json, the plots, report.md and manifest.json.

@@ -10,8 +10,10 @@ use serde_json::Value;
 /// Writes `bytes` to `path` atomically (temporary file, then rename).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     let tmp: PathBuf = {
+        // Named by the process, so that processes writing the same file at once (the shards of
+        // a tune joining its directory) do not write into each other's temporary file.
         let mut s = path.as_os_str().to_owned();
-        s.push(".partial");
+        s.push(format!(".{}.partial", std::process::id()));
         s.into()
     };
     let mut f =

@@ -191,6 +191,18 @@ impl StudyDir {
 
     /// Removes what an interrupted commit left: temporary files, and rows without a state.
     pub fn clean_partial(&self) -> anyhow::Result<()> {
+        self.clean(|_| true)
+    }
+
+    /// As [`clean_partial`](Self::clean_partial), for the chunks `own` only (a directory shared
+    /// by shards: the others' files in progress are theirs).
+    pub fn clean_partial_of(&self, own: &std::ops::Range<u64>) -> anyhow::Result<()> {
+        self.clean(|c| c.is_some_and(|c| own.contains(&c)))
+    }
+
+    /// Removes the temporary files and orphan rows of the chunks `mine` accepts (`None`: a
+    /// file whose name holds no chunk number).
+    fn clean(&self, mine: impl Fn(Option<u64>) -> bool) -> anyhow::Result<()> {
         let committed = self.committed()?;
         let dir = self.chunks_dir();
         if !dir.exists() {
@@ -202,12 +214,9 @@ impl StudyDir {
                 .file_name()
                 .map(|n| n.to_string_lossy().to_string())
                 .unwrap_or_default();
-            let orphan = name
-                .split('.')
-                .next()
-                .and_then(|s| s.parse::<u64>().ok())
-                .is_some_and(|c| !committed.contains(&c));
-            if name.ends_with(".tmp") || orphan {
+            let chunk = name.split('.').next().and_then(|s| s.parse::<u64>().ok());
+            let orphan = chunk.is_some_and(|c| !committed.contains(&c));
+            if (name.ends_with(".tmp") || orphan) && mine(chunk) {
                 std::fs::remove_file(&path)?;
             }
         }

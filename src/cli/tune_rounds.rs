@@ -1,0 +1,323 @@
+//! A tune's rounds on disk: each round is a streamed sweep of its candidates over the arms it
+//! adds, committed in `rounds/NN/` of the tune's directory. A whole tune runs every round; a
+//! shard (`--shard I/N`) runs its slice of the chunks of the first round not yet complete, in
+//! the directory every shard shares, and stops; `--dry-run` only reads (docs/tune.md).
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use serde_json::json;
+
+use crate::cli::args::EngineArgs;
+use crate::cli::stream::{self, Spec};
+use crate::cli::study::{self, Shard, StudyArgs};
+use crate::engine::Engine;
+use crate::output::files;
+use crate::output::rows::RowsLayout;
+use crate::output::store::StudyDir;
+use crate::setup::config::{Config, Rows};
+use crate::stats::state::{PointState, StatsMode};
+use crate::study::chunks::WorkList;
+use crate::study::sweep::Point;
+
+/// How this invocation treats the rounds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// Runs (or finishes) every round.
+    Whole,
+    /// Runs its slice of the first round not yet complete, then stops.
+    Shard(Shard),
+    /// Reads the complete rounds and stops at the first one that is not; writes nothing.
+    DryRun,
+}
+
+/// The race stops at a round this invocation does not finish (a shard's, or a dry run's).
+#[derive(Debug)]
+pub struct Pending {
+    /// From 0.
+    pub round: usize,
+    pub candidates: usize,
+    pub arms: Range<u64>,
+    pub committed: u64,
+    pub chunks: u64,
+    /// This invocation ran its slice of this round (a shard).
+    pub ran_here: bool,
+    /// The round this invocation ran its slice of, if any (a shard).
+    pub ran: Option<usize>,
+}
+
+impl std::fmt::Display for Pending {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        write!(
+            f,
+            "round {} ({} candidates on arms {}..{}): {} of {} chunks committed",
+            self.round + 1,
+            self.candidates,
+            self.arms.start,
+            self.arms.end,
+            self.committed,
+            self.chunks
+        )
+    }
+}
+
+impl std::error::Error for Pending {}
+
+/// The engine, made when a round first needs arms run: a tune whose rounds are all committed
+/// (a dry run, or the finish of a sharded tune on a node without the shards' GPU) makes none.
+pub struct LazyEngine<'a> {
+    study: &'a StudyArgs,
+    eargs: &'a EngineArgs,
+    base: &'a Config,
+    engine: Option<Box<dyn Engine>>,
+    /// The backend and engine the tune's directory recorded, when it continues one.
+    recorded: Option<(String, String)>,
+}
+
+impl<'a> LazyEngine<'a> {
+    /// Makes the engine now for a new tune (its identity names the backend); defers it when
+    /// `recorded` (backend, description) comes from the tune being continued.
+    pub fn new(
+        study: &'a StudyArgs,
+        eargs: &'a EngineArgs,
+        base: &'a Config,
+        recorded: Option<(String, String)>,
+    ) -> anyhow::Result<LazyEngine<'a>> {
+        let mut e = LazyEngine {
+            study,
+            eargs,
+            base,
+            engine: None,
+            recorded,
+        };
+        if e.recorded.is_none() {
+            e.get()?;
+        }
+        Ok(e)
+    }
+
+    /// The engine, made on first use; refuses one whose backend is not the recorded one.
+    pub fn get(&mut self) -> anyhow::Result<&mut dyn Engine> {
+        if self.engine.is_none() {
+            let (e, note) = study::engine_for(self.study, self.eargs, self.base)?;
+            if let Some(n) = note {
+                eprintln!("{n}");
+            }
+            if let Some((b, _)) = self.recorded.as_ref().filter(|(b, _)| b != e.backend()) {
+                crate::usage!(
+                    "--backend: the tune there runs on `{b}` and this invocation's engine is `{}` (give --backend {b} on a machine that has it)",
+                    e.backend()
+                );
+            }
+            self.engine = Some(e);
+        }
+        Ok(self.engine.as_deref_mut().expect("made above"))
+    }
+
+    pub fn backend(&self) -> String {
+        match (&self.engine, &self.recorded) {
+            (Some(e), _) => e.backend().to_string(),
+            (None, Some((b, _))) => b.clone(),
+            (None, None) => "cpu".into(),
+        }
+    }
+
+    pub fn describe(&self) -> String {
+        match (&self.engine, &self.recorded) {
+            (Some(e), _) => e.describe(),
+            (None, Some((_, d))) => d.clone(),
+            (None, None) => String::new(),
+        }
+    }
+}
+
+/// What every round shares.
+pub struct Rounds<'a> {
+    pub out: &'a Path,
+    pub points: &'a [Point],
+    pub chunk: u64,
+    pub quiet: bool,
+    pub mode: Mode,
+    /// The round a shard ran its slice of (it runs one round per invocation).
+    pub ran: Option<usize>,
+    pub engine_s: f64,
+}
+
+/// A round's spec: the candidates `alive` (renumbered from 0) over `arms`.
+fn round_spec<'p>(
+    round: &'p [Point],
+    alive: &[usize],
+    arms: &Range<u64>,
+    chunk: u64,
+    quiet: bool,
+    out: &Path,
+) -> Spec<'p> {
+    let mut man = serde_json::Map::new();
+    man.insert("command".into(), json!("tune-round"));
+    man.insert("candidates".into(), json!(alive));
+    man.insert("arms".into(), json!([arms.start, arms.end]));
+    Spec {
+        work: WorkList::sweep(round, arms.end - arms.start, chunk).from_arm(arms.start),
+        points: round.len(),
+        mode: StatsMode::Exact,
+        rows: Rows::None,
+        layout: RowsLayout {
+            with_point: true,
+            plant: None,
+        },
+        sampled: Default::default(),
+        manifest: man,
+        quiet,
+        label: "tune",
+        shard: None,
+        batch_arms: 0,
+        resume_dir: Some(out.to_path_buf()),
+        shared: false,
+    }
+}
+
+impl Rounds<'_> {
+    /// Round `r`'s directory.
+    pub fn dir(&self, r: usize) -> PathBuf {
+        self.out.join("rounds").join(format!("{:02}", r + 1))
+    }
+
+    /// Round `r`: the candidates `alive` over `arms`. Returns their states and the arm-steps,
+    /// or [`Pending`] when this invocation stops at this round.
+    pub fn run(
+        &mut self,
+        eng: &mut LazyEngine,
+        r: usize,
+        alive: &[usize],
+        arms: Range<u64>,
+    ) -> anyhow::Result<(Vec<PointState>, u64)> {
+        let round: Vec<Point> = (alive.iter().enumerate())
+            .map(|(i, &c)| Point {
+                index: i,
+                ..self.points[c].clone()
+            })
+            .collect();
+        let (dir, chunk) = (self.dir(r), self.chunk);
+        let sd = StudyDir::new(&dir);
+        let mut spec = round_spec(&round, alive, &arms, chunk, self.quiet, self.out);
+        if let Some(res) = stream::load_complete(&spec, &sd)? {
+            if self.mode == Mode::Whole {
+                let m = stream::finish_manifest(&spec, serde_json::Map::new());
+                files::write_json(&dir.join("manifest.json"), &m)?;
+            }
+            return Ok((res.states, res.arm_steps));
+        }
+        let pending = |ran: Option<usize>| -> anyhow::Result<(Vec<PointState>, u64)> {
+            let committed = sd.committed()?.len() as u64;
+            Err(anyhow::Error::new(Pending {
+                round: r,
+                candidates: alive.len(),
+                arms: arms.clone(),
+                committed,
+                chunks: spec_chunks(&round, &arms, chunk),
+                ran_here: ran == Some(r),
+                ran,
+            }))
+        };
+        match self.mode {
+            Mode::DryRun => return pending(None),
+            Mode::Shard(_) if self.ran.is_some() => return pending(self.ran),
+            _ => {}
+        }
+        let e = eng.get()?;
+        spec.batch_arms = study::batch_arms(e);
+        if let Mode::Shard(sh) = self.mode {
+            spec.shard = Some((sh, spec.work.shard_chunks(sh.index, sh.count)));
+            spec.shared = true;
+        }
+        let res = stream::stream(e, &spec, &sd, true)?;
+        self.engine_s += res.engine_seconds;
+        if spec.shard.is_none() {
+            files::write_json(
+                &dir.join("manifest.json"),
+                &stream::finish_manifest(&spec, serde_json::Map::new()),
+            )?;
+            return Ok((res.states, res.arm_steps));
+        }
+        self.ran = Some(r);
+        let mut extra = serde_json::Map::new();
+        extra.insert("backend".into(), json!(e.backend()));
+        extra.insert("engine".into(), json!(e.describe()));
+        extra.insert(
+            "timings".into(),
+            json!({"engine_s": res.engine_seconds, "arm_steps": res.arm_steps}),
+        );
+        let m = stream::finish_manifest(&spec, extra);
+        files::write_json(&spec.manifest_path(&sd), &m)?;
+        match stream::load_complete(&spec, &sd)? {
+            Some(all) => Ok((all.states, all.arm_steps)),
+            None => pending(Some(r)),
+        }
+    }
+}
+
+/// The chunks of a round.
+fn spec_chunks(round: &[Point], arms: &Range<u64>, chunk: u64) -> u64 {
+    WorkList::sweep(round, arms.end - arms.start, chunk).chunks()
+}
+
+/// What a shard or a dry run says when it stops at a round (`Pending`), on stdout.
+pub fn say_pending(p: &Pending, mode: Mode, out: &Path) {
+    let again = "run the shards again once all have (each then runs its part of the next round)";
+    match (mode, p.ran) {
+        (Mode::Shard(sh), Some(_)) if p.ran_here => {
+            println!("shard {}/{}: ran its part of {p}; {again}", sh.index, sh.count)
+        }
+        (Mode::Shard(sh), Some(r)) => println!(
+            "shard {}/{}: ran its part of round {}, which completed it; next: {p}; run the shards again",
+            sh.index,
+            sh.count,
+            r + 1
+        ),
+        (Mode::Shard(sh), None) => println!(
+            "shard {}/{}: its part of round {} was committed before; waiting for the others: {p}",
+            sh.index,
+            sh.count,
+            p.round + 1
+        ),
+        _ if !out.join("manifest.json").exists() => {
+            println!("next: {p}; no tune is in {} yet", out.display())
+        }
+        _ => println!(
+            "next: {p}; `ilcsweep tune --resume {} --shard I/N` runs a shard's part, `ilcsweep tune --resume {}` the rest",
+            out.display(),
+            out.display()
+        ),
+    }
+}
+
+/// What a shard or a dry run says when the race is over (every round it needs is complete).
+pub fn say_over(race: &crate::stats::race::Race, mode: Mode, out: &Path) {
+    let who = match mode {
+        Mode::Shard(sh) => format!("shard {}/{}: ", sh.index, sh.count),
+        _ => "next: none: ".into(),
+    };
+    println!(
+        "{who}the race is over ({} after round {}); `ilcsweep tune --resume {}` writes the outputs",
+        race.stop.text(),
+        race.rounds.len(),
+        out.display()
+    );
+}
+
+/// Reads the manifest of the tune in `out` that a shard or a dry run continues; waits a moment
+/// for one being written by a sibling shard that created the directory.
+pub fn joined_manifest(out: &Path) -> anyhow::Result<Option<serde_json::Value>> {
+    let path = out.join("manifest.json");
+    let non_empty = |p: &Path| std::fs::read_dir(p).is_ok_and(|mut d| d.next().is_some());
+    for _ in 0..100 {
+        if path.exists() || !non_empty(out) {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    if !path.exists() {
+        return Ok(None);
+    }
+    Ok(Some(study::resume_manifest(out, "tune")?))
+}
