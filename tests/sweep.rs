@@ -814,7 +814,7 @@ fn bad_objective_flags_are_one_line_errors() {
 #[test]
 fn rankings_carry_intervals_and_say_when_they_are_unavailable() {
     let d = tempfile::tempdir().unwrap();
-    let best = |extra: &[&str], name: &str| -> serde_json::Value {
+    let best_of = |obj: &str, extra: &[&str], name: &str| -> serde_json::Value {
         let out = d.path().join(name);
         let o = Command::cargo_bin("ilcsweep")
             .unwrap()
@@ -825,7 +825,7 @@ fn rankings_carry_intervals_and_say_when_they_are_unavailable() {
                 "--set",
                 "law.a=1",
                 "--objective",
-                "p50-t-track",
+                obj,
             ])
             .args(extra)
             .args(["--backend", "cpu", "-q", "--out"])
@@ -835,6 +835,7 @@ fn rankings_carry_intervals_and_say_when_they_are_unavailable() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         serde_json::from_str(&std::fs::read_to_string(out.join("best.json")).unwrap()).unwrap()
     };
+    let best = |extra: &[&str], name: &str| best_of("p50-t-track", extra, name);
     let b = best(&[], "exact");
     let top = &b["best"];
     assert_eq!(top["objective_ci_method"], "order-statistic");
@@ -847,8 +848,19 @@ fn rankings_carry_intervals_and_say_when_they_are_unavailable() {
     assert!(lo <= v && v <= hi, "{v} not in [{lo}, {hi}]");
     assert_eq!(top["indistinguishable_from_best"], true);
     assert!(b["ranking"][1]["paired_p_value"].is_number());
-    // Sketched statistics keep no per-arm values: no interval, and best.json says why.
+    // Sketched statistics keep no per-arm values: t* lies on the dt grid, so its interval is
+    // read exactly off the histograms (the same as the exact study's); no paired test, and
+    // best.json says so.
     let s = best(&["--set", "metrics.exact_values=10"], "sketched");
-    assert!(s["best"]["objective_ci95"].is_null());
+    assert_eq!(s["best"]["objective_ci95"], top["objective_ci95"]);
+    assert!(s["ranking"][1]["paired_p_value"].is_null());
     assert!(s["intervals"].as_str().unwrap().contains("exact_values"));
+    // A mean's bootstrap needs the arms' values: unavailable, and null.
+    let m = best_of(
+        "mean-tail",
+        &["--set", "metrics.exact_values=10"],
+        "sketched-mean",
+    );
+    assert!(m["best"]["objective_ci95"].is_null());
+    assert!(m["intervals"].as_str().unwrap().contains("unavailable"));
 }

@@ -160,7 +160,7 @@ fn sweep_criterion(a: &SweepArgs, o: Objective, points: &[Point]) -> anyhow::Res
 }
 
 /// The intervals and paired comparisons of the ranking's top ten (from every arm's values,
-/// sorted by arm, when the study kept them).
+/// sorted by arm, when the study kept them; else from the points' states).
 fn inferred(
     c: &Criterion,
     stats: &[PointStats],
@@ -168,7 +168,7 @@ fn inferred(
     order: &[usize],
 ) -> sweep_files::Inferred {
     let rows: Vec<_> = res.states.iter().map(|s| s.arm_rows()).collect();
-    sweep_files::Inferred::new(c, stats, &rows, order, 10)
+    sweep_files::Inferred::new(c, stats, &rows, &res.states, order, 10)
 }
 
 /// The checks before any work: `--chunk`, `--out` (or the study to resume), the statistics
@@ -574,7 +574,13 @@ fn print_ranking(d: &Finished, out: &Path) {
         d.rate(),
         out.display()
     );
-    println!(
-        "≈: not distinguishably worse than the best on the same arms (paired permutation test, p ≤ 2.5%; best.json `intervals`)"
-    );
+    if d.inferred.paired {
+        println!(
+            "≈: not distinguishably worse than the best on the same arms (paired permutation test, p ≤ 2.5%; best.json `intervals`)"
+        );
+    } else {
+        println!(
+            "≈: the interval overlaps the best's (the statistics are sketched, no arm's values kept: no paired test; best.json `intervals`)"
+        );
+    }
 }

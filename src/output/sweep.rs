@@ -4,9 +4,10 @@ use crate::output::summary::{self, num_json};
 use crate::output::{files, run};
 use crate::stats::convergence::PointStats;
 use crate::stats::interval::{self, Inference};
-use crate::stats::objective::{diverged_fraction, metric_stat, Criterion, Over};
+use crate::stats::objective::{diverged_fraction, metric_stat, Criterion, Objective, Over};
 use crate::stats::paired::ArmRow;
 use crate::stats::ranking::{Stability, TIES};
+use crate::stats::state::PointState;
 use crate::study::grid::Axis;
 use crate::study::runner::ArmRecord;
 use crate::study::sweep::Point;
@@ -164,32 +165,43 @@ pub struct Inferred {
     pub rows: Vec<Inference>,
     /// The methods, in words, and what is unavailable.
     pub note: String,
+    /// The paired test was made (every point kept its arms' values); else ≈ means overlapping
+    /// intervals.
+    pub paired: bool,
 }
 
 impl Inferred {
     /// The inference of the first `top` points of `order`; `rows[i]` are point `i`'s arms
-    /// sorted by arm, when the study kept them (the exact mode).
+    /// sorted by arm, when the study kept them (the exact mode), else the intervals come from
+    /// the points' states.
     pub fn new(
         c: &Criterion,
         stats: &[PointStats],
         rows: &[Option<Vec<ArmRow>>],
+        states: &[PointState],
         order: &[usize],
         top: usize,
     ) -> Inferred {
         let mut note = interval::method_text(c);
         if rows.iter().any(Option::is_none) {
+            let mean = matches!(&c.objective, Objective::Metric { stat, .. } if stat == "mean" || stat == "std");
             note.push_str(&format!(
-                ". {}",
-                if c.objective == crate::stats::objective::Objective::Diverged {
-                    "The paired test is unavailable: the study's per-arm values exceed metrics.exact_values (its statistics are sketched), and only the exact mode keeps them"
+                ". The study's per-arm values exceed metrics.exact_values, so its statistics are sketched and no arm's values were kept: {}; \
+                 with no paired test, a point is marked indistinguishable from the best when their intervals overlap (unpaired: it calls fewer points worse than the paired test would); \
+                 raise metrics.exact_values or use fewer arms for the paired test",
+                if mean {
+                    "the bootstrap interval of a mean or std is unavailable (null)"
+                } else if c.objective == Objective::Diverged {
+                    "the Wilson interval needs only the counts"
                 } else {
-                    "Unavailable (null): the study's per-arm values exceed metrics.exact_values (its statistics are sketched), and only the exact mode keeps them for intervals and the paired test; raise metrics.exact_values or use fewer arms"
+                    "the order-statistic interval is read off the distributions at the same ranks: exactly for t* and iterations to converge (histograms), and widened to the sketch's bucket edges (at most 2^-8 relative) for the other metrics (method order-statistic-sketch)"
                 }
             ));
         }
         Inferred {
-            rows: interval::ranking_inference(c, stats, rows, order, top),
+            rows: interval::ranking_inference(c, stats, rows, states, order, top),
             note,
+            paired: rows.iter().all(Option::is_some),
         }
     }
 }

@@ -173,11 +173,16 @@ pub fn report_md(info: &ReportInfo, d: &ReportData) -> String {
          `converged`: arms whose tail error stays below ε = metrics.epsilon from some trial on, of all arms; \
          `itc p50`: median iterations to converge (learning iterations before the first trial from which the tail error stays below ε; never = ∞); \
          `ratio p50`: median over arms of the geometric mean of the per-trial contraction ratios e_j / e_(j−1) of the tail error from trial 3 on (the first drop left out; with it: convergence.csv `ratio_gm_*`). \
-         `95% interval`, `≈ best` (≈: not distinguishably worse than the best on the same arms; n/a: unavailable): {}. \
+         `95% interval`, `≈ best` (≈: {}; n/a: unavailable): {}. \
          Every point: points.csv; per trial: summary.csv; convergence: convergence.csv.\n",
         match c.over {
             objective::Over::Single => "the objective's trial".to_string(),
             _ => "the last trial".to_string(),
+        },
+        if d.inferred.paired {
+            "not distinguishably worse than the best on the same arms"
+        } else {
+            "the interval overlaps the best's (sketched statistics: no paired test)"
         },
         d.inferred.note
     );

@@ -26,7 +26,10 @@ use rand_chacha::ChaCha8Rng;
 use crate::physics::rollout::METRIC_NAMES;
 use crate::stats::objective::{stat_of, Basis, Criterion, Objective, Over};
 use crate::stats::paired::ArmRow;
+use crate::stats::sketch::Dist;
+use crate::stats::state::{PointState, TrialState};
 use crate::stats::summary::{wilson95, Summary};
+use crate::stats::trial::T_TRACK;
 
 /// Bootstrap resamples for `n` arms: 1,000, or 250 beyond 2,000 arms (the cost is B × n log n).
 pub fn resamples_for(n: usize) -> usize {
@@ -386,6 +389,96 @@ impl Paired {
     }
 }
 
+/// Metric column `m` at trial `j` over the criterion's arms, from a point's state: its
+/// distribution and how many more arms count as +∞ there (as the summaries count them).
+fn state_column<'t>(c: &Criterion, t: &'t TrialState, m: usize) -> (&'t Dist, u64) {
+    let all = c.basis() == Basis::All;
+    match m {
+        T_TRACK => (&t.tracked, t.never + if all { t.diverged } else { 0 }),
+        _ => (&t.raw[m], if all { t.diverged } else { 0 }),
+    }
+}
+
+/// The order-statistic interval of the `q`-th percentile of `d` and `extra` values of +∞, and
+/// whether its ends are the values themselves (else a sketch's bucket edges, wider).
+fn dist_quantile_interval(d: &Dist, extra: u64, q: f64) -> (f64, f64) {
+    let n = d.count() + extra;
+    let (l, u) = order_ranks(n as usize, q);
+    let lo = if l == 0 {
+        0.0
+    } else {
+        d.rank_bounds(l as u64 - 1, extra).0
+    };
+    let hi = if u as u64 > n {
+        f64::INFINITY
+    } else {
+        d.rank_bounds(u as u64 - 1, extra).1
+    };
+    (lo, hi)
+}
+
+/// The 95% interval of a point's objective from its mergeable state, for a study that did not
+/// keep its arms' values (the sketched mode): Wilson for a share; for a quantile, the same
+/// order-statistic ranks read off the distributions, exact for t* and iterations to converge
+/// (histograms) and widened to the sketch's bucket edges (at most 2⁻⁸ relative) for the other
+/// metrics, so the coverage stays ≥ 95%. `None` for a mean or std: their bootstrap needs the
+/// arms' values.
+pub fn interval_of_state(c: &Criterion, s: &PointState) -> Option<Interval> {
+    let k = s.trials.len();
+    let counts: Vec<(usize, usize)> = (s.trials.iter())
+        .map(|t| (t.diverged as usize, t.arms as usize))
+        .collect();
+    let trials: Vec<usize> = if c.objective.per_trial() {
+        c.trials(k).collect()
+    } else {
+        vec![0]
+    };
+    let ends = |f: &dyn Fn(usize) -> Option<(f64, f64)>| -> Option<(f64, f64)> {
+        let v: Vec<(f64, f64)> = trials.iter().map(|&j| f(j)).collect::<Option<_>>()?;
+        let lo: Vec<f64> = v.iter().map(|e| e.0).collect();
+        let hi: Vec<f64> = v.iter().map(|e| e.1).collect();
+        Some((combine(c.over, &lo)?, combine(c.over, &hi)?))
+    };
+    let (lo, hi, method) = match &c.objective {
+        Objective::Diverged => return interval(c, &counts, None, k),
+        Objective::Metric { stat, metric } => {
+            let q = quantile_of(stat)?;
+            let cols = metric_cols(metric);
+            let exact =
+                (s.trials.iter()).all(|t| cols.iter().all(|&m| state_column(c, t, m).0.is_exact()));
+            let (lo, hi) = ends(&|j| {
+                let per: Vec<(f64, f64)> = (cols.iter())
+                    .map(|&m| state_column(c, &s.trials[j], m))
+                    .filter(|(d, extra)| d.count() + extra > 0)
+                    .map(|(d, extra)| dist_quantile_interval(d, extra, q))
+                    .collect();
+                let lo = per.iter().map(|e| e.0).reduce(f64::max)?;
+                let hi = per.iter().map(|e| e.1).reduce(f64::max)?;
+                Some((lo, hi))
+            })?;
+            let m = if exact {
+                "order-statistic"
+            } else {
+                "order-statistic-sketch"
+            };
+            (lo, hi, m)
+        }
+        Objective::Iterations { stat } => {
+            let q = quantile_of(stat)?;
+            let d = match c.basis() {
+                Basis::All => &s.itc,
+                Basis::Finished => &s.itc_finished,
+            };
+            if d.count() == 0 {
+                return None;
+            }
+            let (lo, hi) = dist_quantile_interval(d, 0, q);
+            (lo, hi, "order-statistic")
+        }
+    };
+    Some(Interval { lo, hi, method })
+}
+
 /// What a ranking row says about its uncertainty.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Inference {
@@ -399,11 +492,15 @@ pub struct Inference {
 }
 
 /// The inference of the first `top` points of `order` (best first): each point's interval and
-/// its paired comparison with the best. `rows[i]` are point `i`'s arms sorted by arm, when kept.
+/// its paired comparison with the best. `rows[i]` are point `i`'s arms sorted by arm, when kept;
+/// else its interval comes from its state (`states[i]`; [`interval_of_state`]) and, with no
+/// paired test possible, a point counts as indistinguishable from the best when their
+/// intervals overlap (unpaired, so it calls fewer points worse than the paired test would).
 pub fn ranking_inference(
     c: &Criterion,
     stats: &[crate::stats::convergence::PointStats],
     rows: &[Option<Vec<ArmRow>>],
+    states: &[PointState],
     order: &[usize],
     top: usize,
 ) -> Vec<Inference> {
@@ -414,20 +511,33 @@ pub fn ranking_inference(
             .clone()
             .map(|r| Paired::new(c, r, k(b), stats.len()))
     });
+    let interval_of = |i: usize| match &rows[i] {
+        Some(r) => {
+            let counts: Vec<(usize, usize)> = stats[i]
+                .trials
+                .iter()
+                .map(|t| (t.diverged, t.arms))
+                .collect();
+            interval(c, &counts, Some(r), k(i))
+        }
+        None => states.get(i).and_then(|s| interval_of_state(c, s)),
+    };
+    let best_interval = best.and_then(interval_of);
     order
         .iter()
         .take(top)
         .map(|&i| {
-            let ps = &stats[i];
-            let counts: Vec<(usize, usize)> =
-                ps.trials.iter().map(|t| (t.diverged, t.arms)).collect();
-            let interval = interval(c, &counts, rows[i].as_deref(), k(i));
+            let interval = interval_of(i);
             let p_value = match (&paired, &rows[i]) {
                 (Some(p), Some(r)) => p.p_value(c, r),
                 _ => None,
             };
-            let worse = paired.as_ref().zip(p_value).map(|(t, p)| p <= t.level);
-            let indistinguishable = if !c.feasible(ps) {
+            let worse = match (&paired, p_value) {
+                (Some(t), Some(p)) => Some(p <= t.level),
+                // No paired test: worse only when the intervals do not overlap.
+                _ => (interval.as_ref().zip(best_interval.as_ref())).map(|(a, b)| a.lo > b.hi),
+            };
+            let indistinguishable = if !c.feasible(&stats[i]) {
                 Some(false)
             } else if Some(i) == best {
                 Some(true)
@@ -545,6 +655,48 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_sketched_state_gives_the_exact_interval_where_values_are_on_a_grid_and_a_wider_one_elsewhere(
+    ) {
+        let recs = records(500, 9, 0.001);
+        let ex = state(&recs);
+        let mut sk = PointState::new(3, StatsMode::Sketched);
+        for r in &recs {
+            sk.add(r, 0.5, 0.05);
+        }
+        let ps = ex.finish((0.0, 0.0));
+        let rows = ex.arm_rows().unwrap();
+        let counts: Vec<(usize, usize)> = ps.trials.iter().map(|t| (t.diverged, t.arms)).collect();
+        for (obj, on_grid) in [
+            ("p50-t-track", true),
+            ("p95-t-track", true),
+            ("diverged", true),
+            ("p50-tail", false),
+            ("p5-rms", false),
+            ("max-sup1", false),
+        ] {
+            for over in [Over::Single, Over::Worst] {
+                for md in [None, Some(0.5)] {
+                    let c = crit(obj, over, None, md);
+                    let e = interval(&c, &counts, Some(&rows), 3).unwrap();
+                    let s = interval_of_state(&c, &sk).unwrap();
+                    let at = format!("{obj} {over:?} {md:?}: exact {e:?}, sketched {s:?}");
+                    if on_grid {
+                        assert_eq!((e.lo, e.hi, e.method), (s.lo, s.hi, s.method), "{at}");
+                        continue;
+                    }
+                    assert_eq!(s.method, "order-statistic-sketch", "{at}");
+                    // Wider (the coverage holds), by at most a bucket: 2^-7 relative.
+                    assert!(s.lo <= e.lo && s.hi >= e.hi, "{at}");
+                    assert!(s.lo >= e.lo * (1.0 - 1.0 / 128.0), "{at}");
+                    assert!(s.hi <= e.hi * (1.0 + 1.0 / 128.0), "{at}");
+                }
+            }
+        }
+        // A mean's bootstrap needs the arms' values.
+        assert!(interval_of_state(&crit("mean-tail", Over::Single, None, None), &sk).is_none());
     }
 
     #[test]

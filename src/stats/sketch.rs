@@ -199,6 +199,38 @@ impl LogSketch {
     }
 }
 
+impl LogSketch {
+    /// Bounds on the `rank`-th smallest value (0-based) among the finite ones: the edges of the
+    /// bucket it falls in (every value of a bucket lies within them).
+    fn order_bounds(&self, rank: u64) -> (f64, f64) {
+        let edges = |k: u64| {
+            (
+                f64::from_bits(k << (52 - SKETCH_BITS)),
+                f64::from_bits((k + 1) << (52 - SKETCH_BITS)),
+            )
+        };
+        let mut seen = 0;
+        for (k, c) in self.negatives.iter().rev() {
+            seen += c;
+            if rank < seen {
+                let (lo, hi) = edges(*k);
+                return (-hi, -lo);
+            }
+        }
+        seen += self.zeros;
+        if rank < seen {
+            return (0.0, 0.0);
+        }
+        for (k, c) in &self.buckets {
+            seen += c;
+            if rank < seen {
+                return edges(*k);
+            }
+        }
+        (f64::INFINITY, f64::INFINITY)
+    }
+}
+
 /// How a [`Dist`] keeps its values.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum DistKind {
@@ -409,6 +441,31 @@ impl Dist {
             p99: pct(99.0),
             max: Some(if inf > 0 { f64::INFINITY } else { self.max }),
         }
+    }
+
+    /// Bounds on the `rank`-th smallest (0-based) of these values and `extra_inf` more values
+    /// of +∞: the value itself where the values are known (exact, histogram), the edges of its
+    /// bucket, within the exact extremes, for a sketch (at most 2⁻⁸ apart, relatively).
+    pub fn rank_bounds(&self, rank: u64, extra_inf: u64) -> (f64, f64) {
+        let finite = self.n - self.inf;
+        if rank >= finite || rank >= self.n + extra_inf {
+            return (f64::INFINITY, f64::INFINITY);
+        }
+        match &self.body {
+            Body::Sketch(s) => {
+                let (lo, hi) = s.order_bounds(rank);
+                (lo.max(self.min), hi.min(self.max))
+            }
+            _ => {
+                let v = self.values().expect("exact or histogram")[rank as usize];
+                (v, v)
+            }
+        }
+    }
+
+    /// Whether the values are known exactly (not a sketch).
+    pub fn is_exact(&self) -> bool {
+        !matches!(self.body, Body::Sketch(_))
     }
 
     /// The summary of these values.
