@@ -91,3 +91,48 @@ fn gpu_verify_says_which_comparison_it_made() {
     assert_eq!(v["distribution"]["arms"], 256, "{v}");
     assert!(ok, "{v}");
 }
+
+#[test]
+fn a_gpu_sweep_verifies_each_sampled_point_the_way_it_calls_for() {
+    // Point 0 (U-model, the paper's law) is well-conditioned; point 1 (direct torque without
+    // the rectifying term) amplifies rounding: arm by arm, and by distribution over 256 arms.
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("s");
+    let o = assert_cmd::Command::cargo_bin("ilcsweep")
+        .unwrap()
+        .args(["sweep", "--grid", "controller.kind=u-model,direct"])
+        .args(["--set", "sim.t_end=1", "--set", "sim.trials=3"])
+        .args(["--set", "sim.substeps=4", "--set", "law.rectify=none"])
+        .args([
+            "--arms-per-point",
+            "300",
+            "--verify",
+            "8",
+            "--backend",
+            "gpu",
+        ])
+        .args(["-q", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    if !o.status.success() {
+        let unavailable = err.contains("no gpu") || err.contains("adapter");
+        if unavailable && std::env::var("ILCSWEEP_REQUIRE_GPU").as_deref() != Ok("1") {
+            return;
+        }
+        panic!("{err}");
+    }
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let v = &m["verify"];
+    let p = v["points"].as_array().unwrap();
+    assert_eq!(p.len(), 2, "{v}");
+    assert_eq!(p[0]["comparison"], "arm-by-arm", "{v}");
+    assert_eq!(p[1]["comparison"], "distribution", "{v}");
+    assert_eq!(p[1]["distribution"]["arms"], 256, "{v}");
+    assert_eq!(v["agrees"], true, "{v}");
+    assert_eq!(v["arms"], 8, "{v}");
+    // No verify warning (the configuration's own warning about point 1 stays).
+    assert!(!err.contains("CPU reference"), "{err}");
+}

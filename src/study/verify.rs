@@ -4,16 +4,17 @@
 use crate::engine::compare;
 use crate::study::chaos;
 
-use crate::engine::progress::Progress;
 use crate::engine::Engine;
 use crate::setup::plan::Plan;
 use crate::study::runner::ArmRecord;
 use crate::study::sweep::Point;
 
-/// Re-runs up to `n` arms of a sweep (spread over the points) on the f64 CPU engine and reports
-/// the deviations of what `backend` produced with the tolerances and the verdict of
-/// `engine::compare` (JSON for manifest.json, as `run`'s verify), warning on stderr beyond
-/// tolerance. Nothing to do when the sweep ran on the CPU.
+/// Re-runs up to `n` arms of a sweep (spread over the points: [`sweep_points`]) on the f64 CPU
+/// engine and compares them with what `backend` produced, point by point as `run`'s verify
+/// does: a well-conditioned point arm by arm within the tolerances of `engine::compare`, a
+/// chaotic one (its sensitivity measured first: [`chaos::sensitivity`]) by distribution over
+/// the arms [`arms_to_keep`] keeps ([`chaos::by_distribution`]). JSON for manifest.json; a
+/// warning on stderr only for a real disagreement. Nothing to do when the sweep ran on the CPU.
 pub fn verify_on_cpu(
     backend: &str,
     points: &[Point],
@@ -29,55 +30,131 @@ pub fn verify_on_cpu(
         };
         return Ok(json!({"arms": 0, "note": note}));
     }
-    let mut cpu = crate::engine::cpu::CpuEngine::default();
-    // t* is checked against each point's own control period; the JSON states the smallest.
+    // The well-conditioned points' arms, compared arm by arm; t* is checked against each
+    // point's own control period, and the JSON states the smallest.
     let mut dev: Option<compare::Deviation> = None;
     let mut dt_min = f64::INFINITY;
-    let mut checked = Vec::new();
-    for (p, a) in sweep_sample(points.len(), points[0].plan.arms, n) {
-        let recs = &records[p];
-        let Some(r) = recs.iter().find(|r| r.arm == a) else {
-            anyhow::bail!("verify: arm {a} of point {p} missing from the sweep's records");
-        };
+    let (mut checked, mut per_point) = (Vec::new(), Vec::new());
+    let (mut far, mut dist_disagree) = (Vec::new(), Vec::new());
+    for (p, np) in sweep_points(points.len(), n) {
         let plan = &points[p].plan;
-        let out = cpu.run_batch(&plan.sim, &[plan.job(r.arm)], &Progress::hidden())?;
-        let d = dev.get_or_insert_with(|| compare::Deviation::new(plan.sim.dt));
-        d.dt = plan.sim.dt;
-        dt_min = dt_min.min(plan.sim.dt);
-        d.add(r.arm, &r.outcomes, &out[0]);
-        checked.push(json!([p, r.arm]));
+        let (entry, pairs) = verify_point(plan, p, &records[p], np, &mut dev)?;
+        if entry["chaotic"] == false {
+            dt_min = dt_min.min(plan.sim.dt);
+        }
+        match (entry["agrees"] == true, entry["chaotic"] == true) {
+            (false, true) => dist_disagree.push(p),
+            (false, false) => far.push(p),
+            _ => {}
+        }
+        checked.extend(pairs.into_iter().map(|a| json!([p, a])));
+        per_point.push(entry);
     }
-    let Some(mut dev) = dev else {
-        return Ok(json!({"arms": 0, "note": "no arm to check"}));
+    let mut v = match dev {
+        Some(mut d) => {
+            d.dt = dt_min;
+            d.to_json()
+        }
+        None => json!({"arms": 0, "within_tolerance": true}),
     };
-    dev.dt = dt_min;
-    let mut v = dev.to_json();
+    v["arms_by_arm"] = v["arms"].clone();
+    v["arms"] = json!(checked.len());
     v["checked"] = json!(checked);
+    v["points"] = json!(per_point);
+    v["agrees"] = json!(far.is_empty() && dist_disagree.is_empty());
     v["note"] = json!(
-        "[point, arm] pairs re-run on the f64 CPU engine; deviations in the units of trials.csv"
+        "[point, arm] pairs re-run on the f64 CPU engine; deviations (of the well-conditioned points, compared arm by arm) in the units of trials.csv; a chaotic point (f64 with x(0) moved by 1e-9, or the f32 CPU engine, departs beyond the tolerance) is compared by distribution (`points`)"
     );
-    if !dev.ok() {
+    if !far.is_empty() {
         eprintln!(
-            "warning: on {} sampled arms the sweep's GPU results differ from the f64 CPU reference beyond tolerance in {} of {} metric values and {} divergence flags; see manifest.json verify (docs/gpu.md)",
-            checked.len(),
-            dev.beyond,
-            dev.trials_compared * 9,
-            dev.flag_mismatch.len()
+            "warning: at {} well-conditioned sampled point(s) ({}) the sweep's GPU results differ from the f64 CPU reference beyond tolerance, arm by arm; see manifest.json verify (docs/gpu.md)",
+            far.len(),
+            list(&far)
+        );
+    }
+    if !dist_disagree.is_empty() {
+        eprintln!(
+            "warning: at {} chaotic sampled point(s) ({}) the sweep's GPU t* or diverged share differ in distribution from the f64 CPU reference; see manifest.json verify",
+            dist_disagree.len(),
+            list(&dist_disagree)
         );
     }
     Ok(v)
 }
 
+/// Point `p`'s part of a sweep's verify: its `np` sampled arms re-run on f64, its sensitivity,
+/// and the comparison it calls for (a well-conditioned point's arms go into `dev`). Returns
+/// the point's JSON and the arms sampled.
+fn verify_point(
+    plan: &Plan,
+    p: usize,
+    records: &[ArmRecord],
+    np: u64,
+    dev: &mut Option<compare::Deviation>,
+) -> anyhow::Result<(serde_json::Value, Vec<u64>)> {
+    use serde_json::json;
+    let arms = sample_arms(plan.arms, np);
+    let outs = chaos::run_f64(plan, &arms, 0.0)?;
+    let mut recs = Vec::new();
+    for &a in &arms {
+        let Some(r) = records.iter().find(|r| r.arm == a) else {
+            anyhow::bail!("verify: arm {a} of point {p} missing from the sweep's records");
+        };
+        recs.push(r);
+    }
+    let (chaotic, _, _) = chaos::sensitivity(plan, &arms, &outs)?;
+    let mut entry = json!({"point": p, "arms": arms.len(), "chaotic": chaotic});
+    if chaotic {
+        let (d, agree) = chaos::by_distribution(plan, records)?;
+        entry["comparison"] = json!("distribution");
+        entry["agrees"] = json!(agree);
+        entry["distribution"] = d;
+        return Ok((entry, arms));
+    }
+    let mut here = compare::Deviation::new(plan.sim.dt);
+    let all = dev.get_or_insert_with(|| compare::Deviation::new(plan.sim.dt));
+    all.dt = plan.sim.dt;
+    for ((&a, r), c) in arms.iter().zip(&recs).zip(&outs) {
+        here.add(a, &r.outcomes, c);
+        all.add(a, &r.outcomes, c);
+    }
+    entry["comparison"] = json!("arm-by-arm");
+    entry["agrees"] = json!(here.ok());
+    Ok((entry, arms))
+}
+
+/// Points as "point 3, point 7".
+fn list(points: &[usize]) -> String {
+    let v: Vec<String> = points.iter().map(|p| format!("point {p}")).collect();
+    v.join(", ")
+}
+
 pub use crate::study::chaos::sample_arms;
 
-/// The (point, arm) pairs [`verify_on_cpu`] re-runs for a sweep of `points` points of `arms`
-/// arms: sample `k` of `n` is at point `k·points/n`, arm `k mod arms`.
-pub fn sweep_sample(points: usize, arms: u64, n: u64) -> Vec<(usize, u64)> {
-    if points == 0 || arms == 0 {
-        return Vec::new();
+/// The points a sweep of `points` points verifies with a sample of `n`, and how many arms each:
+/// sample `k` of `n` is at point `k·points/n`.
+pub fn sweep_points(points: usize, n: u64) -> Vec<(usize, u64)> {
+    let mut out: Vec<(usize, u64)> = Vec::new();
+    if points == 0 {
+        return out;
     }
-    (0..n)
-        .map(|k| ((k as usize * points) / n as usize, k % arms))
+    for k in 0..n {
+        let p = (k as usize * points) / n as usize;
+        match out.last_mut() {
+            Some((q, c)) if *q == p => *c += 1,
+            _ => out.push((p, 1)),
+        }
+    }
+    out
+}
+
+/// The (point, arm) pairs whose records [`verify_on_cpu`] may read for a sweep of `points`
+/// points of `arms` arms: per sampled point, its sample and the arms of a comparison by
+/// distribution ([`arms_to_keep`]).
+pub fn sweep_sample(points: usize, arms: u64, n: u64) -> Vec<(usize, u64)> {
+    sweep_points(points, n)
+        .into_iter()
+        .flat_map(|(p, np)| arms_to_keep(arms, np).into_iter().map(move |a| (p, a)))
         .collect()
 }
 
