@@ -131,6 +131,28 @@ fn lanes_that_differ_in_noise_and_disturbance_share_a_block() {
 }
 
 #[test]
+fn lanes_that_differ_in_trajectory_share_a_block() {
+    // A batch whose arms follow different trajectories (as in a sweep over them): the lane
+    // engine computes each block's desired table in lanes instead of broadcasting one shared
+    // table; both must give the scalar engine's bits. Then a batch of one trajectory (shared).
+    let a = plan(&["sim.arms=20", "sim.t_end=1", "sim.trials=2"]);
+    let b = plan(&[
+        "sim.arms=20",
+        "sim.t_end=1",
+        "sim.trials=2",
+        "trajectory.omega=[2.0, 3.5]",
+        "trajectory.phase=[0.3, 1.0]",
+        "trajectory.amplitude=[0.8, 1.1]",
+    ]);
+    assert_eq!(a.sim, b.sim);
+    let mixed: Vec<ArmJob> = (0..20)
+        .map(|i| if i % 3 == 1 { b.job(i) } else { a.job(i) })
+        .collect();
+    same_as_scalar(&a, &mixed);
+    same_as_scalar(&b, &jobs(&b, 20));
+}
+
+#[test]
 fn results_do_not_depend_on_block_fill() {
     let p = plan(&[
         "sim.arms=17",

@@ -20,13 +20,13 @@ use rayon::prelude::*;
 
 use super::{ArmOutcomes, Engine};
 use crate::engine::progress::Progress;
-use crate::physics::lanes::F64s;
+use crate::physics::lanes::{Broadcast, F64s};
 use crate::physics::model::ArmParams;
 use crate::physics::real::{Mask, Real};
 use crate::physics::rollout::{
     desired_table, rollout_lanes, trial_outcome, ArmSetup, SimParams, TrialInput, TrialOutcome,
 };
-use crate::physics::trajectory::{Disturbance, Trajectory};
+use crate::physics::trajectory::{desired, DesiredAt, Disturbance, Trajectory};
 use crate::setup::plan::ArmJob;
 
 /// The instruction set the lane engine runs on.
@@ -132,28 +132,50 @@ impl Engine for LaneEngine {
         jobs: &[ArmJob],
         progress: &Progress,
     ) -> anyhow::Result<Vec<ArmOutcomes>> {
+        let shared = shared_table(sim, jobs);
+        let shared = shared.as_deref();
         let blocks: Vec<Vec<ArmOutcomes>> = match self.isa {
             #[cfg(target_arch = "x86_64")]
             Isa::Avx512(simd) => jobs
                 .par_chunks(16)
                 .map_init(Vec::new, |st, b| {
-                    pulp::Simd::vectorize(simd, Block::<16>(sim, b, st, progress))
+                    pulp::Simd::vectorize(simd, Block::<16>(sim, b, st, progress, shared))
                 })
                 .collect(),
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2(simd) => jobs
                 .par_chunks(8)
                 .map_init(Vec::new, |st, b| {
-                    pulp::Simd::vectorize(simd, Block::<8>(sim, b, st, progress))
+                    pulp::Simd::vectorize(simd, Block::<8>(sim, b, st, progress, shared))
                 })
                 .collect(),
             Isa::Portable => jobs
                 .par_chunks(4)
-                .map_init(Vec::new, |st, b| run_block::<4>(sim, b, st, progress))
+                .map_init(Vec::new, |st, b| {
+                    run_block::<4>(sim, b, st, progress, shared)
+                })
                 .collect(),
         };
         Ok(blocks.into_iter().flatten().collect())
     }
+}
+
+/// A desired-trajectory table, one entry per control step (`desired_table`).
+type Table<T> = [(Vector2<T>, Vector2<T>)];
+
+/// The desired-trajectory table of the arms of `jobs` when they all follow the same trajectory
+/// (bit for bit, as in a Monte Carlo run): computed once for the batch, in f64 as the scalar
+/// engine computes it, and broadcast to the lanes ([`Broadcast`]). `None` when the trajectories
+/// differ (a sweep over them): each block then computes its own, lane by lane.
+fn shared_table(sim: &SimParams, jobs: &[ArmJob]) -> Option<Vec<(Vector2<f64>, Vector2<f64>)>> {
+    let first = &jobs.first()?.setup.traj;
+    let bits = |t: &Trajectory<f64>| {
+        [t.amplitude, t.omega, t.phase, t.offset].map(|v| [v[0].to_bits(), v[1].to_bits()])
+    };
+    let b0 = bits(first);
+    jobs.iter()
+        .all(|j| bits(&j.setup.traj) == b0)
+        .then(|| desired_table(first, sim.dt, sim.steps))
 }
 
 /// One block's work, for pulp to run inside a function compiled for its instruction set: all
@@ -165,6 +187,7 @@ struct Block<'a, const N: usize>(
     &'a [ArmJob],
     &'a mut Vec<Vector2<F64s<N>>>,
     &'a Progress,
+    Option<&'a Table<f64>>,
 );
 
 impl<const N: usize> pulp::WithSimd for Block<'_, N> {
@@ -172,21 +195,43 @@ impl<const N: usize> pulp::WithSimd for Block<'_, N> {
 
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _: S) -> Self::Output {
-        run_block::<N>(self.0, self.1, self.2, self.3)
+        run_block::<N>(self.0, self.1, self.2, self.3, self.4)
     }
 }
 
-/// Runs every trial of up to `N` arms in lanes; one outcome list per job of `block`.
+/// Runs every trial of up to `N` arms in lanes; one outcome list per job of `block`. The
+/// desired trajectory comes from `shared` (broadcast) if the batch has one, else from a table
+/// of the block's own trajectories, computed here in lanes.
 #[inline(always)]
 fn run_block<const N: usize>(
     sim: &SimParams,
     block: &[ArmJob],
     stored: &mut Vec<Vector2<F64s<N>>>,
     progress: &Progress,
+    shared: Option<&Table<f64>>,
 ) -> Vec<ArmOutcomes> {
     let job = |i: usize| &block[if i < block.len() { i } else { 0 }];
     let setup: ArmSetup<F64s<N>> = gather_setup(|i| &job(i).setup);
-    let table = gather_table::<N>(sim, block);
+    match shared {
+        Some(table) => run_trials(sim, block, &setup, stored, progress, &Broadcast(table)),
+        None => {
+            let table = lane_table(sim, &setup.traj);
+            run_trials(sim, block, &setup, stored, progress, &table[..])
+        }
+    }
+}
+
+/// The trials of a block (see [`run_block`]), reading the desired trajectory from `table`.
+#[inline(always)]
+fn run_trials<const N: usize, Y: DesiredAt<F64s<N>> + ?Sized>(
+    sim: &SimParams,
+    block: &[ArmJob],
+    setup: &ArmSetup<F64s<N>>,
+    stored: &mut Vec<Vector2<F64s<N>>>,
+    progress: &Progress,
+    table: &Y,
+) -> Vec<ArmOutcomes> {
+    let job = |i: usize| &block[if i < block.len() { i } else { 0 }];
     let arms: [u32; N] = std::array::from_fn(|i| job(i).sample as u32);
     stored.clear();
     stored.resize(sim.steps as usize, Vector2::zeros());
@@ -200,7 +245,7 @@ fn run_block<const N: usize>(
         }
         let input = gather_input(|i| &job(i).inputs[j]);
         let end = rollout_lanes(
-            sim, &setup, &input, &arms, j as u32, stored, &table, alive, None,
+            sim, setup, &input, &arms, j as u32, stored, table, alive, None,
         );
         let live = (0..block.len()).filter(|&i| alive.lane(i)).count() as u64;
         progress.add(live * sim.steps as u64);
@@ -223,29 +268,19 @@ fn run_block<const N: usize>(
     out
 }
 
-/// The desired trajectory table of each arm (as the scalar engine computes it), lane by lane.
-fn gather_table<const N: usize>(
+/// [`desired_table`] of a block's trajectories, computed in lanes (the lane `sincos` and
+/// `rint` are the scalar ones bit for bit), inlined into the block's SIMD function.
+#[inline(always)]
+fn lane_table<const N: usize>(
     sim: &SimParams,
-    block: &[ArmJob],
+    traj: &Trajectory<F64s<N>>,
 ) -> Vec<(Vector2<F64s<N>>, Vector2<F64s<N>>)> {
-    let tables: Vec<_> = block
-        .iter()
-        .map(|j| desired_table(&j.setup.traj, sim.dt, sim.steps))
-        .collect();
-    let lane = |i: usize| &tables[if i < tables.len() { i } else { 0 }];
-    (0..=sim.steps as usize)
-        .map(|n| {
-            let (mut y0, mut y1, mut v0, mut v1) = ([0.0; N], [0.0; N], [0.0; N], [0.0; N]);
-            for i in 0..N {
-                let (y, v) = lane(i)[n];
-                (y0[i], y1[i], v0[i], v1[i]) = (y[0], y[1], v[0], v[1]);
-            }
-            (
-                Vector2::new(F64s(y0), F64s(y1)),
-                Vector2::new(F64s(v0), F64s(v1)),
-            )
-        })
-        .collect()
+    let dt = F64s::splat(sim.dt);
+    let mut table = Vec::with_capacity(sim.steps as usize + 1);
+    for n in 0..=sim.steps {
+        table.push(desired(traj, F64s::splat(n as f64) * dt));
+    }
+    table
 }
 
 /// `Vector2` whose lane `i` is `f(i)`.

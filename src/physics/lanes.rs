@@ -17,9 +17,11 @@
 use std::ops::SubAssign;
 use std::ops::{Add, AddAssign, BitAnd, BitOr, Div, DivAssign, Mul, MulAssign, Neg, Not, Sub};
 
+use nalgebra::Vector2;
 use num_traits::{One, Zero};
 
 use crate::physics::real::{fast_sincos, sincos_kernel, Mask, Real, INV_PIO2, SINCOS_RANGE};
+use crate::physics::trajectory::DesiredAt;
 
 /// `N` f64 values, one per arm.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -294,5 +296,24 @@ impl<const N: usize> F64s<N> {
     #[inline(always)]
     fn eq_lit(self, v: f64) -> Mask64<N> {
         cmp(self.0, [v; N], |a, b| a == b)
+    }
+}
+
+/// One scalar desired-trajectory table (`desired_table` in f64) read by every lane: what the
+/// lane engine uses when all arms of a batch follow the same trajectory. Each entry is
+/// broadcast to the lanes as it is read, so a block streams 32 B per step instead of `32·N` B,
+/// and the table is computed once per batch instead of once per arm.
+#[derive(Clone, Copy, Debug)]
+pub struct Broadcast<'a>(pub &'a [(Vector2<f64>, Vector2<f64>)]);
+
+impl<const N: usize> DesiredAt<F64s<N>> for Broadcast<'_> {
+    #[inline(always)]
+    fn at(&self, n: usize) -> (Vector2<F64s<N>>, Vector2<F64s<N>>) {
+        let (y, v) = self.0[n];
+        let s = F64s::splat;
+        (
+            Vector2::new(s(y[0]), s(y[1])),
+            Vector2::new(s(v[0]), s(v[1])),
+        )
     }
 }

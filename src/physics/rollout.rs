@@ -16,7 +16,7 @@ use crate::physics::law::{rectify_pulse, LawKind, Pulse};
 use crate::physics::model::{state_derivative, state_trig, trig, ArmParams, Trig};
 use crate::physics::noise::noise_sample;
 use crate::physics::real::{Mask, Real, RealScalar};
-use crate::physics::trajectory::{desired, disturbance, Disturbance, Trajectory};
+use crate::physics::trajectory::{desired, disturbance, DesiredAt, Disturbance, Trajectory};
 
 /// Everything numeric that may differ from arm to arm (a sweep's grid point, a Monte Carlo
 /// sample's perturbed plant).
@@ -424,17 +424,18 @@ pub struct LaneEnd<T: Real> {
 /// [`rollout_trial`] for `T::LANES` arms at once (`arms[i]` is lane `i`'s global index): lanes
 /// not in `alive` (diverged in an earlier trial) are stepped but not reported. A lane leaves
 /// `alive` when its state leaves the bound; it then steps on from its initial state, so that
-/// nothing in it overflows; the trial stops when no lane is left. Inlined so that the lane
-/// engine compiles it inside its AVX-512/AVX2 functions.
+/// nothing in it overflows; the trial stops when no lane is left. `yd_table` gives the desired
+/// trajectory at each step ([`DesiredAt`]). Inlined so that the lane engine compiles it inside
+/// its AVX-512/AVX2 functions.
 #[inline(always)]
-pub fn rollout_lanes<T: Real>(
+pub fn rollout_lanes<T: Real, Y: DesiredAt<T> + ?Sized>(
     sim: &SimParams,
     arm_setup: &ArmSetup<T>,
     input: &TrialInput<T>,
     arms: &[u32],
     trial: u32,
     stored: &mut [Vector2<T>],
-    yd_table: &[(Vector2<T>, Vector2<T>)],
+    yd_table: &Y,
     mut alive: T::Mask,
     mut trace: Option<TraceSink<'_, T>>,
 ) -> LaneEnd<T> {
@@ -445,7 +446,7 @@ pub fn rollout_lanes<T: Real>(
     let mut acc = MetricAcc::new();
     for n in 0..sim.steps {
         let t = T::lit(n as f64) * dt;
-        let (yd, ydd) = yd_table[n as usize];
+        let (yd, ydd) = yd_table.at(n as usize);
         let q = Vector2::new(x[0], x[1]);
         let qd = Vector2::new(x[2], x[3]);
         let e_true = yd - q;
@@ -487,7 +488,7 @@ pub fn rollout_lanes<T: Real>(
         x = select4(alive, next_x, input.x0);
     }
     let t_end = T::lit(sim.steps as f64) * dt;
-    let (yd, _) = yd_table[sim.steps as usize];
+    let (yd, _) = yd_table.at(sim.steps as usize);
     let e_end = yd - Vector2::new(x[0], x[1]);
     metric_observe(&mut acc, sim.steps, e_end, sim.tail_start, tol);
     if let Some(f) = trace {

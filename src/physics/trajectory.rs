@@ -81,3 +81,19 @@ impl<T: Real> Disturbance<T> {
         self.amplitude[0].not_eq(T::zero()) | self.amplitude[1].not_eq(T::zero())
     }
 }
+
+/// Where a rollout reads `(y_d(t_n), ẏ_d(t_n))` at control step `n`: a table of its own values
+/// (`desired_table`, one entry per step, per lane for a lane type), or for the lane engine one
+/// scalar table shared by every lane when all arms follow the same trajectory
+/// ([`Broadcast`](crate::physics::lanes::Broadcast)). Either gives the same bits.
+pub trait DesiredAt<T> {
+    /// The desired position and velocity at step `n`.
+    fn at(&self, n: usize) -> (Vector2<T>, Vector2<T>);
+}
+
+impl<T: Copy> DesiredAt<T> for [(Vector2<T>, Vector2<T>)] {
+    #[inline(always)]
+    fn at(&self, n: usize) -> (Vector2<T>, Vector2<T>) {
+        self[n]
+    }
+}
