@@ -2,13 +2,19 @@
 //! in SIMD lanes ([`F64s`]), blocks of arms in parallel with rayon.
 //!
 //! Each rayon task takes a block of `N` arms, gathers their setups and inputs lane by lane and
-//! runs [`rollout_lanes`] over the block's trials. The instruction set is chosen at run time
-//! (pulp's safe target-feature dispatch, as the crate forbids `unsafe`): AVX-512 with
-//! `N = 16` (two 8-lane vectors per operation: two independent dependency chains, which hides
-//! the latency of the RK4 stages; 32 was slower, spilling registers), else AVX2 with `N = 8`
-//! (two 4-lane vectors; FMA is available there but never used for contraction, so results do
-//! not change), else baseline x86-64 with `N = 4`. A block's last lanes, when the jobs do not
-//! fill it, repeat its first arm and are dropped.
+//! runs [`rollout_lanes`] over the block's trials. The desired trajectory is tabulated once per
+//! batch when every arm follows the same one (a Monte Carlo run, `bench`): one f64 table that
+//! all blocks read and broadcast to their lanes ([`Broadcast`]); else (a sweep over the
+//! trajectory) once per block, in lanes. Until 15 Dec 2026 it was tabulated per arm in scalar
+//! code and gathered into lanes: about 35 % of the bench's time in a perf profile.
+//!
+//! The instruction set is chosen at run time (pulp's safe target-feature dispatch, as the crate
+//! forbids `unsafe`): AVX-512 with `N = 16` (two 8-lane vectors per operation: two independent
+//! dependency chains, which hides the latency of the RK4 stages; in one experimental build
+//! holding all three widths, 15 Dec 2026, 24 was no faster and 32 slower, spilling registers),
+//! else AVX2 with `N = 8` (two 4-lane vectors; FMA is available there but never used for
+//! contraction, so results do not change), else baseline x86-64 with `N = 4`. A block's last
+//! lanes, when the jobs do not fill it, repeat its first arm and are dropped.
 //!
 //! Lane `i` computes bit for bit what [`CpuEngine`](super::cpu::CpuEngine) (now
 //! `--backend cpu-scalar`, the readable reference) computes for that arm: same operations in
