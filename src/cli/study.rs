@@ -272,7 +272,7 @@ pub fn identity(
 }
 
 /// Checks `--out` (or prepares a resume) before any work starts.
-pub fn check_out_dir(out: &Path, a: &StudyArgs) -> Result<(), ConfigError> {
+pub fn check_out_dir(out: &Path, a: &StudyArgs) -> anyhow::Result<()> {
     if a.resume.is_some() {
         return Ok(());
     }

@@ -256,7 +256,7 @@ const OWN_FILES: [&str; 15] = [
 
 /// Refuses an existing non-empty `--out` unless `force`; with `force`, removes what an earlier
 /// run or sweep wrote there (its files, plots and chunks), nothing else.
-pub fn check_out(dir: &Path, force: bool) -> Result<(), ConfigError> {
+pub fn check_out(dir: &Path, force: bool) -> anyhow::Result<()> {
     let non_empty = std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some());
     if !non_empty {
         return Ok(());
@@ -266,7 +266,8 @@ pub fn check_out(dir: &Path, force: bool) -> Result<(), ConfigError> {
             "--out {}: the directory is not empty; give --force to replace what is there, or --resume {} to finish an unfinished run",
             dir.display(),
             dir.display()
-        )));
+        ))
+        .into());
     }
     let rm = |p: PathBuf| {
         if p.is_dir() {
@@ -288,9 +289,10 @@ pub fn check_out(dir: &Path, force: bool) -> Result<(), ConfigError> {
         );
     }
     for t in targets {
-        rm(t.clone()).map_err(|e| {
-            ConfigError::Usage(format!("--force: cannot remove {}: {e}", t.display()))
-        })?;
+        // A failure to remove is the machine's (permissions, a busy file), not the user's
+        // input: exit code 1.
+        rm(t.clone())
+            .map_err(|e| anyhow::anyhow!("--force: cannot remove {}: {e}", t.display()))?;
     }
     Ok(())
 }
