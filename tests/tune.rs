@@ -21,6 +21,19 @@ const GRID: [&str; 6] = [
 ];
 const SHORT: [&str; 6] = ["--set", "sim.t_end=2", "--backend", "cpu", "-q", "--out"];
 
+/// A small tune: 12 candidates of a Latin hypercube over two gains, 4 trials.
+const SMALL: [&str; 9] = [
+    "tune",
+    "--space",
+    "gamma=20:400:log",
+    "--space",
+    "a=1:2",
+    "--candidates",
+    "12",
+    "--set",
+    "sim.trials=4",
+];
+
 fn json(p: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
 }
@@ -83,17 +96,7 @@ fn tune_finds_the_grids_best_with_a_quarter_of_its_arm_steps() {
 fn tune_resumes_and_does_not_depend_on_chunks() {
     let d = tempfile::tempdir().unwrap();
     let (a, b) = (d.path().join("a"), d.path().join("b"));
-    let t = [
-        "tune",
-        "--space",
-        "gamma=20:400:log",
-        "--space",
-        "a=1:2",
-        "--candidates",
-        "12",
-        "--set",
-        "sim.trials=4",
-    ];
+    let t = SMALL;
     run(&t, &a);
     let mut chunked = t.to_vec();
     chunked.extend(["--chunk", "5"]);
@@ -201,23 +204,12 @@ fn tree(dir: &Path) -> Vec<(String, Vec<u8>)> {
 fn shards_of_a_tune_share_its_directory_and_give_the_same_files() {
     let d = tempfile::tempdir().unwrap();
     let (whole, sh) = (d.path().join("whole"), d.path().join("sharded"));
-    let t = [
-        "tune",
-        "--space",
-        "gamma=20:400:log",
-        "--space",
-        "a=1:2",
-        "--candidates",
-        "12",
-        "--set",
-        "sim.trials=4",
-        "--chunk",
-        "5",
-    ];
+    let mut t = SMALL.to_vec();
+    t.extend(["--chunk", "5"]);
     run(&t, &whole);
     let shard = |i: u32| {
         let o = bin()
-            .args(t)
+            .args(&t)
             .args(["--shard", &format!("{i}/3")])
             .args(SHORT)
             .arg(&sh)
@@ -266,7 +258,7 @@ fn shards_of_a_tune_share_its_directory_and_give_the_same_files() {
     }
     // Another tune in the same directory is refused, naming what differs.
     let o = bin()
-        .args(t)
+        .args(&t)
         .args(["--set", "sim.seed=9", "--shard", "1/3"])
         .args(SHORT)
         .arg(&sh)

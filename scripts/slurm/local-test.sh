@@ -106,17 +106,23 @@ t0=$(date +%s)
 echo "array and merge finished in $(( $(date +%s) - t0 )) s"
 "$bin" "${study[@]}" -q --out "$out/single" >/dev/null
 
+# same A B FILE...: compares each FILE of A and B byte for byte; fails if one differs.
+same() {
+  local a=$1 b=$2 f rc=0
+  shift 2
+  for f in "$@"; do
+    if cmp -s "$a/$f" "$b/$f"; then echo "same   $f"; else echo "DIFFER $f"; rc=1; fi
+  done
+  return $rc
+}
+
 status=0
-for f in trials.csv summary.csv convergence.csv points.csv best.json report.md; do
-  if cmp -s "$out/single/$f" "$out/merged/$f"; then
-    echo "same   $f"
-  else
-    echo "DIFFER $f"
-    status=1
-  fi
-done
-[ $status = 0 ] && echo "merged (4 Slurm array tasks) = single: byte-identical" \
-  || echo "merged and single differ" >&2
+if same "$out/single" "$out/merged" trials.csv summary.csv convergence.csv points.csv best.json report.md; then
+  echo "merged (4 Slurm array tasks) = single: byte-identical"
+else
+  echo "merged and single differ" >&2
+  status=1
+fi
 
 # The tune: 12 candidates, 3 shards per round, on the CPU engine.
 tune=(tune --space gamma=20:400:log --space a=1:2 --candidates 12 --trials 4
@@ -127,15 +133,10 @@ t0=$(date +%s)
 rounds=$(ls "$out/tune/tune/rounds" 2>/dev/null | wc -l)
 echo "tune chain finished in $(( $(date +%s) - t0 )) s ($rounds rounds, each a 3-task array)"
 "$bin" "${tune[@]}" -q --out "$out/tune-single" >/dev/null
-same=0
-for f in candidates.csv rounds.csv best.json report.md race.svg convergence.svg; do
-  if cmp -s "$out/tune-single/$f" "$out/tune/tune/$f"; then
-    echo "same   $f"
-  else
-    echo "DIFFER $f"
-    same=1
-  fi
-done
-[ $same = 0 ] && echo "tune (3 Slurm tasks per round) = single tune: byte-identical" \
-  || { echo "the sharded and the single tune differ" >&2; status=1; }
+if same "$out/tune-single" "$out/tune/tune" candidates.csv rounds.csv best.json report.md race.svg convergence.svg; then
+  echo "tune (3 Slurm tasks per round) = single tune: byte-identical"
+else
+  echo "the sharded and the single tune differ" >&2
+  status=1
+fi
 exit $status
