@@ -1,13 +1,94 @@
 //! The options several commands share: the configuration (`--preset`, `--set`, `--trials`,
-//! `--seed`, a TOML file) and the engine (`--backend`, `--chunk-arms`, `--verify`, `-q`).
+//! `--seed`, a TOML file), the engine (`--backend`, `--chunk-arms`, `--verify`, `-q`) and what a
+//! ranking minimises (`--objective` and its companions: `sweep`, `tune`).
 
 use crate::engine::backend::{self, Backend};
 use crate::engine::Engine;
+use crate::setup::config::Config;
 use crate::setup::plan::Plan;
 use crate::setup::table;
+use crate::stats::objective::{Criterion, Objective, Over};
+use crate::study::sweep::Point;
 use clap::Args;
 use nalgebra::Vector4;
 use std::path::PathBuf;
+
+/// What a ranking minimises (`sweep`, `tune`).
+#[derive(Args, Debug, Clone)]
+pub struct ObjectiveArgs {
+    /// What best.json minimises: STAT-METRIC (e.g. p95-t-track, p50-tail), diverged, or itc-STAT
+    /// (default: sweep.objective). Over every arm: a diverged arm counts as +inf, and so does
+    /// the t* of an arm that never tracked.
+    #[arg(long, value_name = "OBJECTIVE")]
+    pub objective: Option<String>,
+    /// The trial the objective is read at, numbered from 1 (default: the last; with
+    /// --objective-over worst or mean, the first trial of the range, default 1).
+    #[arg(long, value_name = "J")]
+    pub objective_trial: Option<u32>,
+    /// How the objective combines trials: single (at trial J), worst (the largest over the
+    /// trials from J on) or mean (their mean).
+    #[arg(long, value_name = "single|worst|mean", default_value = "single")]
+    pub objective_over: String,
+    /// A constraint instead of +inf: points with a larger share of arms diverged by the last
+    /// trial are infeasible (ranked after every feasible point), and the objective is over the
+    /// arms that did not diverge.
+    #[arg(long, value_name = "FRACTION")]
+    pub max_diverged: Option<f64>,
+}
+
+impl ObjectiveArgs {
+    /// Whether any of them was given (a bare `--resume DIR` gives none).
+    pub fn given(&self) -> bool {
+        self.objective.is_some()
+            || self.objective_trial.is_some()
+            || self.objective_over != "single"
+            || self.max_diverged.is_some()
+    }
+
+    /// The criterion: the objective (default: `sweep.objective` of `base`) with
+    /// `--objective-trial`, `--objective-over` and `--max-diverged`, checked against the points
+    /// (J at most the fewest trials any point has).
+    pub fn criterion(&self, base: &Config, points: &[Point]) -> anyhow::Result<Criterion> {
+        let name = self.objective.as_deref().unwrap_or(&base.sweep.objective);
+        let objective = Objective::parse(name)?;
+        let over = Over::parse(&self.objective_over).ok_or_else(|| {
+            anyhow::anyhow!(
+                "--objective-over {}: expected single, worst or mean",
+                self.objective_over
+            )
+        })?;
+        let k = points.iter().map(|p| p.plan.trials).min().unwrap_or(1);
+        let trial = match self.objective_trial {
+            Some(j) if j == 0 || j > k => anyhow::bail!(
+                "--objective-trial {j}: trials are numbered 1 to {k} (sim.trials{})",
+                if points.iter().any(|p| p.plan.trials != k) {
+                    ", the fewest of any point"
+                } else {
+                    ""
+                }
+            ),
+            Some(j) => Some(j as usize - 1),
+            None => None,
+        };
+        if !objective.per_trial() && (trial.is_some() || over != Over::Single) {
+            anyhow::bail!(
+                "--objective {}: iterations to converge are over all trials; --objective-trial and --objective-over do not apply",
+                objective.name()
+            );
+        }
+        if let Some(f) = self.max_diverged {
+            if !(0.0..=1.0).contains(&f) {
+                anyhow::bail!("--max-diverged {f}: expected a share of arms from 0 to 1");
+            }
+        }
+        Ok(Criterion {
+            objective,
+            trial,
+            over,
+            max_diverged: self.max_diverged,
+        })
+    }
+}
 
 /// Where the configuration comes from.
 #[derive(Args, Debug, Clone)]

@@ -166,10 +166,7 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
         Command::Sweep(args) => {
             let given = !args.grid.is_empty()
                 || args.arms_per_point.is_some()
-                || args.objective.is_some()
-                || args.objective_trial.is_some()
-                || args.objective_over != "single"
-                || args.max_diverged.is_some()
+                || args.obj.given()
                 || args.heatmap.is_some()
                 || args.heatmap_axes.is_some()
                 || args.rows_plant;

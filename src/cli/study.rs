@@ -313,17 +313,7 @@ pub fn check_fits(
     };
     // The rows are written twice for a moment: the chunks', then the assembled file.
     let disk = arm_trials.saturating_mul(row_bytes).saturating_mul(2) + state_bytes;
-    let mut probe = out.to_path_buf();
-    while !probe.exists() {
-        match probe.parent() {
-            Some(p) if !p.as_os_str().is_empty() => probe = p.to_path_buf(),
-            _ => {
-                probe = PathBuf::from(".");
-                break;
-            }
-        }
-    }
-    if let Ok(free) = fs4::available_space(&probe) {
+    if let Some(free) = free_space(out) {
         if disk > free {
             return Err(ConfigError::Usage(format!(
                 "--out {}: the study needs about {} of disk ({} rows of {}{}), and {} is free there; use --rows parquet or --rows none, fewer arms, or shards",
@@ -350,6 +340,21 @@ pub fn check_fits(
         }
     }
     Ok(())
+}
+
+/// The disk space free where `out` is or will be (its nearest existing ancestor), bytes.
+pub fn free_space(out: &Path) -> Option<u64> {
+    let mut probe = out.to_path_buf();
+    while !probe.exists() {
+        match probe.parent() {
+            Some(p) if !p.as_os_str().is_empty() => probe = p.to_path_buf(),
+            _ => {
+                probe = PathBuf::from(".");
+                break;
+            }
+        }
+    }
+    fs4::available_space(&probe).ok()
 }
 
 /// MemAvailable of /proc/meminfo, bytes (None where there is none).

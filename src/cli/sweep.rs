@@ -7,7 +7,7 @@ use anyhow::bail;
 use clap::Args;
 use serde_json::json;
 
-use crate::cli::args::{ConfigArgs, EngineArgs};
+use crate::cli::args::{ConfigArgs, EngineArgs, ObjectiveArgs};
 use crate::cli::stream::{self, Spec, Streamed};
 use crate::cli::study::{self, Shard, StudyArgs};
 use crate::output::rows::{self as rows_out, RowsLayout};
@@ -17,7 +17,7 @@ use crate::output::{files, run, study_figures, sweep_report};
 use crate::setup::config::Config;
 use crate::setup::table;
 use crate::stats::convergence::PointStats;
-use crate::stats::objective::{Criterion, Objective, Over};
+use crate::stats::objective::{Criterion, Objective};
 use crate::stats::ranking::{self, Stability};
 use crate::stats::state::StatsMode;
 use crate::study::chunks::WorkList;
@@ -37,24 +37,8 @@ pub struct SweepArgs {
     /// Monte Carlo arms per grid point (sets sweep.arms_per_point).
     #[arg(long, value_name = "N")]
     pub arms_per_point: Option<u64>,
-    /// What best.json minimises: STAT-METRIC (e.g. p95-t-track, p50-tail), diverged, or itc-STAT
-    /// (sets sweep.objective). Over every arm: a diverged arm counts as +inf, and so does the t*
-    /// of an arm that never tracked.
-    #[arg(long, value_name = "OBJECTIVE")]
-    pub objective: Option<String>,
-    /// The trial the objective is read at, numbered from 1 (default: the last; with
-    /// --objective-over worst or mean, the first trial of the range, default 1).
-    #[arg(long, value_name = "J")]
-    pub objective_trial: Option<u32>,
-    /// How the objective combines trials: single (at trial J), worst (the largest over the
-    /// trials from J on) or mean (their mean).
-    #[arg(long, value_name = "single|worst|mean", default_value = "single")]
-    pub objective_over: String,
-    /// A constraint instead of +inf: points with a larger share of arms diverged by the last
-    /// trial are infeasible (ranked after every feasible point), and the objective is over the
-    /// arms that did not diverge.
-    #[arg(long, value_name = "FRACTION")]
-    pub max_diverged: Option<f64>,
+    #[command(flatten)]
+    pub obj: ObjectiveArgs,
     /// The summary drawn in heatmap.svg, as an objective (default: the objective).
     #[arg(long, value_name = "OBJECTIVE")]
     pub heatmap: Option<String>,
@@ -89,10 +73,8 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
         .collect::<Result<Vec<_>, _>>()?;
     let axes = grid::combine_axes(file_axes, cli_axes)?;
     let arms = a.arms_per_point.unwrap_or(base.sweep.arms_per_point);
-    let obj_name = a.objective.clone().unwrap_or(base.sweep.objective.clone());
-    let objective = Objective::parse(&obj_name)?;
     let points = sweep::build_points(&base, &axes, arms)?;
-    let criterion = sweep_criterion(a, objective, &points)?;
+    let criterion = a.obj.criterion(&base, &points)?;
     let heat = heatmap_spec(a, &axes, &criterion)?;
     let (chunk, recorded, mode, shard) = checks(a, &out, &base, &points)?;
     let warned = warn_once(&axes, &points);
@@ -151,12 +133,6 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     dir.remove_rows()?;
     print_ranking(&done, &out);
     Ok(())
-}
-
-/// The sweep's criterion from its flags.
-fn sweep_criterion(a: &SweepArgs, o: Objective, points: &[Point]) -> anyhow::Result<Criterion> {
-    let (j, over, md) = (a.objective_trial, &a.objective_over, a.max_diverged);
-    criterion(o, j, over, md, points)
 }
 
 /// The intervals and paired comparisons of the ranking's top ten (from every arm's values,
@@ -296,50 +272,6 @@ impl Finished<'_> {
     fn rate(&self) -> f64 {
         self.run.arm_steps as f64 / self.run.engine_seconds.max(1e-12)
     }
-}
-
-/// `--objective-trial`, `--objective-over` and `--max-diverged` around the objective, checked
-/// against the points (J at most the fewest trials any point has).
-pub(crate) fn criterion(
-    objective: Objective,
-    objective_trial: Option<u32>,
-    objective_over: &str,
-    max_diverged: Option<f64>,
-    points: &[Point],
-) -> anyhow::Result<Criterion> {
-    let over = Over::parse(objective_over).ok_or_else(|| {
-        anyhow::anyhow!("--objective-over {objective_over}: expected single, worst or mean")
-    })?;
-    let k = points.iter().map(|p| p.plan.trials).min().unwrap_or(1);
-    let trial = match objective_trial {
-        Some(j) if j == 0 || j > k => bail!(
-            "--objective-trial {j}: trials are numbered 1 to {k} (sim.trials{})",
-            if points.iter().any(|p| p.plan.trials != k) {
-                ", the fewest of any point"
-            } else {
-                ""
-            }
-        ),
-        Some(j) => Some(j as usize - 1),
-        None => None,
-    };
-    if !objective.per_trial() && (trial.is_some() || over != Over::Single) {
-        bail!(
-            "--objective {}: iterations to converge are over all trials; --objective-trial and --objective-over do not apply",
-            objective.name()
-        );
-    }
-    if let Some(f) = max_diverged {
-        if !(0.0..=1.0).contains(&f) {
-            bail!("--max-diverged {f}: expected a share of arms from 0 to 1");
-        }
-    }
-    Ok(Criterion {
-        objective,
-        trial,
-        over,
-        max_diverged,
-    })
 }
 
 /// `--heatmap` and `--heatmap-axes`: the summary drawn in heatmap.svg (with the objective's

@@ -9,14 +9,14 @@ use std::time::Instant;
 use clap::Args;
 use serde_json::json;
 
-use crate::cli::args::{ConfigArgs, EngineArgs};
+use crate::cli::args::{ConfigArgs, EngineArgs, ObjectiveArgs};
 use crate::cli::study::{self, StudyArgs};
 use crate::cli::tune_rounds::{self, LazyEngine, Mode, Pending, Rounds};
 use crate::output::files;
 use crate::output::tune::{self as tune_out, TuneData};
 use crate::setup::config::{Config, Rows};
 use crate::setup::table;
-use crate::stats::objective::{Criterion, Objective};
+use crate::stats::objective::Criterion;
 use crate::stats::race::{self, RaceSpec};
 use crate::stats::state::StatsMode;
 use crate::study::grid::{self, Axis};
@@ -50,18 +50,9 @@ pub struct TuneArgs {
     /// The most rounds.
     #[arg(long, default_value_t = 12, value_name = "R")]
     pub max_rounds: usize,
-    /// What the race minimises, as `sweep --objective` (default: sweep.objective).
-    #[arg(long, value_name = "OBJECTIVE")]
-    pub objective: Option<String>,
-    /// As `sweep --objective-trial`.
-    #[arg(long, value_name = "J")]
-    pub objective_trial: Option<u32>,
-    /// As `sweep --objective-over`.
-    #[arg(long, value_name = "single|worst|mean", default_value = "single")]
-    pub objective_over: String,
-    /// As `sweep --max-diverged`.
-    #[arg(long, value_name = "FRACTION")]
-    pub max_diverged: Option<f64>,
+    /// What the race minimises, as `sweep --objective` and its companions.
+    #[command(flatten)]
+    pub obj: ObjectiveArgs,
     /// Reads the rounds committed in --out (or --resume DIR) and prints what runs next (its last
     /// line starts `next: none` once the race is over); runs no arm, writes nothing.
     #[arg(long)]
@@ -210,14 +201,7 @@ fn check_fits(out: &Path, values: u64) -> anyhow::Result<()> {
             study::gib(avail)
         );
     }
-    let mut probe = out.to_path_buf();
-    while !probe.exists() {
-        probe = match probe.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-    }
-    if let Some(free) = fs4::available_space(&probe).ok().filter(|f| state > *f) {
+    if let Some(free) = study::free_space(out).filter(|f| state > *f) {
         crate::usage!(
             "--out {}: the rounds' chunk states need about {} of disk, and {} is free there; {fewer}",
             out.display(),
@@ -235,11 +219,8 @@ pub fn cmd_tune(a: &TuneArgs) -> anyhow::Result<()> {
     let mode = mode(a)?;
     let out: PathBuf = a.study.resume.clone().unwrap_or_else(|| a.out.clone());
     let (base, _) = table::load(a.cfg.config.as_deref(), &a.cfg.preset, &a.cfg.overrides())?;
-    let obj_name = a.objective.clone().unwrap_or(base.sweep.objective.clone());
     let cands = candidates(a, &base)?;
-    let (j, over, md) = (a.objective_trial, &a.objective_over, a.max_diverged);
-    let objective = Objective::parse(&obj_name)?;
-    let criterion = crate::cli::sweep::criterion(objective, j, over, md, &cands.points)?;
+    let criterion = a.obj.criterion(&base, &cands.points)?;
     let plan = |c: usize| &cands.points[c].plan;
     let arm_cost = |c: usize| plan(c).trials as u64 * plan(c).sim.steps as u64;
     let rho = |c: usize| (plan(c).rho.eq16, plan(c).rho.u_model);
@@ -260,7 +241,7 @@ pub fn cmd_tune(a: &TuneArgs) -> anyhow::Result<()> {
         (s(&m["identity"]["backend"]), s(&m["engine"]))
     });
     let mut eng = LazyEngine::new(&a.study, &a.engine, &base, recorded_engine)?;
-    let ident = tune_identity(a, &base, &cands, &criterion, chunk, &eng.backend())?;
+    let ident = tune_identity(a, &base, &cands, &criterion, chunk, eng.backend())?;
     let recorded = prepare_out(&out, &ident, joined.as_ref(), mode, &eng.describe())?;
     let t0 = Instant::now();
     let mut rounds = Rounds {

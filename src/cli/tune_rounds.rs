@@ -70,8 +70,9 @@ pub struct LazyEngine<'a> {
     eargs: &'a EngineArgs,
     base: &'a Config,
     engine: Option<Box<dyn Engine>>,
-    /// The backend and engine the tune's directory recorded, when it continues one.
-    recorded: Option<(String, String)>,
+    /// The backend the tune's identity names and its engine's description: the recorded ones
+    /// of the tune being continued, else this invocation's engine's.
+    named: (String, String),
 }
 
 impl<'a> LazyEngine<'a> {
@@ -83,27 +84,31 @@ impl<'a> LazyEngine<'a> {
         base: &'a Config,
         recorded: Option<(String, String)>,
     ) -> anyhow::Result<LazyEngine<'a>> {
-        let mut e = LazyEngine {
+        let mut engine = None;
+        let named = match recorded {
+            Some(r) => r,
+            None => {
+                let e = make(study, eargs, base)?;
+                let named = (e.backend().to_string(), e.describe());
+                engine = Some(e);
+                named
+            }
+        };
+        Ok(LazyEngine {
             study,
             eargs,
             base,
-            engine: None,
-            recorded,
-        };
-        if e.recorded.is_none() {
-            e.get()?;
-        }
-        Ok(e)
+            engine,
+            named,
+        })
     }
 
     /// The engine, made on first use; refuses one whose backend is not the recorded one.
     pub fn get(&mut self) -> anyhow::Result<&mut dyn Engine> {
         if self.engine.is_none() {
-            let (e, note) = study::engine_for(self.study, self.eargs, self.base)?;
-            if let Some(n) = note {
-                eprintln!("{n}");
-            }
-            if let Some((b, _)) = self.recorded.as_ref().filter(|(b, _)| b != e.backend()) {
+            let e = make(self.study, self.eargs, self.base)?;
+            let b = &self.named.0;
+            if b != e.backend() {
                 crate::usage!(
                     "--backend: the tune there runs on `{b}` and this invocation's engine is `{}` (give --backend {b} on a machine that has it)",
                     e.backend()
@@ -114,21 +119,24 @@ impl<'a> LazyEngine<'a> {
         Ok(self.engine.as_deref_mut().expect("made above"))
     }
 
-    pub fn backend(&self) -> String {
-        match (&self.engine, &self.recorded) {
-            (Some(e), _) => e.backend().to_string(),
-            (None, Some((b, _))) => b.clone(),
-            (None, None) => "cpu".into(),
-        }
+    pub fn backend(&self) -> &str {
+        &self.named.0
     }
 
     pub fn describe(&self) -> String {
-        match (&self.engine, &self.recorded) {
-            (Some(e), _) => e.describe(),
-            (None, Some((_, d))) => d.clone(),
-            (None, None) => String::new(),
-        }
+        self.engine
+            .as_ref()
+            .map_or_else(|| self.named.1.clone(), |e| e.describe())
     }
+}
+
+/// `--backend`'s engine (or a merge's recorded one), printing the note of a fallback.
+fn make(study: &StudyArgs, eargs: &EngineArgs, base: &Config) -> anyhow::Result<Box<dyn Engine>> {
+    let (e, note) = study::engine_for(study, eargs, base)?;
+    if let Some(n) = note {
+        eprintln!("{n}");
+    }
+    Ok(e)
 }
 
 /// What every round shares.
@@ -207,6 +215,7 @@ impl Rounds<'_> {
             }
             return Ok((res.states, res.arm_steps));
         }
+        let chunks = spec.work.chunks();
         let pending = |ran: Option<usize>| -> anyhow::Result<(Vec<PointState>, u64)> {
             let committed = sd.committed()?.len() as u64;
             Err(anyhow::Error::new(Pending {
@@ -214,7 +223,7 @@ impl Rounds<'_> {
                 candidates: alive.len(),
                 arms: arms.clone(),
                 committed,
-                chunks: spec_chunks(&round, &arms, chunk),
+                chunks,
                 ran_here: ran == Some(r),
                 ran,
             }))
@@ -254,11 +263,6 @@ impl Rounds<'_> {
             None => pending(Some(r)),
         }
     }
-}
-
-/// The chunks of a round.
-fn spec_chunks(round: &[Point], arms: &Range<u64>, chunk: u64) -> u64 {
-    WorkList::sweep(round, arms.end - arms.start, chunk).chunks()
 }
 
 /// What a shard or a dry run says when it stops at a round (`Pending`), on stdout.

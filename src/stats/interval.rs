@@ -131,6 +131,25 @@ pub fn objective_of(c: &Criterion, rows: &[&ArmRow], k: usize) -> Option<f64> {
     combine(c.over, &v?)
 }
 
+/// The ends of an interval over the trials the criterion reads at a point of `k` trials (one,
+/// 0, for an objective over every trial): each trial's ends from `f`, combined as the criterion
+/// combines its values (the ends bound the combined value when every trial's interval holds).
+fn combined_ends(
+    c: &Criterion,
+    k: usize,
+    f: &dyn Fn(usize) -> Option<(f64, f64)>,
+) -> Option<(f64, f64)> {
+    let trials: Vec<usize> = if c.objective.per_trial() {
+        c.trials(k).collect()
+    } else {
+        vec![0]
+    };
+    let v: Vec<(f64, f64)> = trials.iter().map(|&j| f(j)).collect::<Option<_>>()?;
+    let lo: Vec<f64> = v.iter().map(|e| e.0).collect();
+    let hi: Vec<f64> = v.iter().map(|e| e.1).collect();
+    Some((combine(c.over, &lo)?, combine(c.over, &hi)?))
+}
+
 /// P(B ≤ i) for B ~ Binomial(n, p), i = 0..=n (terms in logs: no underflow of the sum).
 fn binomial_cdf(n: usize, p: f64) -> Vec<f64> {
     let (lp, lq) = (p.ln(), (1.0 - p).ln());
@@ -212,18 +231,7 @@ pub fn interval(
     rows: Option<&[ArmRow]>,
     k: usize,
 ) -> Option<Interval> {
-    let trials: Vec<usize> = if c.objective.per_trial() {
-        c.trials(k).collect()
-    } else {
-        vec![0]
-    };
-    let ends = |f: &dyn Fn(usize) -> Option<(f64, f64)>| -> Option<(f64, f64)> {
-        let v: Option<Vec<(f64, f64)>> = trials.iter().map(|&j| f(j)).collect();
-        let v = v?;
-        let lo: Vec<f64> = v.iter().map(|e| e.0).collect();
-        let hi: Vec<f64> = v.iter().map(|e| e.1).collect();
-        Some((combine(c.over, &lo)?, combine(c.over, &hi)?))
-    };
+    let ends = |f: &dyn Fn(usize) -> Option<(f64, f64)>| combined_ends(c, k, f);
     let (method, (lo, hi)) = match &c.objective {
         Objective::Diverged => (
             "wilson",
@@ -428,17 +436,7 @@ pub fn interval_of_state(c: &Criterion, s: &PointState) -> Option<Interval> {
     let counts: Vec<(usize, usize)> = (s.trials.iter())
         .map(|t| (t.diverged as usize, t.arms as usize))
         .collect();
-    let trials: Vec<usize> = if c.objective.per_trial() {
-        c.trials(k).collect()
-    } else {
-        vec![0]
-    };
-    let ends = |f: &dyn Fn(usize) -> Option<(f64, f64)>| -> Option<(f64, f64)> {
-        let v: Vec<(f64, f64)> = trials.iter().map(|&j| f(j)).collect::<Option<_>>()?;
-        let lo: Vec<f64> = v.iter().map(|e| e.0).collect();
-        let hi: Vec<f64> = v.iter().map(|e| e.1).collect();
-        Some((combine(c.over, &lo)?, combine(c.over, &hi)?))
-    };
+    let ends = |f: &dyn Fn(usize) -> Option<(f64, f64)>| combined_ends(c, k, f);
     let (lo, hi, method) = match &c.objective {
         Objective::Diverged => return interval(c, &counts, None, k),
         Objective::Metric { stat, metric } => {
