@@ -1,6 +1,6 @@
 //! Throughput of the two f64 CPU engines on the paper preset, in arm-steps/s (criterion
 //! reports it as elements/s), so that a regression of either shows:
-//! - `rollout-step`: one thread, one block of 16 arms (one AVX-512 block of the lane engine),
+//! - `rollout-step`: one thread, 16 arms (two blocks of the lane engine on AVX-512 or AVX2),
 //!   one trial of 200 control steps: the cost of a rollout step, scalar (`cpu-scalar`) and in
 //!   lanes (`cpu`);
 //! - `cpu-engine-paper`: the whole engine, 10 trials of 10,000 steps, on 1 and all threads.

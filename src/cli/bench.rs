@@ -2,10 +2,13 @@
 //! that ratios between engines are measured side by side (docs/performance.md).
 //!
 //! The workload is the paper preset with `--arms` arms (16,384), T = 10 s at 1 ms and
-//! `--trials` trials (3); `--set` changes any key. Each engine first runs one warm-up trial on
-//! up to 1,024 of the arms (it compiles the GPU's shaders and pipelines and starts the
-//! threads), which is not timed; then all trials of all arms are timed as one batch, the arms'
-//! jobs (initial states, rectifying vectors) prepared beforehand. Peak host memory is the
+//! `--trials` trials (3); `--set` changes any key. Each engine first runs one warm-up trial of
+//! the whole workload (every arm), which is not timed: it compiles the GPU's shaders and
+//! pipelines, allocates the GPU engine's buffers for every arm (which the timed batch then
+//! reuses; on a CPU adapter this is also where the host faults their pages in) and starts the
+//! threads. Then all trials of all arms are timed as one batch, the arms' jobs (initial states,
+//! rectifying vectors) prepared beforehand; the timed batch still zeroes the stored command
+//! before its first trial, as every batch does. Peak host memory is the
 //! process's VmHWM, reset before each engine through /proc/self/clear_refs.
 
 use std::path::PathBuf;
@@ -18,9 +21,6 @@ use crate::engine::progress::Progress;
 use crate::engine::{cpu, gpu, lanes, Engine};
 use crate::setup::plan::{ArmJob, Plan};
 use crate::setup::table;
-
-/// Arms of the warm-up trial.
-const WARMUP_ARMS: u64 = 1024;
 
 /// The engines `--engines` names.
 const ENGINES: [&str; 3] = ["gpu", "cpu", "cpu-scalar"];
@@ -117,7 +117,7 @@ pub fn cmd_bench(a: &BenchArgs) -> anyhow::Result<()> {
                 "substeps": plan.sim.substeps,
                 "sets": a.sets,
                 "threads": rayon::current_num_threads(),
-                "warmup": format!("one trial on {} arms, not timed", warm.arms),
+                "warmup": format!("one trial on all {} arms, not timed (shader compilation, buffer allocation)", warm.arms),
             },
             "engines": figs,
         });
@@ -137,9 +137,10 @@ fn plan(a: &BenchArgs, arms: u64, trials: u32) -> anyhow::Result<Plan> {
     Ok(Plan::new(cfg)?)
 }
 
-/// The warm-up: one trial of the same workload on up to [`WARMUP_ARMS`] arms.
+/// The warm-up: one trial of the same workload, every arm (so that the GPU engine's buffers
+/// are allocated before the timed batch, which then reuses them).
 fn plan_warmup(a: &BenchArgs) -> anyhow::Result<Plan> {
-    plan(a, a.arms.min(WARMUP_ARMS), 1)
+    plan(a, a.arms, 1)
 }
 
 /// The engine `name`, or `None` (with a line on stderr) when it cannot run here.

@@ -9,10 +9,10 @@
 //! code and gathered into lanes: about 35 % of the bench's time in a perf profile.
 //!
 //! The instruction set is chosen at run time (pulp's safe target-feature dispatch, as the crate
-//! forbids `unsafe`): AVX-512 with `N = 16` (two 8-lane vectors per operation: two independent
-//! dependency chains, which hides the latency of the RK4 stages; in one experimental build
-//! holding all three widths, 15 Dec 2026, 24 was no faster and 32 slower, spilling registers),
-//! else AVX2 with `N = 8` (two 4-lane vectors; FMA is available there but never used for
+//! forbids `unsafe`): AVX-512 with `N = 8` (one 8-lane vector per operation; with the shared
+//! trajectory table, two vectors per operation (`N = 16`) spilled registers and ran at 0.76× of
+//! `N = 8` in three interleaved bench pairs, 15 Dec 2026 afternoon; 24 and 32 were slower
+//! still), else AVX2 with `N = 8` (two 4-lane vectors; FMA is available there but never used for
 //! contraction, so results do not change), else baseline x86-64 with `N = 4`. A block's last
 //! lanes, when the jobs do not fill it, repeat its first arm and are dropped.
 //!
@@ -38,7 +38,7 @@ use crate::setup::plan::ArmJob;
 /// The instruction set the lane engine runs on.
 #[derive(Clone, Copy, Debug)]
 pub enum Isa {
-    /// AVX-512 (x86-64-v4): blocks of 16 arms, 8 per vector.
+    /// AVX-512 (x86-64-v4): blocks of 8 arms, one vector.
     #[cfg(target_arch = "x86_64")]
     Avx512(pulp::x86::V4),
     /// AVX2 + FMA (x86-64-v3): blocks of 8 arms, 4 per vector.
@@ -67,7 +67,7 @@ impl Isa {
     pub fn lanes(self) -> usize {
         match self {
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512(_) => 16,
+            Isa::Avx512(_) => 8,
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2(_) => 8,
             Isa::Portable => 4,
@@ -143,9 +143,9 @@ impl Engine for LaneEngine {
         let blocks: Vec<Vec<ArmOutcomes>> = match self.isa {
             #[cfg(target_arch = "x86_64")]
             Isa::Avx512(simd) => jobs
-                .par_chunks(16)
+                .par_chunks(8)
                 .map_init(Vec::new, |st, b| {
-                    pulp::Simd::vectorize(simd, Block::<16>(sim, b, st, progress, shared))
+                    pulp::Simd::vectorize(simd, Block::<8>(sim, b, st, progress, shared))
                 })
                 .collect(),
             #[cfg(target_arch = "x86_64")]
