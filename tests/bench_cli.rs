@@ -1,10 +1,7 @@
 //! `ilcsweep bench` and the two CPU backends, driven through the real binary.
 
-use assert_cmd::Command;
-
-fn bin() -> Command {
-    Command::cargo_bin("ilcsweep").unwrap()
-}
+mod common;
+use common::bin;
 
 #[test]
 fn bench_json_has_the_stated_schema_for_every_engine_asked() {

@@ -11,6 +11,9 @@ use ilcsweep::study::chaos;
 use ilcsweep::study::runner::{self, RunResult};
 use ilcsweep::study::verify;
 
+mod common;
+use common::bin;
+
 fn plan(sets: &[&str]) -> Plan {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let (cfg, _) = table::load(None, "paper", &sets).unwrap();
@@ -98,8 +101,7 @@ fn a_gpu_sweep_verifies_each_sampled_point_the_way_it_calls_for() {
     // the rectifying term) amplifies rounding: arm by arm, and by distribution over 256 arms.
     let d = tempfile::tempdir().unwrap();
     let out = d.path().join("s");
-    let o = assert_cmd::Command::cargo_bin("ilcsweep")
-        .unwrap()
+    let o = bin()
         .args(["sweep", "--grid", "controller.kind=u-model,direct"])
         .args(["--set", "sim.t_end=1", "--set", "sim.trials=3"])
         .args(["--set", "sim.substeps=4", "--set", "law.rectify=none"])

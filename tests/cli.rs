@@ -1,12 +1,10 @@
 //! The real binary, driven as a user would: outputs, determinism, and one-line errors that
 //! leave nothing behind.
 
-use assert_cmd::Command;
 use std::path::Path;
 
-fn bin() -> Command {
-    Command::cargo_bin("ilcsweep").unwrap()
-}
+mod common;
+use common::bin;
 
 fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))

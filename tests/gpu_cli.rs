@@ -1,7 +1,8 @@
 //! The GPU-related commands through the real binary: `devices`, `check`, `run --backend`,
 //! manifest.json's adapter/verify/backend_note, and one-line errors for bad flags.
 
-use assert_cmd::Command;
+mod common;
+use common::{bin, manifest};
 
 fn have_gpu() -> bool {
     let ok = ilcsweep::engine::gpu::GpuEngine::new(None, false).is_ok();
@@ -12,14 +13,6 @@ fn have_gpu() -> bool {
         eprintln!("skipped: no GPU adapter");
     }
     ok
-}
-
-fn bin() -> Command {
-    Command::cargo_bin("ilcsweep").unwrap()
-}
-
-fn manifest(dir: &std::path::Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap()
 }
 
 #[test]

@@ -2,12 +2,10 @@
 //! `--set` broadcasting a scalar to an array key, refusal of grid axes that change nothing, and
 //! the edge-of-grid note.
 
-use assert_cmd::Command;
 use ilcsweep::study::grid::{edge_notes, parse_grid_arg};
 
-fn bin() -> Command {
-    Command::cargo_bin("ilcsweep").unwrap()
-}
+mod common;
+use common::bin;
 
 fn stderr_of(args: &[&str]) -> (bool, String) {
     let dir = tempfile::tempdir().unwrap();

@@ -1,10 +1,7 @@
 //! `ilcsweep plot`: redrawing and overlaying finished runs and sweeps from their files.
 
-use assert_cmd::Command;
-
-fn bin() -> Command {
-    Command::cargo_bin("ilcsweep").unwrap()
-}
+mod common;
+use common::bin;
 
 const FAST: [&str; 8] = [
     "--trials",

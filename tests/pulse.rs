@@ -5,10 +5,12 @@
 //! manifests of `run` and `trace` report them (trials numbered from 1).
 
 use approx::assert_relative_eq;
-use assert_cmd::Command;
 use ilcsweep::physics::law::{pulse_area, rectify_mean, rectify_phi, rectify_pulse, Pulse};
 use ilcsweep::setup::plan::Plan;
 use ilcsweep::setup::table;
+
+mod common;
+use common::bin;
 
 /// `(h, a, dt, trials)`: the paper's values at three control periods, a = 3 (window under the
 /// period from trial 5), an h of two periods (under it from trial 3), a window that is no whole
@@ -174,10 +176,6 @@ fn averaged_pulse_is_the_mean_over_the_period() {
     assert_eq!(rectify_mean(0.0, dt, 0.0), 0.0);
     // The window inside one period: all of its unit area in the first period.
     assert_relative_eq!(rectify_mean(0.0, dt, 2e-4) * dt, 1.0, max_relative = 1e-15);
-}
-
-fn bin() -> Command {
-    Command::cargo_bin("ilcsweep").unwrap()
 }
 
 fn manifest_areas(path: &std::path::Path) -> (String, Vec<(u64, f64)>) {

@@ -7,13 +7,11 @@
 //! `ArmJob` (the same inputs in the same order), and floats in trials.csv are written in their
 //! shortest round-trip form, so any difference at all means the replay is not the same arm.
 
-use assert_cmd::Command;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-fn bin() -> Command {
-    Command::cargo_bin("ilcsweep").unwrap()
-}
+mod common;
+use common::bin;
 
 fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))

@@ -1,6 +1,7 @@
 //! A reduced reproduction: the report is written and its numbers are those of its CSV files.
 
-use assert_cmd::Command;
+mod common;
+use common::bin;
 
 fn csv_rows(path: &std::path::Path) -> Vec<std::collections::HashMap<String, String>> {
     let mut r = csv::Reader::from_path(path).unwrap();
@@ -19,8 +20,7 @@ fn csv_rows(path: &std::path::Path) -> Vec<std::collections::HashMap<String, Str
 fn reduced_reproduction_report_matches_its_csv() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("paper");
-    let o = Command::cargo_bin("ilcsweep")
-        .unwrap()
+    let o = bin()
         .args([
             "reproduce",
             "--arms",

@@ -6,20 +6,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command as Proc, Stdio};
 use std::time::{Duration, Instant};
 
-use assert_cmd::Command;
-
-fn bin() -> Command {
-    let mut c = Command::cargo_bin("ilcsweep").unwrap();
-    for v in [
-        "SLURM_ARRAY_TASK_ID",
-        "SLURM_ARRAY_TASK_MIN",
-        "SLURM_ARRAY_TASK_COUNT",
-        "JOB_COMPLETION_INDEX",
-    ] {
-        c.env_remove(v);
-    }
-    c
-}
+mod common;
+use common::{bin, child, ok, same_files};
 
 fn run_args() -> Vec<String> {
     run_args_of("90", "sim.t_end=1")
@@ -35,21 +23,6 @@ fn run_args_of(arms: &str, t_end: &str) -> Vec<String> {
     .collect()
 }
 
-fn ok(args: &[String], extra: &[&str], out: &Path) {
-    let o = bin()
-        .args(args)
-        .args(extra)
-        .arg("--out")
-        .arg(out)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "{extra:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-}
-
 fn merge(dirs: &[&PathBuf], out: &Path, extra: &[&str]) -> std::process::Output {
     bin()
         .arg("merge")
@@ -60,17 +33,6 @@ fn merge(dirs: &[&PathBuf], out: &Path, extra: &[&str]) -> std::process::Output 
         .arg("-q")
         .output()
         .unwrap()
-}
-
-fn same(a: &Path, b: &Path, files: &[&str]) {
-    for f in files {
-        assert!(
-            std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
-            "{f} differs between {} and {}",
-            a.display(),
-            b.display()
-        );
-    }
 }
 
 fn one_line_2(o: &std::process::Output) -> String {
@@ -105,7 +67,7 @@ fn shards_merge_into_the_unsharded_run_byte_for_byte() {
     let merged = d.path().join("merged");
     let o = merge(&[&shards[2], &shards[0], &shards[1]], &merged, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    same(&single, &merged, &RUN_FILES);
+    same_files(&single, &merged, &RUN_FILES);
     // Partial merges compose: (1 + 3) then + 2.
     let p13 = d.path().join("p13");
     let o = merge(&[&shards[0], &shards[2]], &p13, &["--partial"]);
@@ -113,7 +75,7 @@ fn shards_merge_into_the_unsharded_run_byte_for_byte() {
     let again = d.path().join("again");
     let o = merge(&[&shards[1], &p13], &again, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    same(&single, &again, &RUN_FILES);
+    same_files(&single, &again, &RUN_FILES);
 }
 
 #[test]
@@ -183,7 +145,7 @@ fn the_shard_comes_from_slurm_or_an_indexed_job() {
     assert!(merge(&dirs.iter().collect::<Vec<_>>(), &merged, &[])
         .status
         .success());
-    same(&single, &merged, &RUN_FILES);
+    same_files(&single, &merged, &RUN_FILES);
     // A Kubernetes Indexed Job: JOB_COMPLETION_INDEX from 0, with --shards N.
     let mut dirs = Vec::new();
     for k in 0..2 {
@@ -202,7 +164,7 @@ fn the_shard_comes_from_slurm_or_an_indexed_job() {
     assert!(merge(&dirs.iter().collect::<Vec<_>>(), &merged, &[])
         .status
         .success());
-    same(&single, &merged, &RUN_FILES);
+    same_files(&single, &merged, &RUN_FILES);
     let o = bin()
         .args(&args)
         .args(["--shards", "2", "--out"])
@@ -221,7 +183,7 @@ fn an_interrupted_shard_resumes_and_merges_the_same() {
     let s1 = d.path().join("s1");
     let s2 = d.path().join("s2");
     ok(&args, &["--shard", "1/2"], &s1);
-    let mut child = Proc::new(assert_cmd::cargo::cargo_bin("ilcsweep"))
+    let mut child = child()
         .args(&args)
         .args(["--shard", "2/2", "--out"])
         .arg(&s2)
@@ -253,5 +215,5 @@ fn an_interrupted_shard_resumes_and_merges_the_same() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let merged = d.path().join("m");
     assert!(merge(&[&s1, &s2], &merged, &[]).status.success());
-    same(&single, &merged, &RUN_FILES);
+    same_files(&single, &merged, &RUN_FILES);
 }

@@ -6,19 +6,8 @@ use std::path::Path;
 use std::process::{Command as Proc, Stdio};
 use std::time::{Duration, Instant};
 
-use assert_cmd::Command;
-
-fn bin() -> Command {
-    Command::cargo_bin("ilcsweep").unwrap()
-}
-
-fn bin_path() -> std::path::PathBuf {
-    assert_cmd::cargo::cargo_bin("ilcsweep")
-}
-
-fn manifest(dir: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap()
-}
+mod common;
+use common::{bin, child, manifest, ok, same_files};
 
 /// A short run's arguments (CPU engine, 3 trials, T = 0.5 s).
 fn run_args(arms: &str) -> Vec<String> {
@@ -36,38 +25,6 @@ fn run_args(arms: &str) -> Vec<String> {
     ]
     .map(String::from)
     .to_vec()
-}
-
-fn ok(args: &[String], extra: &[&str], out: &Path) -> std::process::Output {
-    let o = bin()
-        .args(args)
-        .args(extra)
-        .arg("--out")
-        .arg(out)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "{:?}: {}",
-        extra,
-        String::from_utf8_lossy(&o.stderr)
-    );
-    o
-}
-
-fn same_files(a: &Path, b: &Path, names: &[&str]) {
-    for n in names {
-        let (x, y) = (
-            std::fs::read(a.join(n)).unwrap(),
-            std::fs::read(b.join(n)).unwrap(),
-        );
-        assert!(
-            x == y,
-            "{n} differs between {} and {}",
-            a.display(),
-            b.display()
-        );
-    }
 }
 
 #[test]
@@ -283,7 +240,7 @@ fn studies_that_do_not_fit_are_refused_before_any_work() {
 /// Starts `args` into `out`, sends `signal` once `chunks` chunks are committed, and returns
 /// the exit code and the seconds from the signal to the exit.
 fn interrupt(args: &[String], out: &Path, chunks: usize, signal: &str) -> (Option<i32>, f64) {
-    let mut child = Proc::new(bin_path())
+    let mut child = child()
         .args(args)
         .arg("--out")
         .arg(out)

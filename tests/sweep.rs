@@ -5,11 +5,8 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use assert_cmd::Command;
-
-fn bin() -> Command {
-    Command::cargo_bin("ilcsweep").expect("binary built")
-}
+mod common;
+use common::{bin, read_json};
 
 /// Short horizon, few arms and trials: every test stays well under a second of simulation.
 const FAST: [&str; 6] = [
@@ -88,10 +85,6 @@ fn jnum(v: &serde_json::Value) -> f64 {
         Some("inf") => f64::INFINITY,
         _ => v.as_f64().unwrap_or_else(|| panic!("{v} is not a number")),
     }
-}
-
-fn read_json(p: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
 }
 
 const METRICS: [&str; 9] = [
@@ -816,8 +809,7 @@ fn rankings_carry_intervals_and_say_when_they_are_unavailable() {
     let d = tempfile::tempdir().unwrap();
     let best_of = |obj: &str, extra: &[&str], name: &str| -> serde_json::Value {
         let out = d.path().join(name);
-        let o = Command::cargo_bin("ilcsweep")
-            .unwrap()
+        let o = bin()
             .args(["sweep", "--grid", "gamma=50,200", "--arms-per-point", "24"])
             .args([
                 "--set",

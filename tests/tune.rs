@@ -5,11 +5,8 @@
 
 use std::path::Path;
 
-use assert_cmd::Command;
-
-fn bin() -> Command {
-    Command::cargo_bin("ilcsweep").unwrap()
-}
+mod common;
+use common::{bin, read_json};
 
 const GRID: [&str; 6] = [
     "--grid",
@@ -34,10 +31,6 @@ const SMALL: [&str; 9] = [
     "sim.trials=4",
 ];
 
-fn json(p: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
-}
-
 fn run(args: &[&str], out: &Path) {
     let o = bin().args(args).args(SHORT).arg(out).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -50,10 +43,10 @@ fn tune_finds_the_grids_best_with_a_quarter_of_its_arm_steps() {
     let mut s = vec!["sweep", "--arms-per-point", "64"];
     s.extend(GRID);
     run(&s, &sw);
-    let grid_steps = json(&sw.join("manifest.json"))["timings"]["arm_steps"]
+    let grid_steps = read_json(&sw.join("manifest.json"))["timings"]["arm_steps"]
         .as_u64()
         .unwrap();
-    let same: Vec<u64> = json(&sw.join("best.json"))["indistinguishable_from_best"]
+    let same: Vec<u64> = read_json(&sw.join("best.json"))["indistinguishable_from_best"]
         .as_array()
         .unwrap()
         .iter()
@@ -64,11 +57,11 @@ fn tune_finds_the_grids_best_with_a_quarter_of_its_arm_steps() {
     let mut t = vec!["tune", "--budget", &budget];
     t.extend(GRID);
     run(&t, &tu);
-    let man = json(&tu.join("manifest.json"));
+    let man = read_json(&tu.join("manifest.json"));
     let spent = man["arm_steps"].as_u64().unwrap();
     assert!(spent * 4 <= grid_steps, "{spent} of {grid_steps}");
     // The candidates are the grid's points in the same order: the numbers match.
-    let best = json(&tu.join("best.json"));
+    let best = read_json(&tu.join("best.json"));
     let b = best["best"]["candidate"].as_u64().unwrap();
     assert!(
         same.contains(&b),
@@ -118,7 +111,7 @@ fn tune_resumes_and_does_not_depend_on_chunks() {
     for f in files {
         std::fs::remove_file(b.join(f)).unwrap();
     }
-    let mut m = json(&b.join("manifest.json"));
+    let mut m = read_json(&b.join("manifest.json"));
     m["status"] = "running".into();
     std::fs::write(b.join("manifest.json"), m.to_string()).unwrap();
     let o = bin().args(["tune", "--resume"]).arg(&b).output().unwrap();
@@ -274,7 +267,7 @@ fn shards_of_a_tune_share_its_directory_and_give_the_same_files() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let rounds = json(&whole.join("manifest.json"))["rounds"]
+    let rounds = read_json(&whole.join("manifest.json"))["rounds"]
         .as_u64()
         .unwrap();
     assert_eq!(arrays, rounds, "one pass of the shards per round");
