@@ -317,6 +317,29 @@ fn odd_step_counts_agree_and_do_not_depend_on_segments() {
     );
 }
 
+/// `bench`'s GPU buffer bytes are those of every chunk of the arms in flight, not one chunk's.
+#[test]
+fn gpu_buffer_bytes_count_every_chunk_in_flight() {
+    let Some(mut g) = gpu("gpu_buffer_bytes_count_every_chunk_in_flight") else {
+        return;
+    };
+    let p = plan(&["sim.arms=50", "sim.trials=1", "sim.t_end=0.5"]);
+    g.set_chunk_arms(Some(16));
+    let jobs: Vec<_> = (0..p.arms).map(|i| p.job(i)).collect();
+    g.run_batch(&p.sim, &jobs, &Progress::hidden())
+        .expect("run");
+    let n = g.arms_in_flight(p.sim.steps).min(p.arms);
+    let held = n.div_ceil(16) * 16 * ilcsweep::engine::gpu::device_bytes_per_arm(p.sim.steps);
+    let bytes = g
+        .gpu_buffer_bytes(&p.sim, p.arms)
+        .expect("a GPU engine holds buffers");
+    // The chunks' buffers, plus the uniforms (a few dozen bytes per chunk).
+    assert!(
+        bytes >= held && bytes <= held + 64 * n.div_ceil(16) + 64,
+        "{bytes} bytes reported, {held} held by {n} arms in chunks of 16"
+    );
+}
+
 #[test]
 fn stored_command_larger_than_one_binding() {
     let Some(mut g) = gpu("stored_command_larger_than_one_binding") else {

@@ -57,7 +57,8 @@ pub struct EngineFigures {
     pub seconds_per_trial: f64,
     /// Peak resident host memory while the engine ran (VmHWM), bytes; `None` if unreadable.
     pub peak_host_bytes: Option<u64>,
-    /// Bytes of GPU buffers one batch holds; `None` for a CPU engine.
+    /// Bytes of the GPU buffers the engine holds after the timed batch (every chunk of the arms
+    /// in flight, the readback, the uniforms); `None` for a CPU engine.
     pub gpu_buffer_bytes: Option<u64>,
 }
 

@@ -421,12 +421,14 @@ impl Engine for GpuEngine {
     }
 
     fn gpu_buffer_bytes(&self, sim: &SimParams, arms: u64) -> Option<u64> {
-        // One chunk's buffers (run.rs): stored command, setups, trial inputs, state, readback.
-        let n = self.chunk_size(sim.steps).ok()?.min(arms);
-        let per_arm = command_bytes_per_arm(sim.steps)
-            + (std::mem::size_of::<GpuArmSetup>()
-                + std::mem::size_of::<GpuTrialInput>()
-                + 2 * std::mem::size_of::<GpuArmState>()) as u64;
-        Some(n * per_arm)
+        // After a batch, the buffers the engine holds (run.rs): every chunk of the arms in
+        // flight (stored command, setups, trial inputs, state), the readback and the uniforms.
+        if let Some(b) = &self.bufs {
+            return Some(b.bytes());
+        }
+        // Before any batch, what a batch of `arms` would allocate (the uniforms aside).
+        let n = self.arms_in_flight(sim.steps).min(arms);
+        let chunk = self.chunk_size(sim.steps).ok()?.min(n).max(1);
+        Some(n.div_ceil(chunk) * chunk * device_bytes_per_arm(sim.steps))
     }
 }

@@ -51,6 +51,22 @@ pub(super) struct Buffers {
 }
 
 impl Buffers {
+    /// Bytes of every buffer held: each chunk's, the readback and the uniforms.
+    pub(super) fn bytes(&self) -> u64 {
+        let chunks: u64 = self
+            .slots
+            .iter()
+            .map(|s| {
+                s.setups.size()
+                    + s.chunk.size()
+                    + s.inputs.size()
+                    + s.state.size()
+                    + s.stored.size()
+            })
+            .sum();
+        chunks + self.readback.size() + self.seg.size() + self.sim.size()
+    }
+
     /// Whether a group of `n` arms at `steps` in chunks of at most `chunk` arms fits these.
     fn fits(&self, steps: u32, n: usize, chunk: usize) -> bool {
         self.steps == steps
