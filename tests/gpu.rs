@@ -330,9 +330,7 @@ fn gpu_buffer_bytes_count_every_chunk_in_flight() {
         .expect("run");
     let n = g.arms_in_flight(p.sim.steps).min(p.arms);
     let held = n.div_ceil(16) * 16 * ilcsweep::engine::gpu::device_bytes_per_arm(p.sim.steps);
-    let bytes = g
-        .gpu_buffer_bytes(&p.sim, p.arms)
-        .expect("a GPU engine holds buffers");
+    let bytes = g.gpu_buffer_bytes().expect("a GPU engine holds buffers");
     // The chunks' buffers, plus the uniforms (a few dozen bytes per chunk).
     assert!(
         bytes >= held && bytes <= held + 64 * n.div_ceil(16) + 64,

@@ -101,7 +101,7 @@ pub fn cmd_bench(a: &BenchArgs) -> anyhow::Result<()> {
             arm_steps_per_s: steps / secs,
             seconds_per_trial: secs / plan.trials as f64,
             peak_host_bytes: peak_host_bytes(),
-            gpu_buffer_bytes: eng.gpu_buffer_bytes(&plan.sim, plan.arms),
+            gpu_buffer_bytes: eng.gpu_buffer_bytes(),
         });
         print_row(figs.last().expect("just pushed"));
     }

@@ -204,16 +204,8 @@ fn bare_tune_resume(
     dir: &std::path::Path,
 ) -> anyhow::Result<Command> {
     let m = crate::cli::study::resume_manifest(dir, "tune")?;
-    let argv = crate::cli::study::resume_argv(&m, dir);
-    let cli = Cli::try_parse_from(&argv).map_err(|e| {
-        crate::setup::config::ConfigError::Usage(format!(
-            "--resume {}: the recorded command does not parse: {}",
-            dir.display(),
-            e.to_string().lines().next().unwrap_or_default()
-        ))
-    })?;
-    let cwd = m["resume"]["cwd"].as_str().map(PathBuf::from);
-    let mut cmd = with_config_dir(cli.command, cwd);
+    let what = format!("--resume {}: the recorded command", dir.display());
+    let mut cmd = recorded_command(&m, dir, &what)?;
     if let Command::Tune(t) = &mut cmd {
         t.study.shard.clone_from(&args.study.shard);
         t.study.shards = args.study.shards;
@@ -246,16 +238,27 @@ fn bare_resume(
         return Ok(None);
     }
     let m = crate::cli::study::resume_manifest(dir, command)?;
-    let argv = crate::cli::study::resume_argv(&m, dir);
+    let what = format!("--resume {}: the recorded command", dir.display());
+    Ok(Some(recorded_command(&m, dir, &what)?))
+}
+
+/// The command a manifest `m` records (its `resume` record), re-parsed to resume into `dir`,
+/// its relative config file resolved from the directory it ran in; `what` names the command
+/// in the error when it does not parse.
+fn recorded_command(
+    m: &serde_json::Value,
+    dir: &std::path::Path,
+    what: &str,
+) -> anyhow::Result<Command> {
+    let argv = crate::cli::study::resume_argv(m, dir);
     let cli = Cli::try_parse_from(&argv).map_err(|e| {
         crate::setup::config::ConfigError::Usage(format!(
-            "--resume {}: the recorded command does not parse ({})",
-            dir.display(),
+            "{what} does not parse ({})",
             e.to_string().lines().next().unwrap_or("")
         ))
     })?;
     let cwd = m["resume"]["cwd"].as_str().map(PathBuf::from);
-    Ok(Some(with_config_dir(cli.command, cwd)))
+    Ok(with_config_dir(cli.command, cwd))
 }
 
 /// The command that finishes a merge: the shards' recorded one, resuming `out`, with their
@@ -265,15 +268,7 @@ fn merged_command(
     out: &std::path::Path,
     quiet: bool,
 ) -> anyhow::Result<Command> {
-    let argv = crate::cli::study::resume_argv(m, out);
-    let cli = Cli::try_parse_from(&argv).map_err(|e| {
-        crate::setup::config::ConfigError::Usage(format!(
-            "merge: the shards' recorded command does not parse ({})",
-            e.to_string().lines().next().unwrap_or("")
-        ))
-    })?;
-    let cwd = m["resume"]["cwd"].as_str().map(PathBuf::from);
-    let mut cmd = with_config_dir(cli.command, cwd);
+    let mut cmd = recorded_command(m, out, "merge: the shards' recorded command")?;
     let engine = Some((
         m["backend"].as_str().unwrap_or("cpu").to_string(),
         m["engine"].as_str().unwrap_or("").to_string(),

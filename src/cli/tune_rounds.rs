@@ -40,8 +40,6 @@ pub struct Pending {
     pub arms: Range<u64>,
     pub committed: u64,
     pub chunks: u64,
-    /// This invocation ran its slice of this round (a shard).
-    pub ran_here: bool,
     /// The round this invocation ran its slice of, if any (a shard).
     pub ran: Option<usize>,
 }
@@ -224,7 +222,6 @@ impl Rounds<'_> {
                 arms: arms.clone(),
                 committed,
                 chunks,
-                ran_here: ran == Some(r),
                 ran,
             }))
         };
@@ -269,7 +266,7 @@ impl Rounds<'_> {
 pub fn say_pending(p: &Pending, mode: Mode, out: &Path) {
     let again = "run the shards again once all have (each then runs its part of the next round)";
     match (mode, p.ran) {
-        (Mode::Shard(sh), Some(_)) if p.ran_here => {
+        (Mode::Shard(sh), Some(r)) if r == p.round => {
             println!("shard {}/{}: ran its part of {p}; {again}", sh.index, sh.count)
         }
         (Mode::Shard(sh), Some(r)) => println!(

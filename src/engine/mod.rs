@@ -56,10 +56,10 @@ pub trait Engine {
     fn arms_on_cpu(&self) -> Vec<(u64, u64)> {
         Vec::new()
     }
-    /// The bytes of GPU buffers the engine holds after a batch, or before any batch those a
-    /// batch of `arms` arms with these parameters would allocate (`ilcsweep bench`); `None` for
-    /// an engine that holds none.
-    fn gpu_buffer_bytes(&self, _sim: &SimParams, _arms: u64) -> Option<u64> {
+    /// The bytes of the GPU buffers the engine holds (after a batch: every chunk of the arms in
+    /// flight, the readback and the uniforms; `ilcsweep bench`); `None` for an engine that holds
+    /// none.
+    fn gpu_buffer_bytes(&self) -> Option<u64> {
         None
     }
 }

@@ -183,7 +183,8 @@ impl Inferred {
         top: usize,
     ) -> Inferred {
         let mut note = interval::method_text(c);
-        if rows.iter().any(Option::is_none) {
+        let paired = rows.iter().all(Option::is_some);
+        if !paired {
             let mean = matches!(&c.objective, Objective::Metric { stat, .. } if stat == "mean" || stat == "std");
             note.push_str(&format!(
                 ". The study's per-arm values exceed metrics.exact_values, so its statistics are sketched and no arm's values were kept: {}; \
@@ -201,7 +202,7 @@ impl Inferred {
         Inferred {
             rows: interval::ranking_inference(c, stats, rows, states, order, top),
             note,
-            paired: rows.iter().all(Option::is_some),
+            paired,
         }
     }
 }

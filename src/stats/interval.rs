@@ -407,20 +407,20 @@ fn state_column<'t>(c: &Criterion, t: &'t TrialState, m: usize) -> (&'t Dist, u6
     }
 }
 
-/// The order-statistic interval of the `q`-th percentile of `d` and `extra` values of +∞, and
-/// whether its ends are the values themselves (else a sketch's bucket edges, wider).
+/// The order-statistic interval of the `q`-th percentile of `d` and `extra` values of +∞ (for
+/// a sketch, widened to its bucket edges).
 fn dist_quantile_interval(d: &Dist, extra: u64, q: f64) -> (f64, f64) {
     let n = d.count() + extra;
     let (l, u) = order_ranks(n as usize, q);
     let lo = if l == 0 {
         0.0
     } else {
-        d.rank_bounds(l as u64 - 1, extra).0
+        d.rank_bounds(l as u64 - 1).0
     };
     let hi = if u as u64 > n {
         f64::INFINITY
     } else {
-        d.rank_bounds(u as u64 - 1, extra).1
+        d.rank_bounds(u as u64 - 1).1
     };
     (lo, hi)
 }

@@ -197,9 +197,7 @@ impl LogSketch {
         }
         f64::NAN
     }
-}
 
-impl LogSketch {
     /// Bounds on the `rank`-th smallest value (0-based) among the finite ones: the edges of the
     /// bucket it falls in (every value of a bucket lies within them).
     fn order_bounds(&self, rank: u64) -> (f64, f64) {
@@ -443,12 +441,12 @@ impl Dist {
         }
     }
 
-    /// Bounds on the `rank`-th smallest (0-based) of these values and `extra_inf` more values
-    /// of +∞: the value itself where the values are known (exact, histogram), the edges of its
-    /// bucket, within the exact extremes, for a sketch (at most 2⁻⁸ apart, relatively).
-    pub fn rank_bounds(&self, rank: u64, extra_inf: u64) -> (f64, f64) {
-        let finite = self.n - self.inf;
-        if rank >= finite || rank >= self.n + extra_inf {
+    /// Bounds on the `rank`-th smallest (0-based) of these values, or of these and any number
+    /// of values of +∞ more (which rank after every finite one): the value itself where the
+    /// values are known (exact, histogram), the edges of its bucket, within the exact extremes,
+    /// for a sketch (at most 2⁻⁸ apart, relatively); +∞ beyond the finite values.
+    pub fn rank_bounds(&self, rank: u64) -> (f64, f64) {
+        if rank >= self.n - self.inf {
             return (f64::INFINITY, f64::INFINITY);
         }
         match &self.body {

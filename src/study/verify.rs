@@ -93,34 +93,82 @@ fn verify_point(
     dev: &mut Option<compare::Deviation>,
 ) -> anyhow::Result<(serde_json::Value, Vec<u64>)> {
     use serde_json::json;
-    let arms = sample_arms(plan.arms, np);
-    let outs = chaos::run_f64(plan, &arms, 0.0)?;
-    let mut recs = Vec::new();
-    for &a in &arms {
-        let Some(r) = records.iter().find(|r| r.arm == a) else {
-            anyhow::bail!("verify: arm {a} of point {p} missing from the sweep's records");
+    let case = Case::check(plan, records, np, &|a| {
+        format!("verify: arm {a} of point {p} missing from the sweep's records")
+    })?;
+    let chaotic = case.distribution.is_some();
+    let mut entry = json!({"point": p, "arms": case.arms.len(), "chaotic": chaotic});
+    match case.distribution {
+        Some((d, agree)) => {
+            entry["comparison"] = json!("distribution");
+            entry["agrees"] = json!(agree);
+            entry["distribution"] = d;
+        }
+        None => {
+            let all = dev.get_or_insert_with(|| compare::Deviation::new(plan.sim.dt));
+            all.dt = plan.sim.dt;
+            for ((&a, r), c) in case.arms.iter().zip(&case.recs).zip(&case.outs) {
+                all.add(a, &r.outcomes, c);
+            }
+            entry["comparison"] = json!("arm-by-arm");
+            entry["agrees"] = json!(case.dev.ok());
+        }
+    }
+    Ok((entry, case.arms))
+}
+
+/// One case's comparison, shared by a run's verify and each sampled point of a sweep's: the
+/// sampled arms re-run on f64, their records, the deviations arm by arm, the sensitivity
+/// ([`chaos::sensitivity`]) and, in a chaotic case, the comparison by distribution.
+struct Case<'r> {
+    arms: Vec<u64>,
+    recs: Vec<&'r ArmRecord>,
+    outs: Vec<crate::engine::ArmOutcomes>,
+    /// The records against f64, arm by arm.
+    dev: compare::Deviation,
+    /// f64 with x(0) moved against f64, and the f32 CPU engine against f64.
+    moved: compare::Deviation,
+    f32_dev: compare::Deviation,
+    /// A chaotic case's comparison by distribution ([`chaos::by_distribution`]): its JSON and
+    /// whether they agree; `None` for a well-conditioned case.
+    distribution: Option<(serde_json::Value, bool)>,
+}
+
+impl<'r> Case<'r> {
+    /// The comparison of `n` sampled arms of `plan` whose results are `records`; `missing`
+    /// words the error for a sampled arm the records lack.
+    fn check(
+        plan: &Plan,
+        records: &'r [ArmRecord],
+        n: u64,
+        missing: &dyn Fn(u64) -> String,
+    ) -> anyhow::Result<Case<'r>> {
+        let arms = sample_arms(plan.arms, n);
+        let outs = chaos::run_f64(plan, &arms, 0.0)?;
+        let mut dev = compare::Deviation::new(plan.sim.dt);
+        let mut recs = Vec::with_capacity(arms.len());
+        for (&a, c) in arms.iter().zip(&outs) {
+            let rec =
+                (records.iter().find(|r| r.arm == a)).ok_or_else(|| anyhow::anyhow!(missing(a)))?;
+            dev.add(a, &rec.outcomes, c);
+            recs.push(rec);
+        }
+        let (chaotic, moved, f32_dev) = chaos::sensitivity(plan, &arms, &outs)?;
+        let distribution = if chaotic {
+            Some(chaos::by_distribution(plan, records)?)
+        } else {
+            None
         };
-        recs.push(r);
+        Ok(Case {
+            arms,
+            recs,
+            outs,
+            dev,
+            moved,
+            f32_dev,
+            distribution,
+        })
     }
-    let (chaotic, _, _) = chaos::sensitivity(plan, &arms, &outs)?;
-    let mut entry = json!({"point": p, "arms": arms.len(), "chaotic": chaotic});
-    if chaotic {
-        let (d, agree) = chaos::by_distribution(plan, records)?;
-        entry["comparison"] = json!("distribution");
-        entry["agrees"] = json!(agree);
-        entry["distribution"] = d;
-        return Ok((entry, arms));
-    }
-    let mut here = compare::Deviation::new(plan.sim.dt);
-    let all = dev.get_or_insert_with(|| compare::Deviation::new(plan.sim.dt));
-    all.dt = plan.sim.dt;
-    for ((&a, r), c) in arms.iter().zip(&recs).zip(&outs) {
-        here.add(a, &r.outcomes, c);
-        all.add(a, &r.outcomes, c);
-    }
-    entry["comparison"] = json!("arm-by-arm");
-    entry["agrees"] = json!(here.ok());
-    Ok((entry, arms))
 }
 
 /// Points as "point 3, point 7".
@@ -215,19 +263,12 @@ pub fn verify_quiet(
         };
         return Ok((json!({"arms": 0, "note": note}), true, 0));
     }
-    let arms = sample_arms(plan.arms, n);
-    let outs = chaos::run_f64(plan, &arms, 0.0)?;
-    let mut dev = compare::Deviation::new(plan.sim.dt);
-    for (&a, c) in arms.iter().zip(&outs) {
-        let rec = records
-            .iter()
-            .find(|r| r.arm == a)
-            .ok_or_else(|| anyhow::anyhow!("verify: arm {a} missing from the run's records"))?;
-        dev.add(a, &rec.outcomes, c);
-    }
-    let (chaotic, moved, f32_dev) = chaos::sensitivity(plan, &arms, &outs)?;
-    let mut v = dev.to_json();
-    v["sampled_arms"] = json!(arms);
+    let case = Case::check(plan, records, n, &|a| {
+        format!("verify: arm {a} missing from the run's records")
+    })?;
+    let (chaotic, moved, f32_dev) = (case.distribution.is_some(), &case.moved, &case.f32_dev);
+    let mut v = case.dev.to_json();
+    v["sampled_arms"] = json!(case.arms);
     v["sensitivity"] = json!({
         "perturbation": chaos::PERTURBATION,
         "chaotic": chaotic,
@@ -244,15 +285,17 @@ pub fn verify_quiet(
         },
         "rule": "chaotic when f64 with every x_j(0) moved by the perturbation departs from f64, times f32_scale (to the size of f32 rounding; t* unscaled), beyond the tolerance, or a divergence flag changes; or the f32 CPU engine beyond the tolerance of f64",
     });
-    let ok = if chaotic {
-        let (d, agree) = chaos::by_distribution(plan, records)?;
-        v["comparison"] = json!("distribution");
-        v["distribution"] = d;
-        agree
-    } else {
-        v["comparison"] = json!("arm-by-arm");
-        dev.ok()
+    let ok = match case.distribution {
+        Some((d, agree)) => {
+            v["comparison"] = json!("distribution");
+            v["distribution"] = d;
+            agree
+        }
+        None => {
+            v["comparison"] = json!("arm-by-arm");
+            case.dev.ok()
+        }
     };
     v["agrees"] = json!(ok);
-    Ok((v, ok, arms.len()))
+    Ok((v, ok, case.arms.len()))
 }

@@ -420,15 +420,7 @@ impl Engine for GpuEngine {
         self.fell_back.clone()
     }
 
-    fn gpu_buffer_bytes(&self, sim: &SimParams, arms: u64) -> Option<u64> {
-        // After a batch, the buffers the engine holds (run.rs): every chunk of the arms in
-        // flight (stored command, setups, trial inputs, state), the readback and the uniforms.
-        if let Some(b) = &self.bufs {
-            return Some(b.bytes());
-        }
-        // Before any batch, what a batch of `arms` would allocate (the uniforms aside).
-        let n = self.arms_in_flight(sim.steps).min(arms);
-        let chunk = self.chunk_size(sim.steps).ok()?.min(n).max(1);
-        Some(n.div_ceil(chunk) * chunk * device_bytes_per_arm(sim.steps))
+    fn gpu_buffer_bytes(&self) -> Option<u64> {
+        self.bufs.as_ref().map(Buffers::bytes)
     }
 }
