@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 mod common;
-use common::{bin, read_json};
+use common::{bin, manifest, read_json};
 
 /// Short horizon, few arms and trials: every test stays well under a second of simulation.
 const FAST: [&str; 6] = [
@@ -306,7 +306,7 @@ fn summary_agrees_with_trials_csv() {
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("![convergence.svg](convergence.svg)"));
     assert!(report.contains(
-        "| rank | point | gamma | a | objective | 95% interval | ≈ best | n | diverged | never |"
+        "| rank | point | gamma | a | objective | 95% interval | ≈ best | worse by | n | diverged | never |"
     ));
     let svg = std::fs::read_to_string(out.join("heatmap.svg")).unwrap();
     assert!(svg.contains("<text") && svg.contains("gamma"));
@@ -621,8 +621,12 @@ fn a_mostly_diverged_point_ranks_behind_every_point_that_tracks() {
             .lines()
             .find(|l| l.starts_with("| 6 |"))
             .unwrap_or_else(|| panic!("no 6th row in {report}"));
-        // A value of +∞ has the interval [∞, ∞] and is not the best's equal.
-        assert!(row.contains("| ∞ | [∞, ∞] |  | 32 | 96.9% |"), "{row}");
+        // A value of +∞ has the interval [∞, ∞] and is not the best's equal: it is worse by
+        // rule 2 (+∞ against a finite best).
+        assert!(
+            row.contains("| ∞ | [∞, ∞] |  | +∞ objective | 32 | 96.9% |"),
+            "{row}"
+        );
         assert!(stdout.lines().nth(5).unwrap().contains("inf"), "{stdout}");
         assert!(stdout.contains("96.9%"), "{stdout}");
         let heat = svg_texts(&out.join("heatmap.svg"));
@@ -855,4 +859,98 @@ fn rankings_carry_intervals_and_say_when_they_are_unavailable() {
     );
     assert!(m["best"]["objective_ci95"].is_null());
     assert!(m["intervals"].as_str().unwrap().contains("unavailable"));
+}
+
+/// The case: on the paper's preset, points whose failed arms make their p95 +∞ are
+/// never ≈ a finite best, each says which rule made it worse, and best.json lists every ≈
+/// point (a superset check against the ranking's own marks).
+#[test]
+fn points_with_failed_arms_are_never_as_good_as_a_finite_best() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("s");
+    let o = bin()
+        .args(["sweep", "--preset", "paper", "--grid", "gamma=100,200,400"])
+        .args(["--grid", "h=0.05,0.1,0.2", "--arms-per-point", "128"])
+        .args(["--backend", "cpu", "-q", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let b = read_json(&out.join("best.json"));
+    let best = b["best"]["objective_value"].as_f64().unwrap();
+    assert!(best.is_finite(), "the best's p95 is finite here: {best}");
+    let ranking = b["ranking"].as_array().unwrap();
+    let mut infinite = 0;
+    for r in ranking.iter().skip(1) {
+        let same = r["indistinguishable_from_best"].as_bool().unwrap();
+        // +∞ is written as the string "inf".
+        if r["objective_value"] == "inf" {
+            infinite += 1;
+            assert!(!same, "{r}");
+            assert_eq!(r["worse_by"], "objective-infinite", "{r}");
+        }
+        assert_eq!(same, r["worse_by"].is_null(), "{r}");
+    }
+    assert!(
+        infinite >= 1,
+        "the grid has points with failed arms in their p95"
+    );
+    let listed: Vec<u64> = (b["indistinguishable_from_best"].as_array().unwrap().iter())
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    let marked: Vec<u64> = (ranking.iter())
+        .filter(|r| r["indistinguishable_from_best"] == true)
+        .map(|r| r["point"].as_u64().unwrap())
+        .collect();
+    assert_eq!(listed, marked);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains(&format!("{} of 9 points ≈", listed.len())),
+        "{stdout}"
+    );
+}
+
+/// With too few arms for a p95's upper order statistic, `sweep` warns before work and says how
+/// many it needs; `--dry-run` prints the count and writes nothing.
+#[test]
+fn too_few_arms_for_a_finite_interval_are_announced() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("dry");
+    let o = bin()
+        .args(["sweep", "--grid", "gamma=50,200", "--dry-run", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        s.contains("needs at least 72 arms per point (here 64: too few)"),
+        "{s}"
+    );
+    assert!(!out.exists(), "a dry run writes nothing");
+    let out = d.path().join("warned");
+    let o = bin()
+        .args(["sweep", "--grid", "gamma=50,200", "--arms-per-point", "8"])
+        .args(["--set", "sim.t_end=0.5", "--set", "sim.trials=2"])
+        .args(["--backend", "cpu", "-q", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("it needs at least 72 arms"), "{e}");
+    let w = manifest(&out)["warnings"].to_string();
+    assert!(w.contains("--arms-per-point 72"), "{w}");
+    let o = bin()
+        .args([
+            "sweep",
+            "--grid",
+            "gamma=50,200",
+            "--arms-per-point",
+            "72",
+            "--dry-run",
+        ])
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&o.stdout).contains("(here 72: enough)"));
 }

@@ -17,6 +17,7 @@ use crate::output::{files, run, study_figures, sweep_report};
 use crate::setup::config::Config;
 use crate::setup::table;
 use crate::stats::convergence::PointStats;
+use crate::stats::interval;
 use crate::stats::objective::{Criterion, Objective};
 use crate::stats::ranking::{self, Stability};
 use crate::stats::state::StatsMode;
@@ -55,6 +56,10 @@ pub struct SweepArgs {
     /// Output directory.
     #[arg(long, default_value = "out/sweep")]
     pub out: PathBuf,
+    /// Checks the grid and prints its size, the work and the arms the objective's interval
+    /// needs, then stops: nothing runs and nothing is written.
+    #[arg(long)]
+    pub dry_run: bool,
 }
 
 /// `ilcsweep sweep`: grid → validated points → one engine batch per group → statistics →
@@ -77,7 +82,14 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     let criterion = a.obj.criterion(&base, &points)?;
     let heat = heatmap_spec(a, &axes, &criterion)?;
     let (chunk, recorded, mode, shard) = checks(a, &out, &base, &points)?;
-    let warned = warn_once(&axes, &points);
+    if a.dry_run {
+        return dry_run(&base, &axes, &points, &criterion, arms);
+    }
+    let mut warned = warn_once(&axes, &points);
+    if let Some(w) = interval::sample_size_warning(&criterion.objective, arms) {
+        eprintln!("warning: {w}");
+        warned.push(w);
+    }
     let (mut eng, note) = study::engine_for(&a.study, &a.engine, &base)?;
     if let Some(n) = &note {
         eprintln!("{n}");
@@ -315,6 +327,37 @@ fn heatmap_spec(
     }))
 }
 
+/// `sweep --dry-run`: the grid's size, its work, and the arms the objective's interval needs.
+fn dry_run(
+    base: &Config,
+    axes: &[Axis],
+    points: &[Point],
+    c: &Criterion,
+    arms: u64,
+) -> anyhow::Result<()> {
+    let steps: u64 = points.iter().map(|p| p.plan.sim.steps as u64).sum();
+    println!(
+        "{} points × {arms} arms per point × {} trials: {:.3e} arm-steps",
+        points.len(),
+        base.sim.trials,
+        (steps * arms * base.sim.trials as u64) as f64
+    );
+    match interval::arms_needed(&c.objective) {
+        Some((q, n)) => println!(
+            "objective {}: a finite 95% interval of its {q}th percentile needs at least {n} arms per point (here {arms}{})",
+            c.objective.name(),
+            if arms < n as u64 { ": too few" } else { ": enough" }
+        ),
+        None => println!(
+            "objective {}: not a quantile below the maximum; its interval needs no minimum count",
+            c.objective.name()
+        ),
+    }
+    warn_once(axes, points);
+    println!("dry run: nothing ran and nothing was written");
+    Ok(())
+}
+
 /// Prints each distinct plan warning once (naming the first point that has it) and returns them.
 fn warn_once(axes: &[Axis], points: &[Point]) -> Vec<String> {
     let mut warned: Vec<String> = Vec::new();
@@ -491,7 +534,7 @@ fn print_ranking(d: &Finished, out: &Path) {
             sweep_report::ci_text(inf).replace('∞', "inf"),
             sweep_report::same_text(inf),
             c.arms(ps),
-            ts.map_or("-".into(), |t| study_figures::pct(t.diverged_fraction())),
+            study_figures::diverged_text(c, ps),
             ts.map_or("-".into(), |t| study_figures::pct(t.never_fraction())),
             grid::point_label(d.axes, &d.points[i].values)
         );
@@ -508,11 +551,21 @@ fn print_ranking(d: &Finished, out: &Path) {
     );
     if d.inferred.paired {
         println!(
-            "≈: not distinguishably worse than the best on the same arms (paired permutation test, p ≤ 2.5%; best.json `intervals`)"
+            "≈: not distinguishably worse than the best on the same arms (not infeasible, not +inf, interval not above the best's, paired test p > 2.5%/(points − 1); best.json `intervals`); {} of {} points ≈",
+            d.inferred.same_as_best.len(),
+            d.points.len()
         );
     } else {
         println!(
-            "≈: the interval overlaps the best's (the statistics are sketched, no arm's values kept: no paired test; best.json `intervals`)"
+            "≈: not infeasible, not +inf, interval not above the best's (the statistics are sketched, no arm's values kept: no paired test; best.json `intervals`); {} of {} points ≈",
+            d.inferred.same_as_best.len(),
+            d.points.len()
         );
+    }
+    if c.max_diverged.is_some() {
+        println!("diverged (tN): the share at trial N that made the point infeasible");
+    }
+    if let Some(t) = &d.inferred.tie {
+        println!("note: {t}");
     }
 }

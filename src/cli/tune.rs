@@ -432,4 +432,7 @@ fn print_summary(d: &TuneData, c: &Criterion, out: &Path) {
         d.budget.map_or(String::new(), |b| format!(" of {b}")),
         out.display()
     );
+    if let Some(t) = (d.race.rounds.last()).and_then(|r| tune_out::tie_note_of(d, r)) {
+        println!("note: {t}");
+    }
 }

@@ -36,11 +36,30 @@ pub fn cmd_validate(cfg: &ConfigArgs) -> anyhow::Result<()> {
         (plan.arms * plan.sim.steps as u64 * 8) as f64 / (1024.0 * 1024.0)
     );
     println!("{}", pulse_line(&plan));
+    println!(
+        "{}",
+        sample_size_line(plan.arms, plan.config.sweep.arms_per_point)
+    );
     for w in &plan.warnings {
         println!("warning: {w}");
     }
     println!("ok");
     Ok(())
+}
+
+/// One line on the arms a quantile objective's 95% interval needs for a finite upper end
+/// (sweep and tune rankings; docs/sweep.md, "Intervals").
+pub fn sample_size_line(arms: u64, per_point: u64) -> String {
+    let need = |q: f64| {
+        crate::stats::interval::arms_for_finite_upper(q).map_or("never".into(), |n| n.to_string())
+    };
+    format!(
+        "arms for a finite 95% interval of a ranking's quantile: p50 {}, p95 {}, p99 {}, max {} (here: {arms} arms in a run, {per_point} per sweep point)",
+        need(50.0),
+        need(95.0),
+        need(99.0),
+        need(100.0)
+    )
 }
 
 /// One line on the rectifying pulse: the area the law applies in each trial (trials numbered

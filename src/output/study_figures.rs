@@ -33,12 +33,31 @@ pub fn share_note(c: &Criterion, ps: &PointStats) -> String {
     match ps.trials.get(c.shown_trial(k)) {
         Some(ts) => format!(
             "div {} · never {}\nn {}",
-            pct(ts.diverged_fraction()),
+            diverged_text(c, ps),
             pct(ts.never_fraction()),
             c.arms(ps)
         ),
         None => String::new(),
     }
+}
+
+/// What made a point infeasible (`--max-diverged`): the share of its arms diverged by the last
+/// trial and that trial (from 1); `None` for a feasible point.
+pub fn infeasible_at(c: &Criterion, ps: &PointStats) -> Option<(f64, usize)> {
+    if c.feasible(ps) {
+        return None;
+    }
+    (ps.trials.last()).map(|t| (t.diverged_fraction(), t.trial + 1))
+}
+
+/// A ranking row's share of arms diverged: at the trial the row shows, or for an infeasible
+/// point the share that made it infeasible, with its trial ("12.5% (t10)"); "–" when undefined.
+pub fn diverged_text(c: &Criterion, ps: &PointStats) -> String {
+    if let Some((f, t)) = infeasible_at(c, ps) {
+        return format!("{} (t{t})", pct(f));
+    }
+    (ps.trials.get(c.shown_trial(ps.trials.len())))
+        .map_or("–".into(), |t| pct(t.diverged_fraction()))
 }
 
 /// A share as a percentage for labels: "0%", "3.1%", "100%".

@@ -1,13 +1,14 @@
 //! The sweep's files: points.csv, summary.csv, convergence.csv and best.json.
 
+use crate::output::study_figures;
 use crate::output::summary::{self, num_json};
 use crate::output::{files, run};
 use crate::stats::convergence::PointStats;
-use crate::stats::interval::{self, Inference};
 use crate::stats::objective::{diverged_fraction, metric_stat, Criterion, Objective, Over};
 use crate::stats::paired::ArmRow;
 use crate::stats::ranking::{Stability, TIES};
 use crate::stats::state::PointState;
+use crate::stats::verdict::{self, Inference, WorseBy};
 use crate::study::grid::Axis;
 use crate::study::runner::ArmRecord;
 use crate::study::sweep::Point;
@@ -118,8 +119,10 @@ pub fn point_json(
         "objective_ci95": inf.and_then(|x| x.interval.as_ref()).map(|i| json!([num_json(Some(i.lo)), num_json(Some(i.hi))])),
         "objective_ci_method": inf.and_then(|x| x.interval.as_ref()).map(|i| i.method),
         "indistinguishable_from_best": inf.and_then(|x| x.indistinguishable),
+        "worse_by": inf.and_then(|x| x.worse_by).map(WorseBy::name),
         "paired_p_value": inf.and_then(|x| x.p_value),
         "feasible": c.feasible(ps),
+        "infeasible_at": study_figures::infeasible_at(c, ps).map(|(f, t)| json!({"trial": t, "diverged_fraction": f, "max_diverged": c.max_diverged})),
         "objective_arms": c.arms(ps),
         "trial": shown.map(|t| t.trial + 1),
         "arms": shown.map(|t| t.arms),
@@ -163,6 +166,11 @@ pub fn stability_json(st: Option<&Stability>) -> serde_json::Value {
 pub struct Inferred {
     /// The first rows of the ranking, best first.
     pub rows: Vec<Inference>,
+    /// Every point indistinguishable from the best (the best first), in ranking order.
+    pub same_as_best: Vec<usize>,
+    /// What the best rests on when the objective cannot tell it from the next point
+    /// ([`verdict::tie`]), in words.
+    pub tie: Option<String>,
     /// The methods, in words, and what is unavailable.
     pub note: String,
     /// The paired test was made (every point kept its arms' values); else ≈ means overlapping
@@ -182,13 +190,13 @@ impl Inferred {
         order: &[usize],
         top: usize,
     ) -> Inferred {
-        let mut note = interval::method_text(c);
+        let mut note = verdict::method_text(c);
         let paired = rows.iter().all(Option::is_some);
         if !paired {
             let mean = matches!(&c.objective, Objective::Metric { stat, .. } if stat == "mean" || stat == "std");
             note.push_str(&format!(
                 ". The study's per-arm values exceed metrics.exact_values, so its statistics are sketched and no arm's values were kept: {}; \
-                 with no paired test, a point is marked indistinguishable from the best when their intervals overlap (unpaired: it calls fewer points worse than the paired test would); \
+                 with no paired test, a point is indistinguishable from the best unless it is infeasible, +inf or its interval lies wholly above the best's (unpaired: it calls fewer points worse than the paired test would); \
                  raise metrics.exact_values or use fewer arms for the paired test",
                 if mean {
                     "the bootstrap interval of a mean or std is unavailable (null)"
@@ -199,8 +207,18 @@ impl Inferred {
                 }
             ));
         }
+        let inf = verdict::ranking_inference(c, stats, rows, states, order, top);
+        let tie = verdict::tie(c, stats, order).map(|t| {
+            let other = match t {
+                verdict::Tie::With(i) => i.to_string(),
+                verdict::Tie::AllInfinite => String::new(),
+            };
+            t.text("point", &other)
+        });
         Inferred {
-            rows: interval::ranking_inference(c, stats, rows, states, order, top),
+            rows: inf.rows,
+            same_as_best: inf.same_as_best,
+            tie,
             note,
             paired,
         }
@@ -246,7 +264,8 @@ pub fn best_json(
         "feasible_points": stats.iter().filter(|s| c.feasible(s)).count(),
         "best": order.first().map(|&i| entry(0, i)),
         "intervals": inference.note,
-        "indistinguishable_from_best": order.iter().zip(&inference.rows).filter(|(_, x)| x.indistinguishable == Some(true)).map(|(i, _)| *i).collect::<Vec<_>>(),
+        "indistinguishable_from_best": inference.same_as_best,
+        "tie_note": inference.tie,
         "ranking": ranking,
         "stability": stability_json(stability),
     })

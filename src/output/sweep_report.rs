@@ -6,9 +6,9 @@ use crate::output::figures::Figure;
 use crate::output::sweep::Inferred;
 use crate::output::{plot, study_figures};
 use crate::stats::convergence::PointStats;
-use crate::stats::interval::Inference;
 use crate::stats::objective::{self, Criterion};
 use crate::stats::ranking::{Stability, TIES};
+use crate::stats::verdict::{Inference, WorseBy};
 use crate::study::grid::{self, Axis};
 use crate::study::sweep::Point;
 
@@ -50,6 +50,17 @@ pub fn same_text(i: Option<&Inference>) -> &'static str {
         Some(true) => "≈",
         Some(false) => "",
         None => "n/a",
+    }
+}
+
+/// Why a row is distinguishably worse than the best, for the report: "" when it is not.
+fn worse_text(i: Option<&Inference>) -> &'static str {
+    match i.and_then(|x| x.worse_by) {
+        Some(WorseBy::Infeasible) => "infeasible",
+        Some(WorseBy::Infinite) => "+∞ objective",
+        Some(WorseBy::Interval) => "interval above",
+        Some(WorseBy::Paired) => "paired test",
+        None => "",
     }
 }
 
@@ -112,14 +123,17 @@ pub fn report_md(info: &ReportInfo, d: &ReportData) -> String {
             None => String::new(),
         }
     );
+    if let Some(t) = &d.inferred.tie {
+        let _ = writeln!(s, "**Note: {t}.**\n");
+    }
     let mut head = String::from("| rank | point |");
     let mut rule = String::from("|---:|---:|");
     for a in d.axes {
         let _ = write!(head, " {} |", a.name);
         rule.push_str("---:|");
     }
-    head.push_str(" objective | 95% interval | ≈ best | n | diverged | never | t* p50 (s) | t* p95 (s) | tail p95 (rad) | converged | itc p50 | ratio p50 (from trial 3) | ρ eq. 16 | ρ U-model |");
-    rule.push_str("---:|---:|:---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    head.push_str(" objective | 95% interval | ≈ best | worse by | n | diverged | never | t* p50 (s) | t* p95 (s) | tail p95 (rad) | converged | itc p50 | ratio p50 (from trial 3) | ρ eq. 16 | ρ U-model |");
+    rule.push_str("---:|---:|:---:|:---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     let _ = writeln!(s, "{head}\n{rule}");
     for (rank, &i) in d.order.iter().take(d.inferred.rows.len()).enumerate() {
         let inf = d.inferred.rows.get(rank);
@@ -137,12 +151,13 @@ pub fn report_md(info: &ReportInfo, d: &ReportData) -> String {
         };
         let _ = write!(
             row,
-            " {} | {} | {} | {} | {} | {} | {} | {} | {} | {}/{} | {} | {} | {} | {} |",
+            " {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {}/{} | {} | {} | {} | {} |",
             value,
             ci_text(inf),
             same_text(inf),
+            worse_text(inf),
             c.arms(ps),
-            ts.map_or("–".into(), |t| study_figures::pct(t.diverged_fraction())),
+            study_figures::diverged_text(c, ps),
             ts.map_or("–".into(), |t| study_figures::pct(t.never_fraction())),
             f3(st("p50", "t_track")),
             f3(st("p95", "t_track")),
@@ -169,11 +184,11 @@ pub fn report_md(info: &ReportInfo, d: &ReportData) -> String {
     let _ = writeln!(
         s,
         "\n`n`: arms the objective is over; `diverged`, `never`: shares of all arms that diverged or never tracked (error above metrics.tol at T), \
-         at {}; t* and tail over the same arms as the objective (∞: a failed arm reaches the statistic). \
+         at {} (an infeasible point's `diverged` is the share that made it infeasible, at the trial `(tN)`); t* and tail over the same arms as the objective (∞: a failed arm reaches the statistic). \
          `converged`: arms whose tail error stays below ε = metrics.epsilon from some trial on, of all arms; \
          `itc p50`: median iterations to converge (learning iterations before the first trial from which the tail error stays below ε; never = ∞); \
          `ratio p50`: median over arms of the geometric mean of the per-trial contraction ratios e_j / e_(j−1) of the tail error from trial 3 on (the first drop left out; with it: convergence.csv `ratio_gm_*`). \
-         `95% interval`, `≈ best` (≈: {}; n/a: unavailable): {}. \
+         `95% interval`, `≈ best` (≈: {}; n/a: unavailable), `worse by` (the rule that made a point distinguishably worse): {}. \
          Every point: points.csv; per trial: summary.csv; convergence: convergence.csv.\n",
         match c.over {
             objective::Over::Single => "the objective's trial".to_string(),
@@ -182,7 +197,7 @@ pub fn report_md(info: &ReportInfo, d: &ReportData) -> String {
         if d.inferred.paired {
             "not distinguishably worse than the best on the same arms"
         } else {
-            "the interval overlaps the best's (sketched statistics: no paired test)"
+            "not infeasible, +∞ or with an interval wholly above the best's (sketched statistics: no paired test)"
         },
         d.inferred.note
     );

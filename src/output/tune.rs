@@ -11,9 +11,10 @@ use crate::output::figures::{tail_panels, Figure};
 use crate::output::plot::{self, Line, LinePanel};
 use crate::output::summary::num_json;
 use crate::stats::convergence::PointStats;
-use crate::stats::interval::{self, Interval};
+use crate::stats::interval::Interval;
 use crate::stats::objective::Criterion;
 use crate::stats::race::Race;
+use crate::stats::verdict::{self, WorseBy};
 use crate::study::grid::{self, Axis};
 
 /// What the tune's files are made of.
@@ -95,14 +96,14 @@ pub fn candidates_csv(d: &TuneData) -> anyhow::Result<Vec<u8>> {
         match last_seen(d.race, c) {
             Some((r, pos)) => {
                 let round = &d.race.rounds[r];
-                let (lo, hi) = ci(round.intervals[pos].as_ref());
+                let (lo, hi) = ci(round.verdicts[pos].interval.as_ref());
                 row.extend([
                     (r + 1).to_string(),
                     round.arms.end.to_string(),
                     cell(&num_json(round.values[pos])),
                     cell(&lo),
                     cell(&hi),
-                    cell(&num_json(round.p_value[pos])),
+                    cell(&num_json(round.verdicts[pos].p_value)),
                 ]);
             }
             None => row.extend(std::iter::repeat_n(String::new(), 6)),
@@ -135,7 +136,7 @@ pub fn rounds_csv(d: &TuneData) -> anyhow::Result<Vec<u8>> {
     let mut total = 0;
     for r in &d.race.rounds {
         total += r.arm_steps;
-        let (lo, hi) = ci(r.intervals[0].as_ref());
+        let (lo, hi) = ci(r.verdicts[0].interval.as_ref());
         w.write_record([
             (r.round + 1).to_string(),
             r.arms.start.to_string(),
@@ -164,7 +165,7 @@ fn candidate_json(d: &TuneData, c: usize) -> Value {
         .collect();
     let (r, pos) = last_seen(d.race, c).unwrap_or((0, 0));
     let round = &d.race.rounds[r];
-    let iv = round.intervals[pos].as_ref();
+    let iv = round.verdicts[pos].interval.as_ref();
     json!({
         "candidate": c,
         "params": params,
@@ -173,9 +174,25 @@ fn candidate_json(d: &TuneData, c: usize) -> Value {
         "objective_value": num_json(round.values[pos]),
         "objective_ci95": iv.map(|i| json!([num_json(Some(i.lo)), num_json(Some(i.hi))])),
         "objective_ci_method": iv.map(|i| i.method),
-        "paired_p_value": round.p_value[pos],
+        "paired_p_value": round.verdicts[pos].p_value,
+        "worse_by": round.verdicts[pos].worse_by.map(WorseBy::name),
         "status": status(d.race, c),
     })
+}
+
+/// What the last round's leader rests on when its objective cannot tell it from the next
+/// candidate ([`verdict::tie`]; `None`: the objective decided).
+pub fn tie_note_of(d: &TuneData, r: &crate::stats::race::Round) -> Option<String> {
+    let stats: Vec<PointStats> = (r.ranked.iter())
+        .map(|&c| d.stats[c].clone())
+        .collect::<Option<_>>()?;
+    let order: Vec<usize> = (0..stats.len()).collect();
+    let t = verdict::tie(d.criterion, &stats, &order)?;
+    let other = match t {
+        verdict::Tie::With(pos) => format!("#{}", r.ranked[pos]),
+        verdict::Tie::AllInfinite => String::new(),
+    };
+    Some(t.text("candidate", &other))
 }
 
 /// best.json: the criterion, the tuned candidate with its interval, the last round's
@@ -197,8 +214,9 @@ pub fn best_json(d: &TuneData) -> Value {
         "budget": d.budget,
         "best": last.map(|_| candidate_json(d, d.race.best())),
         "survivors": last.map_or(Vec::new(), |r| r.survivors.iter().map(|&s| candidate_json(d, s)).collect()),
-        "intervals": interval::method_text(c),
-        "rule": "after each round: candidates ranked as a sweep ranks points; dropped as worse when the paired permutation test on the round's arms finds them worse than the leader at one-sided p <= 0.025/(m - 1) for m candidates (or infeasible while the leader is feasible); of the rest the best half (rounded up) go on",
+        "intervals": verdict::method_text(c),
+        "tie_note": last.and_then(|r| tie_note_of(d, r)),
+        "rule": "after each round: candidates ranked as a sweep ranks points; dropped as worse when a sweep would call them distinguishably worse than the leader on the round's arms (infeasible while the leader is feasible, objective +inf while the leader's is finite, 95% interval wholly above the leader's, or the paired test at one-sided p <= 0.025/(m - 1) for m candidates; best.json `intervals`); of the rest the best half (rounded up) go on",
     })
 }
 
@@ -335,6 +353,9 @@ pub fn report_md(d: &TuneData, argv: &[String], figs: &[Figure]) -> String {
             " of a budget of {b} (planned, without divergence)"
         ))
     );
+    if let Some(t) = (d.race.rounds.last()).and_then(|r| tie_note_of(d, r)) {
+        let _ = writeln!(s, "- **note: {t}**");
+    }
     let _ = writeln!(s, "\n## Rounds\n");
     let _ = writeln!(s, "Every candidate of a round ran on the same arms (sample indices 0..n: common random numbers), as one engine batch. Rule: {}.\n", best_json(d)["rule"].as_str().unwrap_or_default());
     let _ = writeln!(s, "| round | arms | candidates | leader | objective | 95% interval | dropped (worse) | dropped (halving) | arm-steps |");
@@ -348,7 +369,7 @@ pub fn report_md(d: &TuneData, argv: &[String], figs: &[Figure]) -> String {
             r.ranked.len(),
             r.leader(),
             val_text(r.values[0]),
-            iv_text(r.intervals[0].as_ref()),
+            iv_text(r.verdicts[0].interval.as_ref()),
             r.dropped_worse.len(),
             r.dropped_halving.len(),
             r.arm_steps
@@ -372,12 +393,12 @@ pub fn report_md(d: &TuneData, argv: &[String], figs: &[Figure]) -> String {
                 grid::point_label(d.axes, &point_values(d.axes, cand)),
                 last.arms.end,
                 val_text(last.values[pos]),
-                iv_text(last.intervals[pos].as_ref()),
-                last.p_value[pos].map_or("–".into(), plot::fmt_num)
+                iv_text(last.verdicts[pos].interval.as_ref()),
+                last.verdicts[pos].p_value.map_or("–".into(), plot::fmt_num)
             );
         }
     }
-    let _ = writeln!(s, "\nIntervals and the paired test: {}.\n\nEvery candidate: candidates.csv; every round: rounds.csv and rounds/NN/ (its committed chunks).\n", interval::method_text(c));
+    let _ = writeln!(s, "\nIntervals and the paired test: {}.\n\nEvery candidate: candidates.csv; every round: rounds.csv and rounds/NN/ (its committed chunks).\n", verdict::method_text(c));
     let _ = writeln!(s, "## Plots\n");
     for f in figs {
         let _ = writeln!(s, "![{}]({})\n\n{}\n", f.file, f.file, f.caption);

@@ -12,10 +12,8 @@
 //! - An objective over several components (the worse joint of `tail`, `--objective-over worst`
 //!   or `mean`) combines the components' intervals the same way as their values (max or mean of
 //!   the ends): each end bounds the combined value when every component's interval holds.
-//! - **Indistinguishable from the best**: a paired permutation test on the same arms (common
-//!   random numbers; [`Paired`]): a point is distinguishably worse when the one-sided p-value of
-//!   its objective's excess over the best's is at most 2.5%/(points − 1) (Bonferroni: the best
-//!   is chosen after the fact), else indistinguishable.
+//!
+//! Which points are indistinguishable from the best: [`crate::stats::verdict`].
 //!
 //! Everything here is computed from [`ArmRow`]s sorted by arm, with seeds fixed, so the results
 //! are the same however the arms were split into chunks, resumes and shards.
@@ -41,7 +39,7 @@ pub fn resamples_for(n: usize) -> usize {
 }
 
 /// The seed of the resamples (any fixed number: results must not depend on the run).
-const BOOT_SEED: u64 = 0x0001_c5ee_b007;
+pub(crate) const BOOT_SEED: u64 = 0x0001_c5ee_b007;
 
 /// A 95% interval of an objective and how it was made.
 #[derive(Clone, Debug, PartialEq)]
@@ -53,7 +51,7 @@ pub struct Interval {
 }
 
 /// The percentile a quantile statistic stands for (0..=100), `None` for mean and std.
-fn quantile_of(stat: &str) -> Option<f64> {
+pub(crate) fn quantile_of(stat: &str) -> Option<f64> {
     match stat {
         "min" => Some(0.0),
         "p5" => Some(5.0),
@@ -66,7 +64,7 @@ fn quantile_of(stat: &str) -> Option<f64> {
 }
 
 /// The metric columns ([`METRIC_NAMES`]) a metric name reads: itself, or both joints'.
-fn metric_cols(metric: &str) -> Vec<usize> {
+pub(crate) fn metric_cols(metric: &str) -> Vec<usize> {
     match METRIC_NAMES.iter().position(|m| *m == metric) {
         Some(i) => vec![i],
         None => [1, 2]
@@ -188,6 +186,39 @@ pub fn order_ranks(n: usize, q: f64) -> (usize, usize) {
     (l, u)
 }
 
+/// The fewest values whose `q`-th percentile has a finite 95% interval: the smallest `n` with an
+/// upper order statistic ([`order_ranks`]); `None` for the maximum (never) and `q ≤ 0`.
+/// For p95: 72 (1 − 0.95^n ≥ 97.5%), p99: 367, p50: 6.
+pub fn arms_for_finite_upper(q: f64) -> Option<usize> {
+    if !(q > 0.0 && q < 100.0) {
+        return None;
+    }
+    (1..).find(|&n| order_ranks(n, q).1 <= n)
+}
+
+/// The smallest number of arms over which `objective`'s 95% interval can have a finite upper
+/// end, with the percentile it stands for (`None`: not a quantile, or the maximum).
+pub fn arms_needed(objective: &Objective) -> Option<(f64, usize)> {
+    let stat = match objective {
+        Objective::Metric { stat, .. } | Objective::Iterations { stat } => stat,
+        Objective::Diverged => return None,
+    };
+    let q = quantile_of(stat)?;
+    arms_for_finite_upper(q).map(|n| (q, n))
+}
+
+/// The warning before work when `arms` arms per point are too few for the objective's
+/// quantile to have a finite 95% interval (`None`: enough, or not a quantile).
+pub fn sample_size_warning(objective: &Objective, arms: u64) -> Option<String> {
+    let (q, n) = arms_needed(objective)?;
+    (arms < n as u64).then(|| {
+        format!(
+            "objective {}: {arms} arms per point are too few for a finite 95% interval of a {q}th percentile (its upper end is +inf at every point, so only the paired test can tell points apart); it needs at least {n} arms (with --max-diverged, {n} that do not diverge): use --arms-per-point {n} or more",
+            objective.name()
+        )
+    })
+}
+
 /// The order-statistic interval of the `q`-th percentile of `values` (any order; +∞ allowed).
 pub fn quantile_interval(values: &[f64], q: f64) -> (f64, f64) {
     let mut v = values.to_vec();
@@ -208,7 +239,7 @@ fn resample(n: usize, b: usize) -> Vec<usize> {
 }
 
 /// A value as compared: undefined ranks with +∞.
-fn key(x: Option<f64>) -> f64 {
+pub(crate) fn key(x: Option<f64>) -> f64 {
     x.filter(|v| !v.is_nan()).unwrap_or(f64::INFINITY)
 }
 
@@ -290,113 +321,6 @@ fn bootstrap(c: &Criterion, rows: Vec<ArmRow>, k: usize) -> Option<Interval> {
     })
 }
 
-/// The paired comparison of points against the best on the same arms: a permutation test.
-///
-/// Under the null hypothesis the two points' values on each arm are exchangeable (the same
-/// point twice), so swapping them on any set of arms leaves the distribution unchanged. The
-/// statistic is the objective's difference (point − best; +∞ when only the point's is +∞, 0 when
-/// both are); its p-value is the share of swaps (all 2^n for n ≤ 10 arms, else 1,000 random ones
-/// and the identity, fixed seeds) whose statistic is at least the observed one. Exact for any
-/// objective, +∞ included; with n arms the smallest p-value is 2^−n, so at most 5 arms never
-/// tell points apart.
-///
-/// The best is chosen after the fact from `m` points, so each comparison is made at the
-/// Bonferroni level [`ALPHA`]`/(m − 1)`, with enough random swaps to reach it (at most 20,000).
-pub struct Paired {
-    best: Vec<ArmRow>,
-    k: usize,
-    /// The level of each comparison.
-    pub level: f64,
-    swaps: usize,
-}
-
-/// The one-sided level of the paired test: worse when p ≤ 2.5%.
-pub const ALPHA: f64 = 0.025;
-
-/// Arms up to which the permutation test enumerates every swap.
-const EXACT_SWAPS: usize = 10;
-
-/// The objective difference `a − b` on the extended reals (undefined counts as +∞).
-fn difference(a: Option<f64>, b: Option<f64>) -> f64 {
-    let (a, b) = (key(a), key(b));
-    if a == b {
-        0.0
-    } else {
-        a - b
-    }
-}
-
-impl Paired {
-    /// Prepares the comparison with the best point's rows (sorted by arm), its trials and the
-    /// number of points the best was chosen from.
-    pub fn new(_c: &Criterion, best: Vec<ArmRow>, k: usize, points: usize) -> Paired {
-        let level = ALPHA / points.saturating_sub(1).max(1) as f64;
-        let swaps = ((20.0 / level).ceil() as usize).clamp(1000, 20_000);
-        Paired {
-            best,
-            k,
-            level,
-            swaps,
-        }
-    }
-
-    /// The p-value of "`rows` (sorted by arm) are worse than the best"; `None` when the two points
-    /// do not hold the same arms.
-    pub fn p_value(&self, c: &Criterion, rows: &[ArmRow]) -> Option<f64> {
-        let n = rows.len();
-        let same = n == self.best.len() && rows.iter().zip(&self.best).all(|(a, b)| a.arm == b.arm);
-        if !same || n == 0 {
-            return None;
-        }
-        let stat = |swap: &dyn Fn(usize) -> bool| {
-            let (mut x, mut y): (Vec<&ArmRow>, Vec<&ArmRow>) = (Vec::new(), Vec::new());
-            for i in 0..n {
-                let (p, b) = if swap(i) {
-                    (&self.best[i], &rows[i])
-                } else {
-                    (&rows[i], &self.best[i])
-                };
-                x.push(p);
-                y.push(b);
-            }
-            difference(objective_of(c, &x, self.k), objective_of(c, &y, self.k))
-        };
-        let observed = stat(&|_| false);
-        let (mut at_least, mut total) = (0usize, 0usize);
-        if n <= EXACT_SWAPS {
-            for m in 0..(1u32 << n) {
-                total += 1;
-                if stat(&|i| m >> i & 1 == 1) >= observed {
-                    at_least += 1;
-                }
-            }
-        } else {
-            at_least += 1;
-            total += 1;
-            for b in 0..self.swaps {
-                let mut r = ChaCha8Rng::seed_from_u64(BOOT_SEED ^ ((b as u64) << 24) ^ n as u64);
-                let flips: Vec<bool> = (0..n).map(|_| r.random_bool(0.5)).collect();
-                total += 1;
-                if stat(&|i| flips[i]) >= observed {
-                    at_least += 1;
-                }
-            }
-        }
-        Some(at_least as f64 / total as f64)
-    }
-
-    /// Whether `rows` are distinguishably worse than the best (p ≤ the level; `None`: not the
-    /// same arms).
-    pub fn worse(&self, c: &Criterion, rows: &[ArmRow]) -> Option<bool> {
-        self.p_value(c, rows).map(|p| p <= self.level)
-    }
-
-    /// Whether `rows` are indistinguishable from the best (`None`: not the same arms).
-    pub fn indistinguishable(&self, c: &Criterion, rows: &[ArmRow]) -> Option<bool> {
-        self.worse(c, rows).map(|w| !w)
-    }
-}
-
 /// Metric column `m` at trial `j` over the criterion's arms, from a point's state: its
 /// distribution and how many more arms count as +∞ there (as the summaries count them).
 fn state_column<'t>(c: &Criterion, t: &'t TrialState, m: usize) -> (&'t Dist, u64) {
@@ -475,97 +399,6 @@ pub fn interval_of_state(c: &Criterion, s: &PointState) -> Option<Interval> {
         }
     };
     Some(Interval { lo, hi, method })
-}
-
-/// What a ranking row says about its uncertainty.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Inference {
-    /// The objective's 95% interval (`None`: unavailable, the arms' values were not kept).
-    pub interval: Option<Interval>,
-    /// The paired test's p-value of "worse than the best" (`None`: unavailable; the best: 1).
-    pub p_value: Option<f64>,
-    /// Not distinguishably worse than the best on the same arms (the best itself: true; an
-    /// infeasible point: false; `None`: unavailable).
-    pub indistinguishable: Option<bool>,
-}
-
-/// The inference of the first `top` points of `order` (best first): each point's interval and
-/// its paired comparison with the best. `rows[i]` are point `i`'s arms sorted by arm, when kept;
-/// else its interval comes from its state (`states[i]`; [`interval_of_state`]) and, with no
-/// paired test possible, a point counts as indistinguishable from the best when their
-/// intervals overlap (unpaired, so it calls fewer points worse than the paired test would).
-pub fn ranking_inference(
-    c: &Criterion,
-    stats: &[crate::stats::convergence::PointStats],
-    rows: &[Option<Vec<ArmRow>>],
-    states: &[PointState],
-    order: &[usize],
-    top: usize,
-) -> Vec<Inference> {
-    let k = |i: usize| stats[i].trials.len();
-    let best = order.first().copied();
-    let paired = best.and_then(|b| {
-        rows[b]
-            .clone()
-            .map(|r| Paired::new(c, r, k(b), stats.len()))
-    });
-    let interval_of = |i: usize| match &rows[i] {
-        Some(r) => {
-            let counts: Vec<(usize, usize)> = stats[i]
-                .trials
-                .iter()
-                .map(|t| (t.diverged, t.arms))
-                .collect();
-            interval(c, &counts, Some(r), k(i))
-        }
-        None => states.get(i).and_then(|s| interval_of_state(c, s)),
-    };
-    let best_interval = best.and_then(interval_of);
-    order
-        .iter()
-        .take(top)
-        .map(|&i| {
-            let interval = interval_of(i);
-            let p_value = match (&paired, &rows[i]) {
-                (Some(p), Some(r)) => p.p_value(c, r),
-                _ => None,
-            };
-            let worse = match (&paired, p_value) {
-                (Some(t), Some(p)) => Some(p <= t.level),
-                // No paired test: worse only when the intervals do not overlap.
-                _ => (interval.as_ref().zip(best_interval.as_ref())).map(|(a, b)| a.lo > b.hi),
-            };
-            let indistinguishable = if !c.feasible(&stats[i]) {
-                Some(false)
-            } else if Some(i) == best {
-                Some(true)
-            } else {
-                worse.map(|w| !w)
-            };
-            Inference {
-                interval,
-                p_value,
-                indistinguishable,
-            }
-        })
-        .collect()
-}
-
-/// How the interval and the paired test were made, in words (best.json, report.md).
-pub fn method_text(c: &Criterion) -> String {
-    let interval = match &c.objective {
-        Objective::Diverged => "Wilson score interval of the share".to_string(),
-        Objective::Metric { stat, .. } | Objective::Iterations { stat } => match quantile_of(stat)
-        {
-            Some(_) => "distribution-free order-statistic interval (binomial ranks, equal tails of at most 2.5%; lower end 0 when no order statistic is low enough, upper end +inf when none is high enough; failed arms count as +inf)".to_string(),
-            None => "percentile bootstrap over arms (1,000 resamples, 250 beyond 2,000 arms; fixed seeds)".to_string(),
-        },
-    };
-    format!(
-        "95% interval: {interval}; over several joints or trials the ends combine as the values do. \
-         Indistinguishable from the best: a paired permutation test on the same arms (the two points' values swapped arm by arm: every swap up to 10 arms, else 1,000 random ones; fixed seeds) \
-         of the objective's excess over the best's; distinguishably worse when its one-sided p-value is at most {ALPHA}/(points − 1) (Bonferroni: the best is chosen from all points; up to 20,000 random swaps to reach that level; at most 5 arms never tell points apart)"
-    )
 }
 
 #[cfg(test)]
@@ -715,6 +548,12 @@ mod tests {
         assert_eq!(order_ranks(64, 50.0), (24, 41));
         // A p95 over 64 arms has no upper order statistic: the interval reaches +∞.
         assert_eq!(order_ranks(64, 95.0).1, 65);
+        // 0.95^71 = 2.62% > 2.5% ≥ 0.95^72 = 2.49%: 72 arms are the fewest with an upper end.
+        assert_eq!(arms_for_finite_upper(95.0), Some(72));
+        assert_eq!(order_ranks(72, 95.0).1, 72);
+        assert_eq!(order_ranks(71, 95.0).1, 72);
+        assert_eq!(arms_for_finite_upper(99.0), Some(367));
+        assert_eq!(arms_for_finite_upper(100.0), None);
         // Five values: P(B ≤ 0) = 1/32 > 2.5%, no lower order statistic (the end is 0).
         assert_eq!(order_ranks(5, 50.0).0, 0);
         assert_eq!(quantile_interval(&[2.0, 1.0, 3.0, 5.0, 4.0], 50.0).0, 0.0);
@@ -740,29 +579,6 @@ mod tests {
             }
         }
         assert!((1900..2000).contains(&hit), "{hit}");
-    }
-
-    #[test]
-    fn paired_test_tells_worse_from_same() {
-        let c = crit("p50-t-track", Over::Single, None, None);
-        let best = state(&records(64, 1, 0.0)).arm_rows().unwrap();
-        let p = Paired::new(&c, best.clone(), 3, 2);
-        assert_eq!(p.indistinguishable(&c, &best), Some(true));
-        let worse = state(&records(64, 1, 0.3)).arm_rows().unwrap();
-        assert_eq!(p.indistinguishable(&c, &worse), Some(false));
-        assert!(p.p_value(&c, &worse).unwrap() <= 0.001);
-        // Five arms never tell points apart: 2 of the 32 swaps give the observed difference or
-        // more (itself and one that swaps no arm that matters), p ≥ 1/32 > 2.5%.
-        let five = state(&records(5, 1, 0.0)).arm_rows().unwrap();
-        let p5 = Paired::new(&c, five, 3, 2);
-        let far = state(&records(5, 1, 5.0)).arm_rows().unwrap();
-        assert_eq!(p5.worse(&c, &far), Some(false));
-        assert!(p5.p_value(&c, &far).unwrap() >= 1.0 / 32.0);
-        // Other draws of the same distribution are not told apart.
-        let again = state(&records(64, 7, 0.0)).arm_rows().unwrap();
-        assert_eq!(p.indistinguishable(&c, &again), Some(true));
-        let other_arms = state(&records(63, 1, 0.0)).arm_rows().unwrap();
-        assert_eq!(p.indistinguishable(&c, &other_arms), None);
     }
 
     #[test]

@@ -15,3 +15,4 @@ pub mod sketch;
 pub mod state;
 pub mod summary;
 pub mod trial;
+pub mod verdict;

@@ -3,18 +3,21 @@
 //!
 //! **Rule.** After each round every candidate still in the race rests on the same arms. They
 //! are ranked as a sweep ranks its points (`ranking::rank`); the first is the leader. A
-//! candidate is dropped as **worse** when the paired permutation test on those arms finds it
-//! worse than the leader at one-sided p ≤ 2.5%/(m − 1) for m candidates (`stats::interval`), or when it is infeasible and the leader is not (`--max-diverged`). Of the others, the best half (rounded
+//! candidate is dropped as **worse** when a sweep would call it distinguishably worse than its
+//! best ([`crate::stats::verdict`], with m candidates): infeasible while the leader is feasible,
+//! objective +∞ while the leader's is finite, its interval wholly above the leader's, or the
+//! paired test on those arms at one-sided p ≤ 2.5%/(m − 1). Of the others, the best half (rounded
 //! up) go on (**halving**). The race stops when one candidate is left, when the next round does
 //! not fit the budget of arm-steps, or after the last round allowed.
 
 use std::ops::Range;
 
 use crate::stats::convergence::PointStats;
-use crate::stats::interval::{self, Interval, Paired};
+use crate::stats::interval;
 use crate::stats::objective::Criterion;
 use crate::stats::ranking;
 use crate::stats::state::PointState;
+use crate::stats::verdict::{Inference, Judge};
 use crate::study::tune::Schedule;
 
 /// What one round did.
@@ -26,11 +29,11 @@ pub struct Round {
     pub arms: Range<u64>,
     /// The candidates that ran, best first.
     pub ranked: Vec<usize>,
-    /// Per candidate of `ranked`: its objective over `0..arms.end`, its 95% interval and the
-    /// paired test's p-value of "worse than the leader".
+    /// Per candidate of `ranked`: its objective over `0..arms.end`, and its 95% interval, the
+    /// paired test's p-value of "worse than the leader" and why it is worse, if it is
+    /// ([`crate::stats::verdict`]).
     pub values: Vec<Option<f64>>,
-    pub intervals: Vec<Option<Interval>>,
-    pub p_value: Vec<Option<f64>>,
+    pub verdicts: Vec<Inference>,
     pub dropped_worse: Vec<usize>,
     pub dropped_halving: Vec<usize>,
     /// The candidates that go on, best first.
@@ -178,32 +181,35 @@ fn eliminate(
     let order = ranking::rank(c, &stats);
     let ranked: Vec<usize> = order.iter().map(|&k| alive[k]).collect();
     let rows: Vec<Option<Vec<_>>> = ranked.iter().map(|&i| st(i).arm_rows()).collect();
-    let k = |pos: usize| stats[order[pos]].trials.len();
-    let leader_feasible = c.feasible(&stats[order[0]]);
-    let paired = rows[0]
-        .clone()
-        .map(|b| Paired::new(c, b, k(0), ranked.len()));
+    let interval_of = |pos: usize| {
+        let ps = &stats[order[pos]];
+        let counts: Vec<(usize, usize)> = ps.trials.iter().map(|t| (t.diverged, t.arms)).collect();
+        interval::interval(c, &counts, rows[pos].as_deref(), ps.trials.len())
+    };
+    let judge = Judge::new(
+        c,
+        &stats[order[0]],
+        rows[0].clone(),
+        interval_of(0),
+        ranked.len(),
+    );
     let mut values = Vec::new();
-    let mut intervals = Vec::new();
-    let mut p_value = Vec::new();
+    let mut verdicts = Vec::new();
     let (mut dropped_worse, mut rest) = (Vec::new(), Vec::new());
     for (pos, &cand) in ranked.iter().enumerate() {
         let ps = &stats[order[pos]];
-        let counts: Vec<(usize, usize)> = ps.trials.iter().map(|t| (t.diverged, t.arms)).collect();
         values.push(c.value(ps));
-        intervals.push(interval::interval(c, &counts, rows[pos].as_deref(), k(pos)));
-        let p = match (&paired, &rows[pos]) {
-            (Some(t), Some(rw)) if pos > 0 => t.p_value(c, rw),
-            _ => (pos == 0).then_some(1.0),
+        let v = if pos == 0 {
+            judge.best()
+        } else {
+            judge.judge(ps, rows[pos].as_deref(), &|| interval_of(pos), true)
         };
-        p_value.push(p);
-        let level = paired.as_ref().map_or(0.0, |t| t.level);
-        let worse = p.is_some_and(|p| p <= level) || (leader_feasible && !c.feasible(ps));
-        if worse && pos > 0 {
+        if v.worse_by.is_some() {
             dropped_worse.push(cand);
         } else {
             rest.push(cand);
         }
+        verdicts.push(v);
     }
     let keep = Schedule::keep(alive.len());
     let dropped_halving = rest.split_off(keep.min(rest.len()));
@@ -212,8 +218,7 @@ fn eliminate(
         arms,
         ranked,
         values,
-        intervals,
-        p_value,
+        verdicts,
         dropped_worse,
         dropped_halving,
         survivors: rest,
