@@ -138,3 +138,59 @@ fn a_gpu_sweep_verifies_each_sampled_point_the_way_it_calls_for() {
     // No verify warning (the configuration's own warning about point 1 stays).
     assert!(!err.contains("CPU reference"), "{err}");
 }
+
+/// `check`'s comparison (`verify::check_all`) on every arm: records that are f64's own agree,
+/// and records of another configuration on the same arms are a real disagreement, caught arm
+/// by arm in a well-conditioned case and by distribution in a chaotic one.
+#[test]
+fn check_compares_as_verify_does_and_fails_on_a_real_disagreement() {
+    let base = ["sim.arms=16", "sim.t_end=1", "sim.trials=3"];
+    let stable = plan(&base);
+    let r = verify::check_all(&stable, &run_cpu(&stable).records).unwrap();
+    assert!(r.distribution.is_none(), "{}", r.dev.table());
+    assert!(r.agrees && r.dev.ok(), "{}", r.dev.table());
+    // The same arms with another gain: beyond tolerance, arm by arm.
+    let other: Vec<&str> = base.iter().copied().chain(["law.a=1.5"]).collect();
+    let r = verify::check_all(&stable, &run_cpu(&plan(&other)).records).unwrap();
+    assert!(r.distribution.is_none());
+    assert!(!r.agrees && r.dev.beyond > 0, "{}", r.dev.table());
+
+    let mut sets = vec!["sim.arms=64"];
+    sets.extend(CHAOTIC);
+    let wild = plan(&sets);
+    let r = verify::check_all(&wild, &run_cpu(&wild).records).unwrap();
+    let d = r.distribution.as_ref().expect("a chaotic case");
+    assert!(r.agrees, "{d}");
+    assert_eq!(d["arms"], 64, "{d}");
+    // The same arms under the stable U-model controller: a different diverged share.
+    let tame: Vec<&str> = sets
+        .iter()
+        .copied()
+        .chain(["controller.kind=u-model"])
+        .collect();
+    let r = verify::check_all(&wild, &run_cpu(&plan(&tame)).records).unwrap();
+    let d = r
+        .distribution
+        .as_ref()
+        .expect("judged as the reference's case");
+    assert!(!r.agrees, "{d}");
+}
+
+/// The README's example: `ilcsweep check --arms 64` on the default preset passes, comparing
+/// the way the case calls for (with a GPU adapter; skipped without one).
+#[test]
+fn check_passes_on_the_default_preset() {
+    if GpuEngine::new(None, false).is_err() {
+        assert_ne!(
+            std::env::var("ILCSWEEP_REQUIRE_GPU").as_deref(),
+            Ok("1"),
+            "ILCSWEEP_REQUIRE_GPU=1 but the GPU engine cannot start"
+        );
+        return;
+    }
+    let o = bin().args(["check", "--arms", "64"]).output().unwrap();
+    let s = String::from_utf8_lossy(&o.stdout);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{s}{err}");
+    assert!(s.lines().last().unwrap_or("").starts_with("ok: "), "{s}");
+}

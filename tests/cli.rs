@@ -160,17 +160,9 @@ fn validate_reports_rho_and_stability() {
     assert!(s.contains("[law]"), "{s}");
 }
 
-/// Runs a failing command: non-zero exit, one line on stderr containing `needle`, no output.
+/// Runs a command refused as bad input: exit 2, one line on stderr containing `needle`, no output.
 fn fails_with(args: &[&str], needle: &str) {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("never");
-    let o = bin().args(args).arg("--out").arg(&out).output().unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success(), "{args:?} should fail");
-    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
-    assert!(err.contains(needle), "{args:?}: {err}");
-    assert!(!err.contains("panicked"), "{err}");
-    assert!(!out.exists(), "no output on error");
+    common::refused(args, needle);
 }
 
 #[test]
@@ -445,4 +437,62 @@ fn trials_are_numbered_from_one_and_run_draws_its_plots() {
     let best: serde_json::Value = serde_json::from_str(&read(&sweep.join("best.json"))).unwrap();
     assert_eq!(best["best"]["trial"], 3);
     assert_eq!(best["stability"]["trials"][0]["trial"], 1);
+}
+
+/// Never tracked is +∞ in `trace`'s table as in `run`'s (printed `inf`), while the arm's
+/// trials.csv row keeps the engines' t* = T with end1, end2 above the tolerance to tell.
+#[test]
+fn trace_prints_inf_for_a_trial_that_never_tracked_as_run_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = ["--trials", "2", "--set", "sim.t_end=1"];
+    let table = |tol: &str, out: &str| {
+        let o = bin()
+            .args(["trace", "--x0", "0.5,0.5,0,0"])
+            .args(cfg)
+            .args(["--set", tol, "--out"])
+            .arg(dir.path().join(out))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let s = String::from_utf8_lossy(&o.stdout).into_owned();
+        let t_track: Vec<String> = s
+            .lines()
+            .skip_while(|l| !l.starts_with("trial"))
+            .skip(1)
+            .take(2)
+            .map(|l| l.split_whitespace().nth(1).unwrap().to_string())
+            .collect();
+        t_track
+    };
+    // A tolerance no trial meets by T: never tracked in both trials.
+    assert_eq!(table("metrics.tol=1e-9", "never"), ["inf", "inf"]);
+    let rows = std::fs::read_to_string(dir.path().join("never/trials.csv")).unwrap();
+    let mut r = csv::Reader::from_reader(rows.as_bytes());
+    let h = r.headers().unwrap().clone();
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    for rec in r.records() {
+        let rec = rec.unwrap();
+        assert_eq!(&rec[col("t_track")], "1", "{rows}");
+        assert!(rec[col("end1")].parse::<f64>().unwrap() > 1e-9, "{rows}");
+    }
+    // The default tolerance: both trials track, t* in seconds.
+    for t in table("metrics.tol=0.01", "tracked") {
+        let t: f64 = t.parse().unwrap();
+        assert!(t > 0.0 && t < 1.0, "{t}");
+    }
+    // `run` on the same configuration prints inf for t* too.
+    let o = bin()
+        .args(["run", "--arms", "4", "--backend", "cpu", "-q"])
+        .args(cfg)
+        .args(["--set", "metrics.tol=1e-9", "--out"])
+        .arg(dir.path().join("run"))
+        .output()
+        .unwrap();
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let row = s
+        .lines()
+        .find(|l| l.trim_start().starts_with("1 "))
+        .unwrap();
+    assert!(row.contains("inf [   inf,    inf]"), "{s}");
 }

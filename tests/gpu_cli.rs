@@ -91,7 +91,7 @@ fn auto_falls_back_to_cpu_and_says_so() {
         .arg(dir.path().join("gpu"))
         .output()
         .unwrap();
-    assert!(!out.status.success());
+    assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
         err.contains("--backend gpu") && err.trim().lines().count() == 1,
@@ -101,41 +101,28 @@ fn auto_falls_back_to_cpu_and_says_so() {
 
 #[test]
 fn bad_chunk_arms_is_one_line() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = bin()
-        .args(["run", "--arms", "4", "--chunk-arms", "0", "--out"])
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("--chunk-arms 0") && err.trim().lines().count() == 1,
-        "{err}"
+    common::refused(
+        &["run", "--arms", "4", "--chunk-arms", "0"],
+        "--chunk-arms 0",
     );
     if have_gpu() {
-        let out = bin()
-            .args([
-                "run",
-                "--arms",
-                "4",
-                "--backend",
-                "gpu",
-                "--chunk-arms",
-                "100000000",
-            ])
-            .arg("--out")
-            .arg(dir.path())
-            .output()
-            .unwrap();
-        assert!(!out.status.success());
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains("--chunk-arms 100000000"), "{err}");
+        // More arms than one storage binding holds: refused before any work, not at the first
+        // batch.
+        let args = ["run", "--arms", "4", "--backend", "gpu"];
+        let args: Vec<&str> = args
+            .iter()
+            .chain(&["--chunk-arms", "100000000"])
+            .copied()
+            .collect();
+        common::refused(
+            &args,
+            "--chunk-arms 100000000: 100000000 arms × S = 10000 steps",
+        );
     }
 }
 
 #[test]
-fn check_passes_on_a_stable_config_and_fails_on_an_unstable_one() {
+fn check_passes_on_a_stable_config_and_on_an_unstable_one_by_distribution() {
     if !have_gpu() {
         return;
     }
@@ -162,7 +149,9 @@ fn check_passes_on_a_stable_config_and_fails_on_an_unstable_one() {
         "{s}"
     );
     // The direct controller at Γ = 200 is unstable (sampled feedback gain 3.6 ≥ 2): rounding
-    // grows until the engines disagree, and check must say so with a non-zero exit.
+    // grows until the engines part arm by arm, as f64 parts from itself with x(0) moved by
+    // 1e-9. check tells that chaos from error, as verify does: it compares the case by
+    // distribution and passes (a real disagreement fails: tests/chaos.rs).
     let out = bin()
         .args([
             "check",
@@ -176,9 +165,16 @@ fn check_passes_on_a_stable_config_and_fails_on_an_unstable_one() {
         .args(["--set", "controller.kind=direct", "--set", "sim.substeps=4"])
         .output()
         .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("beyond tolerance"), "{err}");
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{s}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        s.contains("chaotic case") && s.contains("agree in distribution"),
+        "{s}"
+    );
 }
 
 /// Lines of stderr that start with `error:` (what libwayland, reached through Mesa's

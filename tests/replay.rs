@@ -338,17 +338,9 @@ fn one_x0_is_the_same_state_in_every_trial_and_a_wrong_count_is_refused() {
     );
 }
 
-/// Runs a failing command: non-zero exit, one line on stderr containing `needle`, no output.
+/// Runs a command refused as bad input: exit 2, one line on stderr containing `needle`, no output.
 fn fails_with(args: &[&str], needle: &str) {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("never");
-    let o = bin().args(args).arg("--out").arg(&out).output().unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success(), "{args:?} should fail");
-    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
-    assert!(err.contains(needle), "{args:?}: {err}");
-    assert!(!err.contains("panicked"), "{err}");
-    assert!(!out.exists(), "no output on error");
+    common::refused(args, needle);
 }
 
 #[test]

@@ -312,28 +312,14 @@ fn summary_agrees_with_trials_csv() {
     assert!(svg.contains("<text") && svg.contains("gamma"));
 }
 
+/// A sweep refused as bad input (exit 2, one line containing `want`, no --out): `args` with the
+/// fast configuration on the CPU.
 fn refuse(args: &[&str], want: &str) {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("never");
-    let a = bin()
-        .arg("sweep")
-        .args(args)
-        .args(FAST)
-        .args(["--backend", "cpu", "--quiet", "--out"])
-        .arg(&out)
-        .assert()
-        .failure();
-    let err = String::from_utf8_lossy(&a.get_output().stderr).to_string();
-    assert!(
-        err.contains(want),
-        "{args:?}: stderr {err:?} lacks {want:?}"
-    );
-    assert_eq!(
-        err.trim_end().lines().count(),
-        1,
-        "{args:?}: not one line: {err:?}"
-    );
-    assert!(!out.exists(), "{args:?}: wrote {}", out.display());
+    let mut all = vec!["sweep"];
+    all.extend_from_slice(args);
+    all.extend_from_slice(&FAST);
+    all.extend_from_slice(&["--backend", "cpu", "--quiet"]);
+    common::refused(&all, want);
 }
 
 #[test]

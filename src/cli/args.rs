@@ -51,15 +51,15 @@ impl ObjectiveArgs {
     pub fn criterion(&self, base: &Config, points: &[Point]) -> anyhow::Result<Criterion> {
         let name = self.objective.as_deref().unwrap_or(&base.sweep.objective);
         let objective = Objective::parse(name)?;
-        let over = Over::parse(&self.objective_over).ok_or_else(|| {
-            anyhow::anyhow!(
+        let Some(over) = Over::parse(&self.objective_over) else {
+            crate::usage!(
                 "--objective-over {}: expected single, worst or mean",
                 self.objective_over
-            )
-        })?;
+            );
+        };
         let k = points.iter().map(|p| p.plan.trials).min().unwrap_or(1);
         let trial = match self.objective_trial {
-            Some(j) if j == 0 || j > k => anyhow::bail!(
+            Some(j) if j == 0 || j > k => crate::usage!(
                 "--objective-trial {j}: trials are numbered 1 to {k} (sim.trials{})",
                 if points.iter().any(|p| p.plan.trials != k) {
                     ", the fewest of any point"
@@ -71,14 +71,14 @@ impl ObjectiveArgs {
             None => None,
         };
         if !objective.per_trial() && (trial.is_some() || over != Over::Single) {
-            anyhow::bail!(
+            crate::usage!(
                 "--objective {}: iterations to converge are over all trials; --objective-trial and --objective-over do not apply",
                 objective.name()
             );
         }
         if let Some(f) = self.max_diverged {
             if !(0.0..=1.0).contains(&f) {
-                anyhow::bail!("--max-diverged {f}: expected a share of arms from 0 to 1");
+                crate::usage!("--max-diverged {f}: expected a share of arms from 0 to 1");
             }
         }
         Ok(Criterion {
@@ -154,6 +154,22 @@ pub struct EngineArgs {
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+impl EngineArgs {
+    /// Refuses, before any work, `--backend gpu` for a horizon of more than
+    /// [`MAX_GPU_STEPS`](crate::engine::gpu::MAX_GPU_STEPS) control steps (`steps`: the longest
+    /// of the study's plans), which the GPU engine would refuse at its first batch; `auto` runs
+    /// such a horizon on the CPU engine, with a note.
+    pub fn check_horizon(&self, steps: u32) -> anyhow::Result<()> {
+        if self.backend == Backend::Gpu && steps > crate::engine::gpu::MAX_GPU_STEPS {
+            crate::usage!(
+                "--backend gpu: {}",
+                crate::engine::gpu::GpuError::StepsBeyondF32(steps)
+            );
+        }
+        Ok(())
+    }
 }
 
 /// Picks the engine; returns it with a note to print (and record) when `auto` fell back.

@@ -7,7 +7,7 @@ use crate::engine::{self, Engine};
 
 use crate::cli::args::ConfigArgs;
 use crate::engine::progress::Progress;
-use crate::study::runner;
+use crate::study::{chaos, runner, verify};
 
 pub fn cmd_devices() -> anyhow::Result<()> {
     let inst = engine::gpu::instance();
@@ -86,27 +86,29 @@ fn yes(b: bool) -> &'static str {
     }
 }
 
+/// `ilcsweep check`: every arm on the GPU and on the f64 CPU reference, compared as a run's
+/// verify compares them (`study::verify::check_all`): a well-conditioned case arm by arm within
+/// the tolerances of `engine::compare`, a chaotic one by distribution. Exits 1 only on a real
+/// disagreement.
 pub fn cmd_check(cfg: &ConfigArgs, arms: u64, chunk_arms: Option<u64>) -> anyhow::Result<()> {
     let plan = cfg.plan(&[format!("sim.arms={arms}")])?;
+    if plan.sim.steps > engine::gpu::MAX_GPU_STEPS {
+        crate::usage!(
+            "check runs the GPU engine: {}",
+            engine::gpu::GpuError::StepsBeyondF32(plan.sim.steps)
+        );
+    }
     for w in &plan.warnings {
         eprintln!("warning: {w}");
     }
     let mut gpu = engine::gpu::GpuEngine::new(chunk_arms, false)
         .map_err(|e| anyhow::anyhow!("check needs the GPU engine: {e}"))?;
-    let mut cpu = engine::cpu::CpuEngine::default();
+    if let Some(why) = gpu.refuses(plan.sim.steps) {
+        crate::usage!("check: {why}");
+    }
     let batch = gpu.preferred_chunk();
     let g = runner::run_plan(&mut gpu, &plan, batch, &Progress::hidden())?;
-    let c = runner::run_plan(&mut cpu, &plan, runner::DEFAULT_CHUNK, &Progress::hidden())?;
-    let mut c32 = engine::cpu::CpuEngine {
-        precision: engine::cpu::Precision::F32,
-    };
-    let c32 = runner::run_plan(&mut c32, &plan, runner::DEFAULT_CHUNK, &Progress::hidden())?;
-    let mut dev = engine::compare::Deviation::new(plan.sim.dt);
-    let mut dev32 = engine::compare::Deviation::new(plan.sim.dt);
-    for ((gr, cr), fr) in g.records.iter().zip(&c.records).zip(&c32.records) {
-        dev.add(gr.arm, &gr.outcomes, &cr.outcomes);
-        dev32.add(fr.arm, &fr.outcomes, &cr.outcomes);
-    }
+    let r = verify::check_all(&plan, &g.records)?;
     println!(
         "{} arms × {} trials × {} steps: {} on {}, f64 CPU reference",
         plan.arms,
@@ -115,7 +117,7 @@ pub fn cmd_check(cfg: &ConfigArgs, arms: u64, chunk_arms: Option<u64>) -> anyhow
         gpu.backend(),
         gpu.describe()
     );
-    print!("{}", dev.table_with(Some(&dev32)));
+    print!("{}", r.dev.table_with(Some(&r.f32_dev)));
     println!(
         "tolerance: |gpu-cpu| <= {:e} rad + {:e}·|cpu| for error metrics, {} control steps ({} s) for t_track",
         engine::compare::ERR_ABS_TOL,
@@ -123,18 +125,57 @@ pub fn cmd_check(cfg: &ConfigArgs, arms: u64, chunk_arms: Option<u64>) -> anyhow
         engine::compare::T_TRACK_TOL_STEPS,
         engine::compare::T_TRACK_TOL_STEPS * plan.sim.dt
     );
-    if !dev.ok() {
-        let hint = if dev32.ok() {
-            "the f32 CPU engine is within tolerance: look for a GPU bug"
-        } else {
-            "the f32 CPU engine deviates beyond tolerance too: f32 rounding amplified by an ill-conditioned configuration (see docs/gpu.md)"
-        };
+    match &r.distribution {
+        None if !r.agrees => bail!(
+            "check: {} metric values beyond tolerance and {} divergence flags disagree in a well-conditioned case (f64 with x(0) moved by {:e} and the f32 CPU engine stay within tolerance): look for a GPU bug (docs/gpu.md)",
+            r.dev.beyond,
+            r.dev.flag_mismatch.len(),
+            chaos::PERTURBATION
+        ),
+        None => println!("ok: within tolerance, divergence flags agree"),
+        Some(d) => print_distribution(d, r.agrees)?,
+    }
+    Ok(())
+}
+
+/// A chaotic case's comparison by distribution, per trial, and its verdict (an error when GPU
+/// and f64 differ in distribution).
+fn print_distribution(d: &serde_json::Value, agrees: bool) -> anyhow::Result<()> {
+    println!(
+        "chaotic case (f64 with x(0) moved by {:e}, scaled to f32 rounding, or the f32 CPU engine departs beyond tolerance): the deviations above are rounding amplified, not judged; compared by distribution over {} arms, each test at level {:.2e} (family {}):",
+        chaos::PERTURBATION,
+        d["arms"],
+        d["level_per_test"].as_f64().unwrap_or(f64::NAN),
+        d["family_level"]
+    );
+    println!("trial | t* KS p | finished gpu/f64 | diverged gpu/f64 | diverged share gpu-f64 (interval) | agree");
+    let empty = Vec::new();
+    let per_trial = d["per_trial"].as_array().unwrap_or(&empty);
+    let mut bad = Vec::new();
+    for t in per_trial {
+        let ci = &t["diverged_share_diff_interval"];
+        println!(
+            "{} | {:.3e} | {}/{} | {}/{} | [{:.3}, {:.3}] | {}",
+            t["trial"],
+            t["t_track_ks_p"].as_f64().unwrap_or(f64::NAN),
+            t["finished"][0],
+            t["finished"][1],
+            t["diverged"][0],
+            t["diverged"][1],
+            ci[0].as_f64().unwrap_or(f64::NAN),
+            ci[1].as_f64().unwrap_or(f64::NAN),
+            if t["agree"] == true { "yes" } else { "no" }
+        );
+        if t["agree"] != true {
+            bad.push(t["trial"].to_string());
+        }
+    }
+    if !agrees {
         bail!(
-            "check: {} metric values beyond tolerance and {} divergence flags disagree; {hint}",
-            dev.beyond,
-            dev.flag_mismatch.len()
+            "check: in a chaotic case the GPU's t* or diverged share differ in distribution from the f64 reference (trial {}); look for a GPU bug (docs/gpu.md)",
+            bad.join(", ")
         );
     }
-    println!("ok: within tolerance, divergence flags agree");
+    println!("ok: a chaotic case, and GPU and f64 agree in distribution (t* and diverged share, every trial)");
     Ok(())
 }

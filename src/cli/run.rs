@@ -31,6 +31,7 @@ pub fn cmd_run(
     let mut extra: Vec<String> = arms.map(|a| format!("sim.arms={a}")).into_iter().collect();
     extra.extend(sargs.sets());
     let plan = cfg.plan(&extra)?;
+    eargs.check_horizon(plan.sim.steps)?;
     let chunk = sargs.chunk_units()?;
     study::check_out_dir(&out, sargs)?;
     let recorded = match &resume {
@@ -51,6 +52,7 @@ pub fn cmd_run(
         eprintln!("warning: {w}");
     }
     let (mut eng, note) = study::engine_for(sargs, eargs, &plan.config)?;
+    study::check_engine(eng.as_ref(), plan.sim.steps)?;
     if let Some(n) = &note {
         eprintln!("{n}");
     }

@@ -442,6 +442,16 @@ pub fn engine_for(
     }
 }
 
+/// Refuses, before any work, what the chosen engine would refuse at its first batch
+/// ([`Engine::refuses`](crate::engine::Engine::refuses)) for the study's longest trial,
+/// `steps` control steps: a usage error, since the engine was asked for by name.
+pub fn check_engine(engine: &dyn crate::engine::Engine, steps: u32) -> anyhow::Result<()> {
+    if let Some(why) = engine.refuses(steps) {
+        crate::usage!("{why}");
+    }
+    Ok(())
+}
+
 /// Arms the engine gets at once: the GPU engine's preferred batch (several chunks when it wants
 /// more arms in flight than a chunk holds); one chunk for the CPU engines, which need no more.
 pub fn batch_arms(engine: &dyn crate::engine::Engine) -> u64 {

@@ -3,7 +3,6 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::bail;
 use clap::Args;
 use serde_json::json;
 
@@ -14,7 +13,7 @@ use crate::output::rows::{self as rows_out, RowsLayout};
 use crate::output::store::StudyDir;
 use crate::output::sweep as sweep_files;
 use crate::output::{files, run, study_figures, sweep_report};
-use crate::setup::config::Config;
+use crate::setup::config::{Config, ConfigError};
 use crate::setup::table;
 use crate::stats::convergence::PointStats;
 use crate::stats::objective::{Criterion, Objective};
@@ -76,9 +75,12 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     let points = sweep::build_points(&base, &axes, arms)?;
     let criterion = a.obj.criterion(&base, &points)?;
     let heat = heatmap_spec(a, &axes, &criterion)?;
+    let steps = points.iter().map(|p| p.plan.sim.steps).max().unwrap_or(0);
+    a.engine.check_horizon(steps)?;
     let (chunk, recorded, mode, shard) = checks(a, &out, &base, &points)?;
     let warned = warn_once(&axes, &points);
     let (mut eng, note) = study::engine_for(&a.study, &a.engine, &base)?;
+    study::check_engine(eng.as_ref(), steps)?;
     if let Some(n) = &note {
         eprintln!("{n}");
     }
@@ -283,7 +285,7 @@ fn heatmap_spec(
 ) -> anyhow::Result<Option<study_figures::HeatmapSpec>> {
     let value = match &a.heatmap {
         Some(h) => criterion.with(Objective::parse(h).map_err(|e| {
-            anyhow::anyhow!("{}", e.to_string().replace("--objective", "--heatmap"))
+            ConfigError::Usage(e.to_string().replacen("--objective", "--heatmap", 1))
         })?),
         None => criterion.clone(),
     };
@@ -295,7 +297,7 @@ fn heatmap_spec(
             match names.as_slice() {
                 [x, y] if x != y => match (find(x), find(y)) {
                     (Some(ix), Some(iy)) => Some((ix, iy)),
-                    _ => bail!(
+                    _ => crate::usage!(
                         "--heatmap-axes {s}: both must be grid axes (have: {})",
                         axes.iter()
                             .map(|x| x.name.as_str())
@@ -303,7 +305,7 @@ fn heatmap_spec(
                             .join(", ")
                     ),
                 },
-                _ => bail!("--heatmap-axes {s}: expected two different axis names X,Y"),
+                _ => crate::usage!("--heatmap-axes {s}: expected two different axis names X,Y"),
             }
         }
         None => (axes.len() >= 2).then_some((0, 1)),

@@ -11,6 +11,7 @@ use serde_json::{json, Value};
 use crate::cli::args::{parse_state, ConfigArgs};
 use crate::output::{figures, files, run};
 use crate::setup::plan::{ArmJob, Plan};
+use crate::stats::trial::{tracking, Tracking};
 use crate::study::replay::{self, Agreement, RecordedTrial, Replay};
 use crate::study::trace::{self, Trace};
 
@@ -76,7 +77,7 @@ pub fn cmd_trace(a: &TraceArgs) -> anyhow::Result<()> {
     figures::write_trace_svg(&a.out.join("trace.svg"), &tr, s.plan.trials)?;
     files::write_json(&a.out.join("manifest.json"), &man)?;
     println!("{}", crate::cli::validate::pulse_line(&s.plan));
-    print_table(&tr);
+    print_table(&tr, s.plan.config.metrics.tol);
     if let (Some((r, _)), Some(ag)) = (&s.replay, &agreement) {
         print_agreement(r, ag);
     }
@@ -178,8 +179,10 @@ fn from_dir(a: &TraceArgs, dir: &Path) -> anyhow::Result<Subject> {
         .as_deref()
         .map(|s| parse_index("--point", s))
         .transpose()?;
-    let r = replay::open(dir, arm, point)?;
-    let rows = replay::recorded_trials(&r)?;
+    // Whatever DIR lacks (manifest.json, its axes, trials.csv) is bad input, as is DIR itself.
+    let bad_dir = |e: anyhow::Error| crate::setup::config::ConfigError::Usage(format!("{e:#}"));
+    let r = replay::open(dir, arm, point).map_err(bad_dir)?;
+    let rows = replay::recorded_trials(&r).map_err(bad_dir)?;
     let job = r.plan.job(arm);
     replay::check_states(&r, &job, &rows)?;
     if r.version != env!("CARGO_PKG_VERSION") {
@@ -239,15 +242,22 @@ fn manifest(s: &Subject, agreement: Option<&Agreement>) -> Value {
     Value::Object(man)
 }
 
-/// The per-trial table on stdout, trials numbered from 1.
-fn print_table(tr: &Trace) {
+/// The per-trial table on stdout, trials numbered from 1: t* of a trial that never tracked
+/// (error above `tol` at T; `stats::trial`) is +∞, printed `inf` as `run` prints it (trials.csv
+/// keeps the engines' t* = T, with end1 and end2 to tell).
+fn print_table(tr: &Trace, tol: f64) {
     println!("trial  t_track (s)  sup1 (rad)  sup2 (rad)  tail1 (rad)  tail2 (rad)");
     for (j, o) in tr.outcomes.iter().enumerate() {
         let k = j + 1;
+        let t = match tracking(o, tol) {
+            Tracking::Tracked(t) => format!("{t:.3}"),
+            Tracking::Never => "inf".into(),
+            Tracking::Diverged => String::new(),
+        };
         match o.metrics() {
             Some(m) => println!(
-                "{k:>5}  {:>11.3}  {:>10.3e}  {:>10.3e}  {:>11.3e}  {:>11.3e}",
-                m.t_track, m.sup[0], m.sup[1], m.tail[0], m.tail[1]
+                "{k:>5}  {t:>11}  {:>10.3e}  {:>10.3e}  {:>11.3e}  {:>11.3e}",
+                m.sup[0], m.sup[1], m.tail[0], m.tail[1]
             ),
             None => println!("{k:>5}  diverged"),
         }

@@ -91,6 +91,8 @@ fn candidates(a: &TuneArgs, base: &Config) -> anyhow::Result<Candidates> {
             .iter()
             .map(|s| design::parse_space(s))
             .collect::<Result<Vec<_>, _>>()?;
+        let space_axes: Vec<Axis> = dims.iter().map(|d| d.axis.clone()).collect();
+        grid::check_distinct("--space", &space_axes)?;
         let seed = a.design_seed.unwrap_or(base.sim.seed);
         let values = design::latin_hypercube(&dims, a.candidates, seed);
         let axes = design::candidate_axes(&dims, &values);
@@ -143,6 +145,9 @@ fn check_flags(a: &TuneArgs) -> anyhow::Result<()> {
     }
     if a.first_arms == 0 {
         crate::usage!("--first-arms 0: need at least one arm");
+    }
+    if a.max_rounds == 0 {
+        crate::usage!("--max-rounds 0: need at least one round");
     }
     Ok(())
 }
@@ -222,6 +227,8 @@ pub fn cmd_tune(a: &TuneArgs) -> anyhow::Result<()> {
     let cands = candidates(a, &base)?;
     let criterion = a.obj.criterion(&base, &cands.points)?;
     let plan = |c: usize| &cands.points[c].plan;
+    let steps = (cands.points.iter()).map(|p| p.plan.sim.steps).max();
+    a.engine.check_horizon(steps.unwrap_or(0))?;
     let arm_cost = |c: usize| plan(c).trials as u64 * plan(c).sim.steps as u64;
     let rho = |c: usize| (plan(c).rho.eq16, plan(c).rho.u_model);
     let spec = RaceSpec {
@@ -241,6 +248,7 @@ pub fn cmd_tune(a: &TuneArgs) -> anyhow::Result<()> {
         (s(&m["identity"]["backend"]), s(&m["engine"]))
     });
     let mut eng = LazyEngine::new(&a.study, &a.engine, &base, recorded_engine)?;
+    eng.check(steps.unwrap_or(0))?;
     let ident = tune_identity(a, &base, &cands, &criterion, chunk, eng.backend())?;
     let recorded = prepare_out(&out, &ident, joined.as_ref(), mode, &eng.describe())?;
     let t0 = Instant::now();

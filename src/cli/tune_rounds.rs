@@ -121,6 +121,15 @@ impl<'a> LazyEngine<'a> {
         &self.named.0
     }
 
+    /// Refuses what the engine, if made, would refuse for trials of `steps` control steps
+    /// (`study::check_engine`).
+    pub fn check(&self, steps: u32) -> anyhow::Result<()> {
+        match &self.engine {
+            Some(e) => study::check_engine(e.as_ref(), steps),
+            None => Ok(()),
+        }
+    }
+
     pub fn describe(&self) -> String {
         self.engine
             .as_ref()

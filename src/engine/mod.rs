@@ -62,4 +62,11 @@ pub trait Engine {
     fn gpu_buffer_bytes(&self) -> Option<u64> {
         None
     }
+    /// Why this engine, asked for by name, would refuse trials of `steps` control steps at its
+    /// first batch (a limit of the engine or its adapter, or a chunk size that does not fit),
+    /// so that the command refuses before any work; `None` when it runs them (an engine that
+    /// falls back to the CPU runs every horizon).
+    fn refuses(&self, _steps: u32) -> Option<String> {
+        None
+    }
 }

@@ -42,6 +42,15 @@ pub enum SweepError {
     BadObjective(String, String),
     #[error("grid axis `{axis}`: {reason}; drop the axis or change the configuration")]
     InertAxis { axis: String, reason: String },
+    /// The same axis given twice on the command line (by one name, or by an alias and its key
+    /// path): the later one would silently replace the first.
+    #[error("{origin} {second}: the same axis as {origin} {first}; give each axis once")]
+    Repeated {
+        /// `--grid` or `--space`.
+        origin: String,
+        first: String,
+        second: String,
+    },
 }
 
 /// Where an axis writes its value: a key path, and for an array key one element (0-based) or
@@ -419,12 +428,35 @@ pub fn axes_from_config(grid: &BTreeMap<String, toml::Value>) -> Result<Vec<Axis
         .collect()
 }
 
-/// The grid: the file's axes, each replaced by a `--grid` axis of the same name, then the
-/// other `--grid` axes in order. Checks that no two axes set the same key.
+/// Whether `a` and `b` are one axis: the same name, or the same keys (an alias and its key
+/// path, `gamma_p` and `law.gamma_p`).
+fn same_axis(a: &Axis, b: &Axis) -> bool {
+    a.name == b.name || a.targets == b.targets
+}
+
+/// Refuses an axis given twice among the axes of one flag (`origin`: `--grid`, `--space`), by
+/// one name or by an alias and its key path.
+pub fn check_distinct(origin: &str, axes: &[Axis]) -> Result<(), SweepError> {
+    for (i, b) in axes.iter().enumerate() {
+        if let Some(a) = axes[..i].iter().find(|a| same_axis(a, b)) {
+            return Err(SweepError::Repeated {
+                origin: origin.into(),
+                first: a.name.clone(),
+                second: b.name.clone(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The grid: the file's axes, each replaced by the `--grid` axis of the same name (or the same
+/// keys), then the other `--grid` axes in order. Refuses a `--grid` axis given twice
+/// ([`check_distinct`]) and two axes that set the same key.
 pub fn combine_axes(file: Vec<Axis>, cli: Vec<Axis>) -> Result<Vec<Axis>, SweepError> {
+    check_distinct("--grid", &cli)?;
     let mut axes = file;
     for a in cli {
-        match axes.iter_mut().find(|x| x.name == a.name) {
+        match axes.iter_mut().find(|x| same_axis(x, &a)) {
             Some(x) => *x = a,
             None => axes.push(a),
         }

@@ -171,6 +171,37 @@ impl<'r> Case<'r> {
     }
 }
 
+/// `ilcsweep check`'s verdict on a GPU run of every arm of a plan: the comparison a run's verify
+/// makes ([`verify_quiet`]), over every arm. A well-conditioned case is compared arm by arm; a
+/// chaotic one (where f64 itself departs as far as the tolerance allows: [`chaos::sensitivity`])
+/// by distribution ([`chaos::by_distribution`]), its arm-by-arm deviations shown but not judged.
+pub struct CheckReport {
+    /// The records against f64, arm by arm, and the f32 CPU engine against f64.
+    pub dev: compare::Deviation,
+    pub f32_dev: compare::Deviation,
+    /// A chaotic case's comparison by distribution (its JSON); `None` if well-conditioned.
+    pub distribution: Option<serde_json::Value>,
+    /// Whether the records agree with f64 the way the case calls for.
+    pub agrees: bool,
+}
+
+/// [`CheckReport`] of `records`, which hold every arm of `plan`.
+pub fn check_all(plan: &Plan, records: &[ArmRecord]) -> anyhow::Result<CheckReport> {
+    let case = Case::check(plan, records, plan.arms, &|a| {
+        format!("check: arm {a} missing from the GPU's records")
+    })?;
+    let agrees = match &case.distribution {
+        Some((_, agree)) => *agree,
+        None => case.dev.ok(),
+    };
+    Ok(CheckReport {
+        dev: case.dev,
+        f32_dev: case.f32_dev,
+        distribution: case.distribution.map(|(d, _)| d),
+        agrees,
+    })
+}
+
 /// Points as "point 3, point 7".
 fn list(points: &[usize]) -> String {
     let v: Vec<String> = points.iter().map(|p| format!("point {p}")).collect();

@@ -81,3 +81,26 @@ pub fn child() -> std::process::Command {
     }
     c
 }
+
+/// Runs `args` with `--out` a fresh directory's child and asserts a refusal of bad input: exit
+/// code 2, one line on stderr containing `needle` (the flag or key and the bad value), no
+/// panic, and no `--out` left behind. Returns stderr.
+pub fn refused(args: &[&str], needle: &str) -> String {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("never");
+    let o = bin().args(args).arg("--out").arg(&out).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+    assert_eq!(
+        err.trim_end().lines().count(),
+        1,
+        "{args:?}: not one line: {err}"
+    );
+    assert!(
+        err.contains(needle),
+        "{args:?}: stderr {err:?} lacks {needle:?}"
+    );
+    assert!(!err.contains("panicked"), "{args:?}: {err}");
+    assert!(!out.exists(), "{args:?}: wrote {}", out.display());
+    err
+}

@@ -347,6 +347,23 @@ impl GpuEngine {
 }
 
 impl Engine for GpuEngine {
+    fn refuses(&self, steps: u32) -> Option<String> {
+        if self.fallback {
+            return None;
+        }
+        if steps > MAX_GPU_STEPS {
+            return Some(format!(
+                "--backend gpu: {}",
+                GpuError::StepsBeyondF32(steps)
+            ));
+        }
+        match self.chunk_size(steps) {
+            Err(e @ GpuError::Chunk(..)) => Some(e.to_string()),
+            Err(e) => Some(format!("--backend gpu: {e}")),
+            Ok(_) => None,
+        }
+    }
+
     fn backend(&self) -> &'static str {
         if self.fell_back.is_some() {
             "gpu+cpu"
