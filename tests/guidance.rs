@@ -128,13 +128,47 @@ fn edge_notes_name_the_axis_and_the_way_to_extend_it() {
         parse_grid_arg("h=0.05,0.1,0.2").unwrap(),
         parse_grid_arg("a=2").unwrap(),
     ];
-    let notes = edge_notes(&axes, &[200.0, 0.1, 2.0]);
+    let any = |_: usize, _: f64| true;
+    let notes = edge_notes(&axes, &[200.0, 0.1, 2.0], any);
     assert_eq!(notes.len(), 1, "{notes:?}");
     assert!(notes[0].contains("`gamma`") && notes[0].contains("above"));
-    let notes = edge_notes(&axes, &[50.0, 0.05, 2.0]);
+    assert!(notes[0].contains("(e.g. 400)"), "log-spaced: one ratio on");
+    let notes = edge_notes(&axes, &[50.0, 0.05, 2.0], any);
     assert_eq!(notes.len(), 2, "{notes:?}");
     assert!(notes.iter().all(|n| n.contains("below")));
-    assert!(edge_notes(&axes, &[100.0, 0.1, 2.0]).is_empty());
+    assert!(edge_notes(&axes, &[100.0, 0.1, 2.0], any).is_empty());
+    // Nothing below is accepted: no advice to go there.
+    let none_below = |k: usize, v: f64| k != 0 || v >= 50.0;
+    let notes = edge_notes(&axes, &[50.0, 0.2, 2.0], none_below);
+    assert_eq!(notes.len(), 1, "{notes:?}");
+    assert!(notes[0].contains("`h`") && notes[0].contains("above"));
+}
+
+/// The advice, judged by the validator itself: `a` < 1 and a negative mismatch are refused, so
+/// a best point at `a` = 1 and mismatch = 0 is told only to go up.
+#[test]
+fn edge_notes_point_only_where_the_validator_accepts() {
+    use ilcsweep::setup::config::Config;
+    use ilcsweep::study::sweep::points_at;
+    let axes = vec![
+        parse_grid_arg("a=1,2,3").unwrap(),
+        parse_grid_arg("mismatch=0,0.1,0.2").unwrap(),
+        parse_grid_arg("gamma=100,200").unwrap(),
+    ];
+    let base = Config::default();
+    let accepts = |values: &[f64], k: usize, v: f64| {
+        let mut x = values.to_vec();
+        x[k] = v;
+        points_at(&base, &axes, vec![x], 4).is_ok()
+    };
+    let low = [1.0, 0.0, 100.0];
+    let notes = edge_notes(&axes, &low, |k, v| accepts(&low, k, v));
+    assert_eq!(notes.len(), 1, "{notes:?}");
+    assert!(notes[0].contains("`gamma`") && notes[0].contains("below"));
+    let high = [3.0, 0.2, 200.0];
+    let notes = edge_notes(&axes, &high, |k, v| accepts(&high, k, v));
+    assert_eq!(notes.len(), 3, "{notes:?}");
+    assert!(notes.iter().all(|n| n.contains("above")), "{notes:?}");
 }
 
 #[test]

@@ -131,3 +131,106 @@ fn bad_plot_requests_are_one_line_with_exit_2() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
+
+/// The text of every `<text>` element of an SVG, trimmed.
+fn texts(svg: &str) -> Vec<String> {
+    svg.split("<text")
+        .skip(1)
+        .filter_map(|t| t.split_once('>'))
+        .map(|(_, rest)| {
+            rest.split("</text>")
+                .next()
+                .unwrap_or("")
+                .trim()
+                .to_string()
+        })
+        .collect()
+}
+
+/// A tick label meant as 0 written as a tiny number (8.67e-19).
+fn tiny(s: &String) -> bool {
+    s.parse::<f64>().is_ok_and(|v| v != 0.0 && v.abs() < 1e-9)
+}
+
+#[test]
+fn categorical_axes_are_drawn_and_sliced_by_their_words() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = dir.path().join("s");
+    bin()
+        .args(["sweep", "--grid", "law.rectify=fixed,shrinking"])
+        .args(["--grid", "mismatch=0,0.1,0.2", "--arms-per-point", "4"])
+        .args(FAST)
+        .arg("3")
+        .arg("--out")
+        .arg(&s)
+        .assert()
+        .success();
+    let read = |p: std::path::PathBuf| texts(&std::fs::read_to_string(p).unwrap());
+    // The sweep's own profile: the words on the ticks, no tiny number for 0.
+    let t = read(s.join("profile.svg"));
+    assert!(
+        t.iter().any(|x| x == "fixed") && t.iter().any(|x| x == "shrinking"),
+        "{t:?}"
+    );
+    assert!(!t.iter().any(tiny), "{t:?}");
+    // A heatmap of the categorical × numeric grid without a slice.
+    let out = dir.path().join("p");
+    bin()
+        .arg("plot")
+        .arg(&s)
+        .args(["--heatmap", "law.rectify,mismatch", "--out"])
+        .arg(&out)
+        .assert()
+        .success();
+    let t = read(out.join("heatmap.svg"));
+    for w in ["fixed", "shrinking", "0", "0.1", "0.2"] {
+        assert!(
+            t.iter().any(|x| x == w),
+            "heatmap lacks the tick {w}: {t:?}"
+        );
+    }
+    assert!(!t.iter().any(|x| x.contains("NaN") || x == "n/a"), "{t:?}");
+    assert!(!t.iter().any(tiny), "{t:?}");
+    let t = read(out.join("profile.svg"));
+    assert!(t.iter().any(|x| x == "shrinking") && !t.iter().any(|x| x.contains("NaN")));
+    assert!(!t.iter().any(tiny), "{t:?}");
+    let t = read(out.join("overlay.svg"));
+    assert!(
+        t.iter().any(|x| x == "t_track (s)"),
+        "the y axis has its unit: {t:?}"
+    );
+    // A slice by a word.
+    let out = dir.path().join("p2");
+    bin()
+        .arg("plot")
+        .arg(&s)
+        .args(["--at", "law.rectify=shrinking", "--out"])
+        .arg(&out)
+        .assert()
+        .success();
+    let overlay = std::fs::read_to_string(out.join("overlay.svg")).unwrap();
+    assert_eq!(
+        overlay.matches("law.rectify=shrinking").count(),
+        3,
+        "one per mismatch"
+    );
+    assert!(!overlay.contains("law.rectify=fixed"));
+    let profile = std::fs::read_to_string(out.join("profile.svg")).unwrap();
+    assert!(profile.contains("along mismatch") && !profile.contains("along law.rectify"));
+    // A word the axis does not have is bad input.
+    let o = bin()
+        .arg("plot")
+        .arg(&s)
+        .args(["--at", "law.rectify=shrinkng", "--out"])
+        .arg(dir.path().join("never"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("law.rectify=shrinkng") && err.contains("fixed, shrinking"),
+        "{err}"
+    );
+    assert!(!dir.path().join("never").exists());
+}

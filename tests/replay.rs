@@ -211,6 +211,59 @@ fn trace_from_a_sweep_replays_the_point_and_arm() {
 }
 
 #[test]
+fn trace_from_a_parquet_sweep_replays_the_arm_as_from_csv() {
+    let dir = tempfile::tempdir().unwrap();
+    let (csv, pq) = (dir.path().join("csv"), dir.path().join("pq"));
+    let mut args = vec![
+        "sweep",
+        "--grid",
+        "gamma=100,200",
+        "--grid",
+        "h=0.05,0.1",
+        "--arms-per-point",
+        "3",
+        "--backend",
+        "cpu",
+        "-q",
+    ];
+    args.extend(SMALL);
+    ok(&args, &csv);
+    // Small chunks: several row groups, most of which the arm's statistics rule out.
+    ok(
+        &[&args[..], &["--rows", "parquet", "--chunk", "4"]].concat(),
+        &pq,
+    );
+    assert!(!pq.join("trials.csv").exists() && pq.join("trials.parquet").exists());
+    for (point, arm) in [("0", "2"), ("3", "1"), ("2", "0")] {
+        let trace = |from: &Path, tag: &str| {
+            let out = dir.path().join(format!("{tag}-{point}-{arm}"));
+            let args = [
+                "trace",
+                "--from",
+                from.to_str().unwrap(),
+                "--point",
+                point,
+                "--arm",
+                arm,
+            ];
+            (ok(&args, &out), out)
+        };
+        let (said, from_pq) = trace(&pq, "pq");
+        assert!(
+            said.contains("compared with its trials.parquet")
+                && said.contains("27 metric values")
+                && said.contains("max |difference| = 0e0")
+                && said.contains("other: 0 trials"),
+            "{said}"
+        );
+        let (_, from_csv) = trace(&csv, "csv");
+        for f in ["trials.csv", "trace.csv"] {
+            assert_eq!(read(&from_pq.join(f)), read(&from_csv.join(f)), "{f}");
+        }
+    }
+}
+
+#[test]
 fn rows_plant_is_off_by_default_and_records_the_perturbed_plant() {
     let dir = tempfile::tempdir().unwrap();
     let base = ["--arms", "2", "--trials", "1", "--backend", "cpu", "-q"];

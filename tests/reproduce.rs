@@ -36,6 +36,23 @@ fn reduced_reproduction_report_matches_its_csv() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let report = std::fs::read_to_string(out.join("REPORT.md")).unwrap();
+    // The figures: t* over every arm (never tracked or diverged: +∞), the arms without one as
+    // bars of their own; the tail error over the finished arms, as its legend says with the
+    // share diverged.
+    let svg = |f: &str| std::fs::read_to_string(out.join(f)).unwrap();
+    assert!(svg("fig5-8_tracking_time_per_trial.svg").contains("t* = +∞"));
+    for tag in ["5", "10"] {
+        let h = svg(&format!("fig5-8_tracking_time_trial{tag}.svg"));
+        assert!(h.contains("never tracked"), "trial {tag}");
+        assert!(h.contains("(6 arms: "), "trial {tag}: every arm counted");
+    }
+    let e = svg("fig3-4_error_per_trial.svg");
+    assert_eq!(
+        e.matches("(finished arms only").count(),
+        4,
+        "both laws, both joints"
+    );
+    assert!(e.contains("diverged by trial 10)"));
     let claims = csv_rows(&out.join("claims.csv"));
     let summary = csv_rows(&out.join("summary.csv"));
     assert_eq!(

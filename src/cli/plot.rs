@@ -32,7 +32,8 @@ pub struct PlotArgs {
     /// Sweep points to overlay (default: every point of the slice, at most 12).
     #[arg(long, value_delimiter = ',', value_name = "P,...")]
     pub points: Vec<usize>,
-    /// A slice: only the points with this axis value (repeatable), e.g. --at h=0.05.
+    /// A slice: only the points with this axis value (repeatable), e.g. --at h=0.05, or a word
+    /// of a categorical axis, e.g. --at law.rectify=shrinking.
     #[arg(long = "at", value_name = "AXIS=VALUE")]
     pub at: Vec<String>,
     /// The trial of the heatmap and profiles, as summary.csv numbers it (default: the last).
@@ -93,7 +94,7 @@ pub fn cmd_plot(a: &PlotArgs) -> anyhow::Result<()> {
         a.log_y,
         &[BandPanel {
             title: a.metric.clone(),
-            y_label: a.metric.clone(),
+            y_label: redraw::metric_label(&a.metric),
             bands,
         }],
     )?;
@@ -109,14 +110,17 @@ pub fn cmd_plot(a: &PlotArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `--at AXIS=VALUE` pairs.
-fn parse_at(at: &[String]) -> anyhow::Result<Vec<(String, f64)>> {
+/// `--at AXIS=VALUE` pairs (each sweep checks its value: a number, or a categorical axis's
+/// word).
+fn parse_at(at: &[String]) -> anyhow::Result<Vec<(String, String)>> {
     at.iter()
         .map(|s| match s.split_once('=') {
-            Some((k, v)) if v.trim().parse::<f64>().is_ok() => {
-                Ok((k.trim().to_string(), v.trim().parse().unwrap()))
+            Some((k, v)) if !k.trim().is_empty() && !v.trim().is_empty() => {
+                Ok((k.trim().to_string(), v.trim().to_string()))
             }
-            _ => crate::usage!("--at {s}: expected AXIS=VALUE with a number, e.g. h=0.05"),
+            _ => {
+                crate::usage!("--at {s}: expected AXIS=VALUE, e.g. h=0.05 or law.rectify=shrinking")
+            }
         })
         .collect()
 }
@@ -125,7 +129,7 @@ fn parse_at(at: &[String]) -> anyhow::Result<Vec<(String, f64)>> {
 fn overlay_bands(
     a: &PlotArgs,
     sources: &[Source],
-    at: &[(String, f64)],
+    at: &[(String, String)],
     stats: [&str; 3],
 ) -> anyhow::Result<Vec<plot::Band>> {
     let mut bands = Vec::new();
@@ -140,14 +144,8 @@ fn overlay_bands(
             )?);
             continue;
         }
-        for (k, _) in at {
-            if !src.axes.contains(k) {
-                crate::usage!(
-                    "--at {k}: {} has no axis `{k}` (axes: {})",
-                    src.dir.display(),
-                    src.axes.join(", ")
-                );
-            }
+        for kv in at {
+            src.check_at(kv)?;
         }
         let pts = if a.points.is_empty() {
             src.matching_points(at)
@@ -182,7 +180,11 @@ struct SweepFigures {
 }
 
 /// The heatmap and profiles of a sweep, in the slice.
-fn sweep_figures(a: &PlotArgs, src: &Source, at: &[(String, f64)]) -> anyhow::Result<SweepFigures> {
+fn sweep_figures(
+    a: &PlotArgs,
+    src: &Source,
+    at: &[(String, String)],
+) -> anyhow::Result<SweepFigures> {
     let column = format!("{}_{}", a.metric, a.stat);
     let in_slice = src.matching_points(at);
     let values: Vec<(usize, f64)> = redraw::point_values_at(src, &column, a.trial)?
@@ -227,11 +229,17 @@ fn sweep_figures(a: &PlotArgs, src: &Source, at: &[(String, f64)]) -> anyhow::Re
             let fixed: Vec<String> = at.iter().map(|(k, v)| format!("{k}={v}")).collect();
             note = format!("{note}; slice {}", fixed.join(", "));
         }
-        redraw::heatmap_of(src, &values, (&x, &y), column.clone(), note)
+        redraw::heatmap_of(src, &values, (&x, &y), redraw::metric_label(&column), note)
     });
     Ok(SweepFigures {
         heatmap,
         profile_title: format!("{column} at {trial}, lowest over the other axes"),
-        profile: redraw::profile_panels(src, &free, &values, &column, &a.log),
+        profile: redraw::profile_panels(
+            src,
+            &free,
+            &values,
+            &redraw::metric_label(&column),
+            &a.log,
+        ),
     })
 }

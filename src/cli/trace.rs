@@ -254,7 +254,7 @@ fn print_table(tr: &Trace) {
     }
 }
 
-/// How the replay agrees with DIR/trials.csv, on stdout (a warning when DIR ran on the f64 CPU
+/// How the replay agrees with DIR/trials.csv (or trials.parquet), on stdout (a warning when DIR ran on the f64 CPU
 /// engine and they differ at all).
 fn print_agreement(r: &Replay, ag: &Agreement) {
     let at = r
@@ -262,16 +262,20 @@ fn print_agreement(r: &Replay, ag: &Agreement) {
         .as_ref()
         .map_or(String::new(), |p| format!(" at point {} ({})", p.0, p.1));
     println!(
-        "replay of arm {}{at} of {} ({} on {}): {} metric values compared with its trials.csv, max |difference| = {:e}; diverged in one and not the other: {} trials",
+        "replay of arm {}{at} of {} ({} on {}): {} metric values compared with its {}, max |difference| = {:e}; diverged in one and not the other: {} trials",
         r.arm,
         r.dir.display(),
         r.command,
         r.backend,
         ag.values,
+        r.rows_file(),
         ag.max_abs_deviation,
         ag.diverged_mismatch
     );
     if r.backend == "cpu" && (ag.max_abs_deviation != 0.0 || ag.diverged_mismatch != 0) {
-        eprintln!("warning: the replay differs from trials.csv although that run used the f64 CPU engine, as trace does");
+        eprintln!(
+            "warning: the replay differs from {} although that run used the f64 CPU engine, as trace does",
+            r.rows_file()
+        );
     }
 }

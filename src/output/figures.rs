@@ -30,6 +30,49 @@ pub fn metric_band(label: &str, trials: &[TrialStats], metric: usize) -> Band {
     }
 }
 
+/// The median and p5–p95 band of the tracking time t* (s) over trials over every arm, an arm
+/// that never tracked or diverged counted as t* = +∞ (so the band's edge, then its line, turn
+/// +∞ as failures reach them, and the plot marks them), labelled `label`.
+pub fn t_track_band(label: &str, trials: &[TrialStats]) -> Band {
+    let col = METRIC_NAMES
+        .iter()
+        .position(|m| *m == "t_track")
+        .expect("t_track metric");
+    let get = |f: fn(&Summary) -> Option<f64>| -> Vec<f64> {
+        trials
+            .iter()
+            .map(|t| t.all.get(col).and_then(f).unwrap_or(f64::NAN))
+            .collect()
+    };
+    Band {
+        label: label.to_string(),
+        x: trials.iter().map(|t| t.trial as f64).collect(),
+        lo: get(|s| s.p5),
+        mid: get(|s| s.p50),
+        hi: get(|s| s.p95),
+    }
+}
+
+/// The legend's note for a band over the finished arms only (those not diverged): it says so
+/// and gives the share that diverged by the last trial, e.g. " (finished arms only; 9.4%
+/// diverged by trial 10)".
+pub fn finished_tag(trials: &[TrialStats]) -> String {
+    match trials.last() {
+        Some(t) if t.arms > 0 && t.diverged == t.arms => {
+            format!(
+                " (finished arms only: none, all diverged by trial {})",
+                t.trial + 1
+            )
+        }
+        Some(t) => format!(
+            " (finished arms only; {}% diverged by trial {})",
+            plot::fmt_num(100.0 * t.diverged_fraction()),
+            t.trial + 1
+        ),
+        None => String::new(),
+    }
+}
+
 /// Per joint, a panel of the tail sup |e| (rad) over trials (numbered from 1) with one band per
 /// case (label, per-trial stats) over its non-diverged arms: the convergence plot of any number
 /// of overlaid cases.
@@ -185,6 +228,7 @@ pub fn trace_panels(tr: &crate::study::trace::Trace, trials: &[u32]) -> Vec<plot
                 title: format!("joint {}", j + 1),
                 x_label: "time t (s)".into(),
                 y_label: format!("q{} (rad)", j + 1),
+                x_ticks: Vec::new(),
                 lines,
             }
         })
@@ -199,6 +243,7 @@ pub fn trace_error_panels(tr: &crate::study::trace::Trace, trials: &[u32]) -> Ve
             title: format!("joint {}: tracking error, log scale", j + 1),
             x_label: "time t (s)".into(),
             y_label: format!("|e{}| (rad)", j + 1),
+            x_ticks: Vec::new(),
             lines: trials
                 .iter()
                 .enumerate()

@@ -252,8 +252,10 @@ pub fn report_md(
          with the same initial states, is shown under the comparison law.\n\
          - Direct torque (\"without U-model\") runs with {DIRECT_SUBSTEPS} RK4 substeps per 1 ms control period (RK4 \
          needs at least 2 at Γ = 200); its feedback, held over each period, has gain Γ·λmax(M⁻¹)·dt ≈ 3.6 > 2.\n\
-         - A diverged arm (a state beyond 1e6) is counted as never converging; tracking-time statistics are over \
-         the arms not diverged by that trial, with the diverged share beside them.\n\
+         - A diverged arm (a state beyond 1e6) is counted as never converging; tracking-time statistics in the tables are \
+         over the arms not diverged by that trial, with the diverged share beside them. The figures count an arm that \
+         never tracked or diverged as t* = +∞ (a triangle along the top where a statistic reaches it; the histograms give \
+         those arms bars of their own); the tail-error figure is over the finished arms, as its legend says.\n\
          - The tracking time t* is the first time after which both joint errors stay within 0.01 rad.\n\
          - {}\n\
          - {}\n\

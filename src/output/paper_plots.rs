@@ -1,29 +1,46 @@
 //! The reproduction's figures (Figs. 3–8 under every reading, the readings compared, the control
-//! period's effect).
+//! period's effect). The tracking time t* is over every arm, an arm that never tracked or
+//! diverged counted as t* = +∞ (marked along the top where a statistic turns +∞; the histograms
+//! give those arms bars of their own); the tail error, which a diverged arm has none of, is over
+//! the finished arms, and the legend says so with the share diverged.
 
 use std::path::Path;
 
-use crate::output::figures::metric_band;
-use crate::output::plot::{self, Band, BandPanel, HistSeries, Line, LinePanel};
+use crate::output::figures::{finished_tag, metric_band, t_track_band};
+use crate::output::plot::{self, Band, BandPanel, Line, LinePanel, OutcomeSeries};
 use crate::physics::law::{LawKind, Pulse};
 use crate::stats::claims::{dt_cases, typical_arm, CaseResult};
-use crate::stats::trial::t_track_values;
+use crate::stats::trial::t_track_outcomes;
 use crate::study::cases::{kebab, typical_series, Reading, Variant, TRIAL_K10, TRIAL_K5};
 
-/// A per-trial band (p5, median, p95) of metric `metric`, trials counted from 1.
-fn band(r: &CaseResult, metric: usize, label: &str) -> Band {
-    let mut b = metric_band(label, &r.stats, metric);
+/// A per-trial band (p5, median, p95) of metric `metric` over the finished arms (not
+/// diverged), trials counted from 1; the label says so and gives the share diverged.
+fn finished_band(r: &CaseResult, metric: usize, label: &str) -> Band {
+    let label = format!("{label}{}", finished_tag(&r.stats));
+    let mut b = metric_band(&label, &r.stats, metric);
     b.x.iter_mut().for_each(|x| *x += 1.0);
     b
 }
 
-/// The median of metric `metric` per trial, as a band without its p5-p95 range.
-fn median_line(r: &CaseResult, metric: usize, label: &str) -> Band {
-    let mut b = band(r, metric, label);
+/// A per-trial band (p5, median, p95) of the tracking time over every arm (never tracked or
+/// diverged: +∞), trials counted from 1.
+fn t_band(r: &CaseResult, label: &str) -> Band {
+    let mut b = t_track_band(label, &r.stats);
+    b.x.iter_mut().for_each(|x| *x += 1.0);
+    b
+}
+
+/// The median tracking time per trial over every arm, as a band without its p5-p95 range.
+fn median_line(r: &CaseResult, label: &str) -> Band {
+    let mut b = t_band(r, label);
     b.lo = vec![f64::NAN; b.x.len()];
     b.hi = vec![f64::NAN; b.x.len()];
     b
 }
+
+/// The y label of the t* figures: the unit, and what an arm that never tracked or diverged
+/// counts as.
+const T_LABEL: &str = "tracking time t* (s; failed arm: t* = +∞)";
 
 /// The x-axis label of per-trial plots.
 const TRIAL_AXIS: &str = "trial (1 = the first, from v = 0)";
@@ -65,15 +82,15 @@ fn error_per_trial(out: &Path, p: &CaseResult, d: &CaseResult) -> anyhow::Result
             title: format!("joint {}", j + 1),
             y_label: format!("sup |e{}| over the last 5 s (rad)", j + 1),
             bands: vec![
-                band(p, 4 + j, "with U-model"),
-                band(d, 4 + j, "without U-model (direct torque)"),
+                finished_band(p, 4 + j, "with U-model"),
+                finished_band(d, 4 + j, "without U-model (direct torque)"),
             ],
         })
         .collect();
     let file = "fig3-4_error_per_trial.svg";
     plot::band_plot(
         &out.join(file),
-        "Displacement error per trial (Figs. 3-4): median and p5-p95 over arms",
+        "Displacement error per trial (Figs. 3-4): median and p5-p95 over the finished arms",
         TRIAL_AXIS,
         true,
         &panels,
@@ -93,21 +110,21 @@ fn tracking_time_per_trial(
     n: Option<&CaseResult>,
 ) -> anyhow::Result<Plot> {
     let mut bands = vec![
-        band(p, 8, "proposed (shrinking window)"),
-        band(f, 8, "fixed window (a = 1)"),
+        t_band(p, "proposed (shrinking window)"),
+        t_band(f, "fixed window (a = 1)"),
     ];
     if let Some(n) = n {
-        bands.push(band(n, 8, "no rectifying term"));
+        bands.push(t_band(n, "no rectifying term"));
     }
     let file = "fig5-8_tracking_time_per_trial.svg";
     plot::band_plot(
         &out.join(file),
-        "Tracking time t* per trial: median and p5-p95 over arms",
+        "Tracking time t* per trial: median and p5-p95 over all arms",
         TRIAL_AXIS,
         false,
         &[BandPanel {
             title: "t*: both joints within 0.01 rad from then on".into(),
-            y_label: "tracking time t* (s)".into(),
+            y_label: T_LABEL.into(),
             bands,
         }],
     )?;
@@ -127,26 +144,31 @@ fn tracking_time_histogram(
     tag: &str,
 ) -> anyhow::Result<Plot> {
     let [p, f] = pf;
-    let mut series = vec![
-        HistSeries {
-            label: "proposed (shrinking window)".into(),
-            values: t_track_values(&p.records, trial),
-        },
-        HistSeries {
-            label: "fixed window (a = 1)".into(),
-            values: t_track_values(&f.records, trial),
-        },
+    let mut cases = vec![
+        (p, "proposed (shrinking window)"),
+        (f, "fixed window (a = 1)"),
     ];
     if let Some(n) = n {
-        series.push(HistSeries {
-            label: "no rectifying term".into(),
-            values: t_track_values(&n.records, trial),
-        });
+        cases.push((n, "no rectifying term"));
     }
+    // Every arm: those that tracked by their t*, those that never tracked or diverged as bars
+    // of their own.
+    let series: Vec<OutcomeSeries> = cases
+        .iter()
+        .map(|(r, label)| {
+            let (values, never, diverged) = t_track_outcomes(&r.records, trial, r.plan.sim.tol);
+            OutcomeSeries {
+                label: label.to_string(),
+                values,
+                never,
+                diverged,
+            }
+        })
+        .collect();
     let file = format!("fig5-8_tracking_time_trial{tag}.svg");
-    plot::histogram(
+    plot::histogram_outcomes(
         &out.join(&file),
-        &format!("Tracking time over arms in trial {tag}"),
+        &format!("Tracking time over all arms in trial {tag}"),
         "tracking time t* (s)",
         &series,
         40,
@@ -223,6 +245,7 @@ fn typical_panel(series: &[LawSeries], j: usize) -> LinePanel {
         title: format!("joint {}", j + 1),
         x_label: "t (s)".into(),
         y_label: format!("q{} (rad)", j + 1),
+        x_ticks: Vec::new(),
         lines,
     }
 }
@@ -248,15 +271,15 @@ fn control_period_plot(out: &Path, results: &[CaseResult]) -> anyhow::Result<Opt
                 .filter_map(|s| twin(&cases, s, pulse))
                 .map(|r| {
                     let label = format!("{} at {} ms", r.case.variant.id(), r.plan.sim.dt * 1e3);
-                    median_line(r, 8, &label)
+                    median_line(r, &label)
                 })
                 .collect();
             BandPanel {
                 title: format!(
-                    "median t* over arms, literal reading, {} pulse",
+                    "median t* over all arms, literal reading, {} pulse",
                     kebab(&pulse)
                 ),
-                y_label: "tracking time t* (s)".into(),
+                y_label: T_LABEL.into(),
                 bands,
             }
         })
@@ -295,7 +318,7 @@ fn readings_plot(out: &Path, results: &[CaseResult]) -> anyhow::Result<Option<Pl
     {
         let id = format!("proposed-{}", reading.id());
         if let Some(r) = results.iter().find(|r| r.case.id() == id) {
-            bands.push(median_line(r, 8, &reading.id()));
+            bands.push(median_line(r, &reading.id()));
         }
     }
     if bands.len() <= 1 {
@@ -304,12 +327,12 @@ fn readings_plot(out: &Path, results: &[CaseResult]) -> anyhow::Result<Option<Pl
     let file = "readings_tracking_time_per_trial.svg";
     plot::band_plot(
         &out.join(file),
-        "Proposed law under each reading: median t*",
+        "Proposed law under each reading: median t* over all arms",
         TRIAL_AXIS,
         false,
         &[BandPanel {
             title: "reading: law - reference of X - rectifying term kept or not".into(),
-            y_label: "tracking time t* (s)".into(),
+            y_label: T_LABEL.into(),
             bands,
         }],
     )?;

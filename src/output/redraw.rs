@@ -1,7 +1,10 @@
 //! Redrawing from finished outputs, without rerunning: a run's or a sweep's `summary.csv` (and a
 //! sweep's `points.csv`) read back by column name, turned into bands over trials (runs and sweep
 //! points overlaid), a heatmap over two axes and profiles along each axis, for any metric and
-//! statistic, a slice at fixed axis values and log axes. `ilcsweep plot` drives it.
+//! statistic, a slice at fixed axis values and log axes. `ilcsweep plot` drives it. A
+//! categorical axis (`law.rectify = fixed, shrinking`) has its words in points.csv: its values
+//! here are the words' indices in the manifest's order, and its figures are labelled with the
+//! words.
 
 use std::path::{Path, PathBuf};
 
@@ -59,6 +62,9 @@ pub struct Source {
     pub points: Option<Table>,
     /// A sweep's axis names, in points.csv's order.
     pub axes: Vec<String>,
+    /// Per axis, a categorical axis's words in the sweep's order (its values are their
+    /// indices); empty for a numeric axis.
+    pub words: Vec<Vec<String>>,
 }
 
 impl Source {
@@ -79,19 +85,21 @@ impl Source {
         summary
             .col("trial")
             .ok_or_else(|| anyhow!("{flag}: summary.csv has no column `trial`"))?;
-        let (points, axes) = if command == "sweep" {
+        let (points, axes, words) = if command == "sweep" {
             let p = Table::read(&dir.join("points.csv"))?;
-            let axes: Vec<String> = man["axes"]
-                .as_array()
-                .map(|a| {
-                    a.iter()
-                        .filter_map(|x| x["name"].as_str().map(str::to_string))
-                        .collect()
-                })
-                .unwrap_or_default();
-            (Some(p), axes)
+            let list = man["axes"].as_array().cloned().unwrap_or_default();
+            let axes: Vec<String> = list
+                .iter()
+                .filter_map(|x| x["name"].as_str().map(str::to_string))
+                .collect();
+            let words = list
+                .iter()
+                .filter(|x| x["name"].is_string())
+                .map(|x| axis_words(&p, x))
+                .collect();
+            (Some(p), axes, words)
         } else {
-            (None, Vec::new())
+            (None, Vec::new(), Vec::new())
         };
         let label = label.map(str::to_string).unwrap_or_else(|| {
             dir.file_name()
@@ -103,7 +111,41 @@ impl Source {
             summary,
             points,
             axes,
+            words,
         })
+    }
+
+    /// The words of axis `axis` if it is categorical (empty if it is numeric or unknown).
+    pub fn words_of(&self, axis: &str) -> &[String] {
+        self.axes
+            .iter()
+            .position(|a| a == axis)
+            .and_then(|i| self.words.get(i))
+            .map_or(&[], |w| w.as_slice())
+    }
+
+    /// Checks a slice `--at AXIS=VALUE` against this sweep: the axis exists, and the value is
+    /// one of a categorical axis's words or a number.
+    pub fn check_at(&self, (k, v): &(String, String)) -> anyhow::Result<()> {
+        if !self.axes.contains(k) {
+            crate::usage!(
+                "--at {k}={v}: {} has no axis `{k}` (axes: {})",
+                self.dir.display(),
+                self.axes.join(", ")
+            );
+        }
+        let words = self.words_of(k);
+        if !words.is_empty() && !words.contains(v) {
+            crate::usage!(
+                "--at {k}={v}: `{k}` of {} is one of {}",
+                self.dir.display(),
+                words.join(", ")
+            );
+        }
+        if words.is_empty() && v.parse::<f64>().is_err() {
+            crate::usage!("--at {k}={v}: expected AXIS=VALUE with a number, e.g. h=0.05");
+        }
+        Ok(())
     }
 
     /// A sweep point's axis values, as points.csv writes them.
@@ -122,8 +164,9 @@ impl Source {
             .collect()
     }
 
-    /// The sweep's point numbers whose values match every `at` (key, value) pair.
-    pub fn matching_points(&self, at: &[(String, f64)]) -> Vec<usize> {
+    /// The sweep's point numbers whose values match every `at` (key, value) pair: a word as
+    /// written, a number within a billionth.
+    pub fn matching_points(&self, at: &[(String, String)]) -> Vec<usize> {
         let Some(p) = &self.points else {
             return Vec::new();
         };
@@ -131,13 +174,39 @@ impl Source {
         (0..p.rows.len())
             .filter(|&r| {
                 at.iter().all(|(k, v)| {
-                    p.col(k)
-                        .is_some_and(|c| close(p.num(r, c), *v) || p.rows[r][c] == v.to_string())
+                    p.col(k).is_some_and(|c| {
+                        p.rows[r][c] == *v || v.parse::<f64>().is_ok_and(|x| close(p.num(r, c), x))
+                    })
                 })
             })
             .filter_map(|r| p.rows[r][pc].parse().ok())
             .collect()
     }
+}
+
+/// A categorical axis's words from its manifest entry (`labels`), else, for a column of
+/// points.csv that holds words, in their order of appearance; empty for a numeric axis.
+fn axis_words(points: &Table, axis: &serde_json::Value) -> Vec<String> {
+    if let Some(l) = axis["labels"].as_array() {
+        let w: Vec<String> = l
+            .iter()
+            .filter_map(|x| x.as_str().map(str::to_string))
+            .collect();
+        if !w.is_empty() {
+            return w;
+        }
+    }
+    let Some(c) = axis["name"].as_str().and_then(|n| points.col(n)) else {
+        return Vec::new();
+    };
+    let mut w: Vec<String> = Vec::new();
+    for r in &points.rows {
+        let cell = r[c].trim();
+        if cell.parse::<f64>().is_err() && !w.iter().any(|x| x == cell) {
+            w.push(cell.to_string());
+        }
+    }
+    w
 }
 
 fn close(a: f64, b: f64) -> bool {
@@ -179,20 +248,13 @@ pub fn trial_band(
                 continue;
             }
         }
+        // +∞ (failed arms reach the statistic) is kept: the plot marks it.
         b.x.push(t.num(r, tc));
-        b.lo.push(finite_or_nan(t.num(r, lo)));
-        b.mid.push(finite_or_nan(t.num(r, mid)));
-        b.hi.push(finite_or_nan(t.num(r, hi)));
+        b.lo.push(t.num(r, lo));
+        b.mid.push(t.num(r, mid));
+        b.hi.push(t.num(r, hi));
     }
     Ok(b)
-}
-
-fn finite_or_nan(v: f64) -> f64 {
-    if v.is_finite() {
-        v
-    } else {
-        f64::NAN
-    }
 }
 
 /// The value of column `column` at `trial` (the last when `None`) for every point of a sweep,
@@ -223,6 +285,26 @@ pub fn point_values_at(
         .collect())
 }
 
+/// A summary.csv metric stem or column with its unit, for axis labels: `t_track (s)`,
+/// `tail1_p95 (rad)`.
+pub fn metric_label(metric: &str) -> String {
+    let unit = match metric {
+        m if m == "t_track" || m.starts_with("t_track_") => "s",
+        m if ["tail", "sup", "rms", "end"]
+            .iter()
+            .any(|p| m.starts_with(p)) =>
+        {
+            "rad"
+        }
+        _ => "",
+    };
+    if unit.is_empty() {
+        metric.to_string()
+    } else {
+        format!("{metric} ({unit})")
+    }
+}
+
 /// Whether grid values are log-spaced (three or more positive values in a constant ratio ≠ 1).
 pub fn log_spaced(values: &[f64]) -> bool {
     if values.len() < 3 || values.iter().any(|v| *v <= 0.0) {
@@ -235,7 +317,8 @@ pub fn log_spaced(values: &[f64]) -> bool {
             .all(|w| ((w[1] / w[0]) / r - 1.0).abs() < 1e-6)
 }
 
-/// A sweep's distinct values of axis `axis` in points.csv, sorted.
+/// A sweep's distinct values of axis `axis` in points.csv, sorted (a categorical axis's: the
+/// indices of its words, 0, 1, …).
 pub fn axis_values(src: &Source, axis: &str) -> Vec<f64> {
     let Some(p) = &src.points else {
         return Vec::new();
@@ -243,10 +326,26 @@ pub fn axis_values(src: &Source, axis: &str) -> Vec<f64> {
     let Some(c) = p.col(axis) else {
         return Vec::new();
     };
-    let mut v: Vec<f64> = (0..p.rows.len()).map(|r| p.num(r, c)).collect();
+    let words = src.words_of(axis);
+    let mut v: Vec<f64> = (0..p.rows.len())
+        .filter_map(|r| cell_value(&p.rows[r][c], words))
+        .collect();
     v.sort_by(f64::total_cmp);
     v.dedup();
     v
+}
+
+/// A points.csv cell as an axis value: a categorical axis's word as its index in `words`, else
+/// the number (`None` if it is neither).
+fn cell_value(cell: &str, words: &[String]) -> Option<f64> {
+    if words.is_empty() {
+        Some(parse_num(cell)).filter(|v| !v.is_nan())
+    } else {
+        words
+            .iter()
+            .position(|w| w == cell.trim())
+            .map(|i| i as f64)
+    }
 }
 
 /// The axis value of a point.
@@ -254,7 +353,7 @@ fn value_of(src: &Source, point: usize, axis: &str) -> Option<f64> {
     let p = src.points.as_ref()?;
     let (pc, c) = (p.col("point")?, p.col(axis)?);
     let r = p.rows.iter().position(|r| r[pc] == point.to_string())?;
-    Some(p.num(r, c))
+    cell_value(&p.rows[r][c], src.words_of(axis))
 }
 
 /// A heatmap of `values` (point, value) over axes `x`, `y`: each cell the lowest value over the
@@ -305,8 +404,8 @@ pub fn heatmap_of(
         z_label: title,
         x_values: xs,
         y_values: ys,
-        x_ticks: Vec::new(),
-        y_ticks: Vec::new(),
+        x_ticks: src.words_of(x).to_vec(),
+        y_ticks: src.words_of(y).to_vec(),
         z,
         marks,
         notes: Vec::new(),
@@ -337,7 +436,8 @@ pub fn profile_panels(
                         .fold(f64::NAN, f64::min)
                 })
                 .collect();
-            let as_log = log.iter().any(|l| l == a) || log_spaced(&xs);
+            let words = src.words_of(a).to_vec();
+            let as_log = words.is_empty() && (log.iter().any(|l| l == a) || log_spaced(&xs));
             let (x, x_label) = if as_log {
                 (xs.iter().map(|v| v.log10()).collect(), format!("log10 {a}"))
             } else {
@@ -347,6 +447,7 @@ pub fn profile_panels(
                 title: format!("along {a}"),
                 x_label,
                 y_label: y_label.to_string(),
+                x_ticks: words,
                 lines: vec![Line {
                     label: src.label.clone(),
                     x,

@@ -7,7 +7,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use crate::output::figures::{axis_label, shown_points, tail_panels, Figure};
+use crate::output::figures::{axis_label, finished_tag, shown_points, tail_panels, Figure};
 use crate::output::plot::{self, Heatmap, OutcomeSeries};
 use crate::stats::convergence::PointStats;
 use crate::stats::objective::Criterion;
@@ -192,7 +192,7 @@ pub fn write_plots(dir: &Path, d: &SweepPlots) -> anyhow::Result<Vec<Figure>> {
     let cases: Vec<(String, &[TrialStats])> = shown
         .iter()
         .map(|(i, label)| {
-            let label = format!("{label}{}", diverged_tag(&d.stats[*i]));
+            let label = format!("{label}{}", finished_tag(&d.stats[*i].trials));
             (label, d.stats[*i].trials.as_slice())
         })
         .collect();
@@ -236,7 +236,10 @@ pub fn write_run_plots(
     state: &PointState,
 ) -> anyhow::Result<Vec<Figure>> {
     let label = format!("{} arms", ps.conv.arms);
-    let cases = vec![(format!("{label}{}", diverged_tag(ps)), ps.trials.as_slice())];
+    let cases = vec![(
+        format!("{label}{}", finished_tag(&ps.trials)),
+        ps.trials.as_slice(),
+    )];
     let last = ps.trials.len().saturating_sub(1);
     let series = vec![outcome_series("run", state, last)];
     Ok(vec![
@@ -257,19 +260,6 @@ pub fn outcome_series(label: &str, state: &PointState, trial: usize) -> OutcomeS
     }
 }
 
-/// " (k% diverged by trial K)" when some arm diverged by the last trial, else "".
-fn diverged_tag(ps: &PointStats) -> String {
-    match ps.trials.last() {
-        Some(t) if t.diverged == t.arms => " (all diverged)".into(),
-        Some(t) if t.diverged > 0 => format!(
-            " ({} diverged by trial {})",
-            pct(t.diverged_fraction()),
-            t.trial + 1
-        ),
-        _ => String::new(),
-    }
-}
-
 /// The legend label of a shown point: its role, index and parameters.
 fn shown_label(d: &SweepPlots, i: usize, tag: &str) -> String {
     format!(
@@ -287,7 +277,7 @@ fn convergence_figure(
     let panels = tail_panels(cases);
     plot::band_plot(
         &dir.join("convergence.svg"),
-        "Tail error over trials: median and p5–p95 over the arms not diverged",
+        "Tail error over trials: median and p5–p95 over the finished arms (not diverged)",
         "trial j (1 = the first)",
         true,
         &panels,
@@ -296,7 +286,8 @@ fn convergence_figure(
         file: "convergence.svg".into(),
         caption: format!(
             "Convergence: the sup |e| over the tail window per joint, median and p5–p95 band over \
-             the arms not diverged by each trial ({what}; the legend gives the share diverged)"
+             the finished arms, those not diverged by each trial ({what}; the legend gives the \
+             share diverged)"
         ),
     })
 }
@@ -383,6 +374,7 @@ pub fn profile_panels(
                 title: axis_label(a),
                 x_label: axis_label(a),
                 y_label: format!("{} ({})", c.objective.name(), c.objective.unit()),
+                x_ticks: a.labels.clone(),
                 points: pts,
             }
         })

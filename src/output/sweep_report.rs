@@ -10,7 +10,7 @@ use crate::stats::interval::Inference;
 use crate::stats::objective::{self, Criterion};
 use crate::stats::ranking::{Stability, TIES};
 use crate::study::grid::{self, Axis};
-use crate::study::sweep::Point;
+use crate::study::sweep::{points_at, Point};
 
 /// What report.md says about the run.
 pub struct ReportInfo<'a> {
@@ -157,7 +157,14 @@ pub fn report_md(info: &ReportInfo, d: &ReportData) -> String {
         let _ = writeln!(s, "{row}");
     }
     if let Some(&best) = d.order.first() {
-        let notes = grid::edge_notes(d.axes, &d.points[best].values);
+        let p = &d.points[best];
+        // Advice only where the configuration accepts the value beyond the edge.
+        let accepts = |k: usize, v: f64| {
+            let mut values = p.values.clone();
+            values[k] = v;
+            points_at(&p.plan.config, d.axes, vec![values], p.plan.arms).is_ok()
+        };
+        let notes = grid::edge_notes(d.axes, &p.values, accepts);
         if !notes.is_empty() {
             let _ = writeln!(
                 s,

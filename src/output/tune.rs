@@ -258,6 +258,7 @@ pub fn race_plot(out: &Path, d: &TuneData) -> anyhow::Result<Figure> {
             x_label: "arms the candidate rests on (sample indices 0..n, common to every candidate)"
                 .into(),
             y_label: format!("{} ({})", c.objective.name(), c.objective.unit()),
+            x_ticks: Vec::new(),
             lines,
         }],
     )?;

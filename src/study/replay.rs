@@ -5,13 +5,18 @@
 //!
 //! What is read: manifest.json (`tool`, `version`, `command`, the resolved `config`; for a sweep
 //! also `axes` and `arms_per_point`), points.csv for a sweep (the point's axis values, checked
-//! against the axes) and trials.csv (the arm's initial states, checked bit for bit against the
-//! redrawn ones, and its metrics).
+//! against the axes) and trials.csv or, for a study written with `--rows parquet`,
+//! trials.parquet (the arm's initial states, checked bit for bit against the redrawn ones, and
+//! its metrics; the Parquet row groups whose statistics rule the arm out are skipped).
 
 use std::path::{Path, PathBuf};
 
 use anyhow::anyhow;
 use nalgebra::Vector4;
+use parquet::file::metadata::RowGroupMetaData;
+use parquet::file::reader::{FileReader, SerializedFileReader};
+use parquet::file::statistics::Statistics;
+use parquet::record::{Field, Row};
 use serde_json::Value;
 
 use crate::physics::rollout::{metric_values, TrialOutcome, METRIC_NAMES};
@@ -54,6 +59,17 @@ pub struct Agreement {
     pub max_abs_deviation: f64,
     /// Trials where one diverged and the other did not.
     pub diverged_mismatch: usize,
+}
+
+impl Replay {
+    /// The file the arm's recorded rows are read from: trials.csv, else trials.parquet.
+    pub fn rows_file(&self) -> &'static str {
+        if self.dir.join("trials.csv").exists() || !self.dir.join("trials.parquet").exists() {
+            "trials.csv"
+        } else {
+            "trials.parquet"
+        }
+    }
 }
 
 fn from_flag(dir: &Path) -> String {
@@ -306,11 +322,35 @@ impl TrialColumns {
     }
 }
 
-/// The replayed arm's rows of DIR/trials.csv, one per trial (read until they end).
+/// The replayed arm's rows of DIR/trials.csv or DIR/trials.parquet, one per trial.
 pub fn recorded_trials(r: &Replay) -> anyhow::Result<Vec<RecordedTrial>> {
     let from = from_flag(&r.dir);
+    let out = if r.dir.join("trials.csv").exists() {
+        recorded_csv(r)?
+    } else if r.dir.join("trials.parquet").exists() {
+        recorded_parquet(r)?
+    } else {
+        crate::usage!("{from}: no trials.csv or trials.parquet (a run or sweep with --rows none records no arm's rows; replaying needs --rows csv or parquet)")
+    };
+    if out.len() != r.plan.trials as usize {
+        crate::usage!(
+            "{from}: its rows hold {} trials of arm {}{}, not {} (one per trial)",
+            out.len(),
+            r.arm,
+            r.point
+                .as_ref()
+                .map_or(String::new(), |p| format!(" at point {}", p.0)),
+            r.plan.trials
+        );
+    }
+    Ok(out)
+}
+
+/// The replayed arm's rows of DIR/trials.csv (read until they end).
+fn recorded_csv(r: &Replay) -> anyhow::Result<Vec<RecordedTrial>> {
+    let from = from_flag(&r.dir);
     let mut rd = csv::Reader::from_path(r.dir.join("trials.csv"))
-        .map_err(|_| anyhow!("{from}: no trials.csv (a run or sweep with --rows parquet or none writes none; replaying needs --rows csv)"))?;
+        .map_err(|e| anyhow!("{from}: trials.csv: {e}"))?;
     let cols = TrialColumns::find(&from, &rd.headers()?.clone(), r.point.is_some())?;
     let arm = r.arm.to_string();
     let point = r.point.as_ref().map(|p| p.0.to_string());
@@ -325,16 +365,94 @@ pub fn recorded_trials(r: &Replay) -> anyhow::Result<Vec<RecordedTrial>> {
             break;
         }
     }
-    if out.len() != r.plan.trials as usize {
-        crate::usage!(
-            "{from}: trials.csv has {} rows of arm {}{}, not {} (one per trial)",
-            out.len(),
-            r.arm,
-            point.map_or(String::new(), |p| format!(" at point {p}")),
-            r.plan.trials
-        );
-    }
     Ok(out)
+}
+
+/// Whether a row group may hold value `v` of column `col`, by its statistics (true when it
+/// has none).
+fn may_hold(rg: &RowGroupMetaData, col: Option<usize>, v: i64) -> bool {
+    let Some(c) = col else {
+        return true;
+    };
+    match rg.column(c).statistics() {
+        Some(Statistics::Int64(s)) => {
+            s.min_opt().is_none_or(|m| *m <= v) && s.max_opt().is_none_or(|m| *m >= v)
+        }
+        _ => true,
+    }
+}
+
+/// The replayed arm's rows of DIR/trials.parquet (the columns of trials.csv, a diverged arm's
+/// metrics null), in trial order; row groups whose `point` or `arm` statistics exclude the arm
+/// are not read.
+fn recorded_parquet(r: &Replay) -> anyhow::Result<Vec<RecordedTrial>> {
+    let from = from_flag(&r.dir);
+    let bad = |e: parquet::errors::ParquetError| anyhow!("{from}: trials.parquet: {e}");
+    let file = std::fs::File::open(r.dir.join("trials.parquet"))
+        .map_err(|e| anyhow!("{from}: trials.parquet: {e}"))?;
+    let reader = SerializedFileReader::new(file).map_err(bad)?;
+    let schema = reader.metadata().file_metadata().schema_descr();
+    let col = |name: &str| schema.columns().iter().position(|c| c.name() == name);
+    let (arm_col, point_col) = (col("arm"), col("point"));
+    if arm_col.is_none() || (r.point.is_some() && point_col.is_none()) {
+        crate::usage!("{from}: trials.parquet has no column arm (or point)");
+    }
+    let arm = r.arm as i64;
+    let point = r.point.as_ref().map(|p| p.0 as i64);
+    let mut out: Vec<(i32, RecordedTrial)> = Vec::new();
+    for g in 0..reader.num_row_groups() {
+        let rg = reader.metadata().row_group(g);
+        if !may_hold(rg, arm_col, arm) || point.is_some_and(|p| !may_hold(rg, point_col, p)) {
+            continue;
+        }
+        for row in reader
+            .get_row_group(g)
+            .map_err(bad)?
+            .get_row_iter(None)
+            .map_err(bad)?
+        {
+            let row = row.map_err(bad)?;
+            if let Some(t) = parquet_trial(&row, arm, point) {
+                out.push(t);
+            }
+        }
+    }
+    out.sort_by_key(|(trial, _)| *trial);
+    Ok(out.into_iter().map(|(_, t)| t).collect())
+}
+
+/// One Parquet row as (trial, recorded trial) if it is of `arm` (and `point`).
+fn parquet_trial(row: &Row, arm: i64, point: Option<i64>) -> Option<(i32, RecordedTrial)> {
+    const X0: [&str; 4] = ["q1_0", "q2_0", "qd1_0", "qd2_0"];
+    let (mut a, mut p, mut trial, mut diverged) = (None, None, 0, false);
+    let mut x = [0.0; 4];
+    let mut m = [0.0; 9];
+    for (name, field) in row.get_column_iter() {
+        match (name.as_str(), field) {
+            ("arm", Field::Long(v)) => a = Some(*v),
+            ("point", Field::Long(v)) => p = Some(*v),
+            ("trial", Field::Int(v)) => trial = *v,
+            ("diverged", Field::Bool(v)) => diverged = *v,
+            (n, Field::Double(v)) => {
+                if let Some(i) = X0.iter().position(|c| *c == n) {
+                    x[i] = *v;
+                } else if let Some(i) = METRIC_NAMES.iter().position(|c| *c == n) {
+                    m[i] = *v;
+                }
+            }
+            _ => {}
+        }
+    }
+    if a != Some(arm) || point.is_some_and(|want| p != Some(want)) {
+        return None;
+    }
+    Some((
+        trial,
+        RecordedTrial {
+            x0: Vector4::from_column_slice(&x),
+            metrics: (!diverged).then_some(m),
+        },
+    ))
 }
 
 fn fmt_state(x: &Vector4<f64>) -> String {

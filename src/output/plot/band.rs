@@ -1,5 +1,8 @@
 //! Band plots: per case, a median line with its p5–p95 band over trials; one panel per
-//! [`BandPanel`], side by side, optionally on a logarithmic y axis.
+//! [`BandPanel`], side by side, optionally on a logarithmic y axis. Each case has its own
+//! colour and dash pattern, the legend sits under its panel (never over the data), and where a
+//! statistic is +∞ (failed arms reach it) a triangle in the case's colour marks the trial along
+//! the top: filled where the line is +∞, hollow where only the band's upper edge is.
 
 use std::path::Path;
 
@@ -7,8 +10,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::common::{
-    colour, decade, draw_legend, finite_range, fmt_num, padded, perr, Band, BandPanel, XyChart,
-    FONT,
+    colour, dash, decade, draw_legend_outside, finite_range, legend_height, padded, perr, tick,
+    triangle, Band, BandPanel, Key, XyChart, FONT,
 };
 use crate::output::files::write_atomic;
 
@@ -23,16 +26,49 @@ pub fn band_plot_svg(
     let mut s = String::new();
     {
         let n = panels.len().max(1);
-        let root = SVGBackend::with_string(&mut s, (560 * n as u32, 440)).into_drawing_area();
+        let rows = panels.iter().map(|p| legend(p).len()).max().unwrap_or(0);
+        let legend_h = legend_height(rows);
+        let root =
+            SVGBackend::with_string(&mut s, (560 * n as u32, 440 + legend_h)).into_drawing_area();
         root.fill(&WHITE).map_err(perr)?;
         let root = root.titled(title, (FONT, 22)).map_err(perr)?;
         let areas = root.split_evenly((1, n));
         for (area, panel) in areas.iter().zip(panels) {
-            draw_panel(area, x_label, log_y, panel)?;
+            let h = area.dim_in_pixel().1;
+            let (chart, below) = area.split_vertically(h.saturating_sub(legend_h));
+            draw_panel(&chart, x_label, log_y, panel)?;
+            draw_legend_outside(&below, &legend(panel))?;
         }
         root.present().map_err(perr)?;
     }
     Ok(s)
+}
+
+/// The legend of a panel: each labelled case with its colour and dash, then the +∞ marker's
+/// meaning if any of its statistics is +∞.
+fn legend(panel: &BandPanel) -> Vec<(String, Key)> {
+    let mut rows: Vec<(String, Key)> = panel
+        .bands
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| !b.label.is_empty())
+        .map(|(i, b)| (b.label.clone(), Key::Line(colour(i), dash(i))))
+        .collect();
+    if panel.bands.iter().any(has_infinite) {
+        rows.push((
+            "at the top: the line is +∞ (hollow: the band's upper edge)".into(),
+            Key::Infinite,
+        ));
+    }
+    rows
+}
+
+/// Whether any of a band's statistics is +∞.
+fn has_infinite(b: &Band) -> bool {
+    b.lo.iter()
+        .chain(&b.mid)
+        .chain(&b.hi)
+        .any(|v| *v == f64::INFINITY)
 }
 
 /// Writes [`band_plot_svg`] to `path`.
@@ -64,8 +100,11 @@ struct Axes {
     xs: (f64, f64),
     /// The x axis: the abscissae with a margin of 0.3 either side.
     x: (f64, f64),
-    /// The y axis, in decades with `log_y`, with headroom for the legend above the data.
+    /// The y axis, in decades with `log_y`, with headroom for the +∞ markers above the data
+    /// when there are any.
     y: (f64, f64),
+    /// Where the +∞ markers are drawn (near the top of the y axis).
+    y_inf: f64,
 }
 
 /// Computes the axes of `panel` from its bands' finite values (positive ones with `log_y`).
@@ -87,12 +126,14 @@ fn axes(panel: &BandPanel, log_y: bool) -> Axes {
     } else {
         padded(ys.0, ys.1)
     };
-    // Headroom for the legend above the data.
-    let y1 = y1 + (y1 - y0) * 0.09 * panel.bands.len() as f64;
+    // Headroom for the +∞ markers above the data.
+    let inf = panel.bands.iter().any(has_infinite);
+    let top = if inf { y1 + (y1 - y0) * 0.12 } else { y1 };
     Axes {
         xs,
         x: (xs.0 - 0.3, xs.1 + 0.3),
-        y: (y0, y1),
+        y: (y0, top),
+        y_inf: y1 + (y1 - y0) * 0.06,
     }
 }
 
@@ -113,10 +154,10 @@ fn draw_panel(
         .map_err(perr)?;
     draw_mesh(&mut chart, &ax, x_label, &panel.y_label, log_y)?;
     for (i, b) in panel.bands.iter().enumerate() {
-        draw_band(&mut chart, b, colour(i), log_y)?;
-    }
-    if !panel.bands.is_empty() {
-        draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
+        draw_band(&mut chart, b, i, log_y)?;
+        // Side by side where several cases are +∞ in the same trial.
+        let dx = (2 * i as i32 - panel.bands.len() as i32 + 1) * 4;
+        draw_infinite(&mut chart, b, colour(i), (ax.y_inf, dx))?;
     }
     Ok(())
 }
@@ -138,7 +179,7 @@ fn draw_mesh(
                 String::new()
             }
         } else {
-            fmt_num(*v)
+            tick(*v, y1 - y0)
         }
     };
     let xlab = |v: &f64| {
@@ -169,14 +210,10 @@ fn draw_mesh(
     Ok(())
 }
 
-/// Draws one case in colour `c`: its band, then its median line (with the legend entry) and a
-/// dot at each of its points.
-fn draw_band(
-    chart: &mut XyChart<'_, '_>,
-    b: &Band,
-    c: RGBColor,
-    log_y: bool,
-) -> anyhow::Result<()> {
+/// Draws case `i` in its colour: its band, then its median line in its dash pattern and a dot
+/// at each of its points.
+fn draw_band(chart: &mut XyChart<'_, '_>, b: &Band, i: usize, log_y: bool) -> anyhow::Result<()> {
+    let c = colour(i);
     draw_band_fill(chart, b, c, log_y)?;
     let pts: Vec<(f64, f64)> =
         b.x.iter()
@@ -184,14 +221,54 @@ fn draw_band(
             .filter(|(x, y)| x.is_finite() && y.is_finite() && (!log_y || **y > 0.0))
             .map(|(x, y)| (*x, y_coord(*y, log_y)))
             .collect();
-    chart
-        .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
-        .map_err(perr)?
-        .label(b.label.clone())
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], c.stroke_width(3)));
+    match dash(i) {
+        None => chart
+            .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
+            .map(|_| ()),
+        Some((on, off)) => chart
+            .draw_series(DashedLineSeries::new(
+                pts.clone(),
+                on,
+                off,
+                c.stroke_width(2),
+            ))
+            .map(|_| ()),
+    }
+    .map_err(perr)?;
     chart
         .draw_series(pts.iter().map(|p| Circle::new(*p, 3, c.filled())))
         .map_err(perr)?;
+    Ok(())
+}
+
+/// Marks, at height `y` and `dx` pixels beside the trial, each trial where the case's line is
+/// +∞ (a filled triangle) or only the band's upper edge is (a hollow one).
+fn draw_infinite(
+    chart: &mut XyChart<'_, '_>,
+    b: &Band,
+    c: RGBColor,
+    (y, dx): (f64, i32),
+) -> anyhow::Result<()> {
+    for (k, &x) in b.x.iter().enumerate() {
+        let mid = b.mid.get(k).is_some_and(|v| *v == f64::INFINITY);
+        let hi = b.hi.get(k).is_some_and(|v| *v == f64::INFINITY);
+        if !x.is_finite() || !(mid || hi) {
+            continue;
+        }
+        if mid {
+            chart
+                .draw_series(std::iter::once(
+                    EmptyElement::at((x, y)) + Polygon::new(triangle(dx, 0), c.filled()),
+                ))
+                .map_err(perr)?;
+        } else {
+            chart
+                .draw_series(std::iter::once(
+                    EmptyElement::at((x, y)) + PathElement::new(triangle(dx, 0), c.stroke_width(2)),
+                ))
+                .map_err(perr)?;
+        }
+    }
     Ok(())
 }
 

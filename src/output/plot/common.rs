@@ -4,8 +4,9 @@
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-/// Colours of successive series (Tableau 10).
-pub const PALETTE: [RGBColor; 10] = [
+/// Colours of successive series: Tableau 10, then the lighter twins of Tableau 20, so that
+/// twenty series have twenty colours (the first ten are Tableau 10's, as before).
+pub const PALETTE: [RGBColor; 20] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -16,11 +17,31 @@ pub const PALETTE: [RGBColor; 10] = [
     RGBColor(127, 127, 127),
     RGBColor(188, 189, 34),
     RGBColor(23, 190, 207),
+    RGBColor(174, 199, 232),
+    RGBColor(255, 187, 120),
+    RGBColor(152, 223, 138),
+    RGBColor(255, 152, 150),
+    RGBColor(197, 176, 213),
+    RGBColor(196, 156, 148),
+    RGBColor(247, 182, 210),
+    RGBColor(199, 199, 199),
+    RGBColor(219, 219, 141),
+    RGBColor(158, 218, 229),
 ];
 
 /// The colour of series `i`.
 pub fn colour(i: usize) -> RGBColor {
     PALETTE[i % PALETTE.len()]
+}
+
+/// Dash patterns (pixels drawn, pixels skipped; `None`: solid) that successive series cycle
+/// through.
+const DASHES: [Option<(u32, u32)>; 4] = [None, Some((9, 5)), Some((3, 3)), Some((16, 4))];
+
+/// The dash pattern of series `i`: neighbours differ in dash as well as colour, and the pair
+/// (colour, dash) repeats only after 80 series.
+pub fn dash(i: usize) -> Option<(u32, u32)> {
+    DASHES[(i + i / PALETTE.len()) % DASHES.len()]
 }
 
 pub(super) const FONT: &str = "sans-serif";
@@ -36,11 +57,13 @@ pub struct Band {
     pub label: String,
     /// Abscissae (e.g. trial numbers).
     pub x: Vec<f64>,
-    /// Lower edge of the band (e.g. p5); NaN where missing.
+    /// Lower edge of the band (e.g. p5); NaN where missing, +∞ where failed arms reach it.
     pub lo: Vec<f64>,
-    /// The line (e.g. the median); NaN where missing.
+    /// The line (e.g. the median); NaN where missing, +∞ (marked at the top) where failed
+    /// arms reach it.
     pub mid: Vec<f64>,
-    /// Upper edge of the band (e.g. p95); NaN where missing.
+    /// Upper edge of the band (e.g. p95); NaN where missing, +∞ (marked) where failed arms
+    /// reach it.
     pub hi: Vec<f64>,
 }
 
@@ -119,6 +142,8 @@ pub struct ProfilePanel {
     pub title: String,
     pub x_label: String,
     pub y_label: String,
+    /// The x tick labels, one per point (a categorical axis's words); empty: the x values.
+    pub x_ticks: Vec<String>,
     pub points: Vec<ProfilePoint>,
 }
 
@@ -144,6 +169,9 @@ pub struct LinePanel {
     pub title: String,
     pub x_label: String,
     pub y_label: String,
+    /// Words for the x ticks at 0, 1, 2, … (a categorical axis, its values the words'
+    /// indices); empty: the x values as numbers.
+    pub x_ticks: Vec<String>,
     pub lines: Vec<Line>,
 }
 
@@ -192,6 +220,12 @@ pub fn fmt_num(v: f64) -> String {
     }
 }
 
+/// A linear axis's tick label: [`fmt_num`], with a value within a billionth of the axis's
+/// `span` of zero written "0" (a tick meant as 0 is often 1e-19 or so in floating point).
+pub fn tick(v: f64, span: f64) -> String {
+    fmt_num(if v.abs() < 1e-9 * span.abs() { 0.0 } else { v })
+}
+
 /// `10^k` with a superscript exponent (a log axis's decade label).
 pub fn decade(k: i32) -> String {
     const SUP: [char; 10] = ['⁰', '¹', '²', '³', '⁴', '⁵', '⁶', '⁷', '⁸', '⁹'];
@@ -223,4 +257,66 @@ pub(super) fn draw_legend<'a, 'b: 'a>(
         .draw()
         .map_err(perr)?;
     Ok(())
+}
+
+/// What one row of a legend drawn outside the data shows beside its text.
+#[derive(Clone, Copy, Debug)]
+pub(super) enum Key {
+    /// A line sample in a colour and dash pattern ([`dash`]).
+    Line(RGBColor, Option<(u32, u32)>),
+    /// A grey triangle: the marker of a statistic that is +∞.
+    Infinite,
+}
+
+/// Rows of a legend drawn outside the data ([`draw_legend_outside`]): its height in pixels.
+pub(super) fn legend_height(rows: usize) -> u32 {
+    if rows == 0 {
+        0
+    } else {
+        10 + 19 * rows as u32
+    }
+}
+
+/// Draws a legend on `area` (below or beside the chart, never over the data): one row per
+/// entry, a sample of its line or marker and its text.
+pub(super) fn draw_legend_outside(
+    area: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
+    entries: &[(String, Key)],
+) -> anyhow::Result<()> {
+    for (k, (label, key)) in entries.iter().enumerate() {
+        let y = 12 + 19 * k as i32;
+        let (x0, x1) = (76, 106);
+        match *key {
+            Key::Line(c, None) => area
+                .draw(&PathElement::new(vec![(x0, y), (x1, y)], c.stroke_width(2)))
+                .map_err(perr)?,
+            Key::Line(c, Some((on, off))) => area
+                .draw(&plotters::element::DashedPathElement::new(
+                    vec![(x0, y), (x1, y)],
+                    on,
+                    off,
+                    c.stroke_width(2),
+                ))
+                .map_err(perr)?,
+            Key::Infinite => area
+                .draw(&Polygon::new(
+                    triangle(x0 + 15, y),
+                    RGBColor(110, 110, 110).filled(),
+                ))
+                .map_err(perr)?,
+        }
+        area.draw(&Text::new(
+            label.clone(),
+            (x1 + 8, y - 7),
+            (FONT, 13).into_font(),
+        ))
+        .map_err(perr)?;
+    }
+    Ok(())
+}
+
+/// The corners of an upward triangle centred on `(x, y)` (pixels), closed: the marker of a
+/// statistic that is +∞, drawn at the top of a panel (filled as a polygon, or hollow as a path).
+pub(super) fn triangle(x: i32, y: i32) -> Vec<(i32, i32)> {
+    vec![(x - 6, y + 5), (x + 6, y + 5), (x, y - 6), (x - 6, y + 5)]
 }

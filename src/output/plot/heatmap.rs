@@ -10,7 +10,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::common::{finite_range, fmt_num, perr, Heatmap, FONT};
+use super::common::{finite_range, fmt_num, perr, tick, Heatmap, FONT};
 use crate::output::files::write_atomic;
 
 /// The cell grid's chart: one segment per x value and per y value.
@@ -311,7 +311,7 @@ fn draw_colour_scale(
         .disable_x_axis()
         .y_desc(z_label)
         .y_labels(6)
-        .y_label_formatter(&|v| fmt_num(*v))
+        .y_label_formatter(&|v| tick(*v, zhi - zlo))
         .label_style((FONT, 12))
         .axis_desc_style((FONT, 13))
         .draw()

@@ -8,8 +8,8 @@ use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
 use super::common::{
-    colour, decade, draw_legend, finite_range, fmt_num, padded, perr, Line, LinePanel, XyChart,
-    FONT, MARKER_MAX,
+    colour, decade, draw_legend, finite_range, padded, perr, tick, Line, LinePanel, XyChart, FONT,
+    MARKER_MAX,
 };
 use crate::output::files::write_atomic;
 
@@ -78,7 +78,14 @@ fn axes(panel: &LinePanel, log_y: bool) -> ((f64, f64), (f64, f64)) {
             .unwrap_or((0.0, 1.0));
         padded(ys.0, ys.1)
     };
-    let x = if xs.1 > xs.0 { xs } else { padded(xs.0, xs.1) };
+    let x = if !panel.x_ticks.is_empty() {
+        // A categorical axis: room either side of its first and last word.
+        (xs.0 - 0.3, xs.1 + 0.3)
+    } else if xs.1 > xs.0 {
+        xs
+    } else {
+        padded(xs.0, xs.1)
+    };
     (x, y)
 }
 
@@ -116,18 +123,26 @@ fn draw_mesh(
     (y0, y1): (f64, f64),
     log_y: bool,
 ) -> anyhow::Result<()> {
-    let tiny = 1e-9 * (y1 - y0);
     let yfmt = |v: &f64| {
         if !log_y {
-            fmt_num(if v.abs() < tiny { 0.0 } else { *v })
+            tick(*v, y1 - y0)
         } else if (v - v.round()).abs() < 1e-6 {
             decade(v.round() as i32)
         } else {
             String::new()
         }
     };
-    let tiny_x = 1e-9 * (x1 - x0);
-    let xfmt = |v: &f64| fmt_num(if v.abs() < tiny_x { 0.0 } else { *v });
+    // A categorical axis: its words at the whole numbers 0, 1, …, nothing between them.
+    let words = &panel.x_ticks;
+    let xfmt = |v: &f64| {
+        if words.is_empty() {
+            tick(*v, x1 - x0)
+        } else if (v - v.round()).abs() < 1e-6 && v.round() >= 0.0 {
+            words.get(v.round() as usize).cloned().unwrap_or_default()
+        } else {
+            String::new()
+        }
+    };
     let mut mesh = chart.configure_mesh();
     mesh.x_desc(&panel.x_label)
         .y_desc(&panel.y_label)
@@ -138,6 +153,9 @@ fn draw_mesh(
         .light_line_style(RGBColor(235, 235, 235));
     if log_y {
         mesh.y_labels(((y1 - y0).round() as usize + 1).clamp(2, 13));
+    }
+    if !words.is_empty() {
+        mesh.x_labels(words.len().max(2)).disable_x_mesh();
     }
     mesh.draw().map_err(perr)?;
     Ok(())

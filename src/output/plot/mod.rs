@@ -19,8 +19,8 @@ mod profile;
 
 pub use band::{band_plot, band_plot_svg};
 pub use common::{
-    colour, decade, fmt_num, Band, BandPanel, Heatmap, HistSeries, Line, LinePanel, OutcomeSeries,
-    ProfilePanel, ProfilePoint, MARKER_MAX, PALETTE,
+    colour, dash, decade, fmt_num, tick, Band, BandPanel, Heatmap, HistSeries, Line, LinePanel,
+    OutcomeSeries, ProfilePanel, ProfilePoint, MARKER_MAX, PALETTE,
 };
 pub use heatmap::{heatmap, heatmap_svg, viridis};
 pub use histogram::{
@@ -140,6 +140,7 @@ mod tests {
                 title: "gamma".into(),
                 x_label: "gamma".into(),
                 y_label: "s".into(),
+                x_ticks: Vec::new(),
                 points: vec![
                     ProfilePoint {
                         x: 1.0,
@@ -164,6 +165,113 @@ mod tests {
                 .all(|x| t.iter().any(|s| s == x)),
             "{t:?}"
         );
+    }
+
+    /// The (y, text) of every `<text>` element of an SVG.
+    fn texts_at(svg: &str) -> Vec<(f64, String)> {
+        svg.split("<text")
+            .skip(1)
+            .filter_map(|t| {
+                let y = t.split_once(" y=\"")?.1.split_once('"')?.0.parse().ok()?;
+                let (_, rest) = t.split_once('>')?;
+                Some((y, rest.split("</text>").next()?.trim().to_string()))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn twelve_overlaid_series_stay_apart_with_the_legend_below_the_data() {
+        // Colours differ for 20 series, neighbours differ in dash too, and the pair repeats
+        // only after 80.
+        let colours: Vec<_> = (0..20).map(colour).collect();
+        for i in 0..20 {
+            assert!(!colours[..i].contains(&colours[i]), "colour {i} repeats");
+        }
+        assert!((0..80).all(|i| dash(i) != dash(i + 1)));
+        let pairs: Vec<_> = (0..80).map(|i| (colour(i), dash(i))).collect();
+        for i in 0..80 {
+            assert!(
+                !pairs[..i].contains(&pairs[i]),
+                "series {i} looks like an earlier one"
+            );
+        }
+        let svg_with = |top: f64| {
+            let bands: Vec<Band> = (0..12)
+                .map(|k| Band {
+                    label: format!("series {k}"),
+                    x: vec![1.0, 2.0, 3.0],
+                    lo: vec![0.5, 0.4, 0.3],
+                    mid: vec![1.0 + k as f64, 0.8, if k == 3 { top } else { 0.6 }],
+                    hi: vec![2.0, 1.5, top],
+                })
+                .collect();
+            band_plot_svg(
+                "T",
+                "trial j",
+                false,
+                &[BandPanel {
+                    title: "t*".into(),
+                    y_label: "t* (s)".into(),
+                    bands,
+                }],
+            )
+            .unwrap()
+        };
+        let (svg, finite) = (svg_with(f64::INFINITY), svg_with(3.0));
+        for i in 0..12 {
+            let c = colour(i);
+            let hex = format!("#{:02X}{:02X}{:02X}", c.0, c.1, c.2);
+            assert!(svg.contains(&hex), "series {i}'s colour {hex} is not drawn");
+        }
+        let t = texts_at(&svg);
+        let axis_y = t.iter().find(|(_, s)| s == "trial j").expect("x label").0;
+        for k in 0..12 {
+            let (y, _) = t
+                .iter()
+                .find(|(_, s)| *s == format!("series {k}"))
+                .unwrap_or_else(|| panic!("no legend entry for series {k}"));
+            assert!(*y > axis_y, "series {k}'s legend entry is over the data");
+        }
+        // Where a statistic is +∞, a marker (a filled triangle where the line is, a hollow one
+        // where only the upper edge is), and the legend says what it means; none without.
+        assert!(t.iter().any(|(_, s)| s.contains("+∞")), "{t:?}");
+        assert!(!texts(&finite).iter().any(|s| s.contains("+∞")));
+        let count = |svg: &str, e: &str| svg.matches(e).count();
+        // Series 3's filled triangle and the legend's key (the hollow ones are polylines).
+        assert_eq!(count(&svg, "<polygon"), count(&finite, "<polygon") + 2);
+    }
+
+    #[test]
+    fn ticks_meant_as_zero_read_zero() {
+        assert_eq!(tick(8.67e-19, 1.0), "0");
+        assert_eq!(tick(0.25, 1.0), "0.25");
+        assert_eq!(tick(1e-12, 1e-10), "1e-12");
+        let svg = profile_svg(
+            "P",
+            &[ProfilePanel {
+                title: "law.rectify".into(),
+                x_label: "law.rectify".into(),
+                y_label: "s".into(),
+                x_ticks: vec!["fixed".into(), "shrinking".into()],
+                points: vec![
+                    ProfilePoint {
+                        x: 0.0,
+                        y: Some(-0.3),
+                        ..Default::default()
+                    },
+                    ProfilePoint {
+                        x: 1.0,
+                        y: Some(0.3),
+                        ..Default::default()
+                    },
+                ],
+            }],
+        )
+        .unwrap();
+        let t = texts(&svg);
+        assert!(t.iter().any(|s| s == "fixed") && t.iter().any(|s| s == "shrinking"));
+        let tiny = |s: &String| s.parse::<f64>().is_ok_and(|v| v != 0.0 && v.abs() < 1e-9);
+        assert!(!t.iter().any(tiny), "{t:?}");
     }
 
     #[test]

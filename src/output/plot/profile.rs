@@ -12,7 +12,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::common::{
-    colour, finite_range, fmt_num, padded, perr, ProfilePanel, ProfilePoint, FONT,
+    colour, finite_range, fmt_num, padded, perr, tick, ProfilePanel, ProfilePoint, FONT,
 };
 use crate::output::files::write_atomic;
 
@@ -64,11 +64,17 @@ fn draw_panel(
         .y_label_area_size(64)
         .build_cartesian_2d((0..n - 1).into_segmented(), y0..top)
         .map_err(perr)?;
-    let xs: Vec<f64> = panel.points.iter().map(|p| p.x).collect();
+    // A categorical axis's words, else the values.
+    let xs: Vec<String> = if panel.x_ticks.len() == panel.points.len() {
+        panel.x_ticks.clone()
+    } else {
+        panel.points.iter().map(|p| fmt_num(p.x)).collect()
+    };
     let xf = move |v: &SegmentValue<usize>| match v {
-        SegmentValue::CenterOf(i) => xs.get(*i).map_or(String::new(), |x| fmt_num(*x)),
+        SegmentValue::CenterOf(i) => xs.get(*i).cloned().unwrap_or_default(),
         _ => String::new(),
     };
+    let yf = |v: &f64| tick(*v, top - y0);
     chart
         .configure_mesh()
         .disable_x_mesh()
@@ -76,7 +82,7 @@ fn draw_panel(
         .x_desc(&panel.x_label)
         .y_desc(&panel.y_label)
         .x_label_formatter(&xf)
-        .y_label_formatter(&|v| fmt_num(*v))
+        .y_label_formatter(&yf)
         .label_style((FONT, 13))
         .axis_desc_style((FONT, 15))
         .light_line_style(RGBColor(235, 235, 235))
