@@ -148,7 +148,7 @@ fn texts(svg: &str) -> Vec<String> {
 }
 
 /// A tick label meant as 0 written as a tiny number (8.67e-19).
-fn tiny(s: &String) -> bool {
+fn tiny(s: &str) -> bool {
     s.parse::<f64>().is_ok_and(|v| v != 0.0 && v.abs() < 1e-9)
 }
 
@@ -172,7 +172,7 @@ fn categorical_axes_are_drawn_and_sliced_by_their_words() {
         t.iter().any(|x| x == "fixed") && t.iter().any(|x| x == "shrinking"),
         "{t:?}"
     );
-    assert!(!t.iter().any(tiny), "{t:?}");
+    assert!(!t.iter().any(|x| tiny(x)), "{t:?}");
     // A heatmap of the categorical × numeric grid without a slice.
     let out = dir.path().join("p");
     bin()
@@ -190,10 +190,10 @@ fn categorical_axes_are_drawn_and_sliced_by_their_words() {
         );
     }
     assert!(!t.iter().any(|x| x.contains("NaN") || x == "n/a"), "{t:?}");
-    assert!(!t.iter().any(tiny), "{t:?}");
+    assert!(!t.iter().any(|x| tiny(x)), "{t:?}");
     let t = read(out.join("profile.svg"));
     assert!(t.iter().any(|x| x == "shrinking") && !t.iter().any(|x| x.contains("NaN")));
-    assert!(!t.iter().any(tiny), "{t:?}");
+    assert!(!t.iter().any(|x| tiny(x)), "{t:?}");
     let t = read(out.join("overlay.svg"));
     assert!(
         t.iter().any(|x| x == "t_track (s)"),
