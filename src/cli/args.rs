@@ -98,7 +98,8 @@ pub struct ConfigArgs {
     /// The base configuration.
     #[arg(long, default_value = "paper")]
     pub preset: String,
-    /// Sets one key, e.g. --set law.rectify=fixed (repeatable; applied in order, after the file).
+    /// Sets one key, e.g. --set law.rectify=fixed or --set gamma=400 (any key path, an element
+    /// law.gamma_p.2, or a --grid alias; repeatable; applied in order, after the file).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
     /// Number of trials K (sets sim.trials).
@@ -124,9 +125,32 @@ impl ConfigArgs {
     }
 
     pub fn plan(&self, extra: &[String]) -> anyhow::Result<Plan> {
+        self.plan_over(None, extra)
+    }
+
+    /// [`plan`](Self::plan) over `base` (a study's point: `run --point`) instead of the file
+    /// or preset, which must then be left out.
+    pub fn plan_over(&self, base: Option<toml::Table>, extra: &[String]) -> anyhow::Result<Plan> {
         let mut sets = self.overrides();
         sets.extend_from_slice(extra);
-        let (cfg, _) = table::load(self.config.as_deref(), &self.preset, &sets)?;
+        let (cfg, _) = match base {
+            None => table::load(self.config.as_deref(), &self.preset, &sets)?,
+            Some(b) => {
+                if let Some(f) = &self.config {
+                    crate::usage!(
+                        "--point with the config file {}: the point's study gives the configuration (change keys with --set)",
+                        f.display()
+                    );
+                }
+                if self.preset != "paper" {
+                    crate::usage!(
+                        "--point with --preset {}: the point's study gives the configuration (change keys with --set)",
+                        self.preset
+                    );
+                }
+                table::load_over(b, toml::Table::new(), &sets)?
+            }
+        };
         Ok(Plan::new(cfg)?)
     }
 }

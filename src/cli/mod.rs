@@ -9,6 +9,7 @@ mod bench;
 mod devices;
 mod merge;
 mod plot;
+mod point;
 mod reproduce;
 mod run;
 mod stream;
@@ -54,6 +55,11 @@ pub enum Command {
         /// Adds each arm's sampled plant (plant_m1 … plant_g) to every row of trials.csv.
         #[arg(long)]
         rows_plant: bool,
+        /// Runs a finished sweep's point or tune's candidate, at full precision: DIR (the
+        /// best), DIR#RANK (rank from 1, as best.json ranks) or DIR@POINT (number from 0, as
+        /// points.csv or candidates.csv numbers them); --set applies on top.
+        #[arg(long, value_name = "DIR[#RANK|@POINT]")]
+        point: Option<String>,
         #[command(flatten)]
         study: crate::cli::study::StudyArgs,
         #[command(flatten)]
@@ -147,13 +153,25 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             cfg,
             arms,
             rows_plant,
+            point,
             study,
             engine,
             out,
-        } => match bare_resume(&cfg, arms.is_some() || rows_plant, &study, "run")? {
-            Some(cmd) => dispatch(cmd),
-            None => cmd_run(&cfg, arms, &engine, rows_plant, &study, &out),
-        },
+        } => {
+            let given = arms.is_some() || rows_plant || point.is_some();
+            match bare_resume(&cfg, given, &study, "run")? {
+                Some(cmd) => dispatch(cmd),
+                None => cmd_run(
+                    &cfg,
+                    arms,
+                    &engine,
+                    rows_plant,
+                    point.as_deref(),
+                    &study,
+                    &out,
+                ),
+            }
+        }
         Command::Trace(args) => cmd_trace(&args),
         Command::Validate { cfg } => cmd_validate(&cfg),
         Command::Reproduce {

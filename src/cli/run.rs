@@ -23,6 +23,7 @@ pub fn cmd_run(
     arms: Option<u64>,
     eargs: &EngineArgs,
     rows_plant: bool,
+    point: Option<&str>,
     sargs: &StudyArgs,
     out: &Path,
 ) -> anyhow::Result<()> {
@@ -30,7 +31,14 @@ pub fn cmd_run(
     let out: PathBuf = resume.clone().unwrap_or_else(|| out.to_path_buf());
     let mut extra: Vec<String> = arms.map(|a| format!("sim.arms={a}")).into_iter().collect();
     extra.extend(sargs.sets());
-    let plan = cfg.plan(&extra)?;
+    let taken = match point {
+        Some(p) => Some(crate::cli::point::take(p, &crate::cli::point::parse(p)?)?),
+        None => None,
+    };
+    let plan = cfg.plan_over(taken.as_ref().map(|t| t.table.clone()), &extra)?;
+    if let Some(t) = &taken {
+        eprintln!("{}", t.text);
+    }
     let chunk = sargs.chunk_units()?;
     study::check_out_dir(&out, sargs)?;
     let recorded = match &resume {
@@ -76,6 +84,9 @@ pub fn cmd_run(
     extra.insert("adapter".into(), json!(eng.adapter_info()));
     extra.insert("arms_on_cpu".into(), json!(eng.arms_on_cpu()));
     extra.insert("verify".into(), verify);
+    if let Some(t) = taken {
+        extra.insert("from_point".into(), t.record);
+    }
     let written = write_run_files(&dir, &spec, &stats, &res, t0, extra)?;
     print_run_table(&stats);
     println!(

@@ -36,6 +36,7 @@ pub fn cmd_validate(cfg: &ConfigArgs) -> anyhow::Result<()> {
         (plan.arms * plan.sim.steps as u64 * 8) as f64 / (1024.0 * 1024.0)
     );
     println!("{}", pulse_line(&plan));
+    println!("{}", plan.config.plant.mismatch.describe());
     for w in &plan.warnings {
         println!("warning: {w}");
     }

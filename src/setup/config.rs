@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 use crate::physics::control::ControllerKind;
 use crate::physics::law::{LawKind, Pulse, Rectify, Reference};
 use crate::physics::model::{mass_matrix_as_printed, ArmParams};
+pub use crate::setup::mismatch::{Mismatch, MismatchTable};
 
 /// The whole configuration, as written in TOML. Defaults are the paper's setup (`--preset paper`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -158,8 +159,9 @@ impl Default for TrajectoryConfig {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlantConfig {
-    /// Per-arm relative perturbation of every plant parameter, uniform in ±mismatch (0 ≤ p < 1).
-    pub mismatch: f64,
+    /// Per-arm relative perturbation of the plant's parameters, uniform in ±p (0 ≤ p < 1):
+    /// a number for every parameter but g, or a table per parameter ([`Mismatch`]).
+    pub mismatch: Mismatch,
     /// Standard deviation of the noise on the measured q, rad.
     pub noise_q: f64,
     /// Standard deviation of the noise on the measured q̇, rad/s.

@@ -7,6 +7,7 @@
 //! May use: `physics`.
 
 pub mod config;
+pub mod mismatch;
 pub mod plan;
 pub mod stability;
 pub mod table;

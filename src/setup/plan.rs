@@ -197,25 +197,31 @@ impl Plan {
         }
     }
 
-    /// Arm `sample`'s plant: each parameter scaled by `1 + U(−p, p)` (unchanged when p = 0).
+    /// Arm `sample`'s plant: each parameter scaled by `1 + U(−p, p)` with its own p of
+    /// `plant.mismatch` (unchanged when every p is 0), then each centre of mass capped at its
+    /// drawn link length (`MismatchTable` has the rule).
     pub fn plant_of(&self, sample: u64) -> ArmParams<f64> {
-        let p = self.config.plant.mismatch;
+        let m = self.config.plant.mismatch;
         let b = self.base.plant;
-        if p == 0.0 {
+        if m.is_zero() {
             return b;
         }
         let mut r = self.rng(sample, 2, 0);
-        let mut f = |x: f64| x * (1.0 + p * (2.0 * r.random::<f64>() - 1.0));
+        // One draw per parameter in `Mismatch::KEYS` order, perturbed or not.
+        let mut f = |x: f64, p: f64| x * (1.0 + p * (2.0 * r.random::<f64>() - 1.0));
+        let t = m.0;
+        let (m1, m2, l1, l2) = (f(b.m1, t.m1), f(b.m2, t.m2), f(b.l1, t.l1), f(b.l2, t.l2));
+        let (lc1, lc2) = (f(b.lc1, t.lc1), f(b.lc2, t.lc2));
         ArmParams {
-            m1: f(b.m1),
-            m2: f(b.m2),
-            l1: f(b.l1),
-            l2: f(b.l2),
-            lc1: f(b.lc1),
-            lc2: f(b.lc2),
-            i1: f(b.i1),
-            i2: f(b.i2),
-            g: f(b.g),
+            m1,
+            m2,
+            l1,
+            l2,
+            lc1: lc1.min(l1),
+            lc2: lc2.min(l2),
+            i1: f(b.i1, t.i1),
+            i2: f(b.i2, t.i2),
+            g: f(b.g, t.g),
         }
     }
 

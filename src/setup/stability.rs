@@ -79,7 +79,7 @@ fn max_gain_ratio(plant: &ArmParams<f64>, nominal: &ArmParams<f64>) -> f64 {
 
 /// The stiffest mode of the closed loop and what it asks of RK4.
 pub fn stability(cfg: &Config, plant: &ArmParams<f64>, nominal: &ArmParams<f64>) -> Stability {
-    let p = cfg.plant.mismatch;
+    let p = cfg.plant.mismatch.max_body();
     // Worst case over the per-arm perturbation: masses and inertias scale by (1 ± p).
     let margin = (1.0 + p) / (1.0 - p);
     let kappa = match cfg.controller.kind {

@@ -1,7 +1,7 @@
 //! Validation of a configuration, key by key: every error names the key and the bad value.
 
 use crate::physics::model::{min_det_mass, ArmParams};
-use crate::setup::config::{Config, ConfigError, LawConfig};
+use crate::setup::config::{Config, ConfigError, LawConfig, Mismatch};
 
 pub fn pos(key: &str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v > 0.0 {
@@ -115,12 +115,15 @@ pub fn validate_inputs(c: &Config) -> Result<(), ConfigError> {
         }
     }
     let pl = &c.plant;
-    if !(pl.mismatch.is_finite() && (0.0..1.0).contains(&pl.mismatch)) {
-        return Err(ConfigError::invalid(
-            "plant.mismatch",
-            pl.mismatch,
-            "must be in [0, 1)",
-        ));
+    let scalar = pl.mismatch.scalar();
+    for (k, p) in Mismatch::KEYS.iter().zip(pl.mismatch.values()) {
+        if !(p.is_finite() && (0.0..1.0).contains(&p)) {
+            let key = match scalar {
+                Some(_) => "plant.mismatch".to_string(),
+                None => format!("plant.mismatch.{k}"),
+            };
+            return Err(ConfigError::invalid(&key, p, "must be in [0, 1)"));
+        }
     }
     nonneg("plant.noise_q", pl.noise_q)?;
     nonneg("plant.noise_qd", pl.noise_qd)?;

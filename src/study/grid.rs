@@ -130,23 +130,8 @@ impl Axis {
     }
 }
 
-/// The short names of `--grid` (see `docs/sweep.md`): name → key paths (a trailing `.N` is
-/// element N, numbered from 1, of an array key; an array key without it sets every element).
-pub const ALIASES: [(&str, &[&str]); 13] = [
-    ("gamma", &["law.gamma_p", "law.gamma_d"]),
-    ("gamma_p", &["law.gamma_p"]),
-    ("gamma_d", &["law.gamma_d"]),
-    ("gamma1", &["law.gamma_p.1", "law.gamma_d.1"]),
-    ("gamma2", &["law.gamma_p.2", "law.gamma_d.2"]),
-    ("gamma_p1", &["law.gamma_p.1"]),
-    ("gamma_p2", &["law.gamma_p.2"]),
-    ("gamma_d1", &["law.gamma_d.1"]),
-    ("gamma_d2", &["law.gamma_d.2"]),
-    ("a", &["law.a"]),
-    ("h", &["law.h"]),
-    ("mismatch", &["plant.mismatch"]),
-    ("dt", &["sim.dt"]),
-];
+/// The short names of `--grid` and `--set` (see `docs/sweep.md`), kept with the schema.
+pub use crate::setup::table::ALIASES;
 
 fn is_number(v: &toml::Value) -> bool {
     matches!(v, toml::Value::Integer(_) | toml::Value::Float(_))
@@ -185,6 +170,13 @@ fn resolve_path(schema: &toml::Table, key: &str) -> Result<Target, String> {
                 index: None,
                 integer: false,
                 categorical: true,
+            }),
+            // A table that takes a number in its place (`plant.mismatch`): the number.
+            toml::Value::Table(_) if table::takes_scalar(key) => Ok(Target {
+                path: key.into(),
+                index: None,
+                integer: false,
+                categorical: false,
             }),
             toml::Value::Table(_) => Err(format!("`{key}` is a table, not a numeric key")),
             _ => Err(format!("`{key}` is not a numeric key")),
@@ -436,8 +428,12 @@ pub fn combine_axes(file: Vec<Axis>, cli: Vec<Axis>) -> Result<Vec<Axis>, SweepE
         for b in &axes[i + 1..] {
             for ta in &a.targets {
                 for tb in &b.targets {
-                    let clash = ta.path == tb.path
-                        && (ta.index.is_none() || tb.index.is_none() || ta.index == tb.index);
+                    let nested =
+                        |x: &Target, y: &Target| x.path.starts_with(&format!("{}.", y.path));
+                    let clash = (ta.path == tb.path
+                        && (ta.index.is_none() || tb.index.is_none() || ta.index == tb.index))
+                        || nested(ta, tb)
+                        || nested(tb, ta);
                     if clash {
                         let key = if ta.index.is_some() { ta } else { tb };
                         return Err(SweepError::Overlap(
