@@ -140,6 +140,22 @@ fn a_sweep_point_reruns_as_it_ran_with_set_on_top() {
     );
     same_files(&a, &b, &["summary.csv", "trials.csv"]);
     assert_eq!(manifest(&a)["config"]["sim"]["arms"], serde_json::json!(6));
+    // The run is the point as it ran: its summary.csv is the sweep's rows of point 3 without
+    // the `point` and axis columns.
+    let lines = |p: &Path| -> Vec<String> {
+        let t = std::fs::read_to_string(p).unwrap();
+        t.lines().map(String::from).collect()
+    };
+    let strip = |l: &str| l.splitn(4, ',').nth(3).unwrap().to_string();
+    let sweep = lines(&sw.join("summary.csv"));
+    let mut want = vec![strip(&sweep[0])];
+    want.extend(
+        sweep[1..]
+            .iter()
+            .filter(|l| l.starts_with("3,"))
+            .map(|l| strip(l)),
+    );
+    assert_eq!(lines(&a.join("summary.csv")), want);
     // Rank 1 is best.json's best point.
     let best = read_json(&sw.join("best.json"))["best"]["point"]
         .as_u64()

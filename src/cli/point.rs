@@ -9,7 +9,9 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{json, Value};
 
+use crate::cli::args::ConfigArgs;
 use crate::setup::config::{Config, ConfigError};
+use crate::setup::plan::Plan;
 use crate::study::grid::{self, Axis};
 
 /// Which point of the study.
@@ -253,6 +255,24 @@ pub fn take(given: &str, r: &PointRef) -> Result<Taken, ConfigError> {
             shown.join(", ")
         ),
     })
+}
+
+/// The run's plan: `cfg` with `extra`, over `--point`'s configuration when it is given (then
+/// said on stderr, and returned for manifest.json `from_point`).
+pub fn plan(
+    cfg: &ConfigArgs,
+    point: Option<&str>,
+    extra: &[String],
+) -> anyhow::Result<(Plan, Option<Taken>)> {
+    let taken = match point {
+        Some(p) => Some(take(p, &parse(p)?)?),
+        None => None,
+    };
+    let plan = cfg.plan_over(taken.as_ref().map(|t| t.table.clone()), extra)?;
+    if let Some(t) = &taken {
+        eprintln!("{}", t.text);
+    }
+    Ok((plan, taken))
 }
 
 #[cfg(test)]

@@ -31,14 +31,7 @@ pub fn cmd_run(
     let out: PathBuf = resume.clone().unwrap_or_else(|| out.to_path_buf());
     let mut extra: Vec<String> = arms.map(|a| format!("sim.arms={a}")).into_iter().collect();
     extra.extend(sargs.sets());
-    let taken = match point {
-        Some(p) => Some(crate::cli::point::take(p, &crate::cli::point::parse(p)?)?),
-        None => None,
-    };
-    let plan = cfg.plan_over(taken.as_ref().map(|t| t.table.clone()), &extra)?;
-    if let Some(t) = &taken {
-        eprintln!("{}", t.text);
-    }
+    let (plan, taken) = crate::cli::point::plan(cfg, point, &extra)?;
     let chunk = sargs.chunk_units()?;
     study::check_out_dir(&out, sargs)?;
     let recorded = match &resume {
