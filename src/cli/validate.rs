@@ -40,6 +40,7 @@ pub fn cmd_validate(cfg: &ConfigArgs) -> anyhow::Result<()> {
         "{}",
         sample_size_line(plan.arms, plan.config.sweep.arms_per_point)
     );
+    println!("{}", plan.config.plant.mismatch.describe());
     for w in &plan.warnings {
         println!("warning: {w}");
     }
