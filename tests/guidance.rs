@@ -2,7 +2,8 @@
 //! `--set` broadcasting a scalar to an array key, refusal of grid axes that change nothing, and
 //! the edge-of-grid note.
 
-use ilcsweep::study::grid::{edge_notes, parse_grid_arg};
+use ilcsweep::study::edge::edge_notes;
+use ilcsweep::study::grid::parse_grid_arg;
 
 mod common;
 use common::bin;
@@ -31,7 +32,8 @@ fn unknown_keys_get_a_suggestion() {
     for (given, want) in [
         ("law.gama_p=1", "did you mean `law.gamma_p`?"),
         ("sim.dtt=0.001", "did you mean `sim.dt`?"),
-        ("gamma_p=1", "did you mean `law.gamma_p`?"),
+        // A grid alias is a `--set` key too (issue 23, item 5); a misspelt one is suggested.
+        ("gama_p=1", "did you mean `gamma_p`?"),
     ] {
         let (ok, err) = stderr_of(&["run", "--arms", "2", "--backend", "cpu", "--set", given]);
         assert!(!ok);

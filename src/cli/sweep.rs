@@ -69,13 +69,7 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     let mut sets = a.cfg.overrides();
     sets.extend(a.study.sets());
     let (base, _) = table::load(a.cfg.config.as_deref(), &a.cfg.preset, &sets)?;
-    let file_axes = grid::axes_from_config(&base.sweep.grid)?;
-    let cli_axes = a
-        .grid
-        .iter()
-        .map(|g| grid::parse_grid_arg(g))
-        .collect::<Result<Vec<_>, _>>()?;
-    let axes = grid::combine_axes(file_axes, cli_axes)?;
+    let axes = sweep_axes(a, &base)?;
     let arms = a.arms_per_point.unwrap_or(base.sweep.arms_per_point);
     let points = sweep::build_points(&base, &axes, arms)?;
     let criterion = a.obj.criterion(&base, &points)?;
@@ -147,6 +141,15 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     dir.remove_rows()?;
     print_ranking(&done, &out);
     Ok(())
+}
+
+/// The grid's axes: the configuration's `[sweep.grid]`, then each `--grid`.
+fn sweep_axes(a: &SweepArgs, base: &Config) -> anyhow::Result<Vec<Axis>> {
+    let file_axes = grid::axes_from_config(&base.sweep.grid)?;
+    let cli_axes = (a.grid.iter())
+        .map(|g| grid::parse_grid_arg(g))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(grid::combine_axes(file_axes, cli_axes)?)
 }
 
 /// The intervals and paired comparisons of the ranking's top ten (from every arm's values,

@@ -9,16 +9,15 @@ use std::fmt::Write as _;
 use crate::output::plot::{self, Band, BandPanel};
 use crate::physics::rollout::METRIC_NAMES;
 use crate::stats::summary::Summary;
-use crate::stats::trial::TrialStats;
+use crate::stats::trial::{TrialStats, T_TRACK};
 use crate::study::grid::Axis;
 
-/// The median and p5–p95 band of metric column `metric` (an index into [`METRIC_NAMES`]) over
-/// trials, labelled `label`.
-pub fn metric_band(label: &str, trials: &[TrialStats], metric: usize) -> Band {
+/// The median and p5–p95 band over trials of the summary `of` picks from each trial's,
+/// labelled `label`.
+fn band(label: &str, trials: &[TrialStats], of: impl Fn(&TrialStats) -> Option<&Summary>) -> Band {
     let get = |f: fn(&Summary) -> Option<f64>| -> Vec<f64> {
-        trials
-            .iter()
-            .map(|t| f(&t.metrics[metric]).unwrap_or(f64::NAN))
+        (trials.iter())
+            .map(|t| of(t).and_then(f).unwrap_or(f64::NAN))
             .collect()
     };
     Band {
@@ -30,27 +29,17 @@ pub fn metric_band(label: &str, trials: &[TrialStats], metric: usize) -> Band {
     }
 }
 
+/// The median and p5–p95 band of metric column `metric` (an index into [`METRIC_NAMES`]) over
+/// trials, labelled `label`.
+pub fn metric_band(label: &str, trials: &[TrialStats], metric: usize) -> Band {
+    band(label, trials, |t| t.metrics.get(metric))
+}
+
 /// The median and p5–p95 band of the tracking time t* (s) over trials over every arm, an arm
 /// that never tracked or diverged counted as t* = +∞ (so the band's edge, then its line, turn
 /// +∞ as failures reach them, and the plot marks them), labelled `label`.
 pub fn t_track_band(label: &str, trials: &[TrialStats]) -> Band {
-    let col = METRIC_NAMES
-        .iter()
-        .position(|m| *m == "t_track")
-        .expect("t_track metric");
-    let get = |f: fn(&Summary) -> Option<f64>| -> Vec<f64> {
-        trials
-            .iter()
-            .map(|t| t.all.get(col).and_then(f).unwrap_or(f64::NAN))
-            .collect()
-    };
-    Band {
-        label: label.to_string(),
-        x: trials.iter().map(|t| t.trial as f64).collect(),
-        lo: get(|s| s.p5),
-        mid: get(|s| s.p50),
-        hi: get(|s| s.p95),
-    }
+    band(label, trials, |t| t.all.get(T_TRACK))
 }
 
 /// The legend's note for a band over the finished arms only (those not diverged): it says so

@@ -179,7 +179,7 @@ pub fn report_md(info: &ReportInfo, d: &ReportData) -> String {
             values[k] = v;
             points_at(&p.plan.config, d.axes, vec![values], p.plan.arms).is_ok()
         };
-        let notes = grid::edge_notes(d.axes, &p.values, accepts);
+        let notes = crate::study::edge::edge_notes(d.axes, &p.values, accepts);
         if !notes.is_empty() {
             let _ = writeln!(
                 s,

@@ -188,7 +188,7 @@ pub fn order_ranks(n: usize, q: f64) -> (usize, usize) {
 
 /// The fewest values whose `q`-th percentile has a finite 95% interval: the smallest `n` with an
 /// upper order statistic ([`order_ranks`]); `None` for the maximum (never) and `q ≤ 0`.
-/// For p95: 72 (1 − 0.95^n ≥ 97.5%), p99: 367, p50: 6.
+/// For p95: 72 (1 − 0.95^n ≥ 97.5%), p99: 368, p50: 6.
 pub fn arms_for_finite_upper(q: f64) -> Option<usize> {
     if !(q > 0.0 && q < 100.0) {
         return None;
@@ -552,7 +552,7 @@ mod tests {
         assert_eq!(arms_for_finite_upper(95.0), Some(72));
         assert_eq!(order_ranks(72, 95.0).1, 72);
         assert_eq!(order_ranks(71, 95.0).1, 72);
-        assert_eq!(arms_for_finite_upper(99.0), Some(367));
+        assert_eq!(arms_for_finite_upper(99.0), Some(368));
         assert_eq!(arms_for_finite_upper(100.0), None);
         // Five values: P(B ≤ 0) = 1/32 > 2.5%, no lower order statistic (the end is 0).
         assert_eq!(order_ranks(5, 50.0).0, 0);

@@ -9,6 +9,7 @@
 pub mod cases;
 pub mod chaos;
 pub mod chunks;
+pub mod edge;
 pub mod grid;
 pub mod replay;
 pub mod runner;
