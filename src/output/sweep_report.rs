@@ -9,7 +9,8 @@ use crate::stats::convergence::PointStats;
 use crate::stats::objective::{self, Criterion};
 use crate::stats::ranking::{Stability, TIES};
 use crate::stats::verdict::{Inference, WorseBy};
-use crate::study::grid::{self, Axis};
+use crate::study::edge;
+use crate::study::grid::Axis;
 use crate::study::sweep::{points_at, Point};
 
 /// What report.md says about the run.
@@ -179,7 +180,7 @@ pub fn report_md(info: &ReportInfo, d: &ReportData) -> String {
             values[k] = v;
             points_at(&p.plan.config, d.axes, vec![values], p.plan.arms).is_ok()
         };
-        let notes = crate::study::edge::edge_notes(d.axes, &p.values, accepts);
+        let notes = edge::edge_notes(d.axes, &p.values, accepts);
         if !notes.is_empty() {
             let _ = writeln!(
                 s,
