@@ -4,7 +4,7 @@
 use std::path::Path;
 
 mod common;
-use common::bin;
+use common::{bin, svg_texts};
 
 fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
@@ -269,22 +269,6 @@ fn diverged_trials_are_flagged_never_numbers() {
             .any(|t| t == "run (4 arms: 0 tracked, 0 never, 4 diverged)"),
         "{hist:?}"
     );
-}
-
-/// The text of every `<text>` element of an SVG, trimmed.
-fn svg_texts(path: &Path) -> Vec<String> {
-    read(path)
-        .split("<text")
-        .skip(1)
-        .filter_map(|t| t.split_once('>'))
-        .map(|(_, rest)| {
-            rest.split("</text>")
-                .next()
-                .unwrap_or("")
-                .trim()
-                .to_string()
-        })
-        .collect()
 }
 
 fn csv_header(path: &Path) -> Vec<String> {

@@ -1,7 +1,7 @@
 //! `ilcsweep plot`: redrawing and overlaying finished runs and sweeps from their files.
 
 mod common;
-use common::bin;
+use common::{bin, svg_texts};
 
 const FAST: [&str; 8] = [
     "--trials",
@@ -132,21 +132,6 @@ fn bad_plot_requests_are_one_line_with_exit_2() {
     assert_eq!(out.status.code(), Some(2));
 }
 
-/// The text of every `<text>` element of an SVG, trimmed.
-fn texts(svg: &str) -> Vec<String> {
-    svg.split("<text")
-        .skip(1)
-        .filter_map(|t| t.split_once('>'))
-        .map(|(_, rest)| {
-            rest.split("</text>")
-                .next()
-                .unwrap_or("")
-                .trim()
-                .to_string()
-        })
-        .collect()
-}
-
 /// A tick label meant as 0 written as a tiny number (8.67e-19).
 fn tiny(s: &str) -> bool {
     s.parse::<f64>().is_ok_and(|v| v != 0.0 && v.abs() < 1e-9)
@@ -165,7 +150,7 @@ fn categorical_axes_are_drawn_and_sliced_by_their_words() {
         .arg(&s)
         .assert()
         .success();
-    let read = |p: std::path::PathBuf| texts(&std::fs::read_to_string(p).unwrap());
+    let read = |p: std::path::PathBuf| svg_texts(&p);
     // The sweep's own profile: the words on the ticks, no tiny number for 0.
     let t = read(s.join("profile.svg"));
     assert!(

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 mod common;
-use common::{bin, manifest, read_json};
+use common::{bin, manifest, read_json, svg_texts};
 
 /// Short horizon, few arms and trials: every test stays well under a second of simulation.
 const FAST: [&str; 6] = [
@@ -546,22 +546,6 @@ fn ranking(best: &serde_json::Value) -> Vec<(u64, f64, bool, f64)> {
                 e["feasible"].as_bool().unwrap(),
                 jnum(&e["objective_value"]),
             )
-        })
-        .collect()
-}
-
-/// The text of every `<text>` element of an SVG, trimmed.
-fn svg_texts(path: &Path) -> Vec<String> {
-    let svg = std::fs::read_to_string(path).unwrap();
-    svg.split("<text")
-        .skip(1)
-        .filter_map(|t| t.split_once('>'))
-        .map(|(_, rest)| {
-            rest.split("</text>")
-                .next()
-                .unwrap_or("")
-                .trim()
-                .to_string()
         })
         .collect()
 }

@@ -104,3 +104,19 @@ pub fn refused(args: &[&str], needle: &str) -> String {
     assert!(!out.exists(), "{args:?}: wrote {}", out.display());
     err
 }
+
+/// The text of every `<text>` element of the SVG file at `path`, trimmed.
+pub fn svg_texts(path: &Path) -> Vec<String> {
+    let svg = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    svg.split("<text")
+        .skip(1)
+        .filter_map(|t| t.split_once('>'))
+        .map(|(_, rest)| {
+            rest.split("</text>")
+                .next()
+                .unwrap_or("")
+                .trim()
+                .to_string()
+        })
+        .collect()
+}
