@@ -179,10 +179,8 @@ fn trace_from_a_run_replays_each_arm_exactly() {
     }
 }
 
-#[test]
-fn trace_from_a_sweep_replays_the_point_and_arm() {
-    let dir = tempfile::tempdir().unwrap();
-    let sw = dir.path().join("sweep");
+/// A sweep of 2 × 2 points of 3 arms each, on the CPU, with [`SMALL`]'s horizon.
+fn sweep_2x2() -> Vec<&'static str> {
     let mut args = vec![
         "sweep",
         "--grid",
@@ -194,9 +192,17 @@ fn trace_from_a_sweep_replays_the_point_and_arm() {
         "--backend",
         "cpu",
         "-q",
-        "--rows-plant",
     ];
     args.extend(SMALL);
+    args
+}
+
+#[test]
+fn trace_from_a_sweep_replays_the_point_and_arm() {
+    let dir = tempfile::tempdir().unwrap();
+    let sw = dir.path().join("sweep");
+    let mut args = sweep_2x2();
+    args.push("--rows-plant");
     ok(&args, &sw);
     for (point, arm) in [("0", "2"), ("3", "2"), ("2", "0")] {
         replay_matches(&sw, Some(point), arm, 3);
@@ -214,19 +220,7 @@ fn trace_from_a_sweep_replays_the_point_and_arm() {
 fn trace_from_a_parquet_sweep_replays_the_arm_as_from_csv() {
     let dir = tempfile::tempdir().unwrap();
     let (csv, pq) = (dir.path().join("csv"), dir.path().join("pq"));
-    let mut args = vec![
-        "sweep",
-        "--grid",
-        "gamma=100,200",
-        "--grid",
-        "h=0.05,0.1",
-        "--arms-per-point",
-        "3",
-        "--backend",
-        "cpu",
-        "-q",
-    ];
-    args.extend(SMALL);
+    let args = sweep_2x2();
     ok(&args, &csv);
     // Small chunks: several row groups, most of which the arm's statistics rule out.
     ok(
