@@ -9,7 +9,8 @@
 #
 # The compare step diffs every file; manifests (manifest.json, shard-*.json) are compared as JSON
 # with their timings (`timings`, `wall_s`, `engine_s` …), the argv and the working directory
-# left out, and it prints which manifest keys were added or removed. Chunk states (chunks/*.state,
+# left out (argv without the binary's path), and it prints which manifest keys were added or
+# removed (`manifest_version` and `spec`, added by the typed manifest, are not differences). Chunk states (chunks/*.state,
 # kept by shards and resumable studies) hold engine times and are not compared.
 set -euo pipefail
 
@@ -18,10 +19,15 @@ if [[ "${1:-}" == "--compare" ]]; then
 import json, os, sys, filecmp
 a, b = sys.argv[1], sys.argv[2]
 TIMING = {"timings", "wall_s", "engine_s", "seconds", "peak_rss_bytes", "arm_steps_per_s",
-          "cwd", "argv", "elapsed_s", "started", "manifest_version"}
+          "cwd", "elapsed_s", "started"}
+# Keys a newer manifest may add (reported, not counted as a difference).
+ADDED = {"manifest_version", "spec"}
 def norm(v):
     if isinstance(v, dict):
-        return {k: norm(x) for k, x in v.items() if k not in TIMING}
+        out = {k: norm(x) for k, x in v.items() if k not in TIMING and k not in ADDED}
+        if isinstance(out.get("argv"), list) and out["argv"]:
+            out["argv"] = out["argv"][1:]  # the binary's path
+        return out
     if isinstance(v, list):
         return [norm(x) for x in v]
     return v
@@ -45,11 +51,15 @@ for root, _, names in os.walk(a):
             print(f"only in {a}: {rel}"); bad += 1; continue
         if n.endswith(".json") and (n == "manifest.json" or n.startswith("shard-")):
             ja, jb = json.load(open(pa)), json.load(open(pb))
-            added, removed = keys(jb) - keys(ja), keys(ja) - keys(jb)
+            top = lambda k: k.split(".")[0]
+            added = {k for k in keys(jb) - keys(ja)}
+            removed = keys(ja) - keys(jb)
+            if {top(k) for k in added} <= ADDED and not removed:
+                added = {k for k in added if "." not in k}
             if added or removed:
                 print(f"{rel}: keys added {sorted(added)}, removed {sorted(removed)}")
             if norm(ja) != norm(jb):
-                for k in sorted(set(ja) | set(jb)):
+                for k in sorted((set(ja) | set(jb)) - ADDED):
                     if norm(ja.get(k)) != norm(jb.get(k)):
                         print(f"{rel}: `{k}` differs: {json.dumps(norm(ja.get(k)))[:200]} vs {json.dumps(norm(jb.get(k)))[:200]}")
                 bad += 1
@@ -67,7 +77,10 @@ sys.exit(1 if bad else 0)
 PY
 fi
 
-BIN=$(realpath "$1")
+# The binary runs from one fixed path, so that the command lines report.md quotes are the same.
+mkdir -p /tmp/ilcsweep-identity-check
+cp "$1" /tmp/ilcsweep-identity-check/ilcsweep
+BIN=/tmp/ilcsweep-identity-check/ilcsweep
 OUT=$2
 rm -rf "$OUT"
 mkdir -p "$OUT"

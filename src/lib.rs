@@ -10,6 +10,7 @@ pub mod cli;
 pub mod engine;
 pub mod output;
 pub mod physics;
+pub mod runtime;
 pub mod setup;
 pub mod stats;
 pub mod study;

@@ -465,3 +465,96 @@ fn gpu_batches_of_several_chunks_give_the_same_bytes() {
         manifest(&c)["verify"]
     );
 }
+
+/// A bare `--resume DIR` runs the spec recorded in DIR's manifest.json, every option of it kept
+/// (here `--rows-plant`, `--heatmap`, `--heatmap-axes`, `--verify`, `--objective-over`, which a
+/// hand-kept list of flags once had to name); any other flag given with `--resume` makes this
+/// invocation's own study, which must match the recorded one: it is refused (exit 2), not dropped.
+#[test]
+fn a_bare_resume_runs_the_recorded_spec_with_every_flag() {
+    let d = tempfile::tempdir().unwrap();
+    let args: Vec<String> = [
+        "sweep",
+        "--grid",
+        "gamma=50,100",
+        "--grid",
+        "h=0.02,0.05",
+        "--arms-per-point",
+        "24",
+        "--trials",
+        "3",
+        "--set",
+        "sim.t_end=1",
+        "--backend",
+        "cpu",
+        "--rows-plant",
+        "--heatmap",
+        "p50-tail",
+        "--heatmap-axes",
+        "h,gamma",
+        "--verify",
+        "3",
+        "--objective-over",
+        "worst",
+        "--chunk",
+        "8",
+        "-q",
+    ]
+    .map(String::from)
+    .to_vec();
+    let (full, part) = (d.path().join("full"), d.path().join("part"));
+    ok(&args, &[], &full);
+    ok(&args, &[], &part);
+    // As if interrupted after 5 of the 12 chunks.
+    let mut m = manifest(&part);
+    m["status"] = "interrupted".into();
+    std::fs::write(part.join("manifest.json"), m.to_string()).unwrap();
+    for c in 5..12 {
+        std::fs::remove_file(part.join(format!("chunks/{c:06}.state"))).unwrap();
+        std::fs::remove_file(part.join(format!("chunks/{c:06}.rows.csv"))).ok();
+    }
+    let names = [
+        "trials.csv",
+        "points.csv",
+        "summary.csv",
+        "convergence.csv",
+        "best.json",
+        "report.md",
+        "heatmap.svg",
+    ];
+    for f in names {
+        std::fs::remove_file(part.join(f)).unwrap();
+    }
+    // A flag that is not the invocation's own, given with --resume: refused, nothing touched.
+    let o = bin()
+        .args(["sweep", "--resume"])
+        .arg(&part)
+        .args(["--verify", "5"])
+        .output()
+        .unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(String::from_utf8_lossy(&o.stderr).lines().count(), 1);
+    assert_eq!(manifest(&part)["status"], "interrupted");
+    let o = bin()
+        .args(["sweep", "--resume"])
+        .arg(&part)
+        .arg("-q")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    same_files(&full, &part, &names);
+    let header = std::fs::read_to_string(part.join("trials.csv")).unwrap();
+    assert!(
+        header.lines().next().unwrap().contains("plant_m1"),
+        "--rows-plant kept"
+    );
+    let m = manifest(&part);
+    assert_eq!(m["spec"]["kind"], "sweep");
+    assert_eq!(m["spec"]["heatmap_axes"], "h,gamma");
+    assert_eq!(m["identity"]["study"]["verify"], 3);
+}

@@ -4,11 +4,9 @@
 
 use crate::engine::backend::{self, Backend};
 use crate::engine::Engine;
-use crate::setup::config::Config;
 use crate::setup::plan::Plan;
 use crate::setup::table;
-use crate::stats::objective::{Criterion, Objective, Over};
-use crate::study::sweep::Point;
+use crate::study::spec::{EngineChoice, ObjectiveSpec};
 use clap::Args;
 use nalgebra::Vector4;
 use std::path::PathBuf;
@@ -37,56 +35,14 @@ pub struct ObjectiveArgs {
 }
 
 impl ObjectiveArgs {
-    /// Whether any of them was given (a bare `--resume DIR` gives none).
-    pub fn given(&self) -> bool {
-        self.objective.is_some()
-            || self.objective_trial.is_some()
-            || self.objective_over != "single"
-            || self.max_diverged.is_some()
-    }
-
-    /// The criterion: the objective (default: `sweep.objective` of `base`) with
-    /// `--objective-trial`, `--objective-over` and `--max-diverged`, checked against the points
-    /// (J at most the fewest trials any point has).
-    pub fn criterion(&self, base: &Config, points: &[Point]) -> anyhow::Result<Criterion> {
-        let name = self.objective.as_deref().unwrap_or(&base.sweep.objective);
-        let objective = Objective::parse(name)?;
-        let Some(over) = Over::parse(&self.objective_over) else {
-            crate::usage!(
-                "--objective-over {}: expected single, worst or mean",
-                self.objective_over
-            );
-        };
-        let k = points.iter().map(|p| p.plan.trials).min().unwrap_or(1);
-        let trial = match self.objective_trial {
-            Some(j) if j == 0 || j > k => crate::usage!(
-                "--objective-trial {j}: trials are numbered 1 to {k} (sim.trials{})",
-                if points.iter().any(|p| p.plan.trials != k) {
-                    ", the fewest of any point"
-                } else {
-                    ""
-                }
-            ),
-            Some(j) => Some(j as usize - 1),
-            None => None,
-        };
-        if !objective.per_trial() && (trial.is_some() || over != Over::Single) {
-            crate::usage!(
-                "--objective {}: iterations to converge are over all trials; --objective-trial and --objective-over do not apply",
-                objective.name()
-            );
-        }
-        if let Some(f) = self.max_diverged {
-            if !(0.0..=1.0).contains(&f) {
-                crate::usage!("--max-diverged {f}: expected a share of arms from 0 to 1");
-            }
-        }
-        Ok(Criterion {
-            objective,
-            trial,
-            over,
+    /// The objective as the study's spec records it (checked when the study starts).
+    pub fn spec(&self) -> ObjectiveSpec {
+        ObjectiveSpec {
+            objective: self.objective.clone(),
+            trial: self.objective_trial,
+            over: self.objective_over.clone(),
             max_diverged: self.max_diverged,
-        })
+        }
     }
 }
 
@@ -181,18 +137,15 @@ pub struct EngineArgs {
 }
 
 impl EngineArgs {
-    /// Refuses, before any work, `--backend gpu` for a horizon of more than
-    /// [`MAX_GPU_STEPS`](crate::engine::gpu::MAX_GPU_STEPS) control steps (`steps`: the longest
-    /// of the study's plans), which the GPU engine would refuse at its first batch; `auto` runs
-    /// such a horizon on the CPU engine, with a note.
-    pub fn check_horizon(&self, steps: u32) -> anyhow::Result<()> {
-        if self.backend == Backend::Gpu && steps > crate::engine::gpu::MAX_GPU_STEPS {
-            crate::usage!(
-                "--backend gpu: {}",
-                crate::engine::gpu::GpuError::StepsBeyondF32(steps)
-            );
+    /// The engine choice a study's spec records.
+    pub fn choice(&self) -> EngineChoice {
+        EngineChoice {
+            backend: self.backend,
+            chunk_arms: self.chunk_arms,
+            adapter: self.adapter,
+            gpu_memory_mib: self.gpu_memory,
+            verify: self.verify,
         }
-        Ok(())
     }
 }
 

@@ -194,5 +194,5 @@ fn reset_peak() {
 
 /// VmHWM of /proc/self/status, bytes (the one reader, in `cli::study`).
 fn peak_host_bytes() -> Option<u64> {
-    crate::cli::study::peak_rss_bytes()
+    crate::runtime::checks::peak_rss_bytes()
 }

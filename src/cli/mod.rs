@@ -12,25 +12,25 @@ mod plot;
 mod point;
 mod reproduce;
 mod run;
-mod stream;
-mod study;
+mod study_args;
 mod sweep;
 mod trace;
 mod tune;
-mod tune_rounds;
 mod validate;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::parser::ValueSource;
+use clap::{ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
 
 use crate::cli::args::{ConfigArgs, EngineArgs};
 use crate::cli::devices::{cmd_check, cmd_devices};
-use crate::cli::run::cmd_run;
 use crate::cli::sweep::{cmd_sweep, SweepArgs};
 use crate::cli::trace::{cmd_trace, TraceArgs};
 use crate::cli::validate::cmd_validate;
+use crate::runtime::error::Kind;
+use crate::study::spec::StudySpec;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -61,7 +61,7 @@ pub enum Command {
         #[arg(long, value_name = "DIR[#RANK|@POINT]")]
         point: Option<String>,
         #[command(flatten)]
-        study: crate::cli::study::StudyArgs,
+        study: crate::cli::study_args::StudyArgs,
         #[command(flatten)]
         engine: EngineArgs,
         /// Output directory.
@@ -127,7 +127,10 @@ pub enum Command {
 
 /// Entry point of the binary.
 pub fn main() -> ExitCode {
-    let cli = match Cli::try_parse() {
+    let parsed = Cli::command()
+        .try_get_matches()
+        .and_then(|m| Cli::from_arg_matches(&m).map(|c| (c, m)));
+    let (cli, matches) = match parsed {
         Ok(c) => c,
         Err(e) => {
             let _ = e.print();
@@ -138,16 +141,53 @@ pub fn main() -> ExitCode {
             };
         }
     };
-    match dispatch(cli.command) {
+    let bare_resume = matches.subcommand().is_some_and(|(name, m)| {
+        Cli::command()
+            .find_subcommand(name)
+            .is_some_and(|c| bare(c, m))
+    });
+    match dispatch(cli.command, bare_resume) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
-            exit_code(&e)
+            let kind = crate::runtime::error::kind(&e);
+            if kind == Kind::Interrupted {
+                eprintln!("{e:#}");
+            } else {
+                eprintln!("error: {e:#}");
+            }
+            ExitCode::from(kind.exit_code())
         }
     }
 }
 
-fn dispatch(cmd: Command) -> anyhow::Result<()> {
+/// The options that say how an invocation runs, not what the study is: with `--resume DIR`
+/// and nothing else from the command line, the study recorded in DIR is resumed as it was
+/// started.
+const INVOCATION_ARGS: [&str; 7] = [
+    "resume", "out", "force", "quiet", "shard", "shards", "dry_run",
+];
+
+/// Whether a subcommand's arguments are a bare `--resume DIR`: `--resume` given, and every
+/// other argument given on the command line one of [`INVOCATION_ARGS`]. Any other flag,
+/// including one added later, makes the invocation's own spec, which must then match the
+/// recorded identity.
+fn bare(cmd: &clap::Command, m: &ArgMatches) -> bool {
+    let given = |id: &str| m.value_source(id) == Some(ValueSource::CommandLine);
+    given("resume")
+        && cmd.get_arguments().all(|a| {
+            let id = a.get_id().as_str();
+            INVOCATION_ARGS.contains(&id) || !given(id)
+        })
+}
+
+/// Runs a command; `bare` says whether it is a bare `--resume DIR` ([`bare`]).
+fn dispatch(cmd: Command, bare: bool) -> anyhow::Result<()> {
+    let recorded = |dir: &Option<PathBuf>, command: &str| -> anyhow::Result<Option<StudySpec>> {
+        match (bare, dir) {
+            (true, Some(d)) => Ok(Some(crate::runtime::recorded_spec(d, command)?)),
+            _ => Ok(None),
+        }
+    };
     match cmd {
         Command::Run {
             cfg,
@@ -157,21 +197,20 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             study,
             engine,
             out,
-        } => {
-            let given = arms.is_some() || rows_plant || point.is_some();
-            match bare_resume(&cfg, given, &study, "run")? {
-                Some(cmd) => dispatch(cmd),
-                None => cmd_run(
-                    &cfg,
-                    arms,
-                    &engine,
-                    rows_plant,
-                    point.as_deref(),
-                    &study,
-                    &out,
-                ),
+        } => match recorded(&study.resume, "run")? {
+            Some(StudySpec::Run(s)) => {
+                crate::cli::run::run_recorded(&s, &study.invocation(&out, engine.quiet)?)
             }
-        }
+            _ => crate::cli::run::cmd_run(&crate::cli::run::RunArgs {
+                cfg: &cfg,
+                arms,
+                engine: &engine,
+                rows_plant,
+                point: point.as_deref(),
+                study: &study,
+                out: &out,
+            }),
+        },
         Command::Trace(args) => cmd_trace(&args),
         Command::Validate { cfg } => cmd_validate(&cfg),
         Command::Reproduce {
@@ -181,30 +220,22 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
             literal_only,
             engine,
         } => crate::cli::reproduce::cmd_reproduce(&out, arms, seed, literal_only, &engine),
-        Command::Sweep(args) => {
-            let given = !args.grid.is_empty()
-                || args.arms_per_point.is_some()
-                || args.obj.given()
-                || args.heatmap.is_some()
-                || args.heatmap_axes.is_some()
-                || args.rows_plant;
-            match bare_resume(&args.cfg, given, &args.study, "sweep")? {
-                Some(cmd) => dispatch(cmd),
-                None => cmd_sweep(&args),
+        Command::Sweep(args) => match recorded(&args.study.resume, "sweep")? {
+            Some(StudySpec::Sweep(s)) => {
+                let mut inv = args.study.invocation(&args.out, args.engine.quiet)?;
+                inv.dry_run = args.dry_run;
+                crate::cli::sweep::run_recorded(&s, &inv)
             }
-        }
-        Command::Tune(args) => match (
-            &args.study.resume,
-            args.space.is_empty() && args.grid.is_empty(),
-        ) {
-            (Some(dir), true) => dispatch(bare_tune_resume(&args, dir)?),
+            _ => cmd_sweep(&args),
+        },
+        Command::Tune(args) => match recorded(&args.study.resume, "tune")? {
+            Some(StudySpec::Tune(s)) => {
+                crate::cli::tune::run_recorded(&s, &crate::cli::tune::invocation(&args)?)
+            }
             _ => crate::cli::tune::cmd_tune(&args),
         },
         Command::Plot(args) => crate::cli::plot::cmd_plot(&args),
-        Command::Merge(args) => match crate::cli::merge::cmd_merge(&args)? {
-            None => Ok(()),
-            Some((m, out)) => dispatch(merged_command(&m, &out, args.quiet)?),
-        },
+        Command::Merge(args) => crate::cli::merge::cmd_merge(&args),
         Command::Bench(args) => crate::cli::bench::cmd_bench(&args),
         Command::Devices => cmd_devices(),
         Command::Check {
@@ -215,125 +246,49 @@ fn dispatch(cmd: Command) -> anyhow::Result<()> {
     }
 }
 
-/// `tune --resume DIR` without the space: the command recorded in DIR, re-parsed, resuming into
-/// DIR, with this invocation's shard, `--dry-run` and `-q`.
-fn bare_tune_resume(
-    args: &crate::cli::tune::TuneArgs,
-    dir: &std::path::Path,
-) -> anyhow::Result<Command> {
-    let m = crate::cli::study::resume_manifest(dir, "tune")?;
-    let what = format!("--resume {}: the recorded command", dir.display());
-    let mut cmd = recorded_command(&m, dir, &what)?;
-    if let Command::Tune(t) = &mut cmd {
-        t.study.shard.clone_from(&args.study.shard);
-        t.study.shards = args.study.shards;
-        t.dry_run |= args.dry_run;
-        t.engine.quiet |= args.engine.quiet;
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Whether `argv` is a bare resume under the command line `cmd`.
+    fn is_bare(cmd: clap::Command, argv: &[&str]) -> bool {
+        let m = cmd.clone().try_get_matches_from(argv).unwrap();
+        let (name, sub) = m.subcommand().unwrap();
+        bare(cmd.find_subcommand(name).unwrap(), sub)
     }
-    Ok(cmd)
-}
 
-/// For `--resume DIR` given without a configuration: the command recorded in DIR, re-parsed,
-/// resuming into DIR. `given` says whether the command's own options were given.
-fn bare_resume(
-    cfg: &ConfigArgs,
-    given: bool,
-    study: &crate::cli::study::StudyArgs,
-    command: &str,
-) -> anyhow::Result<Option<Command>> {
-    let Some(dir) = &study.resume else {
-        return Ok(None);
-    };
-    let bare = cfg.config.is_none()
-        && cfg.preset == "paper"
-        && cfg.sets.is_empty()
-        && cfg.trials.is_none()
-        && cfg.seed.is_none()
-        && !given
-        && study.rows.is_none()
-        && study.chunk.is_none();
-    if !bare {
-        return Ok(None);
+    #[test]
+    fn a_bare_resume_keeps_only_invocation_flags() {
+        let argv = ["ilcsweep", "sweep", "--resume", "d", "-q", "--shard", "1/2"];
+        assert!(is_bare(Cli::command(), &argv));
+        let argv = ["ilcsweep", "run", "--resume", "d", "-q"];
+        assert!(is_bare(Cli::command(), &argv));
+        let argv = ["ilcsweep", "sweep", "--resume", "d", "--verify", "3"];
+        assert!(
+            !is_bare(Cli::command(), &argv),
+            "--verify is part of the study"
+        );
+        let argv = ["ilcsweep", "tune", "--resume", "d", "--set", "gamma=1"];
+        assert!(
+            !is_bare(Cli::command(), &argv),
+            "--set is part of the study"
+        );
+        assert!(
+            !is_bare(Cli::command(), &["ilcsweep", "run", "--out", "d"]),
+            "no --resume"
+        );
     }
-    let m = crate::cli::study::resume_manifest(dir, command)?;
-    let what = format!("--resume {}: the recorded command", dir.display());
-    Ok(Some(recorded_command(&m, dir, &what)?))
-}
 
-/// The command a manifest `m` records (its `resume` record), re-parsed to resume into `dir`,
-/// its relative config file resolved from the directory it ran in; `what` names the command
-/// in the error when it does not parse.
-fn recorded_command(
-    m: &serde_json::Value,
-    dir: &std::path::Path,
-    what: &str,
-) -> anyhow::Result<Command> {
-    let argv = crate::cli::study::resume_argv(m, dir);
-    let cli = Cli::try_parse_from(&argv).map_err(|e| {
-        crate::setup::config::ConfigError::Usage(format!(
-            "{what} does not parse ({})",
-            e.to_string().lines().next().unwrap_or("")
-        ))
-    })?;
-    let cwd = m["resume"]["cwd"].as_str().map(PathBuf::from);
-    Ok(with_config_dir(cli.command, cwd))
-}
-
-/// The command that finishes a merge: the shards' recorded one, resuming `out`, with their
-/// engine recorded (no arm runs).
-fn merged_command(
-    m: &serde_json::Value,
-    out: &std::path::Path,
-    quiet: bool,
-) -> anyhow::Result<Command> {
-    let mut cmd = recorded_command(m, out, "merge: the shards' recorded command")?;
-    let engine = Some((
-        m["backend"].as_str().unwrap_or("cpu").to_string(),
-        m["engine"].as_str().unwrap_or("").to_string(),
-    ));
-    match &mut cmd {
-        Command::Run {
-            study, engine: e, ..
-        } => {
-            study.recorded_engine = engine;
-            e.quiet |= quiet;
-        }
-        Command::Sweep(a) => {
-            a.study.recorded_engine = engine;
-            a.engine.quiet |= quiet;
-        }
-        _ => {}
-    }
-    Ok(cmd)
-}
-
-/// Resolves a recorded relative config file against the directory the command ran in.
-fn with_config_dir(mut cmd: Command, cwd: Option<PathBuf>) -> Command {
-    let fix = |c: &mut ConfigArgs| {
-        if let (Some(f), Some(d)) = (&c.config, &cwd) {
-            if f.is_relative() {
-                c.config = Some(d.join(f));
-            }
-        }
-    };
-    match &mut cmd {
-        Command::Run { cfg, .. } => fix(cfg),
-        Command::Sweep(a) => fix(&mut a.cfg),
-        Command::Tune(a) => fix(&mut a.cfg),
-        _ => {}
-    }
-    cmd
-}
-
-/// 2 for what the user asked for (a flag, a key, a value, a grid: `ConfigError`, `SweepError`),
-/// 1 for a failure while running.
-fn exit_code(e: &anyhow::Error) -> ExitCode {
-    let usage = e.chain().any(|c| {
-        c.is::<crate::setup::config::ConfigError>() || c.is::<crate::study::grid::SweepError>()
-    });
-    if usage {
-        ExitCode::from(2)
-    } else {
-        ExitCode::FAILURE
+    #[test]
+    fn a_flag_added_later_is_not_dropped_by_a_bare_resume() {
+        // A flag that did not exist when `bare` was written: given with --resume, it makes the
+        // invocation's own spec (checked against the recorded identity), never a silent drop.
+        let cmd = Cli::command().mut_subcommand("sweep", |s| {
+            s.arg(clap::Arg::new("brand_new").long("brand-new"))
+        });
+        assert!(!is_bare(
+            cmd,
+            &["ilcsweep", "sweep", "--resume", "d", "--brand-new", "x"]
+        ));
     }
 }

@@ -7,12 +7,13 @@
 
 use std::path::{Path, PathBuf};
 
-use serde_json::{json, Value};
+use serde_json::Value;
 
 use crate::cli::args::ConfigArgs;
 use crate::setup::config::{Config, ConfigError};
 use crate::setup::plan::Plan;
 use crate::study::grid::{self, Axis};
+use crate::study::manifest::{FromPoint, Manifest, Status};
 
 /// Which point of the study.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -73,7 +74,7 @@ pub fn parse(given: &str) -> Result<PointRef, ConfigError> {
 /// `from_point` and the line printed before the run).
 pub struct Taken {
     pub table: toml::Table,
-    pub record: Value,
+    pub record: FromPoint,
     pub text: String,
 }
 
@@ -114,20 +115,15 @@ fn number(given: &str, dir: &Path, command: &str, pick: Pick) -> Result<usize, C
 }
 
 /// The study's axis names: a sweep's `identity.study.axes`, a tune's `identity.study.candidates`.
-fn axis_names(m: &Value, command: &str) -> Vec<String> {
-    let key = if command == "sweep" {
-        "axes"
-    } else {
-        "candidates"
+fn axis_names(m: &Manifest) -> Vec<String> {
+    let Some(study) = m.identity.as_ref().map(|i| &i.study) else {
+        return Vec::new();
     };
-    m["identity"]["study"][key]
-        .as_array()
-        .map(|a| {
-            a.iter()
-                .filter_map(|x| x["name"].as_str().map(String::from))
-                .collect()
-        })
-        .unwrap_or_default()
+    match (&study.axes, &study.candidates) {
+        (Some(a), _) => a.iter().map(|x| x.name.clone()).collect(),
+        (None, Some(c)) => c.iter().map(|x| x.name.clone()).collect(),
+        _ => Vec::new(),
+    }
 }
 
 /// The cells of point `n`'s row in points.csv or candidates.csv, by column name.
@@ -193,8 +189,15 @@ fn apply_axis(
 /// (and, for a sweep, `sim.arms` = its arms per point).
 pub fn take(given: &str, r: &PointRef) -> Result<Taken, ConfigError> {
     let dir = &r.dir;
-    let m = read_json(given, &dir.join("manifest.json"))?;
-    let command = m["command"].as_str().unwrap_or_default().to_string();
+    let path = dir.join("manifest.json");
+    if !path.exists() {
+        return Err(bad(
+            given,
+            format!("cannot read {}: no such file", path.display()),
+        ));
+    }
+    let m = Manifest::read(dir, &format!("--point {given}"))?;
+    let command = m.command.clone();
     let file = match command.as_str() {
         "sweep" => "points.csv",
         "tune" => "candidates.csv",
@@ -205,23 +208,24 @@ pub fn take(given: &str, r: &PointRef) -> Result<Taken, ConfigError> {
             ))
         }
     };
-    if m["status"].as_str() != Some("complete") {
+    if m.status != Some(Status::Complete) {
         return Err(bad(
             given,
             format!("the {command} in {} is not finished", dir.display()),
         ));
     }
-    let base: Config = serde_json::from_value(m["identity"]["config"].clone())
+    let ident = m.identity(&format!("--point {given}"))?;
+    let base: Config = serde_json::from_value(ident.config.clone())
         .map_err(|e| bad(given, format!("manifest.json `identity.config`: {e}")))?;
     let mut table = base.to_table();
-    if let Some(arms) = m["identity"]["study"]["arms_per_point"].as_u64() {
+    if let Some(arms) = ident.study.arms_per_point {
         crate::setup::table::set_path(&mut table, "sim.arms", toml::Value::Integer(arms as i64))?;
     }
     let n = number(given, dir, &command, r.pick)?;
     let row = row_of(given, &dir.join(file), n)?;
-    let mut values = serde_json::Map::new();
+    let mut values = std::collections::BTreeMap::new();
     let mut shown = Vec::new();
-    for name in axis_names(&m, &command) {
+    for name in axis_names(&m) {
         let text = row
             .iter()
             .find(|(h, _)| *h == name)
@@ -229,7 +233,7 @@ pub fn take(given: &str, r: &PointRef) -> Result<Taken, ConfigError> {
             .ok_or_else(|| bad(given, format!("{file} has no column `{name}`")))?;
         apply_axis(given, &mut table, &name, &text)?;
         shown.push(format!("{name}={text}"));
-        values.insert(name, json!(text));
+        values.insert(name, text);
     }
     let what = if command == "sweep" {
         "point"
@@ -242,13 +246,17 @@ pub fn take(given: &str, r: &PointRef) -> Result<Taken, ConfigError> {
     };
     Ok(Taken {
         table,
-        record: json!({
-            "dir": dir.display().to_string(),
-            "command": command,
-            what: n,
-            "rank": match r.pick { Pick::Rank(k) => json!(k), Pick::Number(_) => Value::Null },
-            "values": values,
-        }),
+        record: FromPoint {
+            dir: dir.display().to_string(),
+            command: command.clone(),
+            point: (command == "sweep").then_some(n),
+            candidate: (command != "sweep").then_some(n),
+            rank: match r.pick {
+                Pick::Rank(k) => Some(k),
+                Pick::Number(_) => None,
+            },
+            values,
+        },
         text: format!(
             "--point: the {command} in {}, {what} {n}{rank}: {}",
             dir.display(),

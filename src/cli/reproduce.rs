@@ -3,12 +3,11 @@
 
 use std::path::Path;
 
-use serde_json::json;
-
 use crate::output::paper::{paper_facts, write_all};
 use crate::physics::law::LawKind;
 use crate::stats::claims::CaseResult;
 use crate::study::cases::{all_cases, run_cases, Case, Reading, Variant, TRIALS};
+use crate::study::manifest::Manifest;
 
 /// `ilcsweep reproduce`.
 pub fn cmd_reproduce(
@@ -47,24 +46,25 @@ pub fn cmd_reproduce(
     let beyond = warn_beyond_tolerance(&results);
     let wall = t0.elapsed().as_secs_f64();
     let eps = results[0].plan.config.metrics.epsilon;
-    let meta = json!({
-        "tool": "ilcsweep",
-        "version": env!("CARGO_PKG_VERSION"),
-        "command": "reproduce",
-        "argv": std::env::args().collect::<Vec<_>>(),
-        "seed": seed,
-        "arms_per_case": arms,
-        "trials": TRIALS,
-        "backend": engine.backend(),
-        "engine": engine.describe(),
-        "backend_note": note,
-        "wall_s": wall,
-        "cases": results.iter().map(|r| r.case.id()).collect::<Vec<_>>(),
-        "verify": results.iter().map(|r| (r.case.id(), r.verify.0.clone())).collect::<serde_json::Map<_, _>>(),
-        "verify_beyond_tolerance": beyond,
-        "paper": paper_facts()?,
-    });
-    let rows = write_all(out, &results, eps, meta)?;
+    let verify = (results.iter())
+        .map(|r| (r.case.id(), r.verify.0.clone()))
+        .collect::<serde_json::Map<_, _>>();
+    let meta = Manifest {
+        argv: Some(std::env::args().collect()),
+        seed: Some(seed),
+        arms_per_case: Some(arms),
+        trials: Some(TRIALS),
+        backend: Some(engine.backend().into()),
+        engine: Some(engine.describe()),
+        backend_note: Some(note),
+        wall_s: Some(wall),
+        cases: Some(results.iter().map(|r| r.case.id()).collect()),
+        verify: Some(serde_json::Value::Object(verify)),
+        verify_beyond_tolerance: Some(beyond),
+        paper: Some(paper_facts()?),
+        ..Manifest::new("reproduce")
+    };
+    let rows = write_all(out, &results, eps, &meta)?;
     for r in rows.iter().filter(|r| r.reading == Reading::LITERAL.id()) {
         println!(
             "claim {} vs {} ({} pulse): {}\n    {}",

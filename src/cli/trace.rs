@@ -6,12 +6,12 @@ use std::path::{Path, PathBuf};
 
 use clap::Args;
 use nalgebra::Vector4;
-use serde_json::{json, Value};
 
 use crate::cli::args::{parse_state, ConfigArgs};
 use crate::output::{figures, files, run};
 use crate::setup::plan::{ArmJob, Plan};
 use crate::stats::trial::{tracking, Tracking};
+use crate::study::manifest::{Manifest, ReplayRecord};
 use crate::study::replay::{self, Agreement, RecordedTrial, Replay};
 use crate::study::trace::{self, Trace};
 
@@ -75,7 +75,7 @@ pub fn cmd_trace(a: &TraceArgs) -> anyhow::Result<()> {
     files::write_atomic(&a.out.join("trace.csv"), &csv)?;
     files::write_atomic(&a.out.join("trials.csv"), &trials)?;
     figures::write_trace_svg(&a.out.join("trace.svg"), &tr, s.plan.trials)?;
-    files::write_json(&a.out.join("manifest.json"), &man)?;
+    files::write_json(&a.out.join("manifest.json"), &man.to_value())?;
     println!("{}", crate::cli::validate::pulse_line(&s.plan));
     print_table(&tr, s.plan.config.metrics.tol);
     if let (Some((r, _)), Some(ag)) = (&s.replay, &agreement) {
@@ -206,40 +206,34 @@ fn from_dir(a: &TraceArgs, dir: &Path) -> anyhow::Result<Subject> {
 
 /// The trace's manifest.json: the shared parts, the arm, every initial state, its plant, and
 /// for a replay where it came from and how it agrees.
-fn manifest(s: &Subject, agreement: Option<&Agreement>) -> Value {
-    let mut man = run::manifest_base(&s.plan, "trace");
-    man.insert("backend".into(), json!("cpu"));
-    man.insert("arm".into(), json!(s.job.sample));
-    man.insert(
-        "x0".into(),
-        json!(s
-            .states
-            .iter()
-            .map(|x| [x[0], x[1], x[2], x[3]])
-            .collect::<Vec<_>>()),
-    );
-    let plant: serde_json::Map<String, Value> = run::PLANT_COLUMNS
-        .iter()
+fn manifest(s: &Subject, agreement: Option<&Agreement>) -> Manifest {
+    let plant = (run::PLANT_COLUMNS.iter())
         .zip(run::plant_values(&s.job.setup.plant))
-        .map(|(k, v)| (k.trim_start_matches("plant_").to_string(), json!(v)))
+        .map(|(k, v)| (k.trim_start_matches("plant_").to_string(), v))
         .collect();
-    man.insert("plant".into(), Value::Object(plant));
-    if let Some((r, _)) = &s.replay {
-        man.insert(
-            "replay".into(),
-            json!({
-                "from": r.dir.display().to_string(),
-                "command": r.command,
-                "version": r.version,
-                "backend": r.backend,
-                "arm": r.arm,
-                "point": r.point.as_ref().map(|p| p.0),
-                "params": r.point.as_ref().map(|p| p.1.clone()),
-                "agreement_with_trials_csv": agreement,
-            }),
-        );
+    Manifest {
+        argv: Some(std::env::args().collect()),
+        backend: Some("cpu".into()),
+        arm: Some(s.job.sample),
+        x0: Some(
+            s.states
+                .iter()
+                .map(|x| vec![x[0], x[1], x[2], x[3]])
+                .collect(),
+        ),
+        plant: Some(plant),
+        replay: s.replay.as_ref().map(|(r, _)| ReplayRecord {
+            from: r.dir.display().to_string(),
+            command: r.command.clone(),
+            version: r.version.clone(),
+            backend: r.backend.clone(),
+            arm: r.arm,
+            point: r.point.as_ref().map(|p| p.0),
+            params: r.point.as_ref().map(|p| p.1.clone()),
+            agreement_with_trials_csv: agreement.copied(),
+        }),
+        ..Manifest::of_plan(&s.plan, "trace")
     }
-    Value::Object(man)
 }
 
 /// The per-trial table on stdout, trials numbered from 1: t* of a trial that never tracked

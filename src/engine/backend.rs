@@ -4,7 +4,10 @@
 use crate::engine::{cpu, gpu, lanes, Engine};
 
 /// Which engine runs the arms.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(
+    clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "kebab-case")]
 pub enum Backend {
     /// The GPU when an adapter is found, otherwise the CPU engine.
     Auto,

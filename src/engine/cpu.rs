@@ -26,7 +26,8 @@ pub fn run_arm<T: RealScalar>(
     let mut out = Vec::with_capacity(job.inputs.len());
     let mut diverged = false;
     for (j, inp) in job.inputs.iter().enumerate() {
-        if diverged {
+        // A stopped study discards this batch: skip the work.
+        if diverged || progress.cancelled() {
             out.push(TrialOutcome::Diverged);
             continue;
         }

@@ -245,7 +245,8 @@ fn run_trials<const N: usize, Y: DesiredAt<F64s<N>> + ?Sized>(
     let mut out: Vec<ArmOutcomes> = block.iter().map(|_| Vec::with_capacity(trials)).collect();
     let mut alive = <F64s<N> as Real>::Mask::splat(true);
     for j in 0..trials {
-        if !alive.any() {
+        // A stopped study discards this batch: skip the work.
+        if !alive.any() || progress.cancelled() {
             out.iter_mut().for_each(|o| o.push(TrialOutcome::Diverged));
             continue;
         }

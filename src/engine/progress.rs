@@ -2,7 +2,8 @@
 //! nothing with `--quiet` or when stderr is not a terminal.
 
 use std::io::IsTerminal;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -15,6 +16,9 @@ pub struct Progress {
     /// Arm-steps of one arm (all its trials), to show arms done; 0 when arms differ in size.
     arm_size: AtomicU64,
     total: u64,
+    /// Set when the study is to stop (a signal, or the caller): engines check it between arms
+    /// or trials and return early; the caller discards that batch's results.
+    stop: Option<Arc<AtomicBool>>,
 }
 
 impl Progress {
@@ -39,6 +43,7 @@ impl Progress {
             start: Instant::now(),
             arm_size: AtomicU64::new(0),
             total,
+            stop: None,
         }
     }
 
@@ -67,6 +72,20 @@ impl Progress {
     pub fn with_arm_size(self, arm_steps: u64) -> Progress {
         self.arm_size.store(arm_steps, Ordering::Relaxed);
         self
+    }
+
+    /// Stops the engines early once `stop` is set ([`cancelled`](Self::cancelled)).
+    pub fn with_stop(mut self, stop: Arc<AtomicBool>) -> Progress {
+        self.stop = Some(stop);
+        self
+    }
+
+    /// Whether the work is to stop: an engine that sees it returns at once, with outcomes the
+    /// caller discards.
+    pub fn cancelled(&self) -> bool {
+        self.stop
+            .as_ref()
+            .is_some_and(|s| s.load(Ordering::Relaxed))
     }
 
     /// Arm-steps counted so far.

@@ -2,8 +2,6 @@
 
 use std::path::Path;
 
-use serde_json::json;
-
 use crate::output::files;
 use crate::output::paper_pulse::{
     averaged_note, dt_spread, pulse_area_md, pulse_share_md, pulse_verdicts_md, verdict_counts,
@@ -14,6 +12,7 @@ use crate::setup::plan::Plan;
 use crate::setup::table;
 use crate::stats::claims::{claims, dt_cases, find_case, fmt_s, t_track_at, CaseResult, ClaimRow};
 use crate::study::cases::{kebab, Reading, Variant, DIRECT_SUBSTEPS, TRIAL_K10, TRIAL_K5};
+use crate::study::manifest::{Manifest, PaperFacts};
 
 /// summary.csv: one row per case and trial (trials numbered from 1).
 pub fn summary_csv(results: &[CaseResult]) -> anyhow::Result<Vec<u8>> {
@@ -75,33 +74,36 @@ pub fn write_all(
     out: &Path,
     results: &[CaseResult],
     eps: f64,
-    meta: serde_json::Value,
+    meta: &Manifest,
 ) -> anyhow::Result<Vec<ClaimRow>> {
     let rows = claims(results, eps);
     files::prepare_dir(out)?;
     let plots = crate::output::paper_plots::write_plots(out, results)?;
     files::write_atomic(&out.join("summary.csv"), &summary_csv(results)?)?;
     files::write_atomic(&out.join("claims.csv"), &claims_csv(&rows)?)?;
-    files::write_json(&out.join("manifest.json"), &meta)?;
+    files::write_json(&out.join("manifest.json"), &meta.to_value())?;
     files::write_atomic(
         &out.join("REPORT.md"),
-        report_md(results, &rows, &meta, &plots).as_bytes(),
+        report_md(results, &rows, meta, &plots).as_bytes(),
     )?;
     Ok(rows)
 }
 
 /// ρ of eq. 16 and the stability numbers of the paper's preset, for the report.
-pub fn paper_facts() -> anyhow::Result<serde_json::Value> {
+pub fn paper_facts() -> anyhow::Result<PaperFacts> {
     let (cfg, _) = table::load(None, "paper", &[])?;
     let plan = Plan::new(cfg)?;
     let printed = crate::physics::model::mass_matrix_as_printed(&plan.base.plant, 0.0);
-    Ok(json!({
-        "rho_eq16": plan.rho.eq16,
-        "rho_u_model": plan.rho.u_model,
-        "printed_m0": [[printed[(0, 0)], printed[(0, 1)]], [printed[(1, 0)], printed[(1, 1)]]],
-        "printed_det": printed.determinant(),
-        "rectify": kebab(&Rectify::Shrinking),
-    }))
+    Ok(PaperFacts {
+        rho_eq16: plan.rho.eq16,
+        rho_u_model: plan.rho.u_model,
+        printed_m0: [
+            [printed[(0, 0)], printed[(0, 1)]],
+            [printed[(1, 0)], printed[(1, 1)]],
+        ],
+        printed_det: printed.determinant(),
+        rectify: kebab(&Rectify::Shrinking),
+    })
 }
 
 /// REPORT.md: the paper's statements, what was measured, under which reading, and a verdict.
@@ -109,13 +111,19 @@ pub fn paper_facts() -> anyhow::Result<serde_json::Value> {
 pub fn report_md(
     results: &[CaseResult],
     rows: &[ClaimRow],
-    meta: &serde_json::Value,
+    meta: &Manifest,
     plots: &[(String, String)],
 ) -> String {
     use std::fmt::Write;
     let mut s = String::new();
-    let facts = &meta["paper"];
-    let arms = meta["arms_per_case"].as_u64().unwrap_or(0);
+    let facts = meta.paper.clone().unwrap_or(PaperFacts {
+        rho_eq16: f64::NAN,
+        rho_u_model: f64::NAN,
+        printed_m0: [[f64::NAN; 2]; 2],
+        printed_det: f64::NAN,
+        rectify: String::new(),
+    });
+    let arms = meta.arms_per_case.unwrap_or(0);
     let _ = writeln!(s, "# Does the paper hold? A Monte Carlo reproduction\n");
     let _ = writeln!(
         s,
@@ -126,34 +134,34 @@ pub fn report_md(
          case, so cases differ only by the law. Horizon 10 s, control period 1 ms, RK4; `docs/model.md` \
          states the model and every choice. Numbers are medians over arms with the 5th–95th percentile \
          range in brackets; `summary.csv` has every case and trial, `claims.csv` every verdict.\n",
-        meta["version"].as_str().unwrap_or("?"),
-        meta["seed"],
+        meta.version.as_deref().unwrap_or("?"),
+        meta.seed.unwrap_or(0),
         arms,
-        meta["trials"],
-        meta["backend"].as_str().unwrap_or("?"),
-        meta["engine"].as_str().unwrap_or("?"),
+        meta.trials.unwrap_or(0),
+        meta.backend.as_deref().unwrap_or("?"),
+        meta.engine.as_deref().unwrap_or("?"),
     );
     let _ = writeln!(s, "## The paper's model and its Lemma\n");
-    let m0 = &facts["printed_m0"];
+    let m0 = facts.printed_m0;
     let _ = writeln!(
         s,
         "- **Eq. 32 has two typos.** `m11` prints `2 l1 l2 cos q2` for `2 l1 lc2 cos q2`, and `m12` adds \
          `l2` where the standard form adds `I2`. As printed, with eq. 33, M(q2 = 0) = [[{:.4}, {:.4}], [{:.4}, {:.4}]] \
          with det = {:.4} < 0: not positive definite, not a physical arm. ilcsweep uses the standard form and refuses \
          the printed one (`arm.model = \"as-printed\"`).",
-        m0[0][0].as_f64().unwrap_or(f64::NAN),
-        m0[0][1].as_f64().unwrap_or(f64::NAN),
-        m0[1][0].as_f64().unwrap_or(f64::NAN),
-        m0[1][1].as_f64().unwrap_or(f64::NAN),
-        facts["printed_det"].as_f64().unwrap_or(f64::NAN),
+        m0[0][0],
+        m0[0][1],
+        m0[1][0],
+        m0[1][1],
+        facts.printed_det,
     );
     let _ = writeln!(
         s,
         "- **Lemma 1 does not apply.** Its condition ρ = sup ‖I − M⁻¹Γ‖ < 1 (eq. 16) gives ρ = {:.0} for the paper's \
          arm and Γ = diag(200, 200) (and ‖I − Γ‖ = {:.0} with the U-model's B = [0; I]). The convergence proof does \
          not cover the paper's own experiment; what converges here is shown by simulation only.\n",
-        facts["rho_eq16"].as_f64().unwrap_or(f64::NAN),
-        facts["rho_u_model"].as_f64().unwrap_or(f64::NAN),
+        facts.rho_eq16,
+        facts.rho_u_model,
     );
     let _ = write!(s, "{}", pulse_area_md(results));
 
@@ -269,11 +277,8 @@ pub fn report_md(
 }
 
 /// What the report says about the check of a GPU run against the f64 reference.
-fn verify_note(results: &[CaseResult], meta: &serde_json::Value) -> String {
-    if !meta["backend"]
-        .as_str()
-        .is_some_and(|b| b.starts_with("gpu"))
-    {
+fn verify_note(results: &[CaseResult], meta: &Manifest) -> String {
+    if meta.backend.as_deref() != Some("gpu") {
         return "The runs are on the f64 CPU reference engine.".to_string();
     }
     let beyond: Vec<String> = results

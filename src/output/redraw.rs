@@ -12,6 +12,7 @@ use anyhow::{anyhow, Context};
 
 use crate::output::plot::{Band, Heatmap, Line, LinePanel};
 use crate::setup::config::ConfigError;
+use crate::study::manifest::{AxisRecord, Manifest};
 
 /// A CSV file read back: its header and its rows as text.
 pub struct Table {
@@ -71,11 +72,13 @@ impl Source {
     /// Opens `dir` (a finished `run` or `sweep`), labelled `label` or by its directory name.
     pub fn open(dir: &Path, label: Option<&str>) -> anyhow::Result<Source> {
         let flag = format!("plot {}", dir.display());
-        let man: serde_json::Value = std::fs::read_to_string(dir.join("manifest.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str(&t).ok())
-            .ok_or_else(|| anyhow!("{flag}: no manifest.json, so not a run or sweep output"))?;
-        let command = man["command"].as_str().unwrap_or("");
+        if !dir.join("manifest.json").exists() {
+            return Err(anyhow!(
+                "{flag}: no manifest.json, so not a run or sweep output"
+            ));
+        }
+        let man = Manifest::read(dir, &flag)?;
+        let command = man.command.as_str();
         if command != "run" && command != "sweep" {
             return Err(anyhow!(
                 "{flag}: the output of `{command}`, not of a run or sweep"
@@ -87,16 +90,9 @@ impl Source {
             .ok_or_else(|| anyhow!("{flag}: summary.csv has no column `trial`"))?;
         let (points, axes, words) = if command == "sweep" {
             let p = Table::read(&dir.join("points.csv"))?;
-            let list = man["axes"].as_array().cloned().unwrap_or_default();
-            let axes: Vec<String> = list
-                .iter()
-                .filter_map(|x| x["name"].as_str().map(str::to_string))
-                .collect();
-            let words = list
-                .iter()
-                .filter(|x| x["name"].is_string())
-                .map(|x| axis_words(&p, x))
-                .collect();
+            let list = man.axes.clone().unwrap_or_default();
+            let axes: Vec<String> = list.iter().map(|x| x.name.clone()).collect();
+            let words = list.iter().map(|x| axis_words(&p, x)).collect();
             (Some(p), axes, words)
         } else {
             (None, Vec::new(), Vec::new())
@@ -186,17 +182,11 @@ impl Source {
 
 /// A categorical axis's words from its manifest entry (`labels`), else, for a column of
 /// points.csv that holds words, in their order of appearance; empty for a numeric axis.
-fn axis_words(points: &Table, axis: &serde_json::Value) -> Vec<String> {
-    if let Some(l) = axis["labels"].as_array() {
-        let w: Vec<String> = l
-            .iter()
-            .filter_map(|x| x.as_str().map(str::to_string))
-            .collect();
-        if !w.is_empty() {
-            return w;
-        }
+fn axis_words(points: &Table, axis: &AxisRecord) -> Vec<String> {
+    if let Some(w) = axis.labels.as_ref().filter(|w| !w.is_empty()) {
+        return w.clone();
     }
-    let Some(c) = axis["name"].as_str().and_then(|n| points.col(n)) else {
+    let Some(c) = points.col(&axis.name) else {
         return Vec::new();
     };
     let mut w: Vec<String> = Vec::new();

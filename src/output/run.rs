@@ -156,36 +156,3 @@ pub fn summary_json(ps: &PointStats) -> Value {
         "convergence": Value::Object(summary::json_object(&summary::convergence_cells(&ps.conv))),
     })
 }
-
-/// The parts of manifest.json every command shares: tool, version, seed, resolved config and
-/// the plan's checks.
-pub fn manifest_base(
-    plan: &crate::setup::plan::Plan,
-    command: &str,
-) -> serde_json::Map<String, Value> {
-    let mut m = serde_json::Map::new();
-    m.insert("tool".into(), json!("ilcsweep"));
-    m.insert("version".into(), json!(env!("CARGO_PKG_VERSION")));
-    m.insert("command".into(), json!(command));
-    m.insert("argv".into(), json!(std::env::args().collect::<Vec<_>>()));
-    m.insert("seed".into(), json!(plan.seed));
-    m.insert("arms".into(), json!(plan.arms));
-    m.insert("trials".into(), json!(plan.trials));
-    m.insert("steps_per_trial".into(), json!(plan.sim.steps));
-    m.insert("tail_start_sample".into(), json!(plan.sim.tail_start));
-    m.insert(
-        "config".into(),
-        serde_json::to_value(&plan.config).unwrap_or(Value::Null),
-    );
-    m.insert(
-        "stability".into(),
-        serde_json::to_value(&plan.stability).unwrap_or(Value::Null),
-    );
-    m.insert(
-        "rho_eq16".into(),
-        serde_json::to_value(&plan.rho).unwrap_or(Value::Null),
-    );
-    m.insert("warnings".into(), json!(plan.warnings));
-    m.insert("rectifying_pulse".into(), plan.pulse_json());
-    m
-}

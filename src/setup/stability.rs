@@ -2,7 +2,7 @@
 //! mode, the sampled feedback gain, and ρ of eq. 16 (Lemma 1's contraction condition).
 
 use nalgebra::{Matrix2, Vector2};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::physics::control::ControllerKind;
 use crate::physics::law::LawKind;
@@ -13,7 +13,7 @@ use crate::setup::config::{Config, ConfigError};
 pub const RK4_REAL_BOUND: f64 = 2.785_293_563_405_282;
 
 /// The stability check of the plant integration.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Stability {
     /// Magnitude of the stiffest closed-loop mode, 1/s.
     pub lambda: f64,
@@ -29,7 +29,7 @@ pub struct Stability {
 }
 
 /// ρ of Lemma 1 (eq. 16) for this configuration.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Rho {
     /// `sup_q ‖I − M(q)⁻¹ Γd‖₂` with the plant's M, eq. 16 as printed.
     pub eq16: f64,

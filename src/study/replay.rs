@@ -11,13 +11,13 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::study::manifest::Manifest;
 use anyhow::anyhow;
 use nalgebra::Vector4;
 use parquet::file::metadata::RowGroupMetaData;
 use parquet::file::reader::{FileReader, SerializedFileReader};
 use parquet::file::statistics::Statistics;
 use parquet::record::{Field, Row};
-use serde_json::Value;
 
 use crate::physics::rollout::{metric_values, TrialOutcome, METRIC_NAMES};
 use crate::setup::config::Config;
@@ -50,16 +50,7 @@ pub struct RecordedTrial {
     pub metrics: Option<[f64; 9]>,
 }
 
-/// How a replay's outcomes compare with the recorded ones.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
-pub struct Agreement {
-    /// Metric values compared (trials where both ran to the end, times 9).
-    pub values: usize,
-    /// The largest absolute difference, in the units of trials.csv.
-    pub max_abs_deviation: f64,
-    /// Trials where one diverged and the other did not.
-    pub diverged_mismatch: usize,
-}
+pub use crate::study::manifest::Agreement;
 
 impl Replay {
     /// The file the arm's recorded rows are read from: trials.csv, else trials.parquet.
@@ -80,7 +71,7 @@ fn from_flag(dir: &Path) -> String {
 pub fn open(dir: &Path, arm: u64, point: Option<u64>) -> anyhow::Result<Replay> {
     let from = from_flag(dir);
     let man = read_manifest(dir)?;
-    let command = man["command"].as_str().unwrap_or("").to_string();
+    let command = man.command.clone();
     let (plan, point) = match command.as_str() {
         "run" => {
             if let Some(p) = point {
@@ -113,8 +104,8 @@ pub fn open(dir: &Path, arm: u64, point: Option<u64>) -> anyhow::Result<Replay> 
     Ok(Replay {
         dir: dir.to_path_buf(),
         command,
-        version: man["version"].as_str().unwrap_or("?").to_string(),
-        backend: man["backend"].as_str().unwrap_or("?").to_string(),
+        version: man.version.clone().unwrap_or_else(|| "?".into()),
+        backend: man.backend.clone().unwrap_or_else(|| "?".into()),
         plan,
         arm,
         point,
@@ -122,57 +113,47 @@ pub fn open(dir: &Path, arm: u64, point: Option<u64>) -> anyhow::Result<Replay> 
 }
 
 /// DIR/manifest.json, refused unless ilcsweep wrote it.
-fn read_manifest(dir: &Path) -> anyhow::Result<Value> {
+fn read_manifest(dir: &Path) -> anyhow::Result<Manifest> {
     let from = from_flag(dir);
     if !dir.is_dir() {
         crate::usage!("{from}: no such directory");
     }
-    let text = std::fs::read_to_string(dir.join("manifest.json")).map_err(|_| {
-        anyhow!("{from}: no manifest.json, so not the output of an ilcsweep run or sweep")
-    })?;
-    let man: Value = serde_json::from_str(&text)
-        .map_err(|e| anyhow!("{from}: manifest.json is not JSON ({e})"))?;
-    if man["tool"] != "ilcsweep" {
-        crate::usage!("{from}: manifest.json was not written by ilcsweep");
+    if !dir.join("manifest.json").exists() {
+        anyhow::bail!("{from}: no manifest.json, so not the output of an ilcsweep run or sweep");
     }
-    Ok(man)
+    Ok(Manifest::read(dir, &from)?)
 }
 
 /// The manifest's resolved configuration (a sweep's: before the grid was applied).
-fn config_of(from: &str, man: &Value) -> anyhow::Result<Config> {
-    serde_path_to_error::deserialize(&man["config"])
-        .map_err(|e| anyhow!("{from}: manifest.json config.{}: {}", e.path(), e.inner()))
+fn config_of(from: &str, man: &Manifest) -> anyhow::Result<Config> {
+    man.config
+        .clone()
+        .ok_or_else(|| anyhow!("{from}: manifest.json has no `config`"))
 }
 
 /// The sweep's axes from its manifest, each resolved again and checked against the keys the
 /// manifest says it set.
-fn axes_of(from: &str, man: &Value) -> anyhow::Result<Vec<Axis>> {
+fn axes_of(from: &str, man: &Manifest) -> anyhow::Result<Vec<Axis>> {
     let bad = || anyhow!("{from}: manifest.json has no valid `axes`");
-    let list = man["axes"].as_array().ok_or_else(bad)?;
+    let list = man.axes.as_ref().ok_or_else(bad)?;
     let mut axes = Vec::new();
     for a in list {
-        let name = a["name"].as_str().ok_or_else(bad)?;
-        let values: Vec<f64> = serde_json::from_value(a["values"].clone()).map_err(|_| bad())?;
-        let keys: Vec<String> = serde_json::from_value(a["keys"].clone()).map_err(|_| bad())?;
+        let name = &a.name;
         let targets =
             resolve_key(name).map_err(|e| anyhow!("{from}: manifest.json axis {name}: {e}"))?;
         let ours: Vec<String> = targets.iter().map(|t| t.display()).collect();
-        if ours != keys {
+        if ours != a.keys {
             crate::usage!(
                 "{from}: axis `{name}` set {} in that sweep but sets {} in this version",
-                keys.join(", "),
+                a.keys.join(", "),
                 ours.join(", ")
             );
         }
-        let labels: Vec<String> = match a.get("labels") {
-            Some(l) => serde_json::from_value(l.clone()).map_err(|_| bad())?,
-            None => Vec::new(),
-        };
         axes.push(Axis {
-            name: name.to_string(),
+            name: name.clone(),
             targets,
-            values,
-            labels,
+            values: a.values.clone(),
+            labels: a.labels.clone().unwrap_or_default(),
         });
     }
     if axes.is_empty() || axes.iter().any(|a| a.values.is_empty()) {
@@ -185,7 +166,7 @@ fn axes_of(from: &str, man: &Value) -> anyhow::Result<Vec<Axis>> {
 /// ([`build_points`] on the manifest's base configuration, the point's axis values).
 fn sweep_point(
     dir: &Path,
-    man: &Value,
+    man: &Manifest,
     point: Option<u64>,
 ) -> anyhow::Result<(Plan, (u64, String))> {
     let from = from_flag(dir);
@@ -207,8 +188,8 @@ fn sweep_point(
     };
     let values = &all[p as usize];
     check_points_csv(dir, &axes, p, values)?;
-    let arms = man["arms_per_point"]
-        .as_u64()
+    let arms = man
+        .arms_per_point
         .ok_or_else(|| anyhow!("{from}: manifest.json has no `arms_per_point`"))?;
     let one: Vec<Axis> = axes
         .iter()

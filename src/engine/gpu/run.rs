@@ -307,6 +307,10 @@ impl Runner<'_> {
                 break;
             }
             progress.add(steps as u64 * active as u64);
+            if progress.cancelled() {
+                // A stopped study discards this batch: the trials left are not run.
+                break;
+            }
         }
         *self.bufs = Some(bufs);
         result.map(|_| outcomes)

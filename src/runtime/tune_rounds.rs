@@ -6,18 +6,19 @@
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
-use serde_json::json;
-
-use crate::cli::args::EngineArgs;
-use crate::cli::stream::{self, Spec};
-use crate::cli::study::{self, Shard, StudyArgs};
 use crate::engine::Engine;
 use crate::output::files;
 use crate::output::rows::RowsLayout;
 use crate::output::store::StudyDir;
+use crate::runtime::shard::Shard;
+use crate::runtime::signals::StopFlag;
+use crate::runtime::stream::{self, Spec};
+use crate::runtime::{checks, engines};
 use crate::setup::config::{Config, Rows};
 use crate::stats::state::{PointState, StatsMode};
 use crate::study::chunks::WorkList;
+use crate::study::manifest::{ArmsField, Manifest, Timings};
+use crate::study::spec::EngineChoice;
 use crate::study::sweep::Point;
 
 /// How this invocation treats the rounds.
@@ -64,8 +65,7 @@ impl std::error::Error for Pending {}
 /// The engine, made when a round first needs arms run: a tune whose rounds are all committed
 /// (a dry run, or the finish of a sharded tune on a node without the shards' GPU) makes none.
 pub struct LazyEngine<'a> {
-    study: &'a StudyArgs,
-    eargs: &'a EngineArgs,
+    choice: &'a EngineChoice,
     base: &'a Config,
     engine: Option<Box<dyn Engine>>,
     /// The backend the tune's identity names and its engine's description: the recorded ones
@@ -77,8 +77,7 @@ impl<'a> LazyEngine<'a> {
     /// Makes the engine now for a new tune (its identity names the backend); defers it when
     /// `recorded` (backend, description) comes from the tune being continued.
     pub fn new(
-        study: &'a StudyArgs,
-        eargs: &'a EngineArgs,
+        choice: &'a EngineChoice,
         base: &'a Config,
         recorded: Option<(String, String)>,
     ) -> anyhow::Result<LazyEngine<'a>> {
@@ -86,15 +85,14 @@ impl<'a> LazyEngine<'a> {
         let named = match recorded {
             Some(r) => r,
             None => {
-                let e = make(study, eargs, base)?;
+                let e = make(choice, base)?;
                 let named = (e.backend().to_string(), e.describe());
                 engine = Some(e);
                 named
             }
         };
         Ok(LazyEngine {
-            study,
-            eargs,
+            choice,
             base,
             engine,
             named,
@@ -104,7 +102,7 @@ impl<'a> LazyEngine<'a> {
     /// The engine, made on first use; refuses one whose backend is not the recorded one.
     pub fn get(&mut self) -> anyhow::Result<&mut dyn Engine> {
         if self.engine.is_none() {
-            let e = make(self.study, self.eargs, self.base)?;
+            let e = make(self.choice, self.base)?;
             let b = &self.named.0;
             if b != e.backend() {
                 crate::usage!(
@@ -125,7 +123,7 @@ impl<'a> LazyEngine<'a> {
     /// (`study::check_engine`).
     pub fn check(&self, steps: u32) -> anyhow::Result<()> {
         match &self.engine {
-            Some(e) => study::check_engine(e.as_ref(), steps),
+            Some(e) => checks::check_engine(e.as_ref(), steps),
             None => Ok(()),
         }
     }
@@ -137,9 +135,9 @@ impl<'a> LazyEngine<'a> {
     }
 }
 
-/// `--backend`'s engine (or a merge's recorded one), printing the note of a fallback.
-fn make(study: &StudyArgs, eargs: &EngineArgs, base: &Config) -> anyhow::Result<Box<dyn Engine>> {
-    let (e, note) = study::engine_for(study, eargs, base)?;
+/// The choice's engine, printing the note of a fallback.
+fn make(choice: &EngineChoice, base: &Config) -> anyhow::Result<Box<dyn Engine>> {
+    let (e, note) = engines::engine_for(choice, base, None)?;
     if let Some(n) = note {
         eprintln!("{n}");
     }
@@ -156,6 +154,7 @@ pub struct Rounds<'a> {
     /// The round a shard ran its slice of (it runs one round per invocation).
     pub ran: Option<usize>,
     pub engine_s: f64,
+    pub stop: StopFlag,
 }
 
 /// A round's spec: the candidates `alive` (renumbered from 0) over `arms`.
@@ -166,11 +165,15 @@ fn round_spec<'p>(
     chunk: u64,
     quiet: bool,
     out: &Path,
+    stop: &StopFlag,
 ) -> Spec<'p> {
-    let mut man = serde_json::Map::new();
-    man.insert("command".into(), json!("tune-round"));
-    man.insert("candidates".into(), json!(alive));
-    man.insert("arms".into(), json!([arms.start, arms.end]));
+    let man = Manifest {
+        candidates: Some(alive.to_vec()),
+        arms: Some(ArmsField::Range([arms.start, arms.end])),
+        command: "tune-round".into(),
+        manifest_version: crate::study::manifest::MANIFEST_VERSION,
+        ..Manifest::default()
+    };
     Spec {
         work: WorkList::sweep(round, arms.end - arms.start, chunk).from_arm(arms.start),
         points: round.len(),
@@ -188,6 +191,7 @@ fn round_spec<'p>(
         batch_arms: 0,
         resume_dir: Some(out.to_path_buf()),
         shared: false,
+        stop: stop.clone(),
     }
 }
 
@@ -214,11 +218,13 @@ impl Rounds<'_> {
             .collect();
         let (dir, chunk) = (self.dir(r), self.chunk);
         let sd = StudyDir::new(&dir);
-        let mut spec = round_spec(&round, alive, &arms, chunk, self.quiet, self.out);
+        let mut spec = round_spec(
+            &round, alive, &arms, chunk, self.quiet, self.out, &self.stop,
+        );
         if let Some(res) = stream::load_complete(&spec, &sd)? {
             if self.mode == Mode::Whole {
-                let m = stream::finish_manifest(&spec, serde_json::Map::new());
-                files::write_json(&dir.join("manifest.json"), &m)?;
+                let m = stream::finish_manifest(&spec);
+                files::write_json(&dir.join("manifest.json"), &m.to_value())?;
             }
             return Ok((res.states, res.arm_steps));
         }
@@ -240,7 +246,7 @@ impl Rounds<'_> {
             _ => {}
         }
         let e = eng.get()?;
-        spec.batch_arms = study::batch_arms(e);
+        spec.batch_arms = checks::batch_arms(e);
         if let Mode::Shard(sh) = self.mode {
             spec.shard = Some((sh, spec.work.shard_chunks(sh.index, sh.count)));
             spec.shared = true;
@@ -250,20 +256,20 @@ impl Rounds<'_> {
         if spec.shard.is_none() {
             files::write_json(
                 &dir.join("manifest.json"),
-                &stream::finish_manifest(&spec, serde_json::Map::new()),
+                &stream::finish_manifest(&spec).to_value(),
             )?;
             return Ok((res.states, res.arm_steps));
         }
         self.ran = Some(r);
-        let mut extra = serde_json::Map::new();
-        extra.insert("backend".into(), json!(e.backend()));
-        extra.insert("engine".into(), json!(e.describe()));
-        extra.insert(
-            "timings".into(),
-            json!({"engine_s": res.engine_seconds, "arm_steps": res.arm_steps}),
-        );
-        let m = stream::finish_manifest(&spec, extra);
-        files::write_json(&spec.manifest_path(&sd), &m)?;
+        let mut m = stream::finish_manifest(&spec);
+        m.backend = Some(e.backend().to_string());
+        m.engine = Some(e.describe());
+        m.timings = Some(Timings {
+            engine_s: Some(res.engine_seconds),
+            arm_steps: Some(res.arm_steps),
+            ..Timings::default()
+        });
+        files::write_json(&spec.manifest_path(&sd), &m.to_value())?;
         match stream::load_complete(&spec, &sd)? {
             Some(all) => Ok((all.states, all.arm_steps)),
             None => pending(Some(r)),
@@ -271,53 +277,9 @@ impl Rounds<'_> {
     }
 }
 
-/// What a shard or a dry run says when it stops at a round (`Pending`), on stdout.
-pub fn say_pending(p: &Pending, mode: Mode, out: &Path) {
-    let again = "run the shards again once all have (each then runs its part of the next round)";
-    match (mode, p.ran) {
-        (Mode::Shard(sh), Some(r)) if r == p.round => {
-            println!("shard {}/{}: ran its part of {p}; {again}", sh.index, sh.count)
-        }
-        (Mode::Shard(sh), Some(r)) => println!(
-            "shard {}/{}: ran its part of round {}, which completed it; next: {p}; run the shards again",
-            sh.index,
-            sh.count,
-            r + 1
-        ),
-        (Mode::Shard(sh), None) => println!(
-            "shard {}/{}: its part of round {} was committed before; waiting for the others: {p}",
-            sh.index,
-            sh.count,
-            p.round + 1
-        ),
-        _ if !out.join("manifest.json").exists() => {
-            println!("next: {p}; no tune is in {} yet", out.display())
-        }
-        _ => println!(
-            "next: {p}; `ilcsweep tune --resume {} --shard I/N` runs a shard's part, `ilcsweep tune --resume {}` the rest",
-            out.display(),
-            out.display()
-        ),
-    }
-}
-
-/// What a shard or a dry run says when the race is over (every round it needs is complete).
-pub fn say_over(race: &crate::stats::race::Race, mode: Mode, out: &Path) {
-    let who = match mode {
-        Mode::Shard(sh) => format!("shard {}/{}: ", sh.index, sh.count),
-        _ => "next: none: ".into(),
-    };
-    println!(
-        "{who}the race is over ({} after round {}); `ilcsweep tune --resume {}` writes the outputs",
-        race.stop.text(),
-        race.rounds.len(),
-        out.display()
-    );
-}
-
 /// Reads the manifest of the tune in `out` that a shard or a dry run continues; waits a moment
 /// for one being written by a sibling shard that created the directory.
-pub fn joined_manifest(out: &Path) -> anyhow::Result<Option<serde_json::Value>> {
+pub fn joined_manifest(out: &Path) -> anyhow::Result<Option<Manifest>> {
     let path = out.join("manifest.json");
     let non_empty = |p: &Path| std::fs::read_dir(p).is_ok_and(|mut d| d.next().is_some());
     for _ in 0..100 {
@@ -329,5 +291,5 @@ pub fn joined_manifest(out: &Path) -> anyhow::Result<Option<serde_json::Value>> 
     if !path.exists() {
         return Ok(None);
     }
-    Ok(Some(study::resume_manifest(out, "tune")?))
+    Ok(Some(crate::runtime::identity::resumable(out, "tune")?))
 }

@@ -1,25 +1,27 @@
 //! Streaming a study to its directory: the engine runs chunk after chunk on this thread while a
 //! writer thread encodes each finished chunk's rows and statistics state and commits them
-//! (`output::store`); a watcher thread turns SIGINT or SIGTERM into a manifest that says
-//! `"status": "interrupted"` and exit code 130. Resume skips the committed chunks.
+//! (`output::store`). The stop flag (set by a signal, [`super::signals`], or by the caller)
+//! abandons the batch in flight, leaves a manifest that says `"status": "interrupted"` and
+//! returns [`Interrupted`] (exit code 130 on the command line). Resume skips the committed
+//! chunks.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 use std::sync::mpsc::{sync_channel, Receiver};
-use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::sync::Mutex;
 
-use serde_json::{json, Value};
-
-use crate::cli::study::Shard;
 use crate::engine::progress::Progress;
 use crate::engine::Engine;
 use crate::output::files;
 use crate::output::rows::{self, RowsLayout};
 use crate::output::store::{ChunkState, StoredRecord, StudyDir};
+use crate::runtime::error::Interrupted;
+use crate::runtime::shard::Shard;
+use crate::runtime::signals::StopFlag;
 use crate::setup::config::Rows;
 use crate::stats::state::{PointState, StatsMode};
 use crate::study::chunks::{ChunkResult, WorkList};
+use crate::study::manifest::{ChunksRecord, Manifest, ShardRecord, Status, Timings};
 use crate::study::runner::ArmRecord;
 use std::ops::Range;
 
@@ -33,7 +35,7 @@ pub struct Spec<'a> {
     /// The verify sample: (point, arm) pairs whose records are kept.
     pub sampled: BTreeSet<(usize, u64)>,
     /// The study's identity (resume and merge compare it) and the manifest's other fields.
-    pub manifest: serde_json::Map<String, Value>,
+    pub manifest: Manifest,
     pub quiet: bool,
     pub label: &'static str,
     /// Shard I/N and its chunks, or `None` for the whole study.
@@ -46,6 +48,8 @@ pub struct Spec<'a> {
     /// The directory is shared by every shard of the work (a sharded tune's round): the other
     /// shards' chunks are left alone, and this shard's manifest is `shard-I-of-N.json`.
     pub shared: bool,
+    /// Stops the study when set.
+    pub stop: StopFlag,
 }
 
 impl Spec<'_> {
@@ -67,7 +71,7 @@ impl Spec<'_> {
     }
 
     /// The command that resumes this study after an interruption.
-    fn resume_hint(&self, dir: &StudyDir) -> String {
+    pub fn resume_hint(&self, dir: &StudyDir) -> String {
         let shard = match (&self.shard, self.shared) {
             (Some((sh, _)), true) => format!(" --shard {}/{}", sh.index, sh.count),
             _ => String::new(),
@@ -128,25 +132,24 @@ pub fn rows_ext(rows: Rows) -> Option<&'static str> {
 }
 
 /// The manifest with `status` and the committed chunks.
-fn manifest_with(spec: &Spec, status: &str, committed: &BTreeSet<u64>) -> Value {
+fn manifest_with(spec: &Spec, status: Status, committed: &BTreeSet<u64>) -> Manifest {
     let mut m = spec.manifest.clone();
-    m.insert("status".into(), json!(status));
+    m.status = Some(status);
     if let Some((sh, r)) = &spec.shard {
-        m.insert(
-            "shard".into(),
-            json!({"index": sh.index, "count": sh.count, "chunks": [r.start, r.end]}),
-        );
+        m.shard = Some(ShardRecord {
+            index: Some(sh.index),
+            count: Some(sh.count),
+            chunks: Some([r.start, r.end]),
+            merged: None,
+        });
     }
-    m.insert(
-        "chunks".into(),
-        json!({
-            "total": spec.work.chunks(),
-            "committed": committed.len(),
-            "chunk_units": spec.work.chunk_size(),
-            "units": spec.work.units(),
-        }),
-    );
-    Value::Object(m)
+    m.chunks = Some(ChunksRecord {
+        total: spec.work.chunks(),
+        committed: committed.len() as u64,
+        chunk_units: spec.work.chunk_size(),
+        units: spec.work.units(),
+    });
+    m
 }
 
 /// A chunk's state and rows from its records.
@@ -198,51 +201,6 @@ fn writer(
         acc.absorb(&state);
     }
     Ok(acc)
-}
-
-/// The flag SIGINT and SIGTERM set (registered once per process).
-fn stop_flag() -> anyhow::Result<Arc<AtomicBool>> {
-    use signal_hook::consts::{SIGINT, SIGTERM};
-    static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
-    if let Some(f) = FLAG.get() {
-        return Ok(f.clone());
-    }
-    let flag = Arc::new(AtomicBool::new(false));
-    for sig in [SIGINT, SIGTERM] {
-        // A second signal while the first is handled ends the process at once.
-        signal_hook::flag::register_conditional_shutdown(sig, 130, flag.clone())?;
-        signal_hook::flag::register(sig, flag.clone())?;
-    }
-    Ok(FLAG.get_or_init(|| flag).clone())
-}
-
-/// The watcher: on a signal, waits for the commit in progress, records the interruption and
-/// exits with code 130 (the chunk in flight on the engine is abandoned).
-fn watch(
-    spec: &Spec,
-    dir: &StudyDir,
-    stop: &AtomicBool,
-    done: &AtomicBool,
-    committed: &Mutex<BTreeSet<u64>>,
-    progress: &Progress,
-) {
-    while !done.load(Ordering::Relaxed) {
-        if stop.load(Ordering::Relaxed) {
-            let c = committed.lock().unwrap_or_else(|e| e.into_inner());
-            progress.finish();
-            let m = manifest_with(spec, "interrupted", &c);
-            let _ = files::write_json(&spec.manifest_path(dir), &m);
-            eprintln!(
-                "interrupted: {} of {} chunks are committed in {}; `{}` finishes the work",
-                c.len(),
-                spec.work.chunks(),
-                dir.root.display(),
-                spec.resume_hint(dir)
-            );
-            std::process::exit(130);
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
 }
 
 /// Loads the chunks committed in `dir` (resume), checking that they are this study's. In a
@@ -308,15 +266,6 @@ pub fn load_complete(spec: &Spec, dir: &StudyDir) -> anyhow::Result<Option<Strea
     Ok(Some(acc))
 }
 
-/// Sets the flag when dropped.
-struct SetOnDrop<'a>(&'a AtomicBool);
-
-impl Drop for SetOnDrop<'_> {
-    fn drop(&mut self) {
-        self.0.store(true, Ordering::Relaxed);
-    }
-}
-
 /// The chunks to run, as ranges of consecutive chunks of at most `per` chunks.
 fn batches(todo: &[u64], per: u64) -> Vec<Range<u64>> {
     let mut out: Vec<Range<u64>> = Vec::new();
@@ -329,7 +278,10 @@ fn batches(todo: &[u64], per: u64) -> Vec<Range<u64>> {
     out
 }
 
-/// Runs every chunk of `spec` not yet committed in `dir` and returns the merged results.
+/// Runs every chunk of `spec` not yet committed in `dir` and returns the merged results. When
+/// `spec.stop` is set (a signal, or the caller), the engine's batch in flight is abandoned, the
+/// chunks already handed to the writer are committed, the manifest says `interrupted`, and the
+/// error is [`Interrupted`].
 pub fn stream(
     engine: &mut dyn Engine,
     spec: &Spec,
@@ -344,38 +296,28 @@ pub fn stream(
         BTreeSet::new()
     };
     let manifest = spec.manifest_path(dir);
-    files::write_json(&manifest, &manifest_with(spec, "running", &done_chunks))?;
-    let total: u64 = (0..spec.work.chunks())
-        .map(|c| spec.work.chunk_steps(c))
-        .sum();
-    let mut progress = Progress::new(total, !spec.quiet, spec.label);
-    // Arms done on the bar when every arm costs the same.
-    let sizes: Vec<u64> = (0..spec.points)
-        .map(|p| spec.work.plan(p).trials as u64 * spec.work.plan(p).sim.steps as u64)
-        .collect();
-    if sizes.iter().all(|s| *s == sizes[0]) {
-        progress = progress.with_arm_size(sizes[0]);
-    }
-    progress.add(acc.arm_steps);
+    let running = manifest_with(spec, Status::Running, &done_chunks);
+    files::write_json(&manifest, &running.to_value())?;
+    let progress = progress_for(spec, acc.arm_steps);
     let todo: Vec<u64> = (spec.own_chunks())
         .filter(|c| !done_chunks.contains(c))
         .collect();
     let committed = Mutex::new(done_chunks);
-    let stop = stop_flag()?;
-    let done = AtomicBool::new(false);
+    let stopped = || spec.stop.load(Ordering::Relaxed);
     let result = std::thread::scope(|s| {
-        // Stops the watcher however this closure ends (a panic included: the scope waits for
-        // its threads, and a watcher left running would hang the process).
-        let _stop_watcher = SetOnDrop(&done);
         let (tx, rx) = sync_channel::<ChunkResult>(0);
         let w = s.spawn(|| writer(spec, dir, rx, &committed, acc));
-        s.spawn(|| watch(spec, dir, &stop, &done, &committed, &progress));
         let mut run_err = None;
         'run: for cs in batches(&todo, (spec.batch_arms / spec.work.chunk_size()).max(1)) {
+            if stopped() {
+                break;
+            }
             match spec.work.run_chunks(engine, cs, &progress) {
+                // A batch the stop cut short is discarded.
+                Ok(_) | Err(_) if progress.cancelled() => break,
                 Ok(rs) => {
                     for r in rs {
-                        if tx.send(r).is_err() {
+                        if stopped() || tx.send(r).is_err() {
                             break 'run;
                         }
                     }
@@ -390,60 +332,91 @@ pub fn stream(
         let out = w
             .join()
             .unwrap_or_else(|_| Err(anyhow::anyhow!("the writer thread panicked")));
-        // Keep watching for a signal until every chunk is committed; then stop the watcher.
-        done.store(true, Ordering::Relaxed);
         match run_err {
             Some(e) => Err(e),
             None => out,
         }
     });
     progress.finish();
-    if result.is_ok() {
-        watch_outputs(spec, dir, &committed.into_inner().unwrap_or_default(), stop);
+    let committed = committed.into_inner().unwrap_or_else(|e| e.into_inner());
+    if stopped() {
+        let m = manifest_with(spec, Status::Interrupted, &committed);
+        files::write_json(&manifest, &m.to_value())?;
+        return Err(Interrupted::Chunks {
+            committed: committed.len() as u64,
+            total: spec.work.chunks(),
+            dir: dir.root.display().to_string(),
+            hint: spec.resume_hint(dir),
+        }
+        .into());
     }
     result
 }
 
-static OUTPUTS_DONE: AtomicBool = AtomicBool::new(false);
+/// The progress bar of a study: arm-steps over every chunk (the resumed ones done), arms when
+/// every arm costs the same; it carries the stop flag to the engines.
+fn progress_for(spec: &Spec, done: u64) -> Progress {
+    let total: u64 = (0..spec.work.chunks())
+        .map(|c| spec.work.chunk_steps(c))
+        .sum();
+    let mut progress = Progress::new(total, !spec.quiet, spec.label).with_stop(spec.stop.clone());
+    let sizes: Vec<u64> = (0..spec.points)
+        .map(|p| spec.work.plan(p).trials as u64 * spec.work.plan(p).sim.steps as u64)
+        .collect();
+    if sizes.iter().all(|s| *s == sizes[0]) {
+        progress = progress.with_arm_size(sizes[0]);
+    }
+    progress.add(done);
+    progress
+}
 
-/// After the last chunk: a signal while the outputs are written (or verified) still stops the
-/// command within moments, with exit code 130 and a manifest that resume accepts (every chunk
-/// is committed; resume writes the outputs again).
-fn watch_outputs(spec: &Spec, dir: &StudyDir, committed: &BTreeSet<u64>, stop: Arc<AtomicBool>) {
-    let m = manifest_with(spec, "interrupted", committed);
-    let path = spec.manifest_path(dir);
-    let hint = format!(
-        "interrupted while writing the outputs; `{}` writes them",
-        spec.resume_hint(dir)
-    );
-    OUTPUTS_DONE.store(false, Ordering::SeqCst);
-    std::thread::spawn(move || loop {
-        if OUTPUTS_DONE.load(Ordering::SeqCst) {
-            return;
-        }
-        if stop.load(Ordering::Relaxed) {
-            let _ = files::write_json(&path, &m);
-            eprintln!("{hint}");
-            std::process::exit(130);
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    });
+/// After the last chunk, between the outputs: when the stop is set, records the interruption
+/// (every chunk is committed; resume writes the outputs again) and returns [`Interrupted`].
+pub fn check_stop(spec: &Spec, dir: &StudyDir) -> anyhow::Result<()> {
+    if !spec.stop.load(Ordering::Relaxed) {
+        return Ok(());
+    }
+    let m = manifest_with(spec, Status::Interrupted, &spec.own_chunks().collect());
+    files::write_json(&spec.manifest_path(dir), &m.to_value())?;
+    Err(Interrupted::Outputs {
+        hint: spec.resume_hint(dir),
+    }
+    .into())
 }
 
 /// The manifest of a finished study or shard (status `complete`; a shard's also lists the
-/// chunk ranges it holds, `coverage`).
-pub fn finish_manifest(spec: &Spec, extra: serde_json::Map<String, Value>) -> Value {
-    // From here on a signal no longer rewrites the manifest (the outputs are written).
-    OUTPUTS_DONE.store(true, Ordering::SeqCst);
+/// chunk ranges it holds, `coverage`); the caller adds its own keys and writes it.
+pub fn finish_manifest(spec: &Spec) -> Manifest {
     let range = spec.own_chunks();
-    let mut m = manifest_with(spec, "complete", &range.clone().collect());
-    if let Value::Object(o) = &mut m {
-        if spec.shard.is_some() {
-            o.insert("coverage".into(), json!([[range.start, range.end]]));
-        }
-        o.extend(extra);
+    let mut m = manifest_with(spec, Status::Complete, &range.clone().collect());
+    if spec.shard.is_some() {
+        m.coverage = Some(vec![[range.start, range.end]]);
     }
     m
+}
+
+/// A finished shard: its place and where its chunks are.
+#[derive(Clone, Debug)]
+pub struct ShardDone {
+    pub shard: Shard,
+    pub chunks: Range<u64>,
+    pub total: u64,
+    pub dir: std::path::PathBuf,
+}
+
+impl std::fmt::Display for ShardDone {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        write!(
+            f,
+            "shard {}/{}: chunks {}..{} of {} committed in {}; `ilcsweep merge` the shards' directories",
+            self.shard.index,
+            self.shard.count,
+            self.chunks.start,
+            self.chunks.end,
+            self.total,
+            self.dir.display()
+        )
+    }
 }
 
 /// Finishes a shard: its manifest (complete, with its coverage and the engine's description);
@@ -453,25 +426,22 @@ pub fn finish_shard(
     dir: &StudyDir,
     res: &Streamed,
     engine: &dyn Engine,
-) -> anyhow::Result<()> {
-    let mut extra = serde_json::Map::new();
-    extra.insert("backend".into(), json!(engine.backend()));
-    extra.insert("engine".into(), json!(engine.describe()));
-    extra.insert("adapter".into(), json!(engine.adapter_info()));
-    extra.insert(
-        "timings".into(),
-        json!({"engine_s": res.engine_seconds, "arm_steps": res.arm_steps}),
-    );
-    files::write_json(&spec.manifest_path(dir), &finish_manifest(spec, extra))?;
+) -> anyhow::Result<ShardDone> {
+    let mut m = finish_manifest(spec);
+    m.backend = Some(engine.backend().to_string());
+    m.engine = Some(engine.describe());
+    m.adapter = Some(engine.adapter_info());
+    m.timings = Some(Timings {
+        engine_s: Some(res.engine_seconds),
+        arm_steps: Some(res.arm_steps),
+        ..Timings::default()
+    });
+    files::write_json(&spec.manifest_path(dir), &m.to_value())?;
     let (sh, r) = spec.shard.as_ref().expect("a shard");
-    println!(
-        "shard {}/{}: chunks {}..{} of {} committed in {}; `ilcsweep merge` the shards' directories",
-        sh.index,
-        sh.count,
-        r.start,
-        r.end,
-        spec.work.chunks(),
-        dir.root.display()
-    );
-    Ok(())
+    Ok(ShardDone {
+        shard: *sh,
+        chunks: r.clone(),
+        total: spec.work.chunks(),
+        dir: dir.root.clone(),
+    })
 }

@@ -1,0 +1,274 @@
+//! Merging ([`merge`]): joins the shards of one study (or partial merges of them) into the
+//! outputs of the unsharded run, byte for byte. The shards' chunk files (rows and statistics
+//! states) are linked or copied into the output directory, never decoded; the summaries come
+//! from the merged states: [`finish`] runs the recorded spec as a resume there, with the
+//! shards' engine recorded and no arm run.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use crate::output::files;
+use crate::output::store::{check_out, StudyDir};
+use crate::runtime::run_study::{self, RunOutcome};
+use crate::runtime::sweep_study::{self, SweepOutcome};
+use crate::runtime::Invocation;
+use crate::setup::config::ConfigError;
+use crate::study::manifest::{Manifest, ShardRecord, Status};
+use crate::study::spec::StudySpec;
+
+/// One input: its manifest and the chunk ranges it holds.
+struct Piece {
+    dir: PathBuf,
+    manifest: Manifest,
+    coverage: Vec<(u64, u64)>,
+}
+
+/// What a merge did.
+pub enum MergeOutcome {
+    /// Some shards are missing: a partial merge that a later merge completes.
+    Partial {
+        pieces: usize,
+        held: usize,
+        total: u64,
+    },
+    /// Every chunk is gathered: [`finish`] writes the outputs from this manifest.
+    Whole(Box<Manifest>),
+}
+
+/// The finished study of a whole merge.
+pub enum Finished {
+    Run(RunOutcome),
+    Sweep(SweepOutcome),
+}
+
+fn usage(msg: String) -> anyhow::Error {
+    ConfigError::Usage(msg).into()
+}
+
+fn read_piece(dir: &Path) -> anyhow::Result<Piece> {
+    if !dir.join("manifest.json").exists() {
+        return Err(usage(format!(
+            "merge: {}: no manifest.json (not a shard)",
+            dir.display()
+        )));
+    }
+    let manifest = Manifest::read(dir, &format!("merge: {}", dir.display()))?;
+    let num = |f: fn(&ShardRecord) -> Option<u64>| {
+        (manifest.shard.as_ref().and_then(f)).map_or("?".into(), |i| i.to_string())
+    };
+    let name = format!(
+        "{} (shard {}/{})",
+        dir.display(),
+        num(|s| s.index),
+        num(|s| s.count)
+    );
+    if manifest.status != Some(Status::Complete) {
+        let cmd = if manifest.command.is_empty() {
+            "run"
+        } else {
+            &manifest.command
+        };
+        let status = manifest
+            .status
+            .map_or("null".into(), |s| format!("\"{}\"", s.name()));
+        return Err(usage(format!(
+            "merge: {name} is not finished (status {status}); `ilcsweep {cmd} --resume {}` finishes it",
+            dir.display()
+        )));
+    }
+    let coverage: Vec<(u64, u64)> = (manifest.coverage.as_ref())
+        .ok_or_else(|| {
+            usage(format!(
+                "merge: {} is a whole study, not a shard: nothing to merge",
+                dir.display()
+            ))
+        })?
+        .iter()
+        .map(|r| (r[0], r[1]))
+        .collect();
+    Ok(Piece {
+        dir: dir.to_path_buf(),
+        manifest,
+        coverage,
+    })
+}
+
+/// Ranges of `0..total` that no piece holds.
+fn missing(mut held: Vec<(u64, u64)>, total: u64) -> Vec<(u64, u64)> {
+    held.sort();
+    let mut out = Vec::new();
+    let mut at = 0;
+    for (a, b) in held {
+        if a > at {
+            out.push((at, a));
+        }
+        at = at.max(b);
+    }
+    if at < total {
+        out.push((at, total));
+    }
+    out
+}
+
+/// Refuses pieces of different studies, or that overlap; returns every chunk held.
+fn check_pieces(pieces: &[Piece]) -> anyhow::Result<BTreeSet<u64>> {
+    let first = &pieces[0];
+    for p in &pieces[1..] {
+        let (a, b) = (
+            first.manifest.identity(&first.dir.display().to_string())?,
+            p.manifest.identity(&p.dir.display().to_string())?,
+        );
+        if let Some((key, x, y)) = a.first_difference(b) {
+            return Err(usage(format!(
+                "merge: {} is not a shard of the study in {}: `{key}` is {y} there and {x} in {}",
+                p.dir.display(),
+                first.dir.display(),
+                first.dir.display()
+            )));
+        }
+    }
+    let mut held = BTreeSet::new();
+    for p in pieces {
+        for &(a, b) in &p.coverage {
+            for c in a..b {
+                if !held.insert(c) {
+                    let other = pieces.iter().find(|q| {
+                        q.dir != p.dir && q.coverage.iter().any(|r| (r.0..r.1).contains(&c))
+                    });
+                    return Err(usage(format!(
+                        "merge: {} and {} both hold chunk {c}: the shards overlap",
+                        p.dir.display(),
+                        other.map_or(p.dir.display().to_string(), |o| o.dir.display().to_string())
+                    )));
+                }
+            }
+        }
+    }
+    Ok(held)
+}
+
+/// Links (or copies) chunk `c`'s files from `from` into `to`.
+fn bring(from: &StudyDir, to: &StudyDir, c: u64, rows_ext: Option<&str>) -> anyhow::Result<()> {
+    let name = |d: &StudyDir, ext: &str| d.chunks_dir().join(format!("{c:06}.{ext}"));
+    let mut names = vec!["state".to_string()];
+    names.extend(rows_ext.map(|e| format!("rows.{e}")));
+    for n in names {
+        let (src, dst) = (name(from, &n), name(to, &n));
+        if std::fs::hard_link(&src, &dst).is_err() {
+            std::fs::copy(&src, &dst)
+                .map_err(|e| anyhow::anyhow!("merge: cannot copy {} ({e})", src.display()))?;
+        }
+    }
+    Ok(())
+}
+
+/// Checks the pieces `dirs`, gathers their chunks into `out`; for a whole merge, leaves the
+/// manifest that [`finish`] completes.
+pub fn merge(
+    dirs: &[PathBuf],
+    out: &Path,
+    partial: bool,
+    force: bool,
+) -> anyhow::Result<MergeOutcome> {
+    let pieces = (dirs.iter())
+        .map(|d| read_piece(d))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let held = check_pieces(&pieces)?;
+    let first = &pieces[0].manifest;
+    let total = first.chunks.map_or(0, |c| c.total);
+    let count = first.shard.as_ref().and_then(|s| s.count).unwrap_or(1);
+    let gaps = missing(
+        pieces.iter().flat_map(|p| p.coverage.clone()).collect(),
+        total,
+    );
+    if !gaps.is_empty() && !partial {
+        let list: Vec<String> = gaps.iter().map(|(x, y)| format!("{x}..{y}")).collect();
+        let given: BTreeSet<u64> = (pieces.iter())
+            .filter_map(|p| p.manifest.shard.as_ref().and_then(|s| s.index))
+            .collect();
+        let absent: Vec<String> = (1..=count)
+            .filter(|i| !given.contains(i))
+            .map(|i| format!("{i}/{count}"))
+            .collect();
+        let which = if given.len() == pieces.len() {
+            format!("shards {} not given", absent.join(", "))
+        } else {
+            "add the missing shards' directories".into()
+        };
+        return Err(usage(format!(
+            "merge: chunks {} of {total} are missing ({which}; or --partial for a partial merge)",
+            list.join(", ")
+        )));
+    }
+    check_out(out, force)?;
+    let to = StudyDir::new(out);
+    to.create()?;
+    let ext =
+        crate::runtime::stream::rows_ext(first.rows.unwrap_or(crate::setup::config::Rows::None));
+    for p in &pieces {
+        let from = StudyDir::new(&p.dir);
+        for &(x, y) in &p.coverage {
+            for c in x..y {
+                bring(&from, &to, c, ext)?;
+            }
+        }
+    }
+    let mut m = first.clone();
+    m.coverage = Some(runs(&held).into_iter().map(|(x, y)| [x, y]).collect());
+    m.shard = Some(ShardRecord {
+        merged: Some(dirs.iter().map(|d| d.display().to_string()).collect()),
+        ..ShardRecord::default()
+    });
+    if let Some(c) = &mut m.chunks {
+        c.committed = held.len() as u64;
+    }
+    if partial && !gaps.is_empty() {
+        m.status = Some(Status::Complete);
+        files::write_json(&out.join("manifest.json"), &m.to_value())?;
+        return Ok(MergeOutcome::Partial {
+            pieces: pieces.len(),
+            held: held.len(),
+            total,
+        });
+    }
+    // The whole study: finished as a resume of the recorded spec, in `out`.
+    m.status = Some(Status::Merging);
+    m.shard = None;
+    m.coverage = None;
+    files::write_json(&out.join("manifest.json"), &m.to_value())?;
+    Ok(MergeOutcome::Whole(Box::new(m)))
+}
+
+/// Finishes a whole merge: the recorded spec of `m`, resumed in `inv.out` with the engine the
+/// shards recorded (every chunk is committed: no arm runs).
+pub fn finish(m: &Manifest, inv: &Invocation) -> anyhow::Result<Finished> {
+    let inv = Invocation {
+        resume: true,
+        shard: None,
+        recorded_engine: Some((
+            m.backend.clone().unwrap_or_else(|| "cpu".into()),
+            m.engine.clone().unwrap_or_default(),
+        )),
+        ..inv.clone()
+    };
+    match &m.spec {
+        Some(StudySpec::Run(s)) => Ok(Finished::Run(run_study::run(s, &inv)?)),
+        Some(StudySpec::Sweep(s)) => Ok(Finished::Sweep(sweep_study::sweep(s, &inv)?)),
+        _ => Err(usage(format!(
+            "merge: the shards' manifest records no run or sweep spec (command `{}`)",
+            m.command
+        ))),
+    }
+}
+
+/// Maximal runs of consecutive chunks, as ranges.
+fn runs(held: &BTreeSet<u64>) -> Vec<(u64, u64)> {
+    let mut out: Vec<(u64, u64)> = Vec::new();
+    for &c in held {
+        match out.last_mut() {
+            Some(r) if r.1 == c => r.1 = c + 1,
+            _ => out.push((c, c + 1)),
+        }
+    }
+    out
+}

@@ -1,0 +1,106 @@
+//! What a study is, validated and typed: the spec each entry point of the runtime takes
+//! (`runtime::{run, sweep, tune}`), built from the command line (or the Python package) once,
+//! recorded in manifest.json (`spec`) and read back by a bare `--resume` and by `merge`, so that
+//! they run exactly the study that was started, whatever flags exist.
+//!
+//! A spec holds what the results depend on and how the engine is chosen; how this invocation
+//! runs (the output directory, a shard, the progress bar) is the runtime's `Invocation`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::engine::backend::Backend;
+use crate::setup::config::Config;
+use crate::study::manifest::FromPoint;
+
+/// Arms per committed chunk by default (`--chunk`); results do not depend on it.
+pub const DEFAULT_CHUNK_UNITS: u64 = 16_384;
+
+/// How the engine is chosen (`--backend`, `--chunk-arms`, `--adapter`, `--gpu-memory`) and how
+/// many arms of a GPU study are re-run on the f64 CPU reference (`--verify`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EngineChoice {
+    pub backend: Backend,
+    pub chunk_arms: Option<u64>,
+    pub adapter: Option<usize>,
+    /// MiB.
+    pub gpu_memory_mib: Option<u64>,
+    pub verify: u64,
+}
+
+/// What a ranking minimises, as given (`--objective`, `--objective-trial` from 1,
+/// `--objective-over`, `--max-diverged`); checked against the points when the study starts.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ObjectiveSpec {
+    pub objective: Option<String>,
+    pub trial: Option<u32>,
+    pub over: String,
+    pub max_diverged: Option<f64>,
+}
+
+/// `run`: one configuration over its arms.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunSpec {
+    /// The resolved configuration (file or preset, `--set`s, a study point's values).
+    pub config: Config,
+    /// Adds each arm's plant to the rows (`--rows-plant`).
+    pub rows_plant: bool,
+    /// Work units (arms) per committed chunk.
+    pub chunk: u64,
+    pub engine: EngineChoice,
+    /// The study point the configuration was taken from (`run --point`).
+    pub from_point: Option<FromPoint>,
+}
+
+/// `sweep`: a grid of configurations over the same sampled arms.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SweepSpec {
+    /// The base configuration (its `[sweep.grid]` included).
+    pub config: Config,
+    /// The `--grid KEY=VALUES` axes, as given (after `[sweep.grid]`'s).
+    pub grid: Vec<String>,
+    pub arms_per_point: Option<u64>,
+    pub objective: ObjectiveSpec,
+    /// The summary heatmap.svg draws, as an objective (`--heatmap`).
+    pub heatmap: Option<String>,
+    /// `--heatmap-axes X,Y`.
+    pub heatmap_axes: Option<String>,
+    pub rows_plant: bool,
+    pub chunk: u64,
+    pub engine: EngineChoice,
+}
+
+/// `tune`: racing over a space (`--space`) or a grid (`--grid`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TuneSpec {
+    pub config: Config,
+    pub space: Vec<String>,
+    pub grid: Vec<String>,
+    pub candidates: usize,
+    pub design_seed: Option<u64>,
+    pub first_arms: u64,
+    pub budget: Option<u64>,
+    pub max_rounds: usize,
+    pub objective: ObjectiveSpec,
+    pub chunk: u64,
+    pub engine: EngineChoice,
+}
+
+/// Any study's spec, as manifest.json records it (`"kind": "run" | "sweep" | "tune"`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum StudySpec {
+    Run(RunSpec),
+    Sweep(SweepSpec),
+    Tune(TuneSpec),
+}
+
+impl StudySpec {
+    /// The command that runs it.
+    pub fn command(&self) -> &'static str {
+        match self {
+            StudySpec::Run(_) => "run",
+            StudySpec::Sweep(_) => "sweep",
+            StudySpec::Tune(_) => "tune",
+        }
+    }
+}
