@@ -10,7 +10,6 @@ use crate::output::files::fmt_f;
 use crate::output::summary;
 use crate::physics::model::ArmParams;
 use crate::physics::rollout::{metric_values, TrialOutcome, METRIC_NAMES};
-use crate::setup::plan::Plan;
 use crate::stats::convergence::PointStats;
 use crate::study::runner::ArmRecord;
 
@@ -32,11 +31,6 @@ pub fn plant_values(p: &ArmParams<f64>) -> [f64; 9] {
     [p.m1, p.m2, p.l1, p.l2, p.lc1, p.lc2, p.i1, p.i2, p.g]
 }
 
-/// The header of trials.csv (with a leading `point` column for sweeps).
-pub fn trials_header(with_point: bool) -> Vec<String> {
-    trials_header_plant(with_point, false)
-}
-
 /// The header of trials.csv, with the [`PLANT_COLUMNS`] last when `plant`.
 pub fn trials_header_plant(with_point: bool, plant: bool) -> Vec<String> {
     let mut h: Vec<String> = Vec::new();
@@ -54,18 +48,8 @@ pub fn trials_header_plant(with_point: bool, plant: bool) -> Vec<String> {
     h
 }
 
-/// Appends the rows of one arm to a trials.csv writer (trials numbered from 1). Diverged trials
-/// have empty metrics.
-pub fn write_arm_rows<W: Write>(
-    w: &mut csv::Writer<W>,
-    point: Option<u64>,
-    arm: u64,
-    rec: &ArmRecord,
-) -> anyhow::Result<()> {
-    write_arm_rows_plant(w, point, arm, rec, None)
-}
-
-/// [`write_arm_rows`], with the arm's plant in the [`PLANT_COLUMNS`] when given.
+/// Appends the rows of one arm to a trials.csv writer (trials numbered from 1), with the arm's
+/// plant in the [`PLANT_COLUMNS`] when given. Diverged trials have empty metrics.
 pub fn write_arm_rows_plant<W: Write>(
     w: &mut csv::Writer<W>,
     point: Option<u64>,
@@ -98,23 +82,6 @@ pub fn write_arm_rows_plant<W: Write>(
         w.write_record(&row)?;
     }
     Ok(())
-}
-
-/// trials.csv of a run, as bytes.
-pub fn trials_csv(records: &[ArmRecord]) -> anyhow::Result<Vec<u8>> {
-    trials_csv_plant(records, None)
-}
-
-/// trials.csv of a run, with each arm's plant (`Plan::plant_of`) when `plan` is given
-/// (`--rows-plant`).
-pub fn trials_csv_plant(records: &[ArmRecord], plan: Option<&Plan>) -> anyhow::Result<Vec<u8>> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(trials_header_plant(false, plan.is_some()))?;
-    for r in records {
-        let plant = plan.map(|p| p.plant_of(r.arm));
-        write_arm_rows_plant(&mut w, None, r.arm, r, plant.as_ref())?;
-    }
-    Ok(w.into_inner()?)
 }
 
 /// trials.csv of one arm with its plant (the trace's): the columns of a run's trials.csv with

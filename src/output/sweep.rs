@@ -2,7 +2,7 @@
 
 use crate::output::study_figures;
 use crate::output::summary::{self, num_json};
-use crate::output::{files, run};
+use crate::output::files;
 use crate::stats::convergence::PointStats;
 use crate::stats::objective::{diverged_fraction, metric_stat, Criterion, Objective, Over};
 use crate::stats::paired::ArmRow;
@@ -10,7 +10,6 @@ use crate::stats::ranking::{Stability, TIES};
 use crate::stats::state::PointState;
 use crate::stats::verdict::{self, Inference, WorseBy};
 use crate::study::grid::Axis;
-use crate::study::runner::ArmRecord;
 use crate::study::sweep::Point;
 
 /// points.csv: `point`, one column per axis (its name), the keys each axis sets are in
@@ -269,26 +268,4 @@ pub fn best_json(
         "ranking": ranking,
         "stability": stability_json(stability),
     })
-}
-
-/// trials.csv of a sweep: a leading `point` column, then the run's columns.
-pub fn trials_csv(records: &[Vec<ArmRecord>]) -> anyhow::Result<Vec<u8>> {
-    trials_csv_plant(records, None)
-}
-
-/// trials.csv of a sweep, with each arm's plant at its point (`Plan::plant_of`) when `points`
-/// is given (`--rows-plant`).
-pub fn trials_csv_plant(
-    records: &[Vec<ArmRecord>],
-    points: Option<&[Point]>,
-) -> anyhow::Result<Vec<u8>> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(run::trials_header_plant(true, points.is_some()))?;
-    for (p, recs) in records.iter().enumerate() {
-        for r in recs {
-            let plant = points.map(|pts| pts[p].plan.plant_of(r.arm));
-            run::write_arm_rows_plant(&mut w, Some(p as u64), r.arm, r, plant.as_ref())?;
-        }
-    }
-    Ok(w.into_inner()?)
 }

@@ -9,7 +9,6 @@
 use serde::{Deserialize, Serialize};
 
 use crate::physics::rollout::{metric_values, TrialOutcome, METRIC_NAMES};
-use crate::setup::plan::Plan;
 use crate::stats::convergence::{
     contraction_ratio, itc_value, iterations_to_converge, ratio_geomean, Convergence, PointStats,
 };
@@ -277,15 +276,6 @@ impl PointState {
             None => (Vec::new(), 0, 0),
         }
     }
-}
-
-/// The statistics of one point (or one run) from its records, held in memory: the exact mode.
-pub fn point_stats(plan: &Plan, records: &[ArmRecord]) -> PointStats {
-    let mut s = PointState::new(plan.trials, StatsMode::Exact);
-    for r in records {
-        s.add(r, plan.sim.tol, plan.config.metrics.epsilon);
-    }
-    s.finish((plan.rho.eq16, plan.rho.u_model))
 }
 
 /// Statistics per trial over `records` held in memory (exact); `tol` is the tracking tolerance

@@ -102,12 +102,6 @@ impl<'a> WorkList<'a> {
         )
     }
 
-    /// The unit of (point, arm).
-    pub fn unit_of(&self, point: usize, arm: u64) -> u64 {
-        let pos = self.order.iter().position(|&p| p == point).unwrap_or(0);
-        pos as u64 * self.arms + (arm - self.first_arm)
-    }
-
     pub fn plan(&self, point: usize) -> &Plan {
         self.plans[point]
     }
@@ -152,17 +146,6 @@ impl<'a> WorkList<'a> {
         let lo = owners.partition_point(|&o| o < i) as u64;
         let hi = owners.partition_point(|&o| o <= i) as u64;
         lo..hi
-    }
-
-    /// Runs chunk `c`: consecutive units whose points share their `SimParams` and trial count
-    /// go to the engine as one batch.
-    pub fn run_chunk(
-        &self,
-        engine: &mut dyn Engine,
-        c: u64,
-        progress: &Progress,
-    ) -> anyhow::Result<ChunkResult> {
-        Ok(self.run_chunks(engine, c..c + 1, progress)?.remove(0))
     }
 
     /// Runs the consecutive chunks `cs` in as few engine batches as their points allow (an
@@ -237,7 +220,43 @@ impl<'a> WorkList<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::cpu::CpuEngine;
     use crate::setup::config::Config;
+    use crate::study::grid::parse_grid_arg;
+    use crate::study::sweep::build_points;
+    use crate::study::verify::verify_on_cpu;
+
+    #[test]
+    fn batched_points_match_single_runs_and_verify_is_zero_on_cpu() {
+        let mut c = Config::default();
+        c.sim.t_end = 0.2;
+        c.sim.trials = 2;
+        let axes = vec![parse_grid_arg("gamma=100,200").unwrap()];
+        let points = build_points(&c, &axes, 3).unwrap();
+        assert_eq!(batch_groups(&points).len(), 1);
+        let mut eng = CpuEngine::default();
+        let w = WorkList::sweep(&points, 3, 2);
+        let chunks = w
+            .run_chunks(&mut eng, 0..w.chunks(), &Progress::hidden())
+            .unwrap();
+        let mut records: Vec<Vec<ArmRecord>> = vec![Vec::new(); points.len()];
+        for (p, r) in chunks.into_iter().flat_map(|c| c.records) {
+            records[p].push(r);
+        }
+        for (p, recs) in points.iter().zip(&records) {
+            assert_eq!(recs.len(), 3);
+            let alone = eng
+                .run_batch(&p.plan.sim, &[p.plan.job(2)], &Progress::hidden())
+                .unwrap();
+            assert_eq!(recs[2].arm, 2);
+            assert_eq!(recs[2].outcomes, alone[0]);
+        }
+        let v = verify_on_cpu("gpu", &points, &records, 4).unwrap();
+        assert_eq!(v["arms"], 4);
+        assert_eq!(v["max_abs"]["t_track"], 0.0);
+        assert_eq!(v["divergence_flags_disagree"], 0);
+        assert_eq!(v["within_tolerance"], true);
+    }
 
     #[test]
     fn shards_are_contiguous_disjoint_complete_and_balanced() {

@@ -8,14 +8,11 @@
 //! points that share their [`SimParams`] → records split back by point. Statistics over them
 //! (`stats::convergence`, `stats::objective`) and the files (`output::sweep`) live above.
 
-use crate::engine::progress::Progress;
-use crate::engine::Engine;
 use crate::physics::rollout::SimParams;
 use crate::setup::config::{Config, ConfigError};
 use crate::setup::plan::Plan;
 use crate::setup::table;
 use crate::study::grid::{grid_points, point_label, Axis, SweepError};
-use crate::study::runner::{self, ArmRecord};
 
 /// One grid point: its axis values and its validated plan.
 #[derive(Clone, Debug)]
@@ -141,15 +138,6 @@ fn inert_reason(axis: &Axis, c: &Config) -> String {
     "every value gives the same simulated arms and metrics under this configuration".into()
 }
 
-/// The records of every point (arm = sample index within the point) and the engine's totals.
-pub struct SweepRun {
-    pub records: Vec<Vec<ArmRecord>>,
-    pub engine_seconds: f64,
-    pub arm_steps: u64,
-    /// Engine batches run (one per group of points sharing their `SimParams` and trial count).
-    pub batches: usize,
-}
-
 /// Groups of point indices that can share one engine batch.
 pub fn batch_groups(points: &[Point]) -> Vec<Vec<usize>> {
     let mut groups: Vec<(SimParams, u32, Vec<usize>)> = Vec::new();
@@ -163,68 +151,4 @@ pub fn batch_groups(points: &[Point]) -> Vec<Vec<usize>> {
         }
     }
     groups.into_iter().map(|g| g.2).collect()
-}
-
-/// Runs every point's arms, all points of a group in one batch.
-pub fn run_points(
-    engine: &mut dyn Engine,
-    points: &[Point],
-    arms: u64,
-    chunk: u64,
-    progress: &Progress,
-) -> anyhow::Result<SweepRun> {
-    let groups = batch_groups(points);
-    let mut records: Vec<Vec<ArmRecord>> = vec![Vec::new(); points.len()];
-    let mut engine_seconds = 0.0;
-    for g in &groups {
-        let make = |i: u64| points[g[(i / arms) as usize]].plan.job(i % arms);
-        let plan = &points[g[0]].plan;
-        let res = runner::run_jobs(engine, plan, g.len() as u64 * arms, chunk, &make, progress)?;
-        engine_seconds += res.engine_seconds;
-        for mut r in res.records {
-            let p = g[(r.arm / arms) as usize];
-            r.arm %= arms;
-            records[p].push(r);
-        }
-    }
-    Ok(SweepRun {
-        records,
-        engine_seconds,
-        arm_steps: progress.done(),
-        batches: groups.len(),
-    })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::engine::cpu::CpuEngine;
-    use crate::setup::config::Config;
-    use crate::study::grid::parse_grid_arg;
-    use crate::study::verify::verify_on_cpu;
-
-    #[test]
-    fn batched_points_match_single_runs_and_verify_is_zero_on_cpu() {
-        let mut c = Config::default();
-        c.sim.t_end = 0.2;
-        c.sim.trials = 2;
-        let axes = vec![parse_grid_arg("gamma=100,200").unwrap()];
-        let points = build_points(&c, &axes, 3).unwrap();
-        let mut eng = CpuEngine::default();
-        let run = run_points(&mut eng, &points, 3, 2, &Progress::hidden()).unwrap();
-        assert_eq!(run.batches, 1);
-        for (p, recs) in points.iter().zip(&run.records) {
-            assert_eq!(recs.len(), 3);
-            let alone = eng
-                .run_batch(&p.plan.sim, &[p.plan.job(2)], &Progress::hidden())
-                .unwrap();
-            assert_eq!(recs[2].arm, 2);
-            assert_eq!(recs[2].outcomes, alone[0]);
-        }
-        let v = verify_on_cpu("gpu", &points, &run.records, 4).unwrap();
-        assert_eq!(v["arms"], 4);
-        assert_eq!(v["max_abs"]["t_track"], 0.0);
-        assert_eq!(v["divergence_flags_disagree"], 0);
-        assert_eq!(v["within_tolerance"], true);
-    }
 }

@@ -169,11 +169,6 @@ impl GpuEngine {
         &self.errors
     }
 
-    /// The adapter's index in `ilcsweep devices`.
-    pub fn adapter_index(&self) -> usize {
-        self.index
-    }
-
     /// The device-memory budget, bytes.
     pub fn memory_budget(&self) -> u64 {
         self.memory_budget
