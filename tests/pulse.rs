@@ -278,7 +278,7 @@ fn averaged_pulse_changes_the_run_only_where_there_is_a_pulse() {
         let r = runner::run_plan(
             &mut CpuEngine::default(),
             &p,
-            runner::DEFAULT_CHUNK,
+            ilcsweep::engine::DEFAULT_BATCH_ARMS,
             &Progress::hidden(),
         )
         .unwrap();

@@ -11,9 +11,6 @@ use crate::output::store::{check_out, STATE_FORMAT};
 use crate::setup::config::{ConfigError, Rows};
 use crate::stats::state::StatsMode;
 
-/// Default work units (arms) per committed chunk.
-pub const DEFAULT_CHUNK_UNITS: u64 = 16_384;
-
 /// Options of a streamed study.
 #[derive(Args, Debug, Clone, Default)]
 pub struct StudyArgs {
@@ -117,7 +114,7 @@ impl StudyArgs {
         match self.chunk {
             Some(0) => Err(ConfigError::Usage("--chunk 0: must be at least 1".into())),
             Some(n) => Ok(n),
-            None => Ok(DEFAULT_CHUNK_UNITS),
+            None => Ok(crate::study::chunks::DEFAULT_CHUNK_UNITS),
         }
     }
 }

@@ -340,13 +340,16 @@ pub struct MetricsConfig {
     pub exact_values: u64,
 }
 
+/// Values a study may keep exactly by default (`metrics.exact_values`): 2²⁰, 8 MiB.
+pub const DEFAULT_EXACT_VALUES: u64 = 1 << 20;
+
 impl Default for MetricsConfig {
     fn default() -> Self {
         MetricsConfig {
             tol: 0.01,
             tail: 0.5,
             epsilon: 0.01,
-            exact_values: 1 << 20,
+            exact_values: DEFAULT_EXACT_VALUES,
         }
     }
 }

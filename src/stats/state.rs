@@ -18,9 +18,6 @@ use crate::stats::summary::Summary;
 use crate::stats::trial::{never_tracked, TrialStats, T_TRACK};
 use crate::study::runner::ArmRecord;
 
-/// Values a study may keep exactly by default (`metrics.exact_values`): 2²⁰, 8 MiB.
-pub const DEFAULT_EXACT_VALUES: u64 = 1 << 20;
-
 /// Exact distributions, or histograms and sketches.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum StatsMode {

@@ -12,10 +12,15 @@ use std::ops::Range;
 use std::time::Instant;
 
 use crate::engine::progress::Progress;
-use crate::engine::Engine;
+use crate::engine::{Engine, DEFAULT_BATCH_ARMS};
 use crate::setup::plan::{ArmJob, Plan};
 use crate::study::runner::ArmRecord;
 use crate::study::sweep::{batch_groups, Point};
+
+/// Default work units (arms) per committed chunk (`--chunk`). A chunk is what a study commits,
+/// resumes and shards by, not an engine batch, but the CPU engines get one chunk per batch
+/// (the GPU engine several), so the default is the CPU engine's default batch.
+pub const DEFAULT_CHUNK_UNITS: u64 = DEFAULT_BATCH_ARMS;
 
 /// The work units of a study.
 #[derive(Clone, Debug)]

@@ -30,9 +30,6 @@ pub struct RunResult {
     pub arm_steps: u64,
 }
 
-/// Default arms per chunk handed to an engine at once.
-pub const DEFAULT_CHUNK: u64 = 16_384;
-
 /// Runs the jobs `make(i)` for `i in 0..n` in chunks of `chunk` arms.
 pub fn run_jobs(
     engine: &mut dyn Engine,
