@@ -478,7 +478,7 @@ fn gpu_and_cpu_sweeps_agree() {
             "point {} trial {}",
             c["point"], c["trial"]
         );
-        for (i, m) in ilcsweep::physics::rollout::METRIC_NAMES.iter().enumerate() {
+        for (i, m) in ilcsweep::physics::metric::METRIC_NAMES.iter().enumerate() {
             let col = format!("{m}_p50");
             if let (Some(a), Some(b)) = (num(g, &col), num(c, &col)) {
                 assert!(

@@ -224,6 +224,7 @@ pub fn write_rows(dir: &StudyDir, spec: &Spec, rows: Rows) -> anyhow::Result<Vec
 /// never tracked, the tracking time over every arm (failed arms +∞, printed "inf") and the tail
 /// errors' medians over every arm (a diverged arm +∞).
 pub fn print_run_table(stats: &PointStats) {
+    use crate::physics::metric::{TAIL1, TAIL2, T_TRACK};
     let f = |v: Option<f64>, p: usize| match v {
         Some(x) if x == f64::INFINITY => "inf".to_string(),
         Some(x) => format!("{x:.p$}"),
@@ -238,7 +239,7 @@ pub fn print_run_table(stats: &PointStats) {
         "trial  diverged   never  t_track p50 [p5, p95] (s)   tail1 p50 (rad)  tail2 p50 (rad)"
     );
     for s in &stats.trials {
-        let t = &s.all[8];
+        let t = &s.all[T_TRACK];
         println!(
             "{:>5}  {:>7.1}%  {:>5.1}%  {:>6} [{:>6}, {:>6}]        {:>10}       {:>10}",
             s.trial + 1,
@@ -247,8 +248,8 @@ pub fn print_run_table(stats: &PointStats) {
             f(t.p50, 3),
             f(t.p5, 3),
             f(t.p95, 3),
-            e(s.all[4].p50),
-            e(s.all[5].p50),
+            e(s.all[TAIL1].p50),
+            e(s.all[TAIL2].p50),
         );
     }
 }

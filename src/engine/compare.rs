@@ -4,7 +4,8 @@
 
 use serde_json::json;
 
-use crate::physics::rollout::{metric_values, TrialOutcome, METRIC_NAMES};
+use crate::physics::metric::{metric_values, METRIC_NAMES, T_TRACK};
+use crate::physics::rollout::TrialOutcome;
 
 /// Absolute tolerance on the error metrics (sup, RMS, tail, end; rad). Measured on lavapipe over
 /// stable configurations: at most 3e-6 rad (`docs/gpu.md`); ~15× margin.
@@ -15,9 +16,6 @@ pub const ERR_REL_TOL: f64 = 1e-3;
 /// Tolerance on the tracking time t*, in control periods: t* is the time of the last crossing
 /// of the threshold, so a rounding-size change of e moves it by whole steps. Measured: 1 step.
 pub const T_TRACK_TOL_STEPS: f64 = 5.0;
-
-/// Index of t* in [`METRIC_NAMES`].
-const T_TRACK: usize = 8;
 
 /// Whether a GPU metric value is within tolerance of the CPU's (`dt`: the control period, s).
 pub fn within(metric: usize, gpu: f64, cpu: f64, dt: f64) -> bool {

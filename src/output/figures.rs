@@ -7,9 +7,9 @@ use std::path::Path;
 use std::fmt::Write as _;
 
 use crate::output::plot::{self, Band, BandPanel};
-use crate::physics::rollout::METRIC_NAMES;
+use crate::physics::metric::{METRIC_NAMES, T_TRACK};
 use crate::stats::summary::Summary;
-use crate::stats::trial::{TrialStats, T_TRACK};
+use crate::stats::trial::TrialStats;
 use crate::study::grid::Axis;
 
 /// The median and p5–p95 band over trials of the summary `of` picks from each trial's,

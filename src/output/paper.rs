@@ -9,7 +9,7 @@ use crate::output::paper_pulse::{
     averaged_note, dt_spread, pulse_area_md, pulse_share_md, pulse_verdicts_md, verdict_counts,
 };
 use crate::physics::law::{Pulse, Rectify};
-use crate::physics::rollout::METRIC_NAMES;
+use crate::physics::metric::{METRIC_NAMES, T_TRACK};
 use crate::setup::plan::Plan;
 use crate::setup::table;
 use crate::stats::claims::{claims, dt_cases, find_case, fmt_s, t_track_at, CaseResult, ClaimRow};
@@ -314,7 +314,7 @@ fn verify_note(results: &[CaseResult], meta: &serde_json::Value) -> String {
 /// each pulse that ran.
 fn trend_note(results: &[CaseResult]) -> String {
     let lit = Reading::LITERAL;
-    let med = |r: &CaseResult, j: usize| r.stats.get(j).and_then(|s| s.metrics[8].p50);
+    let med = |r: &CaseResult, j: usize| r.stats.get(j).and_then(|s| s.metrics[T_TRACK].p50);
     let div = |r: &CaseResult, j: usize| {
         r.stats
             .get(j)

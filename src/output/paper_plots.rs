@@ -9,6 +9,7 @@ use std::path::Path;
 use crate::output::figures::{finished_tag, metric_band, t_track_band};
 use crate::output::plot::{self, Band, BandPanel, Line, LinePanel, OutcomeSeries};
 use crate::physics::law::{LawKind, Pulse};
+use crate::physics::metric::{TAIL1, TAIL2};
 use crate::stats::claims::{dt_cases, typical_arm, CaseResult};
 use crate::stats::trial::t_track_outcomes;
 use crate::study::cases::{kebab, typical_series, Reading, Variant, TRIAL_K10, TRIAL_K5};
@@ -77,13 +78,15 @@ pub fn write_plots(out: &Path, results: &[CaseResult]) -> anyhow::Result<Vec<Plo
 
 /// Figs. 3-4: the tail error per trial, with (`p`) and without (`d`) the U-model.
 fn error_per_trial(out: &Path, p: &CaseResult, d: &CaseResult) -> anyhow::Result<Plot> {
-    let panels: Vec<BandPanel> = (0..2)
-        .map(|j| BandPanel {
+    let panels: Vec<BandPanel> = [TAIL1, TAIL2]
+        .into_iter()
+        .enumerate()
+        .map(|(j, tail)| BandPanel {
             title: format!("joint {}", j + 1),
             y_label: format!("sup |e{}| over the last 5 s (rad)", j + 1),
             bands: vec![
-                finished_band(p, 4 + j, "with U-model"),
-                finished_band(d, 4 + j, "without U-model (direct torque)"),
+                finished_band(p, tail, "with U-model"),
+                finished_band(d, tail, "without U-model (direct torque)"),
             ],
         })
         .collect();

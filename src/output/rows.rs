@@ -23,7 +23,7 @@ use parquet::schema::types::Type;
 
 use crate::output::run::{plant_values, trials_header_plant, write_arm_rows_plant, PLANT_COLUMNS};
 use crate::physics::model::ArmParams;
-use crate::physics::rollout::{metric_values, METRIC_NAMES};
+use crate::physics::metric::{metric_values, METRIC_NAMES};
 use crate::study::runner::ArmRecord;
 
 /// The arm's plant for `--rows-plant`: `plant(point, arm)`.

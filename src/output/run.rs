@@ -9,7 +9,8 @@ use serde_json::{json, Value};
 use crate::output::files::fmt_f;
 use crate::output::summary;
 use crate::physics::model::ArmParams;
-use crate::physics::rollout::{metric_values, TrialOutcome, METRIC_NAMES};
+use crate::physics::metric::{metric_values, METRIC_NAMES};
+use crate::physics::rollout::TrialOutcome;
 use crate::stats::convergence::PointStats;
 use crate::study::runner::ArmRecord;
 

@@ -15,7 +15,8 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
-use crate::physics::rollout::{TrialMetrics, TrialOutcome};
+use crate::physics::metric::{metric_from_values, metric_values, METRIC_COUNT};
+use crate::physics::rollout::TrialOutcome;
 use crate::setup::config::ConfigError;
 use crate::stats::state::PointState;
 use crate::study::runner::ArmRecord;
@@ -32,7 +33,7 @@ pub struct StoredRecord {
     pub arm: u64,
     pub x0: Vec<[f64; 4]>,
     /// The nine metric values of each trial, `None` when diverged.
-    pub outcomes: Vec<Option<[f64; 9]>>,
+    pub outcomes: Vec<Option<[f64; METRIC_COUNT]>>,
 }
 
 impl StoredRecord {
@@ -44,7 +45,7 @@ impl StoredRecord {
             outcomes: r
                 .outcomes
                 .iter()
-                .map(|o| o.metrics().map(crate::physics::rollout::metric_values))
+                .map(|o| o.metrics().map(metric_values))
                 .collect(),
         }
     }
@@ -57,13 +58,7 @@ impl StoredRecord {
                 .outcomes
                 .iter()
                 .map(|o| match o {
-                    Some(v) => TrialOutcome::Done(TrialMetrics {
-                        sup: [v[0], v[1]],
-                        rms: [v[2], v[3]],
-                        tail: [v[4], v[5]],
-                        end: [v[6], v[7]],
-                        t_track: v[8],
-                    }),
+                    Some(v) => TrialOutcome::Done(metric_from_values(v)),
                     None => TrialOutcome::Diverged,
                 })
                 .collect(),

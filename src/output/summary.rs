@@ -7,7 +7,7 @@
 use serde_json::{json, Value};
 
 use crate::output::files;
-use crate::physics::rollout::METRIC_NAMES;
+use crate::physics::metric::METRIC_NAMES;
 use crate::stats::convergence::{Convergence, PointStats};
 use crate::stats::objective::{diverged_fraction, stat_of, Basis, STAT_NAMES};
 use crate::stats::summary::Summary;

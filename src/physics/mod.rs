@@ -10,6 +10,7 @@
 pub mod control;
 pub mod lanes;
 pub mod law;
+pub mod metric;
 pub mod model;
 pub mod noise;
 pub mod real;

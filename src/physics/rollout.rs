@@ -565,15 +565,3 @@ pub fn control_step<T: Real>(
         }
     }
 }
-
-/// Metric columns of trials.csv, in order.
-pub const METRIC_NAMES: [&str; 9] = [
-    "sup1", "sup2", "rms1", "rms2", "tail1", "tail2", "end1", "end2", "t_track",
-];
-
-/// The metric values in the order of [`METRIC_NAMES`].
-pub fn metric_values(m: &TrialMetrics) -> [f64; 9] {
-    [
-        m.sup[0], m.sup[1], m.rms[0], m.rms[1], m.tail[0], m.tail[1], m.end[0], m.end[1], m.t_track,
-    ]
-}

@@ -2,6 +2,7 @@
 //! with a plain verdict, and the statistics they rest on.
 
 use crate::physics::law::Pulse;
+use crate::physics::metric::T_TRACK;
 use crate::physics::rollout::TrialOutcome;
 use crate::setup::plan::Plan;
 use crate::stats::convergence::iterations_to_converge;
@@ -34,7 +35,7 @@ pub fn median_count(v: &[Option<usize>]) -> Option<f64> {
 pub fn t_track_at(r: &CaseResult, trial: usize) -> (Summary, f64) {
     let s = &r.stats[trial];
     (
-        s.metrics[8].clone(),
+        s.metrics[T_TRACK].clone(),
         s.diverged as f64 / s.arms.max(1) as f64,
     )
 }
@@ -272,7 +273,7 @@ fn claim_t_track(
 /// The typical arm of a case at a trial: the non-diverged arm whose tracking time is closest
 /// to the median (lowest index on ties).
 pub fn typical_arm(r: &CaseResult, trial: usize) -> Option<u64> {
-    let med = r.stats[trial].metrics[8].p50?;
+    let med = r.stats[trial].metrics[T_TRACK].p50?;
     r.records
         .iter()
         .filter_map(|a| {

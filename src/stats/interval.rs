@@ -21,13 +21,12 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::physics::rollout::METRIC_NAMES;
+use crate::physics::metric::{METRIC_NAMES, T_TRACK};
 use crate::stats::objective::{stat_of, Basis, Criterion, Objective, Over};
 use crate::stats::paired::ArmRow;
 use crate::stats::sketch::Dist;
 use crate::stats::state::{PointState, TrialState};
 use crate::stats::summary::{wilson95, Summary};
-use crate::stats::trial::T_TRACK;
 
 /// Bootstrap resamples for `n` arms: 1,000, or 250 beyond 2,000 arms (the cost is B × n log n).
 pub fn resamples_for(n: usize) -> usize {

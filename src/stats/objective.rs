@@ -2,7 +2,7 @@
 //! [`Criterion`] a ranking uses: the objective, the trials it reads (`--objective-trial`,
 //! `--objective-over`) and the divergence constraint (`--max-diverged`).
 
-use crate::physics::rollout::METRIC_NAMES;
+use crate::physics::metric::METRIC_NAMES;
 use crate::stats::convergence::PointStats;
 use crate::stats::summary::{wilson95, Summary};
 use crate::stats::trial::TrialStats;

@@ -9,9 +9,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::physics::rollout::{metric_values, METRIC_NAMES};
+use crate::physics::metric::{metric_values, METRIC_NAMES, T_TRACK};
 use crate::stats::convergence::{itc_value, iterations_to_converge};
-use crate::stats::trial::{never_tracked, T_TRACK};
+use crate::stats::trial::never_tracked;
 use crate::study::runner::ArmRecord;
 
 /// Values per trial in a row: the diverged flag (0 or 1), then every metric of [`METRIC_NAMES`].

@@ -8,14 +8,15 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::physics::rollout::{metric_values, TrialOutcome, METRIC_NAMES};
+use crate::physics::metric::{metric_values, METRIC_NAMES, T_TRACK};
+use crate::physics::rollout::TrialOutcome;
 use crate::stats::convergence::{
     contraction_ratio, itc_value, iterations_to_converge, ratio_geomean, Convergence, PointStats,
 };
 use crate::stats::paired::{ArmRow, ArmRows};
 use crate::stats::sketch::{Dist, DistKind};
 use crate::stats::summary::Summary;
-use crate::stats::trial::{never_tracked, TrialStats, T_TRACK};
+use crate::stats::trial::{never_tracked, TrialStats};
 use crate::study::runner::ArmRecord;
 
 /// Exact distributions, or histograms and sketches.

@@ -11,9 +11,6 @@ use crate::physics::rollout::{TrialMetrics, TrialOutcome};
 use crate::stats::summary::Summary;
 use crate::study::runner::ArmRecord;
 
-/// Index of t* in [`METRIC_NAMES`].
-pub const T_TRACK: usize = 8;
-
 /// Whether a finished trial never tracked: its error at T is above `tol` on a joint.
 pub fn never_tracked(m: &TrialMetrics, tol: f64) -> bool {
     m.end[0] > tol || m.end[1] > tol
@@ -49,7 +46,7 @@ pub struct TrialStats {
     pub diverged: usize,
     /// Arms that ran to T without tracking.
     pub never: usize,
-    /// One summary per metric of [`METRIC_NAMES`] over the non-diverged arms, as the engines
+    /// One summary per metric of [`METRIC_NAMES`](crate::physics::metric::METRIC_NAMES) over the non-diverged arms, as the engines
     /// report them (t* = T when never tracked): the convergence bands and the paper's figures.
     pub metrics: Vec<Summary>,
     /// Over every arm, a diverged arm's metrics and a never-tracked t* counted as +∞: summary
@@ -105,6 +102,7 @@ pub fn t_track_outcomes(records: &[ArmRecord], trial: usize, tol: f64) -> (Vec<f
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::physics::metric::{T_TRACK, TAIL1};
     use crate::stats::state::trial_stats;
     use nalgebra::Vector4;
 
@@ -143,8 +141,8 @@ mod tests {
         assert_eq!(s.finished[T_TRACK].max, Some(f64::INFINITY));
         // The engines' view (the paper's figures) is unchanged: t* = T.
         assert_eq!(s.metrics[T_TRACK].max, Some(1.0));
-        assert_eq!(s.all[4].max, Some(f64::INFINITY));
-        assert_eq!(s.finished[4].max, Some(0.5));
+        assert_eq!(s.all[TAIL1].max, Some(f64::INFINITY));
+        assert_eq!(s.finished[TAIL1].max, Some(0.5));
         assert_eq!(t_track_outcomes(&recs, 0, tol), (vec![0.2], 1, 1));
     }
 }

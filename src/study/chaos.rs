@@ -22,7 +22,8 @@ use crate::engine::cpu::{CpuEngine, Precision};
 use crate::engine::lanes::LaneEngine;
 use crate::engine::progress::Progress;
 use crate::engine::{ArmOutcomes, Engine};
-use crate::physics::rollout::{metric_values, TrialOutcome};
+use crate::physics::metric::metric_values;
+use crate::physics::rollout::TrialOutcome;
 use crate::setup::plan::Plan;
 use crate::study::runner::ArmRecord;
 

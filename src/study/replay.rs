@@ -19,7 +19,8 @@ use parquet::file::statistics::Statistics;
 use parquet::record::{Field, Row};
 use serde_json::Value;
 
-use crate::physics::rollout::{metric_values, TrialOutcome, METRIC_NAMES};
+use crate::physics::metric::{metric_values, METRIC_COUNT, METRIC_NAMES};
+use crate::physics::rollout::TrialOutcome;
 use crate::setup::config::Config;
 use crate::setup::plan::{ArmJob, Plan};
 use crate::study::grid::{grid_points, point_label, resolve_key, Axis};
@@ -47,7 +48,7 @@ pub struct Replay {
 #[derive(Clone, Debug, PartialEq)]
 pub struct RecordedTrial {
     pub x0: Vector4<f64>,
-    pub metrics: Option<[f64; 9]>,
+    pub metrics: Option<[f64; METRIC_COUNT]>,
 }
 
 /// How a replay's outcomes compare with the recorded ones.
@@ -309,7 +310,7 @@ impl TrialColumns {
         let metrics = if rec.get(self.diverged) == Some("1") {
             None
         } else {
-            let mut m = [0.0; 9];
+            let mut m = [0.0; METRIC_COUNT];
             for (v, &c) in m.iter_mut().zip(&self.metrics) {
                 *v = num(c)?;
             }
@@ -426,7 +427,7 @@ fn parquet_trial(row: &Row, arm: i64, point: Option<i64>) -> Option<(i32, Record
     const X0: [&str; 4] = ["q1_0", "q2_0", "qd1_0", "qd2_0"];
     let (mut a, mut p, mut trial, mut diverged) = (None, None, 0, false);
     let mut x = [0.0; 4];
-    let mut m = [0.0; 9];
+    let mut m = [0.0; METRIC_COUNT];
     for (name, field) in row.get_column_iter() {
         match (name.as_str(), field) {
             ("arm", Field::Long(v)) => a = Some(*v),
@@ -504,6 +505,7 @@ pub fn agreement(rows: &[RecordedTrial], outcomes: &[TrialOutcome]) -> Agreement
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::physics::metric::T_TRACK;
     use crate::physics::rollout::TrialMetrics;
 
     #[test]
@@ -514,7 +516,7 @@ mod tests {
             ..Default::default()
         };
         let mut rec = metric_values(&m);
-        rec[8] = 3.5;
+        rec[T_TRACK] = 3.5;
         let rows = vec![
             RecordedTrial {
                 x0: Vector4::zeros(),
