@@ -151,7 +151,7 @@ fn edge_notes_name_the_axis_and_the_way_to_extend_it() {
 #[test]
 fn edge_notes_point_only_where_the_validator_accepts() {
     use ilcsweep::setup::config::Config;
-    use ilcsweep::study::sweep::points_at;
+    use ilcsweep::study::points::points_at;
     let axes = vec![
         parse_grid_arg("a=1,2,3").unwrap(),
         parse_grid_arg("mismatch=0,0.1,0.2").unwrap(),
@@ -178,7 +178,7 @@ fn categorical_axes_set_words_and_booleans_and_split_batches() {
     use ilcsweep::physics::law::Rectify;
     use ilcsweep::setup::config::Config;
     use ilcsweep::study::grid::axes_from_config;
-    use ilcsweep::study::sweep::{batch_groups, build_points};
+    use ilcsweep::study::points::{batch_groups, build_points};
     let mut c = Config::default();
     c.sim.t_end = 0.2;
     c.sim.trials = 2;

@@ -8,7 +8,7 @@ use crate::setup::config::Config;
 use crate::setup::plan::Plan;
 use crate::setup::table;
 use crate::stats::objective::{Criterion, Objective, Over};
-use crate::study::sweep::Point;
+use crate::study::points::Point;
 use clap::Args;
 use nalgebra::Vector4;
 use std::path::PathBuf;

@@ -10,7 +10,7 @@ use crate::cli::stream::{self, Spec, Streamed};
 use crate::cli::study::{self, StudyArgs};
 use crate::output::rows::{self as rows_out, PlantOf, RowsLayout};
 use crate::output::store::StudyDir;
-use crate::output::{files, run, study_figures};
+use crate::output::{files, run_files, study_figures};
 use crate::setup::config::Rows;
 use crate::setup::plan::Plan;
 use crate::stats::convergence::PointStats;
@@ -122,7 +122,7 @@ fn run_spec<'a>(
     if let Some((dir, m)) = &recorded {
         study::check_identity(dir, &m["identity"], &ident)?;
     }
-    let mut man = run::manifest_base(plan, "run");
+    let mut man = run_files::manifest_base(plan, "run");
     man.insert("identity".into(), ident);
     man.insert(
         "resume".into(),
@@ -168,8 +168,8 @@ fn write_run_files(
 ) -> anyhow::Result<Vec<String>> {
     let out = dir.root.as_path();
     let mut written = write_rows(dir, spec, spec.rows)?;
-    files::write_atomic(&out.join("summary.csv"), &run::summary_csv(stats)?)?;
-    files::write_json(&out.join("summary.json"), &run::summary_json(stats))?;
+    files::write_atomic(&out.join("summary.csv"), &run_files::summary_csv(stats)?)?;
+    files::write_json(&out.join("summary.json"), &run_files::summary_json(stats))?;
     let figs = study_figures::write_run_plots(out, stats, &res.states[0])?;
     written.extend(["summary.csv", "summary.json"].map(String::from));
     written.extend(figs.iter().map(|f| f.file.clone()));

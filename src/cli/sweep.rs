@@ -11,8 +11,8 @@ use crate::cli::stream::{self, Spec, Streamed};
 use crate::cli::study::{self, Shard, StudyArgs};
 use crate::output::rows::{self as rows_out, RowsLayout};
 use crate::output::store::StudyDir;
-use crate::output::sweep as sweep_files;
-use crate::output::{files, run, study_figures, sweep_report};
+use crate::output::sweep_files;
+use crate::output::{files, run_files, study_figures, sweep_report};
 use crate::setup::config::{Config, ConfigError};
 use crate::setup::table;
 use crate::stats::convergence::PointStats;
@@ -22,7 +22,7 @@ use crate::stats::ranking::{self, Stability};
 use crate::stats::state::StatsMode;
 use crate::study::chunks::WorkList;
 use crate::study::grid::{self, Axis};
-use crate::study::sweep::{self, Point};
+use crate::study::points::{build_points, Point};
 use crate::study::verify;
 
 /// Options of `sweep`.
@@ -71,7 +71,7 @@ pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
     let (base, _) = table::load(a.cfg.config.as_deref(), &a.cfg.preset, &sets)?;
     let axes = sweep_axes(a, &base)?;
     let arms = a.arms_per_point.unwrap_or(base.sweep.arms_per_point);
-    let points = sweep::build_points(&base, &axes, arms)?;
+    let points = build_points(&base, &axes, arms)?;
     let criterion = a.obj.criterion(&base, &points)?;
     let heat = heatmap_spec(a, &axes, &criterion)?;
     let steps = points.iter().map(|p| p.plan.sim.steps).max().unwrap_or(0);
@@ -209,7 +209,7 @@ fn sweep_spec<'a>(
     plant: rows_out::PlantOf<'a>,
 ) -> anyhow::Result<Spec<'a>> {
     let (a, points, arms) = (s.a, s.points, s.points[0].plan.arms);
-    let mut man = run::manifest_base(&points[0].plan, "sweep");
+    let mut man = run_files::manifest_base(&points[0].plan, "sweep");
     let extra = json!({"axes": axes_json(s.axes), "arms_per_point": arms, "rows_plant": a.rows_plant, "verify": a.engine.verify});
     let config = serde_json::to_value(s.base)?;
     let ident = study::identity("sweep", config, extra, s.chunk, s.mode, backend);

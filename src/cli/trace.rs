@@ -9,7 +9,7 @@ use nalgebra::Vector4;
 use serde_json::{json, Value};
 
 use crate::cli::args::{parse_state, ConfigArgs};
-use crate::output::{figures, files, run};
+use crate::output::{figures, files, run_files};
 use crate::setup::plan::{ArmJob, Plan};
 use crate::stats::trial::{tracking, Tracking};
 use crate::study::replay::{self, Agreement, RecordedTrial, Replay};
@@ -69,7 +69,7 @@ pub fn cmd_trace(a: &TraceArgs) -> anyhow::Result<()> {
         .as_ref()
         .and_then(|(r, _)| r.point.as_ref().map(|p| p.0));
     let record = trace::trace_record(&s.job, &tr);
-    let trials = run::arm_trials_csv(point, &record, &s.job.setup.plant)?;
+    let trials = run_files::arm_trials_csv(point, &record, &s.job.setup.plant)?;
     let man = manifest(&s, agreement.as_ref());
     files::prepare_dir(&a.out)?;
     files::write_atomic(&a.out.join("trace.csv"), &csv)?;
@@ -207,7 +207,7 @@ fn from_dir(a: &TraceArgs, dir: &Path) -> anyhow::Result<Subject> {
 /// The trace's manifest.json: the shared parts, the arm, every initial state, its plant, and
 /// for a replay where it came from and how it agrees.
 fn manifest(s: &Subject, agreement: Option<&Agreement>) -> Value {
-    let mut man = run::manifest_base(&s.plan, "trace");
+    let mut man = run_files::manifest_base(&s.plan, "trace");
     man.insert("backend".into(), json!("cpu"));
     man.insert("arm".into(), json!(s.job.sample));
     man.insert(
@@ -218,9 +218,9 @@ fn manifest(s: &Subject, agreement: Option<&Agreement>) -> Value {
             .map(|x| [x[0], x[1], x[2], x[3]])
             .collect::<Vec<_>>()),
     );
-    let plant: serde_json::Map<String, Value> = run::PLANT_COLUMNS
+    let plant: serde_json::Map<String, Value> = run_files::PLANT_COLUMNS
         .iter()
-        .zip(run::plant_values(&s.job.setup.plant))
+        .zip(run_files::plant_values(&s.job.setup.plant))
         .map(|(k, v)| (k.trim_start_matches("plant_").to_string(), json!(v)))
         .collect();
     man.insert("plant".into(), Value::Object(plant));

@@ -13,15 +13,15 @@ use crate::cli::args::{ConfigArgs, EngineArgs, ObjectiveArgs};
 use crate::cli::study::{self, StudyArgs};
 use crate::cli::tune_rounds::{self, LazyEngine, Mode, Pending, Rounds};
 use crate::output::files;
-use crate::output::tune::{self as tune_out, TuneData};
+use crate::output::tune_files::{self, TuneData};
 use crate::setup::config::{Config, Rows};
 use crate::setup::table;
 use crate::stats::objective::Criterion;
 use crate::stats::race::{self, RaceSpec};
 use crate::stats::state::StatsMode;
 use crate::study::grid::{self, Axis};
-use crate::study::sweep::{self, Point};
-use crate::study::tune::{self as design, Schedule};
+use crate::study::points::{build_points, points_at, Point};
+use crate::study::design::{self, Schedule};
 
 /// Options of `tune`.
 #[derive(Args, Debug)]
@@ -96,7 +96,7 @@ fn candidates(a: &TuneArgs, base: &Config) -> anyhow::Result<Candidates> {
         let seed = a.design_seed.unwrap_or(base.sim.seed);
         let values = design::latin_hypercube(&dims, a.candidates, seed);
         let axes = design::candidate_axes(&dims, &values);
-        let points = sweep::points_at(base, &axes, values, n0)?;
+        let points = points_at(base, &axes, values, n0)?;
         let design = format!(
             "Latin hypercube of {} candidates, seed {seed}",
             a.candidates
@@ -113,7 +113,7 @@ fn candidates(a: &TuneArgs, base: &Config) -> anyhow::Result<Candidates> {
         .map(|g| grid::parse_grid_arg(g))
         .collect::<Result<Vec<_>, _>>()?;
     let grid_axes = grid::combine_axes(Vec::new(), grid_axes)?;
-    let points = sweep::build_points(base, &grid_axes, n0)?;
+    let points = build_points(base, &grid_axes, n0)?;
     let values: Vec<Vec<f64>> = points.iter().map(|p| p.values.clone()).collect();
     let axes = grid_axes
         .iter()
@@ -382,13 +382,13 @@ fn write_outputs(
     d: &TuneData,
     mut man: serde_json::Map<String, serde_json::Value>,
 ) -> anyhow::Result<()> {
-    files::write_atomic(&out.join("candidates.csv"), &tune_out::candidates_csv(d)?)?;
-    files::write_atomic(&out.join("rounds.csv"), &tune_out::rounds_csv(d)?)?;
-    files::write_json(&out.join("best.json"), &tune_out::best_json(d))?;
-    let mut figs = vec![tune_out::race_plot(out, d)?];
-    figs.extend(tune_out::survivors_plot(out, d)?);
+    files::write_atomic(&out.join("candidates.csv"), &tune_files::candidates_csv(d)?)?;
+    files::write_atomic(&out.join("rounds.csv"), &tune_files::rounds_csv(d)?)?;
+    files::write_json(&out.join("best.json"), &tune_files::best_json(d))?;
+    let mut figs = vec![tune_files::race_plot(out, d)?];
+    figs.extend(tune_files::survivors_plot(out, d)?);
     let argv = crate::cli::study::recorded_argv(&man["resume"]);
-    let md = tune_out::report_md(d, &argv, &figs);
+    let md = tune_files::report_md(d, &argv, &figs);
     files::write_atomic(&out.join("report.md"), md.as_bytes())?;
     man.insert("tool".into(), json!("ilcsweep"));
     man.insert("command".into(), json!("tune"));
@@ -440,7 +440,7 @@ fn print_summary(d: &TuneData, c: &Criterion, out: &Path) {
         d.budget.map_or(String::new(), |b| format!(" of {b}")),
         out.display()
     );
-    if let Some(t) = (d.race.rounds.last()).and_then(|r| tune_out::tie_note_of(d, r)) {
+    if let Some(t) = (d.race.rounds.last()).and_then(|r| tune_files::tie_note_of(d, r)) {
         println!("note: {t}");
     }
 }

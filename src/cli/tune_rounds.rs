@@ -18,7 +18,7 @@ use crate::output::store::StudyDir;
 use crate::setup::config::{Config, Rows};
 use crate::stats::state::{PointState, StatsMode};
 use crate::study::chunks::WorkList;
-use crate::study::sweep::Point;
+use crate::study::points::Point;
 
 /// How this invocation treats the rounds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -21,7 +21,7 @@ use parquet::file::writer::SerializedFileWriter;
 use parquet::schema::parser::parse_message_type;
 use parquet::schema::types::Type;
 
-use crate::output::run::{plant_values, trials_header_plant, write_arm_rows_plant, PLANT_COLUMNS};
+use crate::output::run_files::{plant_values, trials_header_plant, write_arm_rows_plant, PLANT_COLUMNS};
 use crate::physics::model::ArmParams;
 use crate::physics::metric::{metric_values, METRIC_NAMES};
 use crate::study::runner::ArmRecord;

@@ -15,7 +15,7 @@ use crate::stats::ranking::rank;
 use crate::stats::state::PointState;
 use crate::stats::trial::TrialStats;
 use crate::study::grid::{self, Axis};
-use crate::study::sweep::Point;
+use crate::study::points::Point;
 
 /// Options of the heatmap: the summary drawn (with the objective's trials and constraint) and
 /// the two axes (indices into the axes).

@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 
 use crate::output::figures::Figure;
-use crate::output::sweep::Inferred;
+use crate::output::sweep_files::Inferred;
 use crate::output::{plot, study_figures};
 use crate::stats::convergence::PointStats;
 use crate::stats::objective::{self, Criterion};
@@ -11,7 +11,7 @@ use crate::stats::ranking::{Stability, TIES};
 use crate::stats::verdict::{Inference, WorseBy};
 use crate::study::edge;
 use crate::study::grid::Axis;
-use crate::study::sweep::{points_at, Point};
+use crate::study::points::{points_at, Point};
 
 /// What report.md says about the run.
 pub struct ReportInfo<'a> {

@@ -18,7 +18,7 @@ use crate::stats::objective::Criterion;
 use crate::stats::ranking;
 use crate::stats::state::PointState;
 use crate::stats::verdict::{Inference, Judge};
-use crate::study::tune::Schedule;
+use crate::study::design::Schedule;
 
 /// What one round did.
 #[derive(Clone, Debug, PartialEq)]

@@ -15,7 +15,7 @@ use crate::engine::progress::Progress;
 use crate::engine::{Engine, DEFAULT_BATCH_ARMS};
 use crate::setup::plan::{ArmJob, Plan};
 use crate::study::runner::ArmRecord;
-use crate::study::sweep::{batch_groups, Point};
+use crate::study::points::{batch_groups, Point};
 
 /// Default work units (arms) per committed chunk (`--chunk`). A chunk is what a study commits,
 /// resumes and shards by, not an engine batch, but the CPU engines get one chunk per batch
@@ -228,7 +228,7 @@ mod tests {
     use crate::engine::cpu::CpuEngine;
     use crate::setup::config::Config;
     use crate::study::grid::parse_grid_arg;
-    use crate::study::sweep::build_points;
+    use crate::study::points::build_points;
     use crate::study::verify::verify_on_cpu;
 
     #[test]

@@ -24,7 +24,7 @@ use crate::physics::rollout::TrialOutcome;
 use crate::setup::config::Config;
 use crate::setup::plan::{ArmJob, Plan};
 use crate::study::grid::{grid_points, point_label, resolve_key, Axis};
-use crate::study::sweep::build_points;
+use crate::study::points::build_points;
 
 /// One arm of a finished run or sweep, ready to be traced.
 #[derive(Clone, Debug)]

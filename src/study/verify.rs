@@ -7,7 +7,7 @@ use crate::study::chaos;
 use crate::engine::Engine;
 use crate::setup::plan::Plan;
 use crate::study::runner::ArmRecord;
-use crate::study::sweep::Point;
+use crate::study::points::Point;
 
 /// Re-runs up to `n` arms of a sweep (spread over the points: [`sweep_points`]) on the f64 CPU
 /// engine and compares them with what `backend` produced, point by point as `run`'s verify

@@ -1,13 +1,13 @@
 //! The engine itself: [`GpuEngine`], which opens the adapter ([`super::adapter`]), compiles the
 //! shader and its pipelines ([`super::pipeline`]), sizes chunks to the device's limits and runs
-//! batches ([`super::run`]), and falls back to the CPU engine with `--backend auto`.
+//! batches ([`super::dispatch`]), and falls back to the CPU engine with `--backend auto`.
 
 use std::sync::{Arc, Mutex};
 
 use super::adapter::default_arms_per_invocation;
 use super::adapter::{self, adapter_json, choose_adapter, command_layout, instance, GpuError};
 use super::pipeline::{PipelineKey, Pipelines};
-use super::run::{device_bytes_per_arm, Buffers, Runner};
+use super::dispatch::{device_bytes_per_arm, Buffers, Runner};
 use super::sizing::{self, MAX_BINDING_BYTES, MAX_GPU_STEPS, MIN_ARMS_IN_FLIGHT};
 use super::types::*;
 use crate::engine::cpu::CpuEngine;

@@ -1,12 +1,13 @@
-//! `sweep`: a grid over numeric configuration keys, every point a Monte Carlo run of
-//! `arms_per_point` arms. Arm `i` of every point uses sample index `i`, so its initial states,
-//! perturbed plant and noise are the same at every point (common random numbers): differences
-//! between points are the parameters', not the draws'.
+//! The points of a `sweep` (a grid over numeric configuration keys) and of a `tune` (its
+//! candidates), every point a Monte Carlo run of `arms_per_point` arms. Arm `i` of every point
+//! uses sample index `i`, so its initial states, perturbed plant and noise are the same at every
+//! point (common random numbers): differences between points are the parameters', not the draws'.
 //!
-//! The data path: `--grid` / `[sweep.grid]` → `Axis`es → one validated
-//! [`Plan`] per [`Point`] (all checked before anything runs) → one engine batch per group of
-//! points that share their [`SimParams`] → records split back by point. Statistics over them
-//! (`stats::convergence`, `stats::objective`) and the files (`output::sweep`) live above.
+//! The data path: `--grid` / `[sweep.grid]` → `Axis`es → one validated [`Plan`] per [`Point`]
+//! (all checked before anything runs) → the points that share their [`SimParams`] and trial
+//! count grouped into one engine batch ([`batch_groups`], run by `study::chunks`). Statistics
+//! over them (`stats::convergence`, `stats::objective`) and the files (`output::sweep_files`)
+//! live above.
 
 use crate::physics::rollout::SimParams;
 use crate::setup::config::{Config, ConfigError};

@@ -10,7 +10,7 @@ use crate::stats::ranking::{Stability, TIES};
 use crate::stats::state::PointState;
 use crate::stats::verdict::{self, Inference, WorseBy};
 use crate::study::grid::Axis;
-use crate::study::sweep::Point;
+use crate::study::points::Point;
 
 /// points.csv: `point`, one column per axis (its name), the keys each axis sets are in
 /// manifest.json; then ρ of eq. 16 (`rho_eq16`, `rho_u_model`).
