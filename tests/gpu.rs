@@ -56,7 +56,13 @@ fn plan(sets: &[&str]) -> Plan {
 }
 
 fn run(e: &mut dyn Engine, plan: &Plan) -> RunResult {
-    runner::run_plan(e, plan, ilcsweep::engine::DEFAULT_BATCH_ARMS, &Progress::hidden()).expect("run")
+    runner::run_plan(
+        e,
+        plan,
+        ilcsweep::engine::DEFAULT_BATCH_ARMS,
+        &Progress::hidden(),
+    )
+    .expect("run")
 }
 
 fn deviation(g: &RunResult, c: &RunResult) -> Deviation {

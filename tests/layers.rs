@@ -1,6 +1,6 @@
 //! The layout rules of `src/`, checked on every test run (docs/architecture.md):
 //!
-//! 1. One folder per layer, in this order: physics < setup < engine < study < stats < output <
+//! 1. One folder per layer, in this order: physics < setup < engine < stats < study < output <
 //!    cli. A module imports only from its own layer or lower ones, never upward.
 //! 2. No import circle between modules (files), inside a layer or across layers. Declaring a
 //!    child module (`mod x;`) is not an import.
@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 /// The layers, lowest first.
 const LAYERS: [&str; 7] = [
-    "physics", "setup", "engine", "study", "stats", "output", "cli",
+    "physics", "setup", "engine", "stats", "study", "output", "cli",
 ];
 const MAX_FILE_LINES: usize = 600;
 const MAX_FN_LINES: usize = 80;

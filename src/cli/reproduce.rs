@@ -7,8 +7,9 @@ use serde_json::json;
 
 use crate::output::paper::{paper_facts, write_all};
 use crate::physics::law::LawKind;
+use crate::setup::cases::{all_cases, Case, Reading, Variant, TRIALS};
 use crate::stats::claims::CaseResult;
-use crate::study::cases::{all_cases, run_cases, Case, Reading, Variant, TRIALS};
+use crate::study::cases::run_cases;
 
 /// `ilcsweep reproduce`.
 pub fn cmd_reproduce(

@@ -13,6 +13,7 @@ use serde_json::{json, Value};
 
 use crate::cli::study::Shard;
 use crate::engine::progress::Progress;
+use crate::engine::ArmRecord;
 use crate::engine::Engine;
 use crate::output::files;
 use crate::output::rows::{self, RowsLayout};
@@ -20,7 +21,6 @@ use crate::output::store::{ChunkState, StoredRecord, StudyDir};
 use crate::setup::config::Rows;
 use crate::stats::state::{PointState, StatsMode};
 use crate::study::chunks::{ChunkResult, WorkList};
-use crate::study::runner::ArmRecord;
 use std::ops::Range;
 
 /// What a streamed study is.

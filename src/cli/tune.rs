@@ -17,11 +17,11 @@ use crate::output::tune_files::{self, TuneData};
 use crate::setup::config::{Config, Rows};
 use crate::setup::table;
 use crate::stats::objective::Criterion;
-use crate::stats::race::{self, RaceSpec};
+use crate::stats::race::{self, RaceSpec, Schedule};
 use crate::stats::state::StatsMode;
+use crate::study::design;
 use crate::study::grid::{self, Axis};
 use crate::study::points::{build_points, points_at, Point};
-use crate::study::design::{self, Schedule};
 
 /// Options of `tune`.
 #[derive(Args, Debug)]

@@ -3,8 +3,8 @@
 use anyhow::Context;
 
 use crate::cli::args::ConfigArgs;
+use crate::setup::cases::kebab;
 use crate::setup::plan::Plan;
-use crate::study::cases::kebab;
 
 pub fn cmd_validate(cfg: &ConfigArgs) -> anyhow::Result<()> {
     let plan = cfg.plan(&[])?;

@@ -23,6 +23,16 @@ pub const DEFAULT_BATCH_ARMS: u64 = 16_384;
 /// The outcomes of one arm, one per trial.
 pub type ArmOutcomes = Vec<TrialOutcome>;
 
+/// What one arm produced: its initial states and its outcome in every trial.
+#[derive(Clone, Debug)]
+pub struct ArmRecord {
+    /// The arm's index in the run (its sample index).
+    pub arm: u64,
+    /// `x_j(0)` of every trial.
+    pub x0: Vec<nalgebra::Vector4<f64>>,
+    pub outcomes: ArmOutcomes,
+}
+
 /// Something that runs arm jobs.
 pub trait Engine {
     /// `"cpu"` or `"gpu"`.

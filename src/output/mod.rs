@@ -1,10 +1,11 @@
 //! Outputs: files written atomically ([`files`]), the summary columns `run` and `sweep` share
-//! ([`summary`]), the run's CSV and JSON ([`run`]), the sweep's ([`sweep`]) and its report
-//! ([`sweep_report`]), the plots ([`plot`]), plot data built from statistics ([`figures`]), the
-//! run's and the sweep's figures ([`study_figures`]), the paper's reproduction ([`paper`],
-//! [`paper_plots`], [`paper_pulse`]), and redrawing from finished outputs ([`redraw`]).
+//! ([`summary`]), the run's CSV and JSON ([`run_files`]), the sweep's ([`sweep_files`]) and its
+//! report ([`sweep_report`]), tune's files, race plot and report ([`tune_files`]), the plots
+//! ([`plot`]), plot data built from statistics ([`figures`]), the run's and the sweep's figures
+//! ([`study_figures`]), the paper's reproduction ([`paper`], [`paper_plots`], [`paper_pulse`]),
+//! and redrawing from finished outputs ([`redraw`]).
 //!
-//! May use every layer below: `physics`, `setup`, `engine`, `study`, `stats`.
+//! May use every layer below: `physics`, `setup`, `engine`, `stats`, `study`.
 
 pub mod figures;
 pub mod files;

@@ -10,10 +10,10 @@ use crate::output::paper_pulse::{
 };
 use crate::physics::law::{Pulse, Rectify};
 use crate::physics::metric::{METRIC_NAMES, T_TRACK};
+use crate::setup::cases::{kebab, Reading, Variant, DIRECT_SUBSTEPS, TRIAL_K10, TRIAL_K5};
 use crate::setup::plan::Plan;
 use crate::setup::table;
 use crate::stats::claims::{claims, dt_cases, find_case, fmt_s, t_track_at, CaseResult, ClaimRow};
-use crate::study::cases::{kebab, Reading, Variant, DIRECT_SUBSTEPS, TRIAL_K10, TRIAL_K5};
 
 /// summary.csv: one row per case and trial (trials numbered from 1).
 pub fn summary_csv(results: &[CaseResult]) -> anyhow::Result<Vec<u8>> {

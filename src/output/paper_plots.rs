@@ -10,9 +10,10 @@ use crate::output::figures::{finished_tag, metric_band, t_track_band};
 use crate::output::plot::{self, Band, BandPanel, Line, LinePanel, OutcomeSeries};
 use crate::physics::law::{LawKind, Pulse};
 use crate::physics::metric::{TAIL1, TAIL2};
+use crate::setup::cases::{kebab, Reading, Variant, TRIAL_K10, TRIAL_K5};
 use crate::stats::claims::{dt_cases, typical_arm, CaseResult};
 use crate::stats::trial::t_track_outcomes;
-use crate::study::cases::{kebab, typical_series, Reading, Variant, TRIAL_K10, TRIAL_K5};
+use crate::study::cases::typical_series;
 
 /// A per-trial band (p5, median, p95) of metric `metric` over the finished arms (not
 /// diverged), trials counted from 1; the label says so and gives the share diverged.

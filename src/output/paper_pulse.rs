@@ -3,8 +3,8 @@
 //! how much of the control period's effect the pulse explains. Text computed from the results.
 
 use crate::physics::law::{LawKind, Pulse};
+use crate::setup::cases::{kebab, Variant, TRIAL_K10, TRIAL_K5};
 use crate::stats::claims::{dt_cases, t_track_at, CaseResult, ClaimRow};
-use crate::study::cases::{kebab, Variant, TRIAL_K10, TRIAL_K5};
 
 /// "reproduced in a of n reading/comparison pairs, ..." for claim `claim` under `pulse`.
 pub fn verdict_counts(rows: &[ClaimRow], claim: &str, pulse: &str) -> Option<String> {

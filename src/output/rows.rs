@@ -21,10 +21,12 @@ use parquet::file::writer::SerializedFileWriter;
 use parquet::schema::parser::parse_message_type;
 use parquet::schema::types::Type;
 
-use crate::output::run_files::{plant_values, trials_header_plant, write_arm_rows_plant, PLANT_COLUMNS};
-use crate::physics::model::ArmParams;
+use crate::engine::ArmRecord;
+use crate::output::run_files::{
+    plant_values, trials_header_plant, write_arm_rows_plant, PLANT_COLUMNS,
+};
 use crate::physics::metric::{metric_values, METRIC_NAMES};
-use crate::study::runner::ArmRecord;
+use crate::physics::model::ArmParams;
 
 /// The arm's plant for `--rows-plant`: `plant(point, arm)`.
 pub type PlantOf<'a> = &'a (dyn Fn(usize, u64) -> ArmParams<f64> + Sync);

@@ -6,13 +6,13 @@ use std::io::Write;
 
 use serde_json::{json, Value};
 
+use crate::engine::ArmRecord;
 use crate::output::files::fmt_f;
 use crate::output::summary;
-use crate::physics::model::ArmParams;
 use crate::physics::metric::{metric_values, METRIC_NAMES};
+use crate::physics::model::ArmParams;
 use crate::physics::rollout::TrialOutcome;
 use crate::stats::convergence::PointStats;
-use crate::study::runner::ArmRecord;
 
 /// The columns `--rows-plant` appends to trials.csv: the arm's simulated (perturbed) plant.
 pub const PLANT_COLUMNS: [&str; 9] = [

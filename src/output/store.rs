@@ -15,11 +15,11 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
+use crate::engine::ArmRecord;
 use crate::physics::metric::{metric_from_values, metric_values, METRIC_COUNT};
 use crate::physics::rollout::TrialOutcome;
 use crate::setup::config::ConfigError;
 use crate::stats::state::PointState;
-use crate::study::runner::ArmRecord;
 
 /// The version of the `.state` format; a directory with another is refused by resume and merge.
 pub const STATE_FORMAT: u32 = 2;

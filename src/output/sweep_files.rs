@@ -1,8 +1,8 @@
 //! The sweep's files: points.csv, summary.csv, convergence.csv and best.json.
 
+use crate::output::files;
 use crate::output::study_figures;
 use crate::output::summary::{self, num_json};
-use crate::output::files;
 use crate::stats::convergence::PointStats;
 use crate::stats::objective::{diverged_fraction, metric_stat, Criterion, Objective, Over};
 use crate::stats::paired::ArmRow;

@@ -89,8 +89,21 @@ mod tests {
             assert_eq!(METRIC_NAMES[i], name);
         }
         // Any values, bit for bit (what a committed chunk stores and reads back).
-        let odd = [-0.0, f64::MIN_POSITIVE, 1e-300, f64::MAX, 0.1, 0.2, 0.3, 2.5e-7, 10.0];
+        let odd = [
+            -0.0,
+            f64::MIN_POSITIVE,
+            1e-300,
+            f64::MAX,
+            0.1,
+            0.2,
+            0.3,
+            2.5e-7,
+            10.0,
+        ];
         let back = metric_values(&metric_from_values(&odd));
-        assert!(odd.iter().zip(back).all(|(a, b)| a.to_bits() == b.to_bits()));
+        assert!(odd
+            .iter()
+            .zip(back)
+            .all(|(a, b)| a.to_bits() == b.to_bits()));
     }
 }

@@ -2,10 +2,11 @@
 //! ([`validate`]), the checks made before anything runs ([`stability`]: RK4's stability, the
 //! sampled feedback gain, ρ of eq. 16), and the validated [`plan::Plan`] from which every arm's
 //! [`plan::ArmJob`] (sampled initial states, perturbed plant, noise key, learning parameters) is
-//! drawn.
+//! drawn; and the paper's experiments as configurations ([`cases`]).
 //!
 //! May use: `physics`.
 
+pub mod cases;
 pub mod config;
 pub mod mismatch;
 pub mod plan;

@@ -1,16 +1,16 @@
 //! The paper's claims judged on the cases' results: one [`ClaimRow`] per claim and reading, each
 //! with a plain verdict, and the statistics they rest on.
 
+use crate::engine::ArmRecord;
 use crate::physics::law::Pulse;
 use crate::physics::metric::T_TRACK;
 use crate::physics::rollout::TrialOutcome;
+use crate::setup::cases::{kebab, Case, Reading, Variant, TRIAL_K10, TRIAL_K5};
 use crate::setup::plan::Plan;
 use crate::stats::convergence::iterations_to_converge;
 use crate::stats::state::trial_stats;
 use crate::stats::summary::Summary;
 use crate::stats::trial::TrialStats;
-use crate::study::cases::{kebab, Case, CaseRun, Reading, Variant, TRIAL_K10, TRIAL_K5};
-use crate::study::runner::ArmRecord;
 
 /// The first trial whose tail errors are both below `eps` (`None`: never).
 pub fn first_below(outcomes: &[TrialOutcome], eps: f64) -> Option<usize> {
@@ -283,6 +283,17 @@ pub fn typical_arm(r: &CaseResult, trial: usize) -> Option<u64> {
         })
         .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)))
         .map(|(a, _)| a)
+}
+
+/// A finished case (`study::cases::run_cases`): its plan and every arm's records. [`CaseResult`]
+/// adds the per-trial statistics.
+pub struct CaseRun {
+    pub case: Case,
+    pub plan: Plan,
+    pub records: Vec<ArmRecord>,
+    /// The GPU run's verify sample against the f64 CPU reference (JSON) and whether it was
+    /// within tolerance.
+    pub verify: (serde_json::Value, bool),
 }
 
 /// A finished case with its per-trial statistics over arms.

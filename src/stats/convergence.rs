@@ -1,9 +1,9 @@
 //! Convergence over trials: the tail error, iterations to converge, contraction ratios, and
 //! [`PointStats`], everything computed for one sweep point.
 
+use crate::engine::ArmRecord;
 use crate::stats::summary::Summary;
 use crate::stats::trial::TrialStats;
-use crate::study::runner::ArmRecord;
 
 /// The tail error of a trial: the larger joint's tail sup |e|, rad (`None` if diverged).
 pub fn tail_error(r: &ArmRecord, trial: usize) -> Option<f64> {

@@ -403,9 +403,9 @@ pub fn interval_of_state(c: &Criterion, s: &PointState) -> Option<Interval> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::ArmRecord;
     use crate::physics::rollout::{TrialMetrics, TrialOutcome};
     use crate::stats::state::{PointState, StatsMode};
-    use crate::study::runner::ArmRecord;
     use nalgebra::Vector4;
 
     /// Random arms: 3 trials, some diverged from trial 2 on, some never tracked.

@@ -1,8 +1,10 @@
 //! Statistics over arms: summaries with percentiles ([`summary`]), per-trial statistics
 //! ([`trial`]), convergence and contraction ([`convergence`]), the sweep's objectives
-//! ([`objective`]) and ranking ([`ranking`]), and the paper's claims ([`claims`]).
+//! ([`objective`]) and ranking ([`ranking`]), tune's race and its schedule ([`race`]), and the
+//! paper's claims ([`claims`]).
 //!
-//! May use: `physics`, `setup`, `engine`, `study`. Writes no files.
+//! May use: `physics`, `setup`, `engine`. Knows nothing of how studies organise their work, and
+//! writes no files.
 
 pub mod claims;
 pub mod convergence;

@@ -3,10 +3,10 @@
 //! `--objective-over`) and the divergence constraint (`--max-diverged`).
 
 use crate::physics::metric::METRIC_NAMES;
+use crate::setup::config::ConfigError;
 use crate::stats::convergence::PointStats;
 use crate::stats::summary::{wilson95, Summary};
 use crate::stats::trial::TrialStats;
-use crate::study::grid::SweepError;
 
 /// The statistics named in summary.csv columns and objectives.
 pub const STAT_NAMES: [&str; 7] = ["mean", "std", "p5", "p50", "p95", "p99", "max"];
@@ -40,8 +40,8 @@ pub enum Objective {
 
 impl Objective {
     /// Parses `STAT-METRIC` (e.g. `p95-t-track`, `p50-tail2`), `diverged` or `itc-STAT`.
-    pub fn parse(s: &str) -> Result<Objective, SweepError> {
-        let bad = |m: &str| SweepError::BadObjective(s.to_string(), m.to_string());
+    pub fn parse(s: &str) -> Result<Objective, ConfigError> {
+        let bad = |m: &str| ConfigError::Usage(format!("--objective {s}: {m}"));
         let known = "expected STAT-METRIC with STAT one of mean, std, p5, p50, p95, p99, max and METRIC one of \
                      t-track, tail, sup, rms, end (the worse joint) or tail1, tail2, sup1, ...; or diverged; or itc-STAT";
         if s == "diverged" {

@@ -9,10 +9,10 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::engine::ArmRecord;
 use crate::physics::metric::{metric_values, METRIC_NAMES, T_TRACK};
 use crate::stats::convergence::{itc_value, iterations_to_converge};
 use crate::stats::trial::never_tracked;
-use crate::study::runner::ArmRecord;
 
 /// Values per trial in a row: the diverged flag (0 or 1), then every metric of [`METRIC_NAMES`].
 pub const PER_TRIAL: usize = METRIC_NAMES.len() + 1;

@@ -1,6 +1,11 @@
 //! The race of `ilcsweep tune`: rounds of successive halving with common random numbers and
 //! the elimination rule (docs/tune.md).
 //!
+//! **Schedule.** Round `r` (from 0) adds the `n0·2^r` arms `n0·(2^r − 1) .. n0·(2^(r+1) − 1)`
+//! of the sample index to every candidate still in the race, so a candidate in round `r` rests
+//! on arms `0 .. n0·(2^(r+1) − 1)` and every candidate of a round sees the same arms (common
+//! random numbers): [`Schedule`].
+//!
 //! **Rule.** After each round every candidate still in the race rests on the same arms. They
 //! are ranked as a sweep ranks its points (`ranking::rank`); the first is the leader. A
 //! candidate is dropped as **worse** when a sweep would call it distinguishably worse than its
@@ -18,7 +23,27 @@ use crate::stats::objective::Criterion;
 use crate::stats::ranking;
 use crate::stats::state::PointState;
 use crate::stats::verdict::{Inference, Judge};
-use crate::study::design::Schedule;
+
+/// The successive-halving schedule: round `r` adds `n0·2^r` arms, so a survivor of round `r`
+/// rests on `n0·(2^(r+1) − 1)`; about half the candidates survive a round.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Schedule {
+    pub n0: u64,
+}
+
+impl Schedule {
+    /// The arms (sample indices) round `r` adds: `first .. end`.
+    pub fn arms(&self, r: usize) -> std::ops::Range<u64> {
+        let end = |r: usize| self.n0 * ((1u64 << r.min(40)) * 2 - 1);
+        let start = if r == 0 { 0 } else { end(r - 1) };
+        start..end(r)
+    }
+
+    /// How many candidates a round of `alive` keeps at most: half, rounded up, at least one.
+    pub fn keep(alive: usize) -> usize {
+        alive.div_ceil(2).max(1)
+    }
+}
 
 /// What one round did.
 #[derive(Clone, Debug, PartialEq)]
@@ -229,10 +254,10 @@ fn eliminate(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::ArmRecord;
     use crate::physics::rollout::{TrialMetrics, TrialOutcome};
     use crate::stats::objective::{Objective, Over};
     use crate::stats::state::StatsMode;
-    use crate::study::runner::ArmRecord;
     use nalgebra::Vector4;
     use rand::{Rng, SeedableRng};
 
@@ -336,5 +361,15 @@ mod tests {
         let r1 = &race.rounds[1];
         assert!(!r1.dropped_worse.is_empty());
         assert!(r1.survivors.contains(&11), "{:?}", r1.survivors);
+    }
+
+    #[test]
+    fn rounds_add_arms() {
+        let s = Schedule { n0: 4 };
+        assert_eq!(s.arms(0), 0..4);
+        assert_eq!(s.arms(1), 4..12);
+        assert_eq!(s.arms(2), 12..28);
+        assert_eq!(Schedule::keep(9), 5);
+        assert_eq!(Schedule::keep(1), 1);
     }
 }

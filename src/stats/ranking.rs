@@ -155,12 +155,12 @@ pub fn stability(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::ArmRecord;
     use crate::physics::rollout::{TrialMetrics, TrialOutcome};
     use crate::stats::convergence::Convergence;
     use crate::stats::objective::Over;
     use crate::stats::state::trial_stats;
     use crate::stats::summary::Summary;
-    use crate::study::runner::ArmRecord;
     use nalgebra::Vector4;
 
     /// A point of `arms` arms over two trials: the first `diverged` diverge in trial 2, the rest

@@ -8,6 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::engine::ArmRecord;
 use crate::physics::metric::{metric_values, METRIC_NAMES, T_TRACK};
 use crate::physics::rollout::TrialOutcome;
 use crate::stats::convergence::{
@@ -17,7 +18,6 @@ use crate::stats::paired::{ArmRow, ArmRows};
 use crate::stats::sketch::{Dist, DistKind};
 use crate::stats::summary::Summary;
 use crate::stats::trial::{never_tracked, TrialStats};
-use crate::study::runner::ArmRecord;
 
 /// Exact distributions, or histograms and sketches.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

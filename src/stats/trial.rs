@@ -7,9 +7,9 @@
 //! included: within the tolerance at the last sample only). "Never tracked" is read from the
 //! metrics the engines already return: `max(end1, end2) > metrics.tol` (docs/sweep.md).
 
+use crate::engine::ArmRecord;
 use crate::physics::rollout::{TrialMetrics, TrialOutcome};
 use crate::stats::summary::Summary;
-use crate::study::runner::ArmRecord;
 
 /// Whether a finished trial never tracked: its error at T is above `tol` on a joint.
 pub fn never_tracked(m: &TrialMetrics, tol: f64) -> bool {
@@ -102,7 +102,7 @@ pub fn t_track_outcomes(records: &[ArmRecord], trial: usize, tol: f64) -> (Vec<f
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::physics::metric::{T_TRACK, TAIL1};
+    use crate::physics::metric::{TAIL1, T_TRACK};
     use crate::stats::state::trial_stats;
     use nalgebra::Vector4;
 

@@ -444,9 +444,9 @@ pub fn method_text(c: &Criterion) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::ArmRecord;
     use crate::physics::rollout::{TrialMetrics, TrialOutcome};
     use crate::stats::state::StatsMode;
-    use crate::study::runner::ArmRecord;
     use nalgebra::Vector4;
 
     /// A point of `n` arms and one trial: arm `a` diverges when `fail(a)`, else tracks after

@@ -21,11 +21,11 @@ use crate::engine::compare::{self, Deviation};
 use crate::engine::cpu::{CpuEngine, Precision};
 use crate::engine::lanes::LaneEngine;
 use crate::engine::progress::Progress;
+use crate::engine::ArmRecord;
 use crate::engine::{ArmOutcomes, Engine};
 use crate::physics::metric::metric_values;
 use crate::physics::rollout::TrialOutcome;
 use crate::setup::plan::Plan;
-use crate::study::runner::ArmRecord;
 
 /// The shift of every component of every x_j(0) for the sensitivity run (rad, rad/s).
 pub const PERTURBATION: f64 = 1e-9;

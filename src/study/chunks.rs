@@ -12,9 +12,9 @@ use std::ops::Range;
 use std::time::Instant;
 
 use crate::engine::progress::Progress;
+use crate::engine::ArmRecord;
 use crate::engine::{Engine, DEFAULT_BATCH_ARMS};
 use crate::setup::plan::{ArmJob, Plan};
-use crate::study::runner::ArmRecord;
 use crate::study::points::{batch_groups, Point};
 
 /// Default work units (arms) per committed chunk (`--chunk`). A chunk is what a study commits,

@@ -1,11 +1,8 @@
 //! What `ilcsweep tune` races (docs/tune.md): the search space (`--space KEY=LO:HI[:log]`, the
-//! keys and aliases of `sweep --grid`), its candidates (a Latin hypercube with a seeded
-//! generator, or a grid's points) and the successive-halving schedule of arms per round.
-//!
-//! Round `r` (from 0) adds the `n0·2^r` arms `n0·(2^r − 1) .. n0·(2^(r+1) − 1)` of the sample index to
-//! every candidate still in the race, so a candidate in round `r` rests on arms
-//! `0 .. n0·(2^(r+1) − 1)` and every candidate of a round sees the same arms (common random
-//! numbers). The elimination rule is the statistics layer's (`stats::race`).
+//! keys and aliases of `sweep --grid`) and its candidates (a Latin hypercube with a seeded
+//! generator, or a grid's points). The race itself, its successive-halving schedule of arms per
+//! round ([`Schedule`](crate::stats::race::Schedule)) and the elimination rule, is the statistics
+//! layer's (`stats::race`).
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -110,27 +107,6 @@ pub fn candidate_axes(dims: &[Dim], cands: &[Vec<f64>]) -> Vec<Axis> {
         .collect()
 }
 
-/// The successive-halving schedule: round `r` adds `n0·2^r` arms, so a survivor of round `r`
-/// rests on `n0·(2^(r+1) − 1)`; about half the candidates survive a round.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Schedule {
-    pub n0: u64,
-}
-
-impl Schedule {
-    /// The arms (sample indices) round `r` adds: `first .. end`.
-    pub fn arms(&self, r: usize) -> std::ops::Range<u64> {
-        let end = |r: usize| self.n0 * ((1u64 << r.min(40)) * 2 - 1);
-        let start = if r == 0 { 0 } else { end(r - 1) };
-        start..end(r)
-    }
-
-    /// How many candidates a round of `alive` keeps at most: half, rounded up, at least one.
-    pub fn keep(alive: usize) -> usize {
-        alive.div_ceil(2).max(1)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -178,15 +154,5 @@ mod tests {
             .collect();
         g.sort();
         assert_eq!(g, (0..16).collect::<Vec<_>>());
-    }
-
-    #[test]
-    fn rounds_add_arms() {
-        let s = Schedule { n0: 4 };
-        assert_eq!(s.arms(0), 0..4);
-        assert_eq!(s.arms(1), 4..12);
-        assert_eq!(s.arms(2), 12..28);
-        assert_eq!(Schedule::keep(9), 5);
-        assert_eq!(Schedule::keep(1), 1);
     }
 }

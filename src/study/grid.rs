@@ -38,8 +38,6 @@ pub enum SweepError {
         params: String,
         err: ConfigError,
     },
-    #[error("--objective {0}: {1}")]
-    BadObjective(String, String),
     #[error("grid axis `{axis}`: {reason}; drop the axis or change the configuration")]
     InertAxis { axis: String, reason: String },
     /// The same axis given twice on the command line (by one name, or by an alias and its key

@@ -5,9 +5,9 @@
 //!
 //! The data path: `--grid` / `[sweep.grid]` → `Axis`es → one validated [`Plan`] per [`Point`]
 //! (all checked before anything runs) → the points that share their [`SimParams`] and trial
-//! count grouped into one engine batch ([`batch_groups`], run by `study::chunks`). Statistics
-//! over them (`stats::convergence`, `stats::objective`) and the files (`output::sweep_files`)
-//! live above.
+//! count grouped into one engine batch ([`batch_groups`], run by `study::chunks`). The
+//! statistics over them are below (`stats::convergence`, `stats::objective`), their files above
+//! (`output::sweep_files`).
 
 use crate::physics::rollout::SimParams;
 use crate::setup::config::{Config, ConfigError};

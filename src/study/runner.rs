@@ -4,21 +4,9 @@
 
 use std::time::Instant;
 
-use nalgebra::Vector4;
-
 use crate::engine::progress::Progress;
-use crate::engine::{ArmOutcomes, Engine};
+use crate::engine::{ArmRecord, Engine};
 use crate::setup::plan::{ArmJob, Plan};
-
-/// What one arm produced: its initial states and its outcome in every trial.
-#[derive(Clone, Debug)]
-pub struct ArmRecord {
-    /// The arm's index in the run (its sample index).
-    pub arm: u64,
-    /// `x_j(0)` of every trial.
-    pub x0: Vec<Vector4<f64>>,
-    pub outcomes: ArmOutcomes,
-}
 
 /// A finished Monte Carlo run.
 #[derive(Clone, Debug)]

@@ -3,9 +3,9 @@
 use nalgebra::{Vector2, Vector4};
 
 use crate::engine::cpu::cast_input;
+use crate::engine::ArmRecord;
 use crate::physics::rollout::{desired_table, rollout_trial, TraceRow, TrialOutcome};
 use crate::setup::plan::{ArmJob, Plan};
-use crate::study::runner::ArmRecord;
 
 /// One recorded sample of a trace.
 #[derive(Clone, Copy, Debug)]

@@ -4,9 +4,9 @@
 use crate::engine::compare;
 use crate::study::chaos;
 
+use crate::engine::ArmRecord;
 use crate::engine::Engine;
 use crate::setup::plan::Plan;
-use crate::study::runner::ArmRecord;
 use crate::study::points::Point;
 
 /// Re-runs up to `n` arms of a sweep (spread over the points: [`sweep_points`]) on the f64 CPU

@@ -6,8 +6,8 @@ use std::sync::{Arc, Mutex};
 
 use super::adapter::default_arms_per_invocation;
 use super::adapter::{self, adapter_json, choose_adapter, command_layout, instance, GpuError};
-use super::pipeline::{PipelineKey, Pipelines};
 use super::dispatch::{device_bytes_per_arm, Buffers, Runner};
+use super::pipeline::{PipelineKey, Pipelines};
 use super::sizing::{self, MAX_BINDING_BYTES, MAX_GPU_STEPS, MIN_ARMS_IN_FLIGHT};
 use super::types::*;
 use crate::engine::cpu::CpuEngine;

@@ -24,19 +24,19 @@
 //! engine itself); this file only declares them and re-exports their public items.
 
 mod adapter;
+mod dispatch;
 mod engine;
 mod pipeline;
 mod probe;
-mod dispatch;
 mod sizing;
 pub mod types;
 
 pub use self::adapter::{adapter_json, adapters, choose_adapter, choose_index, instance, GpuError};
 pub use self::adapter::{command_layout, default_arms_per_invocation};
+pub use self::dispatch::{device_bytes_per_arm, finish};
 pub use self::engine::{GpuEngine, GpuOptions};
 pub use self::pipeline::{PipelineKey, SHADER_COMMON, SHADER_ROLLOUT};
 pub use self::probe::{Numerics, Probe};
-pub use self::dispatch::{device_bytes_per_arm, finish};
 pub use self::sizing::{even_segment, max_segment_steps, segment_len, LOOP_ITERATIONS};
 pub use self::sizing::{MAX_BINDING_BYTES, MAX_GPU_STEPS, MIN_ARMS_IN_FLIGHT};
 pub use self::sizing::{MEMORY_BUDGET, MEMORY_BUDGET_DISCRETE, SUBMIT_ARM_SUBSTEPS};
