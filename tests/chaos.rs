@@ -5,6 +5,7 @@
 use ilcsweep::engine::gpu::GpuEngine;
 use ilcsweep::engine::lanes::LaneEngine;
 use ilcsweep::engine::progress::Progress;
+use ilcsweep::engine::DEFAULT_BATCH_ARMS;
 use ilcsweep::setup::plan::Plan;
 use ilcsweep::setup::table;
 use ilcsweep::study::chaos;
@@ -22,13 +23,7 @@ fn plan(sets: &[&str]) -> Plan {
 
 fn run_cpu(p: &Plan) -> RunResult {
     let mut e = LaneEngine::default();
-    runner::run_plan(
-        &mut e,
-        p,
-        ilcsweep::engine::DEFAULT_BATCH_ARMS,
-        &Progress::hidden(),
-    )
-    .unwrap()
+    runner::run_plan(&mut e, p, DEFAULT_BATCH_ARMS, &Progress::hidden()).unwrap()
 }
 
 /// Unstable direct torque (Γ = 200, sampled feedback gain 3.6): rounding grows without bound.
@@ -87,26 +82,14 @@ fn gpu_verify_says_which_comparison_it_made() {
     };
     let mut g = g;
     let stable = plan(&["sim.arms=16", "sim.t_end=1", "sim.trials=3"]);
-    let r = runner::run_plan(
-        &mut g,
-        &stable,
-        ilcsweep::engine::DEFAULT_BATCH_ARMS,
-        &Progress::hidden(),
-    )
-    .unwrap();
+    let r = runner::run_plan(&mut g, &stable, DEFAULT_BATCH_ARMS, &Progress::hidden()).unwrap();
     let (v, ok, _) = verify::verify_quiet(&g, &stable, &r.records, 4).unwrap();
     assert_eq!(v["comparison"], "arm-by-arm", "{v}");
     assert!(ok, "{v}");
     let mut sets = vec!["sim.arms=256"];
     sets.extend(CHAOTIC);
     let wild = plan(&sets);
-    let r = runner::run_plan(
-        &mut g,
-        &wild,
-        ilcsweep::engine::DEFAULT_BATCH_ARMS,
-        &Progress::hidden(),
-    )
-    .unwrap();
+    let r = runner::run_plan(&mut g, &wild, DEFAULT_BATCH_ARMS, &Progress::hidden()).unwrap();
     let (v, ok, _) = verify::verify_quiet(&g, &wild, &r.records, 8).unwrap();
     assert_eq!(v["comparison"], "distribution", "{v}");
     assert_eq!(v["distribution"]["arms"], 256, "{v}");

@@ -9,7 +9,7 @@ use ilcsweep::engine::cpu::CpuEngine;
 use ilcsweep::engine::gpu::types::{command_bytes_per_arm, CommandLayout};
 use ilcsweep::engine::gpu::GpuEngine;
 use ilcsweep::engine::progress::Progress;
-use ilcsweep::engine::Engine;
+use ilcsweep::engine::{Engine, DEFAULT_BATCH_ARMS};
 use ilcsweep::physics::rollout::TrialOutcome;
 use ilcsweep::setup::plan::Plan;
 use ilcsweep::setup::table;
@@ -56,13 +56,7 @@ fn plan(sets: &[&str]) -> Plan {
 }
 
 fn run(e: &mut dyn Engine, plan: &Plan) -> RunResult {
-    runner::run_plan(
-        e,
-        plan,
-        ilcsweep::engine::DEFAULT_BATCH_ARMS,
-        &Progress::hidden(),
-    )
-    .expect("run")
+    runner::run_plan(e, plan, DEFAULT_BATCH_ARMS, &Progress::hidden()).expect("run")
 }
 
 fn deviation(g: &RunResult, c: &RunResult) -> Deviation {
