@@ -4,6 +4,7 @@ use std::path::Path;
 
 use crate::cli::args::{ConfigArgs, EngineArgs};
 use crate::cli::study_args::StudyArgs;
+use crate::physics::metric::{TAIL1, TAIL2, T_TRACK};
 use crate::runtime::run_study::{self, RunOutcome};
 use crate::runtime::Invocation;
 use crate::stats::convergence::PointStats;
@@ -91,7 +92,7 @@ pub fn print_run_table(stats: &PointStats) {
         "trial  diverged   never  t_track p50 [p5, p95] (s)   tail1 p50 (rad)  tail2 p50 (rad)"
     );
     for s in &stats.trials {
-        let t = &s.all[8];
+        let t = &s.all[T_TRACK];
         println!(
             "{:>5}  {:>7.1}%  {:>5.1}%  {:>6} [{:>6}, {:>6}]        {:>10}       {:>10}",
             s.trial + 1,
@@ -100,8 +101,8 @@ pub fn print_run_table(stats: &PointStats) {
             f(t.p50, 3),
             f(t.p5, 3),
             f(t.p95, 3),
-            e(s.all[4].p50),
-            e(s.all[5].p50),
+            e(s.all[TAIL1].p50),
+            e(s.all[TAIL2].p50),
         );
     }
 }

@@ -8,7 +8,7 @@ use clap::Args;
 use crate::runtime::shard::Shard;
 use crate::runtime::Invocation;
 use crate::setup::config::{ConfigError, Rows};
-use crate::study::spec::DEFAULT_CHUNK_UNITS;
+use crate::study::chunks::DEFAULT_CHUNK_UNITS;
 
 /// Options of a streamed study.
 #[derive(Args, Debug, Clone, Default)]

@@ -7,7 +7,7 @@ use clap::Args;
 
 use crate::cli::args::{ConfigArgs, EngineArgs, ObjectiveArgs};
 use crate::cli::study_args::StudyArgs;
-use crate::output::tune::{self as tune_out, TuneData};
+use crate::output::tune_files::{self as tune_out, TuneData};
 use crate::runtime::tune_rounds::{Mode, Pending};
 use crate::runtime::tune_study::{self, TuneOutcome};
 use crate::runtime::Invocation;

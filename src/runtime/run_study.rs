@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use crate::output::rows::{self as rows_out, PlantOf, RowsLayout};
 use crate::output::store::StudyDir;
-use crate::output::{files, run, study_figures};
+use crate::output::{files, run_files, study_figures};
 use crate::runtime::stream::{self, ShardDone, Spec, Streamed};
 use crate::runtime::{checks, identity, Invocation};
 use crate::setup::config::Rows;
@@ -172,8 +172,8 @@ fn write_run_files(
     let out = dir.root.as_path();
     let mut written = write_rows(dir, spec, spec.rows)?;
     stream::check_stop(spec, dir)?;
-    files::write_atomic(&out.join("summary.csv"), &run::summary_csv(stats)?)?;
-    files::write_json(&out.join("summary.json"), &run::summary_json(stats))?;
+    files::write_atomic(&out.join("summary.csv"), &run_files::summary_csv(stats)?)?;
+    files::write_json(&out.join("summary.json"), &run_files::summary_json(stats))?;
     let figs = study_figures::write_run_plots(out, stats, &res.states[0])?;
     written.extend(["summary.csv", "summary.json"].map(String::from));
     written.extend(figs.iter().map(|f| f.file.clone()));

@@ -11,6 +11,7 @@ use std::sync::mpsc::{sync_channel, Receiver};
 use std::sync::Mutex;
 
 use crate::engine::progress::Progress;
+use crate::engine::ArmRecord;
 use crate::engine::Engine;
 use crate::output::files;
 use crate::output::rows::{self, RowsLayout};
@@ -22,7 +23,6 @@ use crate::setup::config::Rows;
 use crate::stats::state::{PointState, StatsMode};
 use crate::study::chunks::{ChunkResult, WorkList};
 use crate::study::manifest::{ChunksRecord, Manifest, ShardRecord, Status, Timings};
-use crate::study::runner::ArmRecord;
 use std::ops::Range;
 
 /// What a streamed study is.

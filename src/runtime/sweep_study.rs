@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use crate::output::store::StudyDir;
-use crate::output::sweep as sweep_files;
+use crate::output::sweep_files;
 use crate::output::{files, study_figures, sweep_report};
 use crate::runtime::stream::{self, ShardDone, Spec, Streamed};
 use crate::runtime::{checks, identity, shard, Invocation};
@@ -19,8 +19,8 @@ use crate::stats::state::StatsMode;
 use crate::study::chunks::WorkList;
 use crate::study::grid::{self, Axis};
 use crate::study::manifest::{AxisRecord, IdentityStudy, Manifest};
+use crate::study::points::{self as sweep, Point};
 use crate::study::spec::{ObjectiveSpec, StudySpec, SweepSpec};
-use crate::study::sweep::{self, Point};
 use crate::study::verify;
 
 /// A finished sweep: what its summary on stdout is made of.

@@ -18,8 +18,8 @@ use crate::setup::config::{Config, Rows};
 use crate::stats::state::{PointState, StatsMode};
 use crate::study::chunks::WorkList;
 use crate::study::manifest::{ArmsField, Manifest, Timings};
+use crate::study::points::Point;
 use crate::study::spec::EngineChoice;
-use crate::study::sweep::Point;
 
 /// How this invocation treats the rounds.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -7,21 +7,22 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use crate::output::files;
-use crate::output::tune::{self as tune_out, TuneData};
+use crate::output::tune_files::{self as tune_out, TuneData};
 use crate::runtime::tune_rounds::{self, LazyEngine, Mode, Pending, Rounds};
 use crate::runtime::{checks, identity, Invocation};
 use crate::setup::config::Config;
 use crate::stats::convergence::PointStats;
 use crate::stats::objective::Criterion;
+use crate::stats::race::Schedule;
 use crate::stats::race::{self, Race, RaceSpec};
 use crate::stats::state::StatsMode;
+use crate::study::design;
 use crate::study::grid::{self, Axis};
 use crate::study::manifest::{
     CandidateAxis, Identity, IdentityStudy, Manifest, ResumeRecord, Status, Timings,
 };
+use crate::study::points::{self as sweep, Point};
 use crate::study::spec::{StudySpec, TuneSpec};
-use crate::study::sweep::{self, Point};
-use crate::study::tune::{self as design, Schedule};
 
 /// The candidates: their axes (values per candidate), points and the design in words.
 pub struct Candidates {

@@ -1,15 +1,16 @@
 //! The paper's claims judged on the cases' results: one [`ClaimRow`] per claim and reading, each
 //! with a plain verdict, and the statistics they rest on.
 
+use crate::engine::ArmRecord;
 use crate::physics::law::Pulse;
+use crate::physics::metric::T_TRACK;
 use crate::physics::rollout::TrialOutcome;
+use crate::setup::cases::{kebab, Case, Reading, Variant, TRIAL_K10, TRIAL_K5};
 use crate::setup::plan::Plan;
 use crate::stats::convergence::iterations_to_converge;
 use crate::stats::state::trial_stats;
 use crate::stats::summary::Summary;
 use crate::stats::trial::TrialStats;
-use crate::study::cases::{kebab, Case, CaseRun, Reading, Variant, TRIAL_K10, TRIAL_K5};
-use crate::study::runner::ArmRecord;
 
 /// The first trial whose tail errors are both below `eps` (`None`: never).
 pub fn first_below(outcomes: &[TrialOutcome], eps: f64) -> Option<usize> {
@@ -34,7 +35,7 @@ pub fn median_count(v: &[Option<usize>]) -> Option<f64> {
 pub fn t_track_at(r: &CaseResult, trial: usize) -> (Summary, f64) {
     let s = &r.stats[trial];
     (
-        s.metrics[8].clone(),
+        s.metrics[T_TRACK].clone(),
         s.diverged as f64 / s.arms.max(1) as f64,
     )
 }
@@ -272,7 +273,7 @@ fn claim_t_track(
 /// The typical arm of a case at a trial: the non-diverged arm whose tracking time is closest
 /// to the median (lowest index on ties).
 pub fn typical_arm(r: &CaseResult, trial: usize) -> Option<u64> {
-    let med = r.stats[trial].metrics[8].p50?;
+    let med = r.stats[trial].metrics[T_TRACK].p50?;
     r.records
         .iter()
         .filter_map(|a| {
@@ -282,6 +283,17 @@ pub fn typical_arm(r: &CaseResult, trial: usize) -> Option<u64> {
         })
         .min_by(|x, y| x.1.total_cmp(&y.1).then(x.0.cmp(&y.0)))
         .map(|(a, _)| a)
+}
+
+/// A finished case (`study::cases::run_cases`): its plan and every arm's records. [`CaseResult`]
+/// adds the per-trial statistics.
+pub struct CaseRun {
+    pub case: Case,
+    pub plan: Plan,
+    pub records: Vec<ArmRecord>,
+    /// The GPU run's verify sample against the f64 CPU reference (JSON) and whether it was
+    /// within tolerance.
+    pub verify: (serde_json::Value, bool),
 }
 
 /// A finished case with its per-trial statistics over arms.

@@ -8,19 +8,16 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::physics::rollout::{metric_values, TrialOutcome, METRIC_NAMES};
-use crate::setup::plan::Plan;
+use crate::engine::ArmRecord;
+use crate::physics::metric::{metric_values, METRIC_NAMES, T_TRACK};
+use crate::physics::rollout::TrialOutcome;
 use crate::stats::convergence::{
     contraction_ratio, itc_value, iterations_to_converge, ratio_geomean, Convergence, PointStats,
 };
 use crate::stats::paired::{ArmRow, ArmRows};
 use crate::stats::sketch::{Dist, DistKind};
 use crate::stats::summary::Summary;
-use crate::stats::trial::{never_tracked, TrialStats, T_TRACK};
-use crate::study::runner::ArmRecord;
-
-/// Values a study may keep exactly by default (`metrics.exact_values`): 2²⁰, 8 MiB.
-pub const DEFAULT_EXACT_VALUES: u64 = 1 << 20;
+use crate::stats::trial::{never_tracked, TrialStats};
 
 /// Exact distributions, or histograms and sketches.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -277,15 +274,6 @@ impl PointState {
             None => (Vec::new(), 0, 0),
         }
     }
-}
-
-/// The statistics of one point (or one run) from its records, held in memory: the exact mode.
-pub fn point_stats(plan: &Plan, records: &[ArmRecord]) -> PointStats {
-    let mut s = PointState::new(plan.trials, StatsMode::Exact);
-    for r in records {
-        s.add(r, plan.sim.tol, plan.config.metrics.epsilon);
-    }
-    s.finish((plan.rho.eq16, plan.rho.u_model))
 }
 
 /// Statistics per trial over `records` held in memory (exact); `tol` is the tracking tolerance

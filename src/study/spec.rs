@@ -12,9 +12,6 @@ use crate::engine::backend::Backend;
 use crate::setup::config::Config;
 use crate::study::manifest::FromPoint;
 
-/// Arms per committed chunk by default (`--chunk`); results do not depend on it.
-pub const DEFAULT_CHUNK_UNITS: u64 = 16_384;
-
 /// How the engine is chosen (`--backend`, `--chunk-arms`, `--adapter`, `--gpu-memory`) and how
 /// many arms of a GPU study are re-run on the f64 CPU reference (`--verify`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
