@@ -6,7 +6,7 @@
 use ilcsweep::engine::cpu::CpuEngine;
 use ilcsweep::engine::lanes::LaneEngine;
 use ilcsweep::engine::progress::Progress;
-use ilcsweep::engine::{ArmOutcomes, Engine};
+use ilcsweep::engine::{ArmOutcomes, Engine, EngineKind};
 use ilcsweep::physics::lanes::F64s;
 use ilcsweep::physics::real::{fast_sincos, Real};
 use ilcsweep::setup::plan::{ArmJob, Plan};
@@ -174,8 +174,8 @@ fn results_do_not_depend_on_block_fill() {
 #[test]
 fn both_cpu_engines_say_cpu_and_tell_themselves_apart() {
     let (a, b) = (CpuEngine::default(), LaneEngine::default());
-    assert_eq!(a.backend(), "cpu");
-    assert_eq!(b.backend(), "cpu");
+    assert_eq!(a.backend(), EngineKind::Cpu);
+    assert_eq!(b.backend(), EngineKind::Cpu);
     assert_ne!(a.describe(), b.describe());
     assert!(b.describe().contains("lane"), "{}", b.describe());
 }

@@ -3,6 +3,7 @@
 //! ranking minimises (`--objective` and its companions: `sweep`, `tune`).
 
 use crate::engine::backend::{self, Backend};
+use crate::engine::options::{EngineFlags, EngineOptions};
 use crate::engine::Engine;
 use crate::setup::config::Config;
 use crate::setup::plan::Plan;
@@ -165,7 +166,8 @@ pub struct EngineArgs {
     #[arg(long, value_name = "N")]
     pub chunk_arms: Option<u64>,
     /// GPU adapter to use: its number in `ilcsweep devices` (default: ILCSWEEP_ADAPTER, else the
-    /// best adapter; under Slurm, CUDA_VISIBLE_DEVICES or SLURM_LOCALID among identical GPUs).
+    /// best adapter; under Slurm, CUDA_VISIBLE_DEVICES or SLURM_LOCALID among identical GPUs;
+    /// docs/gpu.md lists every variable).
     #[arg(long, value_name = "N")]
     pub adapter: Option<usize>,
     /// Device memory the GPU engine's buffers may take, MiB (default: ILCSWEEP_GPU_MEMORY, else
@@ -194,6 +196,35 @@ impl EngineArgs {
         }
         Ok(())
     }
+
+    /// The engine settings: these flags, else the `[engine]` keys of `config`, else the
+    /// process's environment variables (docs/gpu.md, "Settings and environment variables").
+    pub fn options(
+        &self,
+        config: Option<&crate::setup::config::Config>,
+    ) -> anyhow::Result<EngineOptions> {
+        let flags = EngineFlags {
+            backend: self.backend,
+            chunk_arms: self.chunk_arms,
+            adapter: self.adapter,
+            gpu_memory_mib: self.gpu_memory,
+        };
+        engine_options(&flags, config)
+    }
+}
+
+/// [`EngineOptions::resolve`] of `flags` and the `[engine]` keys of `config` over the process's
+/// environment: the one place a command reads the engine's environment variables.
+pub fn engine_options(
+    flags: &EngineFlags,
+    config: Option<&crate::setup::config::Config>,
+) -> anyhow::Result<EngineOptions> {
+    let env = |k: &str| std::env::var(k).ok();
+    Ok(EngineOptions::resolve(
+        flags,
+        config.map(|c| &c.engine),
+        &env,
+    )?)
 }
 
 /// Picks the engine; returns it with a note to print (and record) when `auto` fell back.
@@ -206,16 +237,7 @@ pub fn select_engine_for(
     args: &EngineArgs,
     config: Option<&crate::setup::config::Config>,
 ) -> anyhow::Result<(Box<dyn Engine>, Option<String>)> {
-    let mib = args
-        .gpu_memory
-        .or(config.and_then(|c| c.engine.gpu_memory_mib));
-    let gpu = crate::engine::gpu::GpuOptions {
-        chunk_arms: args.chunk_arms,
-        adapter: args.adapter,
-        memory_budget: mib.map(|m| m.saturating_mul(1 << 20)),
-        fallback: false,
-    };
-    backend::select(args.backend, &gpu)
+    backend::select(&args.options(config)?)
 }
 
 /// Parses `q1,q2,qd1,qd2`.

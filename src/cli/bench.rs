@@ -17,13 +17,14 @@ use std::time::Instant;
 use clap::Args;
 use serde_json::json;
 
+use crate::engine::options::{Backend, EngineFlags};
 use crate::engine::progress::Progress;
 use crate::engine::{cpu, gpu, lanes, Engine};
 use crate::setup::plan::{ArmJob, Plan};
 use crate::setup::table;
 
 /// The engines `--engines` names.
-const ENGINES: [&str; 3] = ["gpu", "cpu", "cpu-scalar"];
+const ENGINES: [Backend; 3] = [Backend::Gpu, Backend::Cpu, Backend::CpuScalar];
 
 #[derive(Args, Debug)]
 pub struct BenchArgs {
@@ -48,7 +49,7 @@ pub struct BenchArgs {
 #[derive(serde::Serialize, Debug, Clone)]
 pub struct EngineFigures {
     /// `gpu`, `cpu` or `cpu-scalar`.
-    pub engine: String,
+    pub engine: Backend,
     /// The engine's `describe()`: adapter, instruction set, threads.
     pub device: String,
     /// Arms × trials × control steps over the timed seconds.
@@ -69,9 +70,11 @@ pub fn cmd_bench(a: &BenchArgs) -> anyhow::Result<()> {
     if a.trials == 0 {
         crate::usage!("--trials 0: must be at least 1");
     }
+    let mut engines = Vec::new();
     for e in &a.engines {
-        if !ENGINES.contains(&e.as_str()) {
-            crate::usage!("--engines {e}: expected a list of gpu, cpu, cpu-scalar");
+        match <Backend as clap::ValueEnum>::from_str(e, false) {
+            Ok(b) if ENGINES.contains(&b) => engines.push(b),
+            _ => crate::usage!("--engines {e}: expected a list of gpu, cpu, cpu-scalar"),
         }
     }
     let plan = plan(a, a.arms, a.trials)?;
@@ -87,7 +90,7 @@ pub fn cmd_bench(a: &BenchArgs) -> anyhow::Result<()> {
     let jobs: Vec<ArmJob> = (0..plan.arms).map(|i| plan.job(i)).collect();
     let wjobs: Vec<ArmJob> = (0..warm.arms).map(|i| warm.job(i)).collect();
     let mut figs = Vec::new();
-    for name in &a.engines {
+    for &name in &engines {
         let Some(mut eng) = open(name) else { continue };
         reset_peak();
         eng.run_batch(&warm.sim, &wjobs, &Progress::hidden())?;
@@ -96,7 +99,7 @@ pub fn cmd_bench(a: &BenchArgs) -> anyhow::Result<()> {
         let secs = t0.elapsed().as_secs_f64();
         let steps = plan.arms as f64 * plan.trials as f64 * s as f64;
         figs.push(EngineFigures {
-            engine: name.clone(),
+            engine: name,
             device: eng.describe(),
             arm_steps_per_s: steps / secs,
             seconds_per_trial: secs / plan.trials as f64,
@@ -144,18 +147,27 @@ fn plan_warmup(a: &BenchArgs) -> anyhow::Result<Plan> {
     plan(a, a.arms, 1)
 }
 
-/// The engine `name`, or `None` (with a line on stderr) when it cannot run here.
-fn open(name: &str) -> Option<Box<dyn Engine>> {
+/// The engine `name`, or `None` (with a line on stderr) when it cannot run here. The GPU
+/// engine's settings come from the environment (docs/gpu.md), as for every command.
+fn open(name: Backend) -> Option<Box<dyn Engine>> {
     match name {
-        "gpu" => match gpu::GpuEngine::new(None, false) {
-            Ok(g) => Some(Box::new(g)),
-            Err(e) => {
-                eprintln!("bench: gpu skipped: {e}");
-                None
+        Backend::Gpu | Backend::Auto => {
+            let flags = EngineFlags {
+                backend: Backend::Gpu,
+                ..EngineFlags::default()
+            };
+            let opened = crate::cli::args::engine_options(&flags, None)
+                .and_then(|o| Ok(gpu::GpuEngine::with_options(&o)?));
+            match opened {
+                Ok(g) => Some(Box::new(g)),
+                Err(e) => {
+                    eprintln!("bench: gpu skipped: {e}");
+                    None
+                }
             }
-        },
-        "cpu" => Some(Box::new(lanes::LaneEngine::default())),
-        _ => Some(Box::new(cpu::CpuEngine::default())),
+        }
+        Backend::Cpu => Some(Box::new(lanes::LaneEngine::default())),
+        Backend::CpuScalar => Some(Box::new(cpu::CpuEngine::default())),
     }
 }
 
@@ -175,10 +187,10 @@ fn print_row(f: &EngineFigures) {
 
 /// Each engine's throughput over `cpu-scalar`'s, when both ran.
 fn print_ratios(figs: &[EngineFigures]) {
-    let Some(base) = figs.iter().find(|f| f.engine == "cpu-scalar") else {
+    let Some(base) = figs.iter().find(|f| f.engine == Backend::CpuScalar) else {
         return;
     };
-    for f in figs.iter().filter(|f| f.engine != "cpu-scalar") {
+    for f in figs.iter().filter(|f| f.engine != Backend::CpuScalar) {
         println!(
             "{} / cpu-scalar: {:.2}x (same invocation)",
             f.engine,

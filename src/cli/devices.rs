@@ -5,11 +5,24 @@ use anyhow::bail;
 
 use crate::engine::{self, Engine};
 
-use crate::cli::args::ConfigArgs;
+use crate::cli::args::{engine_options, ConfigArgs};
+use crate::engine::options::{AdapterChoice, Backend, EngineFlags, EngineOptions};
 use crate::engine::progress::Progress;
 use crate::study::{chaos, runner, verify};
 
+/// The GPU engine's settings for `devices` and `check`: the environment's, with `check`'s
+/// `--chunk-arms`.
+fn gpu_options(chunk_arms: Option<u64>) -> anyhow::Result<EngineOptions> {
+    let flags = EngineFlags {
+        backend: Backend::Gpu,
+        chunk_arms,
+        ..EngineFlags::default()
+    };
+    engine_options(&flags, None)
+}
+
 pub fn cmd_devices() -> anyhow::Result<()> {
+    let opts = gpu_options(None)?;
     let inst = engine::gpu::instance();
     let all = engine::gpu::adapters(&inst);
     if all.is_empty() {
@@ -40,13 +53,13 @@ pub fn cmd_devices() -> anyhow::Result<()> {
             l.max_compute_workgroups_per_dimension
         );
     }
-    match engine::gpu::choose_adapter(&inst, None) {
+    match engine::gpu::choose_adapter(&inst, &opts.adapter) {
         Ok((n, a)) => {
             println!(
                 "the GPU engine would use: {n} ({}); pick another with --adapter N or ILCSWEEP_ADAPTER=N",
                 a.get_info().name
             );
-            print_numerics(n);
+            print_numerics(n, &opts);
         }
         Err(e) => println!("the GPU engine would not run: {e}"),
     }
@@ -54,10 +67,13 @@ pub fn cmd_devices() -> anyhow::Result<()> {
 }
 
 /// One dispatch on adapter `n`: what WGSL leaves to the implementation (docs/gpu.md).
-fn print_numerics(n: usize) {
-    let opts = engine::gpu::GpuOptions {
-        adapter: Some(n),
-        ..Default::default()
+fn print_numerics(n: usize, opts: &EngineOptions) {
+    let opts = EngineOptions {
+        adapter: AdapterChoice {
+            index: Some(("--adapter", n.to_string())),
+            ..AdapterChoice::default()
+        },
+        ..opts.clone()
     };
     let r = engine::gpu::GpuEngine::with_options(&opts).and_then(|g| g.numerics());
     match r {
@@ -101,7 +117,9 @@ pub fn cmd_check(cfg: &ConfigArgs, arms: u64, chunk_arms: Option<u64>) -> anyhow
     for w in &plan.warnings {
         eprintln!("warning: {w}");
     }
-    let mut gpu = engine::gpu::GpuEngine::new(chunk_arms, false)
+    let opts =
+        gpu_options(chunk_arms).map_err(|e| anyhow::anyhow!("check needs the GPU engine: {e}"))?;
+    let mut gpu = engine::gpu::GpuEngine::with_options(&opts)
         .map_err(|e| anyhow::anyhow!("check needs the GPU engine: {e}"))?;
     if let Some(why) = gpu.refuses(plan.sim.steps) {
         crate::usage!("check: {why}");

@@ -287,8 +287,9 @@ fn merged_command(
     quiet: bool,
 ) -> anyhow::Result<Command> {
     let mut cmd = recorded_command(m, out, "merge: the shards' recorded command")?;
+    let backend = crate::engine::EngineKind::of_json(&m["backend"]);
     let engine = Some((
-        m["backend"].as_str().unwrap_or("cpu").to_string(),
+        backend.unwrap_or(crate::engine::EngineKind::Cpu),
         m["engine"].as_str().unwrap_or("").to_string(),
     ));
     match &mut cmd {

@@ -8,6 +8,7 @@ use serde_json::json;
 use crate::cli::args::{ConfigArgs, EngineArgs};
 use crate::cli::stream::{self, Spec, Streamed};
 use crate::cli::study::{self, StudyArgs};
+use crate::engine::EngineKind;
 use crate::output::rows::{self as rows_out, PlantOf, RowsLayout};
 use crate::output::store::StudyDir;
 use crate::output::{files, run, study_figures};
@@ -107,7 +108,7 @@ fn run_spec<'a>(
     chunk: u64,
     mode: StatsMode,
     recorded: Option<(&Path, serde_json::Value)>,
-    backend: &str,
+    backend: EngineKind,
     plant: PlantOf<'a>,
 ) -> anyhow::Result<Spec<'a>> {
     let rows = plan.config.output.rows;

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use clap::Args;
 use serde_json::{json, Value};
 
+use crate::engine::EngineKind;
 use crate::output::store::{check_out, STATE_FORMAT};
 use crate::setup::config::{ConfigError, Rows};
 use crate::stats::state::StatsMode;
@@ -41,7 +42,7 @@ pub struct StudyArgs {
     pub shards: Option<u64>,
     /// `merge`: finish with the engine the shards recorded (backend, description); no arms run.
     #[arg(skip)]
-    pub recorded_engine: Option<(String, String)>,
+    pub recorded_engine: Option<(EngineKind, String)>,
 }
 
 /// Shard `index` of `count` (`index` from 1).
@@ -251,7 +252,7 @@ pub fn identity(
     extra: Value,
     chunk_units: u64,
     mode: StatsMode,
-    backend: &str,
+    backend: EngineKind,
 ) -> Value {
     let mut config = config;
     // [engine] says how the engines run, not what they compute.
@@ -400,21 +401,25 @@ pub fn shard_for(a: &StudyArgs, recorded: Option<&Value>) -> Result<Option<Shard
 /// The engine a merge finishes with: the shards' recorded backend and description. It runs no
 /// arms (every chunk is committed); verify re-runs its sample on the f64 CPU engine as usual.
 pub struct RecordedEngine {
-    backend: &'static str,
+    backend: EngineKind,
     describe: String,
 }
 
 impl RecordedEngine {
-    pub fn new(backend: &str, describe: &str) -> RecordedEngine {
+    /// `gpu` as `gpu`; anything else (`gpu+cpu` included) as `cpu`.
+    pub fn new(backend: EngineKind, describe: &str) -> RecordedEngine {
         RecordedEngine {
-            backend: if backend == "gpu" { "gpu" } else { "cpu" },
+            backend: match backend {
+                EngineKind::Gpu => EngineKind::Gpu,
+                EngineKind::Cpu | EngineKind::GpuThenCpu => EngineKind::Cpu,
+            },
             describe: describe.to_string(),
         }
     }
 }
 
 impl crate::engine::Engine for RecordedEngine {
-    fn backend(&self) -> &'static str {
+    fn backend(&self) -> EngineKind {
         self.backend
     }
     fn describe(&self) -> String {
@@ -437,7 +442,7 @@ pub fn engine_for(
     config: &crate::setup::config::Config,
 ) -> anyhow::Result<(Box<dyn crate::engine::Engine>, Option<String>)> {
     match &a.recorded_engine {
-        Some((b, d)) => Ok((Box::new(RecordedEngine::new(b, d)), None)),
+        Some((b, d)) => Ok((Box::new(RecordedEngine::new(*b, d)), None)),
         None => crate::cli::args::select_engine_for(eargs, Some(config)),
     }
 }
@@ -455,7 +460,7 @@ pub fn check_engine(engine: &dyn crate::engine::Engine, steps: u32) -> anyhow::R
 /// Arms the engine gets at once: the GPU engine's preferred batch (several chunks when it wants
 /// more arms in flight than a chunk holds); one chunk for the CPU engines, which need no more.
 pub fn batch_arms(engine: &dyn crate::engine::Engine) -> u64 {
-    if engine.backend().starts_with("gpu") {
+    if engine.backend().is_gpu() {
         engine.preferred_chunk()
     } else {
         0

@@ -9,6 +9,7 @@ use serde_json::json;
 use crate::cli::args::{ConfigArgs, EngineArgs, ObjectiveArgs};
 use crate::cli::stream::{self, Spec, Streamed};
 use crate::cli::study::{self, Shard, StudyArgs};
+use crate::engine::EngineKind;
 use crate::output::rows::{self as rows_out, RowsLayout};
 use crate::output::store::StudyDir;
 use crate::output::sweep as sweep_files;
@@ -205,7 +206,7 @@ struct Setup<'a> {
 /// (with the identity that resume checks).
 fn sweep_spec<'a>(
     s: &Setup<'a>,
-    backend: &str,
+    backend: EngineKind,
     plant: rows_out::PlantOf<'a>,
 ) -> anyhow::Result<Spec<'a>> {
     let (a, points, arms) = (s.a, s.points, s.points[0].plan.arms);
@@ -273,7 +274,7 @@ struct Finished<'a> {
     criterion: &'a Criterion,
     stability: Option<&'a Stability>,
     inferred: &'a sweep_files::Inferred,
-    backend: &'static str,
+    backend: EngineKind,
     engine: String,
     /// The adapter (manifest.json) and the arms that ran on the CPU after a GPU failure.
     adapter: Option<serde_json::Value>,

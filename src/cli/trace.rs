@@ -9,6 +9,7 @@ use nalgebra::Vector4;
 use serde_json::{json, Value};
 
 use crate::cli::args::{parse_state, ConfigArgs};
+use crate::engine::EngineKind;
 use crate::output::{figures, files, run};
 use crate::setup::plan::{ArmJob, Plan};
 use crate::stats::trial::{tracking, Tracking};
@@ -208,7 +209,7 @@ fn from_dir(a: &TraceArgs, dir: &Path) -> anyhow::Result<Subject> {
 /// for a replay where it came from and how it agrees.
 fn manifest(s: &Subject, agreement: Option<&Agreement>) -> Value {
     let mut man = run::manifest_base(&s.plan, "trace");
-    man.insert("backend".into(), json!("cpu"));
+    man.insert("backend".into(), json!(EngineKind::Cpu));
     man.insert("arm".into(), json!(s.job.sample));
     man.insert(
         "x0".into(),
@@ -231,7 +232,7 @@ fn manifest(s: &Subject, agreement: Option<&Agreement>) -> Value {
                 "from": r.dir.display().to_string(),
                 "command": r.command,
                 "version": r.version,
-                "backend": r.backend,
+                "backend": r.backend_name(),
                 "arm": r.arm,
                 "point": r.point.as_ref().map(|p| p.0),
                 "params": r.point.as_ref().map(|p| p.1.clone()),
@@ -276,13 +277,15 @@ fn print_agreement(r: &Replay, ag: &Agreement) {
         r.arm,
         r.dir.display(),
         r.command,
-        r.backend,
+        r.backend_name(),
         ag.values,
         r.rows_file(),
         ag.max_abs_deviation,
         ag.diverged_mismatch
     );
-    if r.backend == "cpu" && (ag.max_abs_deviation != 0.0 || ag.diverged_mismatch != 0) {
+    if r.backend == Some(EngineKind::Cpu)
+        && (ag.max_abs_deviation != 0.0 || ag.diverged_mismatch != 0)
+    {
         eprintln!(
             "warning: the replay differs from {} although that run used the f64 CPU engine, as trace does",
             r.rows_file()

@@ -12,6 +12,7 @@ use serde_json::json;
 use crate::cli::args::{ConfigArgs, EngineArgs, ObjectiveArgs};
 use crate::cli::study::{self, StudyArgs};
 use crate::cli::tune_rounds::{self, LazyEngine, Mode, Pending, Rounds};
+use crate::engine::EngineKind;
 use crate::output::files;
 use crate::output::tune::{self as tune_out, TuneData};
 use crate::setup::config::{Config, Rows};
@@ -243,10 +244,7 @@ pub fn cmd_tune(a: &TuneArgs) -> anyhow::Result<()> {
     let chunk = a.study.chunk_units()?;
     check_size(a, &spec, &cands, &out)?;
     let joined = existing(&out, a, mode)?;
-    let recorded_engine = joined.as_ref().map(|m| {
-        let s = |v: &serde_json::Value| v.as_str().unwrap_or_default().to_string();
-        (s(&m["identity"]["backend"]), s(&m["engine"]))
-    });
+    let recorded_engine = recorded_engine(&out, joined.as_ref())?;
     let mut eng = LazyEngine::new(&a.study, &a.engine, &base, recorded_engine)?;
     eng.check(steps.unwrap_or(0))?;
     let ident = tune_identity(a, &base, &cands, &criterion, chunk, eng.backend())?;
@@ -298,6 +296,24 @@ pub fn cmd_tune(a: &TuneArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The engine (the backend its identity names, its description) of the tune in `out` that this
+/// invocation continues (its manifest `m`); `None` for a new tune.
+fn recorded_engine(
+    out: &Path,
+    m: Option<&serde_json::Value>,
+) -> anyhow::Result<Option<(EngineKind, String)>> {
+    let Some(m) = m else { return Ok(None) };
+    let engine = m["engine"].as_str().unwrap_or_default().to_string();
+    let b = &m["identity"]["backend"];
+    match EngineKind::of_json(b) {
+        Some(k) => Ok(Some((k, engine))),
+        None => crate::usage!(
+            "{}: manifest.json's identity.backend {b} is none of cpu, gpu, gpu+cpu",
+            out.display()
+        ),
+    }
+}
+
 /// A tune's identity: everything its results depend on (resume compares it).
 fn tune_identity(
     a: &TuneArgs,
@@ -305,7 +321,7 @@ fn tune_identity(
     cands: &Candidates,
     c: &Criterion,
     chunk: u64,
-    backend: &str,
+    backend: EngineKind,
 ) -> anyhow::Result<serde_json::Value> {
     let config = serde_json::to_value(base)?;
     let candidates: Vec<_> = (cands.axes.iter())

@@ -11,7 +11,7 @@ use serde_json::json;
 use crate::cli::args::EngineArgs;
 use crate::cli::stream::{self, Spec};
 use crate::cli::study::{self, Shard, StudyArgs};
-use crate::engine::Engine;
+use crate::engine::{Engine, EngineKind};
 use crate::output::files;
 use crate::output::rows::RowsLayout;
 use crate::output::store::StudyDir;
@@ -70,7 +70,7 @@ pub struct LazyEngine<'a> {
     engine: Option<Box<dyn Engine>>,
     /// The backend the tune's identity names and its engine's description: the recorded ones
     /// of the tune being continued, else this invocation's engine's.
-    named: (String, String),
+    named: (EngineKind, String),
 }
 
 impl<'a> LazyEngine<'a> {
@@ -80,14 +80,14 @@ impl<'a> LazyEngine<'a> {
         study: &'a StudyArgs,
         eargs: &'a EngineArgs,
         base: &'a Config,
-        recorded: Option<(String, String)>,
+        recorded: Option<(EngineKind, String)>,
     ) -> anyhow::Result<LazyEngine<'a>> {
         let mut engine = None;
         let named = match recorded {
             Some(r) => r,
             None => {
                 let e = make(study, eargs, base)?;
-                let named = (e.backend().to_string(), e.describe());
+                let named = (e.backend(), e.describe());
                 engine = Some(e);
                 named
             }
@@ -105,7 +105,7 @@ impl<'a> LazyEngine<'a> {
     pub fn get(&mut self) -> anyhow::Result<&mut dyn Engine> {
         if self.engine.is_none() {
             let e = make(self.study, self.eargs, self.base)?;
-            let b = &self.named.0;
+            let b = self.named.0;
             if b != e.backend() {
                 crate::usage!(
                     "--backend: the tune there runs on `{b}` and this invocation's engine is `{}` (give --backend {b} on a machine that has it)",
@@ -117,8 +117,8 @@ impl<'a> LazyEngine<'a> {
         Ok(self.engine.as_deref_mut().expect("made above"))
     }
 
-    pub fn backend(&self) -> &str {
-        &self.named.0
+    pub fn backend(&self) -> EngineKind {
+        self.named.0
     }
 
     /// Refuses what the engine, if made, would refuse for trials of `steps` control steps

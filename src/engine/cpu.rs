@@ -6,7 +6,7 @@
 use nalgebra::Vector2;
 use rayon::prelude::*;
 
-use super::{ArmOutcomes, Engine};
+use super::{ArmOutcomes, Engine, EngineKind};
 use crate::engine::progress::Progress;
 use crate::physics::real::RealScalar;
 use crate::physics::rollout::{desired_table, rollout_trial, SimParams, TrialInput, TrialOutcome};
@@ -94,8 +94,8 @@ impl CpuEngine {
 }
 
 impl Engine for CpuEngine {
-    fn backend(&self) -> &'static str {
-        "cpu"
+    fn backend(&self) -> EngineKind {
+        EngineKind::Cpu
     }
 
     fn describe(&self) -> String {

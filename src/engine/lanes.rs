@@ -24,7 +24,7 @@
 use nalgebra::{Vector2, Vector4};
 use rayon::prelude::*;
 
-use super::{ArmOutcomes, Engine};
+use super::{ArmOutcomes, Engine, EngineKind};
 use crate::engine::progress::Progress;
 use crate::physics::lanes::{Broadcast, F64s};
 use crate::physics::model::ArmParams;
@@ -119,8 +119,8 @@ impl LaneEngine {
 }
 
 impl Engine for LaneEngine {
-    fn backend(&self) -> &'static str {
-        "cpu"
+    fn backend(&self) -> EngineKind {
+        EngineKind::Cpu
     }
 
     fn describe(&self) -> String {

@@ -1,5 +1,7 @@
 //! Engines: what runs a batch of arm jobs and returns every trial's outcome. The [`Engine`]
-//! trait, the [`Backend`](backend::Backend) a user chooses and its selection ([`backend`]); the f64 CPU reference
+//! trait and [`EngineKind`], where an engine ran its arms; the engine settings
+//! ([`options::EngineOptions`], with the [`Backend`](options::Backend) a user chooses), resolved
+//! once from flags, `[engine]` and the environment; the engine's selection ([`backend`]); the f64 CPU reference
 //! ([`cpu::CpuEngine`], scalar) and its lane-parallel twin ([`lanes::LaneEngine`]), the GPU engine that mirrors it in WGSL ([`gpu::GpuEngine`]), the
 //! tolerances between the two ([`compare`]) and the progress bar engines advance ([`progress`]).
 //!
@@ -10,6 +12,7 @@ pub mod compare;
 pub mod cpu;
 pub mod gpu;
 pub mod lanes;
+pub mod options;
 pub mod progress;
 
 use crate::engine::progress::Progress;
@@ -23,10 +26,78 @@ pub const DEFAULT_BATCH_ARMS: u64 = 16_384;
 /// The outcomes of one arm, one per trial.
 pub type ArmOutcomes = Vec<TrialOutcome>;
 
+/// Where an engine ran its arms, as manifest.json's `backend` records it: `"cpu"`, `"gpu"`, or
+/// `"gpu+cpu"` after a GPU failure under `--backend auto` (the rest on the f64 CPU engine).
+/// Not the user's choice ([`options::Backend`]): `auto` becomes `gpu` or `cpu`.
+///
+/// [`name`](EngineKind::name) is the one table of its strings: serde and [`FromStr`](std::str::FromStr)
+/// (reading a manifest) go through it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum EngineKind {
+    /// An f64 CPU engine (lanes or scalar).
+    Cpu,
+    /// The GPU engine.
+    Gpu,
+    /// The GPU engine, then the f64 CPU engine for the arms after a GPU failure.
+    GpuThenCpu,
+}
+
+impl EngineKind {
+    pub const ALL: [EngineKind; 3] = [EngineKind::Cpu, EngineKind::Gpu, EngineKind::GpuThenCpu];
+
+    /// The name manifest.json records.
+    pub fn name(self) -> &'static str {
+        match self {
+            EngineKind::Cpu => "cpu",
+            EngineKind::Gpu => "gpu",
+            EngineKind::GpuThenCpu => "gpu+cpu",
+        }
+    }
+
+    /// Whether any arm ran on the GPU (so results are f32 and verified against the f64 engine).
+    pub fn is_gpu(self) -> bool {
+        self != EngineKind::Cpu
+    }
+
+    /// The kind a manifest's `backend` value names, if it names one.
+    pub fn of_json(v: &serde_json::Value) -> Option<EngineKind> {
+        v.as_str()?.parse().ok()
+    }
+}
+
+impl std::str::FromStr for EngineKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<EngineKind, String> {
+        EngineKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| format!("backend {s:?}: expected cpu, gpu or gpu+cpu"))
+    }
+}
+
+impl std::fmt::Display for EngineKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.pad(self.name())
+    }
+}
+
+impl serde::Serialize for EngineKind {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for EngineKind {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<EngineKind, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse().map_err(serde::de::Error::custom)
+    }
+}
+
 /// Something that runs arm jobs.
 pub trait Engine {
-    /// `"cpu"` or `"gpu"`.
-    fn backend(&self) -> &'static str;
+    /// Where the arms ran so far.
+    fn backend(&self) -> EngineKind;
     /// A human-readable description (adapter name, precision, threads).
     fn describe(&self) -> String;
     /// Runs every trial of every job; the result is in the order of `jobs`. Results must not

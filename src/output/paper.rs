@@ -4,6 +4,7 @@ use std::path::Path;
 
 use serde_json::json;
 
+use crate::engine::EngineKind;
 use crate::output::files;
 use crate::output::paper_pulse::{
     averaged_note, dt_spread, pulse_area_md, pulse_share_md, pulse_verdicts_md, verdict_counts,
@@ -270,10 +271,7 @@ pub fn report_md(
 
 /// What the report says about the check of a GPU run against the f64 reference.
 fn verify_note(results: &[CaseResult], meta: &serde_json::Value) -> String {
-    if !meta["backend"]
-        .as_str()
-        .is_some_and(|b| b.starts_with("gpu"))
-    {
+    if !EngineKind::of_json(&meta["backend"]).is_some_and(EngineKind::is_gpu) {
         return "The runs are on the f64 CPU reference engine.".to_string();
     }
     let beyond: Vec<String> = results

@@ -2,6 +2,7 @@
 
 use std::fmt::Write as _;
 
+use crate::engine::EngineKind;
 use crate::output::figures::Figure;
 use crate::output::sweep::Inferred;
 use crate::output::{plot, study_figures};
@@ -15,7 +16,7 @@ use crate::study::sweep::{points_at, Point};
 
 /// What report.md says about the run.
 pub struct ReportInfo<'a> {
-    pub backend: &'a str,
+    pub backend: EngineKind,
     pub engine: &'a str,
     pub seed: u64,
     pub arms_per_point: u64,

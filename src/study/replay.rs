@@ -19,6 +19,7 @@ use parquet::file::statistics::Statistics;
 use parquet::record::{Field, Row};
 use serde_json::Value;
 
+use crate::engine::EngineKind;
 use crate::physics::rollout::{metric_values, TrialOutcome, METRIC_NAMES};
 use crate::setup::config::Config;
 use crate::setup::plan::{ArmJob, Plan};
@@ -33,8 +34,8 @@ pub struct Replay {
     pub command: String,
     /// The ilcsweep version that wrote `dir`.
     pub version: String,
-    /// The backend the run used (`cpu`, `gpu`).
-    pub backend: String,
+    /// Where the run's arms ran (`cpu`, `gpu`, `gpu+cpu`); `None` if its manifest does not say.
+    pub backend: Option<EngineKind>,
     /// The run's plan (a sweep's: the point's).
     pub plan: Plan,
     /// The arm: trials.csv's `arm` column (from 0).
@@ -62,6 +63,11 @@ pub struct Agreement {
 }
 
 impl Replay {
+    /// The run's backend as its manifest names it (`?` if it does not).
+    pub fn backend_name(&self) -> &'static str {
+        self.backend.map_or("?", EngineKind::name)
+    }
+
     /// The file the arm's recorded rows are read from: trials.csv, else trials.parquet.
     pub fn rows_file(&self) -> &'static str {
         if self.dir.join("trials.csv").exists() || !self.dir.join("trials.parquet").exists() {
@@ -114,7 +120,7 @@ pub fn open(dir: &Path, arm: u64, point: Option<u64>) -> anyhow::Result<Replay> 
         dir: dir.to_path_buf(),
         command,
         version: man["version"].as_str().unwrap_or("?").to_string(),
-        backend: man["backend"].as_str().unwrap_or("?").to_string(),
+        backend: EngineKind::of_json(&man["backend"]),
         plan,
         arm,
         point,

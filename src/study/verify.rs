@@ -4,7 +4,7 @@
 use crate::engine::compare;
 use crate::study::chaos;
 
-use crate::engine::Engine;
+use crate::engine::{Engine, EngineKind};
 use crate::setup::plan::Plan;
 use crate::study::runner::ArmRecord;
 use crate::study::sweep::Point;
@@ -16,13 +16,13 @@ use crate::study::sweep::Point;
 /// the arms [`arms_to_keep`] keeps ([`chaos::by_distribution`]). JSON for manifest.json; a
 /// warning on stderr only for a real disagreement. Nothing to do when the sweep ran on the CPU.
 pub fn verify_on_cpu(
-    backend: &str,
+    backend: EngineKind,
     points: &[Point],
     records: &[Vec<ArmRecord>],
     n: u64,
 ) -> anyhow::Result<serde_json::Value> {
     use serde_json::json;
-    if backend == "cpu" || n == 0 || points.is_empty() {
+    if backend == EngineKind::Cpu || n == 0 || points.is_empty() {
         let note = if n == 0 {
             "skipped (--verify 0)"
         } else {
@@ -286,7 +286,7 @@ pub fn verify_quiet(
     n: u64,
 ) -> anyhow::Result<(serde_json::Value, bool, usize)> {
     use serde_json::json;
-    if engine.backend() == "cpu" || n == 0 {
+    if engine.backend() == EngineKind::Cpu || n == 0 {
         let note = if n == 0 {
             "skipped (--verify 0)"
         } else {

@@ -1,13 +1,15 @@
 //! Adapters and devices: the [`GpuError`] every GPU step reports, the wgpu instance and adapter
 //! choice, the limits the engine needs, opening the device (with its error sinks, and taking
 //! what they collected), and the per-adapter defaults (stored-command layout, arms per
-//! invocation).
+//! invocation). The adapter choice comes resolved ([`AdapterChoice`]); the only variables read
+//! here are the Vulkan loader's own ([`instance`]).
 
 use std::sync::{Arc, Mutex};
 
 use serde_json::json;
 
 use super::types::*;
+use crate::engine::options::AdapterChoice;
 
 /// Storage buffers the shader binds (`shaders/rollout.wgsl`).
 const STORAGE_BINDINGS: u32 = 4;
@@ -44,6 +46,11 @@ pub enum GpuError {
 }
 
 /// A wgpu instance on the backends of `WGPU_BACKEND` (default: Vulkan, Metal, DX12).
+///
+/// The variables read here are not engine settings (they are not in
+/// [`EngineOptions`](crate::engine::options::EngineOptions)): they are the switches of wgpu and
+/// of the Vulkan loader, which read them from the process environment themselves, so this is
+/// where the process's value is checked (and `NODEVICE_SELECT` set) before they do.
 ///
 /// Before the first instance of the process, this turns off Mesa's implicit Vulkan layer
 /// `VK_LAYER_MESA_device_select` (by its own switch, `NODEVICE_SELECT=1`) unless the user
@@ -96,31 +103,30 @@ fn rank(t: wgpu::DeviceType) -> u32 {
 /// prints); see [`choose_index`].
 pub fn choose_adapter(
     inst: &wgpu::Instance,
-    requested: Option<usize>,
+    choice: &AdapterChoice,
 ) -> Result<(usize, wgpu::Adapter), GpuError> {
     let mut all = adapters(inst);
     let infos: Vec<wgpu::AdapterInfo> = all.iter().map(|a| a.get_info()).collect();
-    let env = |k: &str| std::env::var(k).ok().filter(|s| !s.trim().is_empty());
-    let i = choose_index(&infos, requested, &env)?;
+    let i = choose_index(&infos, choice)?;
     Ok((i, all.swap_remove(i)))
 }
 
-/// Which of the adapters `infos` to use, in this order:
-/// 1. `requested` (`--adapter N`), else `ILCSWEEP_ADAPTER=N`: that index (an error if there is
-///    none);
-/// 2. `WGPU_ADAPTER_NAME=substring` (case-insensitive): the best-ranked adapter whose name
-///    contains it;
+/// Which of the adapters `infos` to use (`choice` resolved by
+/// [`EngineOptions::resolve`](crate::engine::options::EngineOptions::resolve)), in this order:
+/// 1. `choice.index` (`--adapter N`, else `ILCSWEEP_ADAPTER=N`): that index (an error naming
+///    the flag or variable if there is none);
+/// 2. `choice.name` (`WGPU_ADAPTER_NAME=substring`, case-insensitive): the best-ranked adapter
+///    whose name contains it;
 /// 3. otherwise the best device type (discrete, integrated, virtual, CPU, other); where several
 ///    identical adapters (same name, type and backend) share the best place, as on a node with
-///    eight identical GPUs, the one given by the first entry of `CUDA_VISIBLE_DEVICES` if it is
-///    a number (Slurm sets it to the GPUs it bound to the task; Vulkan, Metal and DX12 ignore it
-///    and list every GPU), else by `SLURM_LOCALID` (the task's rank on its node), modulo their
-///    number; else the first. They are taken in PCI bus order where wgpu reports it, which is
-///    CUDA's order with `CUDA_DEVICE_ORDER=PCI_BUS_ID`.
+///    eight identical GPUs, the one given by `choice.local_rank` (the first entry of
+///    `CUDA_VISIBLE_DEVICES` if it is a number: Slurm sets it to the GPUs it bound to the task;
+///    Vulkan, Metal and DX12 ignore it and list every GPU; else `SLURM_LOCALID`, the task's rank
+///    on its node), modulo their number; else the first. They are taken in PCI bus order where
+///    wgpu reports it, which is CUDA's order with `CUDA_DEVICE_ORDER=PCI_BUS_ID`.
 pub fn choose_index(
     infos: &[wgpu::AdapterInfo],
-    requested: Option<usize>,
-    env: &dyn Fn(&str) -> Option<String>,
+    choice: &AdapterChoice,
 ) -> Result<usize, GpuError> {
     let names = || {
         if infos.is_empty() {
@@ -134,11 +140,7 @@ pub fn choose_index(
             v.join(", ")
         }
     };
-    let (src, req) = match requested {
-        Some(r) => ("--adapter", Some(r.to_string())),
-        None => ("ILCSWEEP_ADAPTER", env("ILCSWEEP_ADAPTER")),
-    };
-    if let Some(r) = req {
+    if let Some((src, r)) = &choice.index {
         let r = r.trim();
         return match r.parse::<usize>() {
             Ok(i) if i < infos.len() => Ok(i),
@@ -148,7 +150,7 @@ pub fn choose_index(
             ))),
         };
     }
-    let filter = env("WGPU_ADAPTER_NAME").map(|f| f.to_lowercase());
+    let filter = choice.name.as_ref().map(|f| f.to_lowercase());
     let mut cands: Vec<usize> = (0..infos.len())
         .filter(|&i| match &filter {
             Some(f) => infos[i].name.to_lowercase().contains(f),
@@ -177,15 +179,7 @@ pub fn choose_index(
         return Ok(best);
     }
     same.sort_by(|&x, &y| infos[x].device_pci_bus_id.cmp(&infos[y].device_pci_bus_id));
-    let first_number = |k: &str| {
-        env(k).and_then(|v| {
-            v.split(',')
-                .next()
-                .and_then(|s| s.trim().parse::<usize>().ok())
-        })
-    };
-    let pick = first_number("CUDA_VISIBLE_DEVICES").or_else(|| first_number("SLURM_LOCALID"));
-    Ok(match pick {
+    Ok(match choice.local_rank {
         Some(p) => same[p % same.len()],
         None => same[0],
     })
@@ -322,27 +316,25 @@ pub(super) fn take_errors(errors: &Mutex<Vec<String>>) -> Result<(), GpuError> {
 
 /// The stored-command layout for an adapter: arm-major on a CPU device (lavapipe: each
 /// invocation streams through its own row, so hardware prefetchers keep up; step-major rows are
-/// a page apart and every step missed the caches), step-major (coalesced) on a GPU. Override with
-/// `ILCSWEEP_GPU_LAYOUT=arm|step`. Results do not depend on it.
+/// a page apart and every step missed the caches), step-major (coalesced) on a GPU.
+/// `ILCSWEEP_GPU_LAYOUT=arm|step` overrides it ([`EngineOptions::layout`](crate::engine::options::EngineOptions::layout)).
+/// Results do not depend on it.
 pub fn command_layout(info: &wgpu::AdapterInfo) -> CommandLayout {
-    match std::env::var("ILCSWEEP_GPU_LAYOUT").as_deref() {
-        Ok("arm") => CommandLayout::ArmMajor,
-        Ok("step") => CommandLayout::StepMajor,
-        _ if info.device_type == wgpu::DeviceType::Cpu => CommandLayout::ArmMajor,
-        _ => CommandLayout::StepMajor,
+    if info.device_type == wgpu::DeviceType::Cpu {
+        CommandLayout::ArmMajor
+    } else {
+        CommandLayout::StepMajor
     }
 }
 
 /// Arms per invocation, on any adapter: one. Two arms in lockstep (`PAIR`) gave the compiler two
 /// independent dependency chains and paid on lavapipe while the RK4 substep loop had a runtime
 /// trip count; with it a pipeline constant, one arm per invocation is as fast or faster there
-/// (+1 % to +18 % measured, docs/gpu.md) and a GPU keeps more invocations in flight. Override with
-/// `ILCSWEEP_GPU_ARMS_PER_INVOCATION=1|2`.
+/// (+1 % to +18 % measured, docs/gpu.md) and a GPU keeps more invocations in flight.
+/// `ILCSWEEP_GPU_ARMS_PER_INVOCATION=1|2` overrides it
+/// ([`EngineOptions::arms_per_invocation`](crate::engine::options::EngineOptions::arms_per_invocation)).
 pub fn default_arms_per_invocation() -> u32 {
-    match std::env::var("ILCSWEEP_GPU_ARMS_PER_INVOCATION").as_deref() {
-        Ok("2") => 2,
-        _ => 1,
-    }
+    1
 }
 
 /// `s` on one line (whitespace runs, newlines included, as one space).
@@ -367,13 +359,18 @@ mod tests {
         req: Option<usize>,
         env: &[(&str, &str)],
     ) -> Result<usize, GpuError> {
-        let env: Vec<(String, String)> = env
-            .iter()
-            .map(|(k, v)| (k.to_string(), v.to_string()))
-            .collect();
-        choose_index(infos, req, &|k: &str| {
-            env.iter().find(|(e, _)| e == k).map(|(_, v)| v.clone())
-        })
+        use crate::engine::options::{EngineFlags, EngineOptions};
+        let flags = EngineFlags {
+            adapter: req,
+            ..EngineFlags::default()
+        };
+        let env = |k: &str| {
+            env.iter()
+                .find(|(e, _)| *e == k)
+                .map(|(_, v)| v.to_string())
+        };
+        let opts = EngineOptions::resolve(&flags, None, &env).expect("no bad values");
+        choose_index(infos, &opts.adapter)
     }
 
     #[test]

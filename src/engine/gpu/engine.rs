@@ -1,6 +1,7 @@
 //! The engine itself: [`GpuEngine`], which opens the adapter ([`super::adapter`]), compiles the
 //! shader and its pipelines ([`super::pipeline`]), sizes chunks to the device's limits and runs
-//! batches ([`super::run`]), and falls back to the CPU engine with `--backend auto`.
+//! batches ([`super::run`]), and falls back to the CPU engine with `--backend auto`. It is opened
+//! with [`EngineOptions`] and reads no environment variable.
 
 use std::sync::{Arc, Mutex};
 
@@ -11,25 +12,11 @@ use super::run::{device_bytes_per_arm, Buffers, Runner};
 use super::sizing::{self, MAX_BINDING_BYTES, MAX_GPU_STEPS, MIN_ARMS_IN_FLIGHT};
 use super::types::*;
 use crate::engine::cpu::CpuEngine;
+use crate::engine::options::{Backend, EngineOptions};
 use crate::engine::progress::Progress;
-use crate::engine::{ArmOutcomes, Engine};
+use crate::engine::{ArmOutcomes, Engine, EngineKind};
 use crate::physics::rollout::SimParams;
 use crate::setup::plan::ArmJob;
-
-/// How to open the GPU engine (`--chunk-arms`, `--adapter`, `--gpu-memory`, `--backend auto`).
-#[derive(Clone, Debug, Default)]
-pub struct GpuOptions {
-    /// Arms per chunk (one storage binding), when forced.
-    pub chunk_arms: Option<u64>,
-    /// The adapter's index in `ilcsweep devices` (else `ILCSWEEP_ADAPTER`, else the default
-    /// choice, [`super::adapter::choose_index`]).
-    pub adapter: Option<usize>,
-    /// Device-memory budget of the engine's buffers, bytes (else `ILCSWEEP_GPU_MEMORY` in MiB,
-    /// else [`sizing::default_memory_budget`]).
-    pub memory_budget: Option<u64>,
-    /// Run on the CPU engine if the GPU fails later (`--backend auto`).
-    pub fallback: bool,
-}
 
 /// The GPU engine: one device, one shader module, one pipeline per [`PipelineKey`] in use, one
 /// set of buffers reused by every batch that fits them.
@@ -74,47 +61,38 @@ pub struct GpuEngine {
     arms_per_invocation: u32,
     /// Fault injection for tests (`ILCSWEEP_GPU_FAIL_AFTER=N`, [`GpuEngine::set_fail_after`]): a
     /// batch that would take the arms run on the GPU beyond N fails as a lost device would.
+    #[cfg(feature = "fault-injection")]
     fail_after: Option<u64>,
     /// Device bytes an allocation may take at most, for tests
     /// ([`GpuEngine::set_alloc_limit`]): a larger one fails as out-of-memory would.
+    #[cfg(feature = "fault-injection")]
     alloc_limit: Option<u64>,
 }
 
-/// `ILCSWEEP_GPU_MEMORY` (MiB), if set.
-fn env_memory_budget() -> Result<Option<u64>, GpuError> {
-    match std::env::var("ILCSWEEP_GPU_MEMORY") {
-        Ok(v) if !v.trim().is_empty() => match v.trim().parse::<u64>() {
-            Ok(m) if m >= 1 => Ok(Some(m << 20)),
-            _ => Err(GpuError::Adapter(format!(
-                "ILCSWEEP_GPU_MEMORY {v}: expected a whole number of MiB, at least 1"
-            ))),
-        },
-        _ => Ok(None),
-    }
-}
-
 impl GpuEngine {
-    /// Opens the default adapter ([`choose_adapter`]) with its own limits for buffer sizes.
+    /// Opens the default adapter ([`choose_adapter`]) with its own limits for buffer sizes and
+    /// every other setting at its default (no environment variable read).
     /// `fallback`: run on the CPU engine if the GPU fails later (`--backend auto`).
     pub fn new(chunk_arms: Option<u64>, fallback: bool) -> Result<GpuEngine, GpuError> {
-        GpuEngine::with_options(&GpuOptions {
+        GpuEngine::with_options(&EngineOptions {
+            backend: if fallback {
+                Backend::Auto
+            } else {
+                Backend::Gpu
+            },
             chunk_arms,
-            fallback,
-            ..GpuOptions::default()
+            ..EngineOptions::default()
         })
     }
 
-    /// Opens the adapter `opts` choose, with its own limits for buffer sizes.
-    pub fn with_options(opts: &GpuOptions) -> Result<GpuEngine, GpuError> {
+    /// Opens the adapter `opts` choose, with its own limits for buffer sizes; with
+    /// `opts.backend` `auto`, a later GPU failure runs the rest on the CPU engine.
+    pub fn with_options(opts: &EngineOptions) -> Result<GpuEngine, GpuError> {
         if opts.chunk_arms == Some(0) {
             return Err(GpuError::Chunk(0, "must be at least 1".into()));
         }
-        let memory = match opts.memory_budget {
-            Some(b) => Some(b),
-            None => env_memory_budget()?,
-        };
         let inst = instance();
-        let (index, adapter) = choose_adapter(&inst, opts.adapter)?;
+        let (index, adapter) = choose_adapter(&inst, &opts.adapter)?;
         let info = adapter.get_info();
         let al = adapter.limits();
         adapter::check_limits(&info.name, &al)?;
@@ -122,9 +100,13 @@ impl GpuEngine {
         let errors = adapter::error_sink(&device);
         let pipelines = Pipelines::new(&device, &info.name)?;
         let limits = device.limits();
-        let cmd_layout = command_layout(&info);
-        let arms_per_invocation = default_arms_per_invocation();
-        let memory_budget = memory.unwrap_or(sizing::default_memory_budget(info.device_type));
+        let cmd_layout = opts.layout.unwrap_or_else(|| command_layout(&info));
+        let arms_per_invocation = opts
+            .arms_per_invocation
+            .unwrap_or_else(default_arms_per_invocation);
+        let memory_budget = opts
+            .memory_budget
+            .unwrap_or(sizing::default_memory_budget(info.device_type));
         let mut eng = GpuEngine {
             device,
             queue,
@@ -136,7 +118,7 @@ impl GpuEngine {
             limits,
             chunk_arms: opts.chunk_arms,
             errors,
-            fallback: opts.fallback,
+            fallback: opts.backend == Backend::Auto,
             fell_back: None,
             arms_on_gpu: 0,
             cpu_ranges: Vec::new(),
@@ -146,9 +128,9 @@ impl GpuEngine {
             cmd_layout,
             segment_steps: None,
             arms_per_invocation,
-            fail_after: std::env::var("ILCSWEEP_GPU_FAIL_AFTER")
-                .ok()
-                .and_then(|v| v.trim().parse().ok()),
+            #[cfg(feature = "fault-injection")]
+            fail_after: opts.fail_after,
+            #[cfg(feature = "fault-injection")]
             alloc_limit: None,
         };
         // Compile the paper's pipeline now, so that a shader problem shows at startup.
@@ -186,15 +168,18 @@ impl GpuEngine {
         self.flight.min(by_budget).max(MIN_ARMS_IN_FLIGHT)
     }
 
-    /// Fault injection (tests): fail, as a lost device would, any batch that would take the
-    /// arms run on the GPU beyond `arms` (`None`: never). `ILCSWEEP_GPU_FAIL_AFTER` sets it.
+    /// Fault injection (tests; feature `fault-injection`): fail, as a lost device would, any
+    /// batch that would take the arms run on the GPU beyond `arms` (`None`: never).
+    /// `ILCSWEEP_GPU_FAIL_AFTER` sets it ([`EngineOptions::fail_after`]).
+    #[cfg(feature = "fault-injection")]
     pub fn set_fail_after(&mut self, arms: Option<u64>) {
         self.fail_after = arms;
     }
 
-    /// Simulates a device with less memory (tests): an allocation of more than `bytes` of
-    /// buffers fails as out-of-memory would (`None`: the device decides). Frees the engine's
-    /// buffers, so that the next batch allocates under the limit.
+    /// Simulates a device with less memory (tests; feature `fault-injection`): an allocation of
+    /// more than `bytes` of buffers fails as out-of-memory would (`None`: the device decides).
+    /// Frees the engine's buffers, so that the next batch allocates under the limit.
+    #[cfg(feature = "fault-injection")]
     pub fn set_alloc_limit(&mut self, bytes: Option<u64>) {
         self.alloc_limit = bytes;
         self.bufs = None;
@@ -290,6 +275,7 @@ impl GpuEngine {
         if sim.steps > MAX_GPU_STEPS {
             return Err(GpuError::StepsBeyondF32(sim.steps));
         }
+        #[cfg(feature = "fault-injection")]
         if let Some(n) = self.fail_after {
             if self.arms_on_gpu + jobs.len() as u64 > n {
                 return Err(GpuError::Lost(format!(
@@ -312,6 +298,7 @@ impl GpuEngine {
             segment_steps: self.segment_steps,
             arms_per_invocation: self.arms_per_invocation,
             loop_cap: self.info.device_type == wgpu::DeviceType::Cpu,
+            #[cfg(feature = "fault-injection")]
             alloc_limit: self.alloc_limit,
         };
         let out = runner.run(sim, jobs, chunk, progress);
@@ -364,11 +351,11 @@ impl Engine for GpuEngine {
         }
     }
 
-    fn backend(&self) -> &'static str {
+    fn backend(&self) -> EngineKind {
         if self.fell_back.is_some() {
-            "gpu+cpu"
+            EngineKind::GpuThenCpu
         } else {
-            "gpu"
+            EngineKind::Gpu
         }
     }
 

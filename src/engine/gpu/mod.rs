@@ -33,7 +33,7 @@ pub mod types;
 
 pub use self::adapter::{adapter_json, adapters, choose_adapter, choose_index, instance, GpuError};
 pub use self::adapter::{command_layout, default_arms_per_invocation};
-pub use self::engine::{GpuEngine, GpuOptions};
+pub use self::engine::GpuEngine;
 pub use self::pipeline::{PipelineKey, SHADER_COMMON, SHADER_ROLLOUT};
 pub use self::probe::{Numerics, Probe};
 pub use self::run::{device_bytes_per_arm, finish};

@@ -99,6 +99,7 @@ pub(super) struct Runner<'a> {
     /// Whether llvmpipe's loop cap applies (a CPU adapter).
     pub loop_cap: bool,
     /// Tests: allocations beyond this many bytes fail as out-of-memory would.
+    #[cfg(feature = "fault-injection")]
     pub alloc_limit: Option<u64>,
 }
 
@@ -146,6 +147,7 @@ impl Runner<'_> {
         let cap = chunk.min(n);
         let slots = n.div_ceil(cap);
         let bytes = (slots * cap) as u64 * device_bytes_per_arm(steps);
+        #[cfg(feature = "fault-injection")]
         if let Some(limit) = self.alloc_limit.filter(|&l| bytes > l) {
             return Err(GpuError::Alloc {
                 bytes,
