@@ -48,6 +48,7 @@ pub fn cmd_merge(a: &MergeArgs) -> anyhow::Result<()> {
         quiet: a.quiet,
         stop: crate::runtime::signals::on_signals()?,
         argv: std::env::args().collect(),
+        env: std::env::vars().collect(),
         ..Invocation::new(&a.out)
     };
     match merge_study::finish(&m, &inv)? {

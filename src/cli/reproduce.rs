@@ -55,7 +55,7 @@ pub fn cmd_reproduce(
         seed: Some(seed),
         arms_per_case: Some(arms),
         trials: Some(TRIALS),
-        backend: Some(engine.backend().into()),
+        backend: Some(engine.backend()),
         engine: Some(engine.describe()),
         backend_note: Some(note),
         wall_s: Some(wall),

@@ -60,6 +60,7 @@ impl StudyArgs {
             cwd: std::env::current_dir().unwrap_or_default(),
             recorded_engine: None,
             dry_run: false,
+            env: std::env::vars().collect(),
         })
     }
 }

@@ -8,6 +8,7 @@ use clap::Args;
 use nalgebra::Vector4;
 
 use crate::cli::args::{parse_state, ConfigArgs};
+use crate::engine::EngineKind;
 use crate::output::{figures, files, run_files};
 use crate::setup::plan::{ArmJob, Plan};
 use crate::stats::trial::{tracking, Tracking};
@@ -213,7 +214,7 @@ fn manifest(s: &Subject, agreement: Option<&Agreement>) -> Manifest {
         .collect();
     Manifest {
         argv: Some(std::env::args().collect()),
-        backend: Some("cpu".into()),
+        backend: Some(EngineKind::Cpu),
         arm: Some(s.job.sample),
         x0: Some(
             s.states
@@ -226,7 +227,7 @@ fn manifest(s: &Subject, agreement: Option<&Agreement>) -> Manifest {
             from: r.dir.display().to_string(),
             command: r.command.clone(),
             version: r.version.clone(),
-            backend: r.backend.clone(),
+            backend: r.backend_name().to_string(),
             arm: r.arm,
             point: r.point.as_ref().map(|p| p.0),
             params: r.point.as_ref().map(|p| p.1.clone()),
@@ -270,13 +271,15 @@ fn print_agreement(r: &Replay, ag: &Agreement) {
         r.arm,
         r.dir.display(),
         r.command,
-        r.backend,
+        r.backend_name(),
         ag.values,
         r.rows_file(),
         ag.max_abs_deviation,
         ag.diverged_mismatch
     );
-    if r.backend == "cpu" && (ag.max_abs_deviation != 0.0 || ag.diverged_mismatch != 0) {
+    if r.backend == Some(EngineKind::Cpu)
+        && (ag.max_abs_deviation != 0.0 || ag.diverged_mismatch != 0)
+    {
         eprintln!(
             "warning: the replay differs from {} although that run used the f64 CPU engine, as trace does",
             r.rows_file()

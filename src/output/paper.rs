@@ -2,6 +2,7 @@
 
 use std::path::Path;
 
+use crate::engine::EngineKind;
 use crate::output::files;
 use crate::output::paper_pulse::{
     averaged_note, dt_spread, pulse_area_md, pulse_share_md, pulse_verdicts_md, verdict_counts,
@@ -138,7 +139,7 @@ pub fn report_md(
         meta.seed.unwrap_or(0),
         arms,
         meta.trials.unwrap_or(0),
-        meta.backend.as_deref().unwrap_or("?"),
+        meta.backend.map_or("?", EngineKind::name),
         meta.engine.as_deref().unwrap_or("?"),
     );
     let _ = writeln!(s, "## The paper's model and its Lemma\n");
@@ -278,7 +279,7 @@ pub fn report_md(
 
 /// What the report says about the check of a GPU run against the f64 reference.
 fn verify_note(results: &[CaseResult], meta: &Manifest) -> String {
-    if meta.backend.as_deref() != Some("gpu") {
+    if !meta.backend.is_some_and(|b| b.is_gpu()) {
         return "The runs are on the f64 CPU reference engine.".to_string();
     }
     let beyond: Vec<String> = results

@@ -123,7 +123,7 @@ pub fn check_engine(engine: &dyn crate::engine::Engine, steps: u32) -> anyhow::R
 /// Arms the engine gets at once: the GPU engine's preferred batch (several chunks when it wants
 /// more arms in flight than a chunk holds); one chunk for the CPU engines, which need no more.
 pub fn batch_arms(engine: &dyn crate::engine::Engine) -> u64 {
-    if engine.backend() == "gpu" {
+    if engine.backend().is_gpu() {
         engine.preferred_chunk()
     } else {
         0
@@ -173,8 +173,7 @@ pub fn open_engine(
     inv: &crate::runtime::Invocation,
     steps: u32,
 ) -> anyhow::Result<(Box<dyn crate::engine::Engine>, Option<String>)> {
-    let (eng, note) =
-        crate::runtime::engines::engine_for(choice, config, inv.recorded_engine.as_ref())?;
+    let (eng, note) = crate::runtime::engines::engine_for(choice, config, inv)?;
     check_engine(eng.as_ref(), steps)?;
     if let Some(n) = &note {
         eprintln!("{n}");

@@ -1,28 +1,35 @@
-//! The engine a study runs on: `--backend`'s (with the `[engine]` keys where no flag overrides
-//! them), or the one a merge finishes with, recorded by the shards, which runs no arm.
+//! The engine a study runs on: the spec's choice resolved with the `[engine]` keys and the
+//! invocation's environment ([`EngineOptions::resolve`]), or the one a merge finishes with,
+//! recorded by the shards, which runs no arm.
 
-use crate::engine::Engine;
+use crate::engine::options::{EngineFlags, EngineOptions};
+use crate::engine::{Engine, EngineKind};
+use crate::runtime::Invocation;
 use crate::setup::config::Config;
 use crate::study::spec::EngineChoice;
 
 /// The engine a merge finishes with: the shards' recorded backend and description. It runs no
 /// arms (every chunk is committed); verify re-runs its sample on the f64 CPU engine as usual.
 pub struct RecordedEngine {
-    backend: &'static str,
+    backend: EngineKind,
     describe: String,
 }
 
 impl RecordedEngine {
-    pub fn new(backend: &str, describe: &str) -> RecordedEngine {
+    /// `gpu` as `gpu`; anything else (`gpu+cpu` included) as `cpu`.
+    pub fn new(backend: EngineKind, describe: &str) -> RecordedEngine {
         RecordedEngine {
-            backend: if backend == "gpu" { "gpu" } else { "cpu" },
+            backend: match backend {
+                EngineKind::Gpu => EngineKind::Gpu,
+                EngineKind::Cpu | EngineKind::GpuThenCpu => EngineKind::Cpu,
+            },
             describe: describe.to_string(),
         }
     }
 }
 
-impl crate::engine::Engine for RecordedEngine {
-    fn backend(&self) -> &'static str {
+impl Engine for RecordedEngine {
+    fn backend(&self) -> EngineKind {
         self.backend
     }
     fn describe(&self) -> String {
@@ -38,22 +45,32 @@ impl crate::engine::Engine for RecordedEngine {
     }
 }
 
+/// The engine settings of `choice`: its flags, else the `[engine]` keys of `config`, else the
+/// invocation's environment variables (docs/gpu.md).
+pub fn options(
+    choice: &EngineChoice,
+    config: &Config,
+    inv: &Invocation,
+) -> anyhow::Result<EngineOptions> {
+    let flags = EngineFlags {
+        backend: choice.backend,
+        chunk_arms: choice.chunk_arms,
+        adapter: choice.adapter,
+        gpu_memory_mib: choice.gpu_memory_mib,
+    };
+    let env = |k: &str| inv.env.get(k).cloned();
+    Ok(EngineOptions::resolve(&flags, Some(&config.engine), &env)?)
+}
+
 /// The engine for a study: the recorded one (backend, description) for a merge, else the
 /// choice's, with a note to print when `auto` fell back to the CPU.
 pub fn engine_for(
     choice: &EngineChoice,
     config: &Config,
-    recorded: Option<&(String, String)>,
+    inv: &Invocation,
 ) -> anyhow::Result<(Box<dyn Engine>, Option<String>)> {
-    if let Some((b, d)) = recorded {
-        return Ok((Box::new(RecordedEngine::new(b, d)), None));
+    if let Some((b, d)) = &inv.recorded_engine {
+        return Ok((Box::new(RecordedEngine::new(*b, d)), None));
     }
-    let mib = choice.gpu_memory_mib.or(config.engine.gpu_memory_mib);
-    let gpu = crate::engine::gpu::GpuOptions {
-        chunk_arms: choice.chunk_arms,
-        adapter: choice.adapter,
-        memory_budget: mib.map(|m| m.saturating_mul(1 << 20)),
-        fallback: false,
-    };
-    crate::engine::backend::select(choice.backend, &gpu)
+    crate::engine::backend::select(&options(choice, config, inv)?)
 }

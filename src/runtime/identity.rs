@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use crate::engine::EngineKind;
 use crate::output::store::STATE_FORMAT;
 use crate::setup::config::{Config, ConfigError};
 use crate::stats::state::StatsMode;
@@ -15,7 +16,7 @@ pub fn identity(
     study: IdentityStudy,
     chunk_units: u64,
     mode: StatsMode,
-    backend: &str,
+    backend: EngineKind,
 ) -> anyhow::Result<Identity> {
     let mut config = serde_json::to_value(config)?;
     // [engine] says how the engines run, not what they compute.
@@ -31,7 +32,7 @@ pub fn identity(
         study,
         chunk_units,
         stats_mode: mode.name().into(),
-        backend: backend.into(),
+        backend,
     })
 }
 

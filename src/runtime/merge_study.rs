@@ -246,7 +246,7 @@ pub fn finish(m: &Manifest, inv: &Invocation) -> anyhow::Result<Finished> {
         resume: true,
         shard: None,
         recorded_engine: Some((
-            m.backend.clone().unwrap_or_else(|| "cpu".into()),
+            m.backend.unwrap_or(crate::engine::EngineKind::Cpu),
             m.engine.clone().unwrap_or_default(),
         )),
         ..inv.clone()

@@ -49,7 +49,10 @@ pub struct Invocation {
     pub argv: Vec<String>,
     pub cwd: PathBuf,
     /// A merge's: the engine the shards recorded (backend, description); no arm runs.
-    pub recorded_engine: Option<(String, String)>,
+    pub recorded_engine: Option<(crate::engine::EngineKind, String)>,
+    /// The environment variables the engine settings may come from (docs/gpu.md): the
+    /// process's for the command line, read once at the top; none unless the caller gives them.
+    pub env: std::collections::BTreeMap<String, String>,
     /// `--dry-run`: checks and reports, runs and writes nothing (sweep, tune).
     pub dry_run: bool,
 }
@@ -68,6 +71,7 @@ impl Invocation {
             cwd: std::env::current_dir().unwrap_or_default(),
             recorded_engine: None,
             dry_run: false,
+            env: Default::default(),
         }
     }
 

@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
+use crate::engine::EngineKind;
 use crate::output::rows::{self as rows_out, PlantOf, RowsLayout};
 use crate::output::store::StudyDir;
 use crate::output::{files, run_files, study_figures};
@@ -79,7 +80,7 @@ pub fn run(spec: &RunSpec, inv: &Invocation) -> anyhow::Result<RunOutcome> {
     stream::check_stop(&ss, &dir)?;
     let stats = res.states[0].finish((plan.rho.eq16, plan.rho.u_model));
     let mut m = stream::finish_manifest(&ss);
-    m.backend = Some(eng.backend().to_string());
+    m.backend = Some(eng.backend());
     m.engine = Some(eng.describe());
     m.backend_note = Some(eng.note().or(note));
     m.adapter = Some(eng.adapter_info());
@@ -106,7 +107,7 @@ fn run_spec<'a>(
     inv: &Invocation,
     mode: StatsMode,
     recorded: Option<Manifest>,
-    backend: &str,
+    backend: EngineKind,
     plant: PlantOf<'a>,
 ) -> anyhow::Result<Spec<'a>> {
     let rows = plan.config.output.rows;

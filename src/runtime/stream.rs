@@ -428,7 +428,7 @@ pub fn finish_shard(
     engine: &dyn Engine,
 ) -> anyhow::Result<ShardDone> {
     let mut m = finish_manifest(spec);
-    m.backend = Some(engine.backend().to_string());
+    m.backend = Some(engine.backend());
     m.engine = Some(engine.describe());
     m.adapter = Some(engine.adapter_info());
     m.timings = Some(Timings {

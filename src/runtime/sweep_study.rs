@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use crate::engine::EngineKind;
 use crate::output::store::StudyDir;
 use crate::output::sweep_files;
 use crate::output::{files, study_figures, sweep_report};
@@ -265,7 +266,7 @@ fn sweep_spec<'a>(
     points: &'a [Point],
     mode: StatsMode,
     recorded: Option<Manifest>,
-    backend: &str,
+    backend: EngineKind,
     plant: crate::output::rows::PlantOf<'a>,
 ) -> anyhow::Result<Spec<'a>> {
     let arms = points[0].plan.arms;
@@ -339,7 +340,7 @@ struct Finished<'a> {
     criterion: &'a Criterion,
     stability: Option<&'a Stability>,
     inferred: &'a sweep_files::Inferred,
-    backend: &'static str,
+    backend: EngineKind,
     engine: String,
     /// The adapter (manifest.json) and the arms that ran on the CPU after a GPU failure.
     adapter: Option<serde_json::Value>,
@@ -522,7 +523,7 @@ fn manifest(spec: &Spec, d: &Finished, verify: serde_json::Value, wall: f64) -> 
     m.objective_trial = Some(d.criterion.trial.map(|j| j + 1));
     m.objective_over = Some(d.criterion.over.name().into());
     m.max_diverged = Some(d.criterion.max_diverged);
-    m.backend = Some(d.backend.into());
+    m.backend = Some(d.backend);
     m.engine = Some(d.engine.clone());
     m.adapter = Some(d.adapter.clone());
     m.arms_on_cpu = Some(d.arms_on_cpu.clone());

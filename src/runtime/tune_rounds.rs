@@ -6,13 +6,14 @@
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
-use crate::engine::Engine;
+use crate::engine::{Engine, EngineKind};
 use crate::output::files;
 use crate::output::rows::RowsLayout;
 use crate::output::store::StudyDir;
 use crate::runtime::shard::Shard;
 use crate::runtime::signals::StopFlag;
 use crate::runtime::stream::{self, Spec};
+use crate::runtime::Invocation;
 use crate::runtime::{checks, engines};
 use crate::setup::config::{Config, Rows};
 use crate::stats::state::{PointState, StatsMode};
@@ -67,10 +68,11 @@ impl std::error::Error for Pending {}
 pub struct LazyEngine<'a> {
     choice: &'a EngineChoice,
     base: &'a Config,
+    inv: &'a Invocation,
     engine: Option<Box<dyn Engine>>,
     /// The backend the tune's identity names and its engine's description: the recorded ones
     /// of the tune being continued, else this invocation's engine's.
-    named: (String, String),
+    named: (EngineKind, String),
 }
 
 impl<'a> LazyEngine<'a> {
@@ -79,14 +81,15 @@ impl<'a> LazyEngine<'a> {
     pub fn new(
         choice: &'a EngineChoice,
         base: &'a Config,
-        recorded: Option<(String, String)>,
+        inv: &'a Invocation,
+        recorded: Option<(EngineKind, String)>,
     ) -> anyhow::Result<LazyEngine<'a>> {
         let mut engine = None;
         let named = match recorded {
             Some(r) => r,
             None => {
-                let e = make(choice, base)?;
-                let named = (e.backend().to_string(), e.describe());
+                let e = make(choice, base, inv)?;
+                let named = (e.backend(), e.describe());
                 engine = Some(e);
                 named
             }
@@ -94,6 +97,7 @@ impl<'a> LazyEngine<'a> {
         Ok(LazyEngine {
             choice,
             base,
+            inv,
             engine,
             named,
         })
@@ -102,8 +106,8 @@ impl<'a> LazyEngine<'a> {
     /// The engine, made on first use; refuses one whose backend is not the recorded one.
     pub fn get(&mut self) -> anyhow::Result<&mut dyn Engine> {
         if self.engine.is_none() {
-            let e = make(self.choice, self.base)?;
-            let b = &self.named.0;
+            let e = make(self.choice, self.base, self.inv)?;
+            let b = self.named.0;
             if b != e.backend() {
                 crate::usage!(
                     "--backend: the tune there runs on `{b}` and this invocation's engine is `{}` (give --backend {b} on a machine that has it)",
@@ -115,8 +119,8 @@ impl<'a> LazyEngine<'a> {
         Ok(self.engine.as_deref_mut().expect("made above"))
     }
 
-    pub fn backend(&self) -> &str {
-        &self.named.0
+    pub fn backend(&self) -> EngineKind {
+        self.named.0
     }
 
     /// Refuses what the engine, if made, would refuse for trials of `steps` control steps
@@ -136,8 +140,8 @@ impl<'a> LazyEngine<'a> {
 }
 
 /// The choice's engine, printing the note of a fallback.
-fn make(choice: &EngineChoice, base: &Config) -> anyhow::Result<Box<dyn Engine>> {
-    let (e, note) = engines::engine_for(choice, base, None)?;
+fn make(choice: &EngineChoice, base: &Config, inv: &Invocation) -> anyhow::Result<Box<dyn Engine>> {
+    let (e, note) = engines::engine_for(choice, base, inv)?;
     if let Some(n) = note {
         eprintln!("{n}");
     }
@@ -262,7 +266,7 @@ impl Rounds<'_> {
         }
         self.ran = Some(r);
         let mut m = stream::finish_manifest(&spec);
-        m.backend = Some(e.backend().to_string());
+        m.backend = Some(e.backend());
         m.engine = Some(e.describe());
         m.timings = Some(Timings {
             engine_s: Some(res.engine_seconds),

@@ -227,11 +227,11 @@ pub fn tune(a: &TuneSpec, inv: &Invocation) -> anyhow::Result<TuneOutcome> {
     let recorded_engine = joined.as_ref().map(|m| {
         let backend = m.identity.as_ref().map(|i| i.backend.clone());
         (
-            backend.unwrap_or_default(),
+            backend.unwrap_or(crate::engine::EngineKind::Cpu),
             m.engine.clone().unwrap_or_default(),
         )
     });
-    let mut eng = LazyEngine::new(&a.engine, base, recorded_engine)?;
+    let mut eng = LazyEngine::new(&a.engine, base, inv, recorded_engine)?;
     eng.check(steps.unwrap_or(0))?;
     let ident = tune_identity(a, &cands, &criterion, eng.backend())?;
     let recorded = prepare_out(a, inv, &ident, joined.as_ref(), mode, &eng.describe())?;
@@ -267,7 +267,7 @@ pub fn tune(a: &TuneSpec, inv: &Invocation) -> anyhow::Result<TuneOutcome> {
         out: out.to_path_buf(),
     };
     let mut man = tune_manifest(a, &ident, recorded, inv);
-    man.backend = Some(eng.backend().to_string());
+    man.backend = Some(eng.backend());
     man.engine = Some(eng.describe());
     man.timings = Some(Timings {
         wall_s: Some(t0.elapsed().as_secs_f64()),
@@ -283,7 +283,7 @@ fn tune_identity(
     a: &TuneSpec,
     cands: &Candidates,
     c: &Criterion,
-    backend: &str,
+    backend: crate::engine::EngineKind,
 ) -> anyhow::Result<Identity> {
     let study = IdentityStudy {
         candidates: Some(

@@ -14,6 +14,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
+use crate::engine::EngineKind;
 use crate::physics::law::{Pulse, Rectify};
 use crate::setup::config::{Config, ConfigError, Rows};
 use crate::setup::plan::Plan;
@@ -121,7 +122,7 @@ pub struct Identity {
     pub chunk_units: u64,
     pub stats_mode: String,
     /// Where the arms run: `cpu` or `gpu`.
-    pub backend: String,
+    pub backend: EngineKind,
 }
 
 impl Identity {
@@ -361,9 +362,9 @@ pub struct Manifest {
     pub coverage: Option<Vec<[u64; 2]>>,
 
     // The engine.
-    /// Where the arms ran: `cpu` or `gpu`.
+    /// Where the arms ran: `cpu`, `gpu` or `gpu+cpu`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub backend: Option<String>,
+    pub backend: Option<EngineKind>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub engine: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none", with = "nullable")]

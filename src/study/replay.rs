@@ -19,6 +19,7 @@ use parquet::file::reader::{FileReader, SerializedFileReader};
 use parquet::file::statistics::Statistics;
 use parquet::record::{Field, Row};
 
+use crate::engine::EngineKind;
 use crate::physics::metric::{metric_values, METRIC_COUNT, METRIC_NAMES};
 use crate::physics::rollout::TrialOutcome;
 use crate::setup::config::Config;
@@ -34,8 +35,8 @@ pub struct Replay {
     pub command: String,
     /// The ilcsweep version that wrote `dir`.
     pub version: String,
-    /// The backend the run used (`cpu`, `gpu`).
-    pub backend: String,
+    /// Where the run's arms ran (`cpu`, `gpu`, `gpu+cpu`); `None` if its manifest does not say.
+    pub backend: Option<EngineKind>,
     /// The run's plan (a sweep's: the point's).
     pub plan: Plan,
     /// The arm: trials.csv's `arm` column (from 0).
@@ -54,6 +55,11 @@ pub struct RecordedTrial {
 pub use crate::study::manifest::Agreement;
 
 impl Replay {
+    /// The run's backend as its manifest names it (`?` if it does not).
+    pub fn backend_name(&self) -> &'static str {
+        self.backend.map_or("?", EngineKind::name)
+    }
+
     /// The file the arm's recorded rows are read from: trials.csv, else trials.parquet.
     pub fn rows_file(&self) -> &'static str {
         if self.dir.join("trials.csv").exists() || !self.dir.join("trials.parquet").exists() {
@@ -106,7 +112,7 @@ pub fn open(dir: &Path, arm: u64, point: Option<u64>) -> anyhow::Result<Replay> 
         dir: dir.to_path_buf(),
         command,
         version: man.version.clone().unwrap_or_else(|| "?".into()),
-        backend: man.backend.clone().unwrap_or_else(|| "?".into()),
+        backend: man.backend,
         plan,
         arm,
         point,
