@@ -225,7 +225,7 @@ pub fn tune(a: &TuneSpec, inv: &Invocation) -> anyhow::Result<TuneOutcome> {
     check_size(a, &spec, &cands, out)?;
     let joined = existing(inv, mode)?;
     let recorded_engine = joined.as_ref().map(|m| {
-        let backend = m.identity.as_ref().map(|i| i.backend.clone());
+        let backend = m.identity.as_ref().map(|i| i.backend);
         (
             backend.unwrap_or(crate::engine::EngineKind::Cpu),
             m.engine.clone().unwrap_or_default(),
