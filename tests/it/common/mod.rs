@@ -1,8 +1,5 @@
-//! Helpers shared by the integration tests that drive the real binary.
-//!
-//! Each test file that needs them says `mod common;`; a file uses only some of them, hence
-//! the `dead_code` allowance (every test file is its own crate).
-#![allow(dead_code)]
+//! Helpers shared by the integration tests that drive the real binary (`crate::common::…` from
+//! every module of the one test crate, tests/it/main.rs).
 
 use std::path::Path;
 use std::process::Output;

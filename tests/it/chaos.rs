@@ -11,8 +11,7 @@ use ilcsweep::study::chaos;
 use ilcsweep::study::runner::{self, RunResult};
 use ilcsweep::study::verify;
 
-mod common;
-use common::bin;
+use crate::common::bin;
 
 fn plan(sets: &[&str]) -> Plan {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();

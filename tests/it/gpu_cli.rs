@@ -1,8 +1,7 @@
 //! The GPU-related commands through the real binary: `devices`, `check`, `run --backend`,
 //! manifest.json's adapter/verify/backend_note, and one-line errors for bad flags.
 
-mod common;
-use common::{bin, manifest};
+use crate::common::{bin, manifest};
 
 fn have_gpu() -> bool {
     let ok = ilcsweep::engine::gpu::GpuEngine::new(None, false).is_ok();
@@ -101,7 +100,7 @@ fn auto_falls_back_to_cpu_and_says_so() {
 
 #[test]
 fn bad_chunk_arms_is_one_line() {
-    common::refused(
+    crate::common::refused(
         &["run", "--arms", "4", "--chunk-arms", "0"],
         "--chunk-arms 0",
     );
@@ -114,7 +113,7 @@ fn bad_chunk_arms_is_one_line() {
             .chain(&["--chunk-arms", "100000000"])
             .copied()
             .collect();
-        common::refused(
+        crate::common::refused(
             &args,
             "--chunk-arms 100000000: 100000000 arms × S = 10000 steps",
         );
@@ -192,9 +191,12 @@ fn no_error_lines_without_xdg_runtime_dir() {
     let dir = tempfile::tempdir().unwrap();
     // `devices` probes every adapter; `run` opens the GPU engine when there is one, else falls
     // back to the CPU. Neither may print an `error:` line on success, in a shell without
-    // XDG_RUNTIME_DIR (a container, `ssh host cmd`, cron, a Slurm batch step).
+    // XDG_RUNTIME_DIR (a container, `ssh host cmd`, cron, a Slurm batch step). The binary must
+    // quiet the device-select layer itself: NODEVICE_SELECT, which this test process sets once
+    // any test here has opened a GPU engine (`engine::gpu::adapter`), is not passed on.
     let out = bin()
         .env_remove("XDG_RUNTIME_DIR")
+        .env_remove("NODEVICE_SELECT")
         .arg("devices")
         .output()
         .unwrap();
@@ -203,6 +205,7 @@ fn no_error_lines_without_xdg_runtime_dir() {
     let backend = if have_gpu() { "gpu" } else { "auto" };
     let out = bin()
         .env_remove("XDG_RUNTIME_DIR")
+        .env_remove("NODEVICE_SELECT")
         .args(["run", "--arms", "4", "--trials", "1"])
         .args([
             "--set",

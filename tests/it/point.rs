@@ -1,11 +1,9 @@
 //! `run --point DIR[#RANK|@POINT]` (issue 23, item 5): a sweep's point or a tune's candidate
 //! re-run at full precision, equal to the same values given with `--set`, with `--set` on top.
 
-mod common;
-
 use std::path::Path;
 
-use common::{bin, manifest, ok, read_json, same_files};
+use crate::common::{bin, manifest, ok, read_json, same_files};
 
 /// A small, quick configuration on the CPU engine.
 fn quick() -> Vec<String> {

@@ -6,8 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command as Proc, Stdio};
 use std::time::{Duration, Instant};
 
-mod common;
-use common::{bin, child, ok, same_files};
+use crate::common::{bin, child, ok, same_files};
 
 fn run_args() -> Vec<String> {
     run_args_of("90", "sim.t_end=1")

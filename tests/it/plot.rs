@@ -1,7 +1,6 @@
 //! `ilcsweep plot`: redrawing and overlaying finished runs and sweeps from their files.
 
-mod common;
-use common::{bin, svg_texts};
+use crate::common::{bin, svg_texts};
 
 const FAST: [&str; 8] = [
     "--trials",

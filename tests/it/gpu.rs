@@ -16,7 +16,7 @@ use ilcsweep::setup::table;
 use ilcsweep::study::runner::{self, RunResult};
 use ilcsweep::study::verify;
 
-/// The one GPU engine of this test binary (tests take turns on it), or `None` when there is no
+/// The one GPU engine of this module (its tests take turns on it), or `None` when there is no
 /// adapter and `ILCSWEEP_REQUIRE_GPU` is not set.
 fn gpu(test: &str) -> Option<MutexGuard<'static, GpuEngine>> {
     static ENGINE: OnceLock<Option<Mutex<GpuEngine>>> = OnceLock::new();

@@ -5,8 +5,7 @@
 use ilcsweep::study::edge::edge_notes;
 use ilcsweep::study::grid::parse_grid_arg;
 
-mod common;
-use common::bin;
+use crate::common::bin;
 
 fn stderr_of(args: &[&str]) -> (bool, String) {
     let dir = tempfile::tempdir().unwrap();

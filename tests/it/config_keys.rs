@@ -3,9 +3,7 @@
 //! `--set` does; `plant.mismatch` never draws an arm that validation refuses, leaves g alone
 //! unless asked, and takes one p per parameter.
 
-mod common;
-
-use common::bin;
+use crate::common::bin;
 use ilcsweep::setup::config::Mismatch;
 use ilcsweep::setup::plan::Plan;
 use ilcsweep::setup::table;

@@ -1,7 +1,6 @@
 //! `ilcsweep bench` and the two CPU backends, driven through the real binary.
 
-mod common;
-use common::bin;
+use crate::common::bin;
 
 #[test]
 fn bench_json_has_the_stated_schema_for_every_engine_asked() {

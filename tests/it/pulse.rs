@@ -9,8 +9,7 @@ use ilcsweep::physics::law::{pulse_area, rectify_mean, rectify_phi, rectify_puls
 use ilcsweep::setup::plan::Plan;
 use ilcsweep::setup::table;
 
-mod common;
-use common::bin;
+use crate::common::bin;
 
 /// `(h, a, dt, trials)`: the paper's values at three control periods, a = 3 (window under the
 /// period from trial 5), an h of two periods (under it from trial 3), a window that is no whole

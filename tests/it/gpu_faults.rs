@@ -24,7 +24,7 @@ fn required() -> bool {
     std::env::var("ILCSWEEP_REQUIRE_GPU").as_deref() == Ok("1")
 }
 
-/// The one GPU engine of this test binary (tests take turns), reset to its defaults.
+/// The one GPU engine of this module (its tests take turns), reset to its defaults.
 fn gpu(test: &str) -> Option<MutexGuard<'static, GpuEngine>> {
     static ENGINE: OnceLock<Option<Mutex<GpuEngine>>> = OnceLock::new();
     let e = ENGINE.get_or_init(|| match GpuEngine::new(None, false) {

@@ -5,8 +5,7 @@
 
 use std::path::Path;
 
-mod common;
-use common::{bin, read_json};
+use crate::common::{bin, read_json};
 
 const GRID: [&str; 6] = [
     "--grid",

@@ -6,8 +6,7 @@ use std::path::Path;
 use std::process::{Command as Proc, Stdio};
 use std::time::{Duration, Instant};
 
-mod common;
-use common::{bin, child, manifest, ok, same_files};
+use crate::common::{bin, child, manifest, ok, same_files};
 
 /// A short run's arguments (CPU engine, 3 trials, T = 0.5 s).
 fn run_args(arms: &str) -> Vec<String> {

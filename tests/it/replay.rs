@@ -10,8 +10,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-mod common;
-use common::bin;
+use crate::common::bin;
 
 fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
@@ -387,7 +386,7 @@ fn one_x0_is_the_same_state_in_every_trial_and_a_wrong_count_is_refused() {
 
 /// Runs a command refused as bad input: exit 2, one line on stderr containing `needle`, no output.
 fn fails_with(args: &[&str], needle: &str) {
-    common::refused(args, needle);
+    crate::common::refused(args, needle);
 }
 
 #[test]

@@ -1,7 +1,6 @@
 //! A reduced reproduction: the report is written and its numbers are those of its CSV files.
 
-mod common;
-use common::bin;
+use crate::common::bin;
 
 fn csv_rows(path: &std::path::Path) -> Vec<std::collections::HashMap<String, String>> {
     let mut r = csv::Reader::from_path(path).unwrap();

@@ -4,8 +4,7 @@
 
 use ilcsweep::study::grid::{combine_axes, parse_grid_arg, SweepError};
 
-mod common;
-use common::{bin, refused};
+use crate::common::{bin, refused};
 
 /// A small sweep of two axes on the CPU (refused before it runs).
 const SWEEP: [&str; 14] = [

@@ -3,8 +3,7 @@
 
 use std::path::Path;
 
-mod common;
-use common::{bin, svg_texts};
+use crate::common::{bin, svg_texts};
 
 fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
@@ -162,7 +161,7 @@ fn validate_reports_rho_and_stability() {
 
 /// Runs a command refused as bad input: exit 2, one line on stderr containing `needle`, no output.
 fn fails_with(args: &[&str], needle: &str) {
-    common::refused(args, needle);
+    crate::common::refused(args, needle);
 }
 
 #[test]

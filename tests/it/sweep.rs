@@ -5,8 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-mod common;
-use common::{bin, manifest, read_json, svg_texts};
+use crate::common::{bin, manifest, read_json, svg_texts};
 
 /// Short horizon, few arms and trials: every test stays well under a second of simulation.
 const FAST: [&str; 6] = [
@@ -319,7 +318,7 @@ fn refuse(args: &[&str], want: &str) {
     all.extend_from_slice(args);
     all.extend_from_slice(&FAST);
     all.extend_from_slice(&["--backend", "cpu", "--quiet"]);
-    common::refused(&all, want);
+    crate::common::refused(&all, want);
 }
 
 #[test]
