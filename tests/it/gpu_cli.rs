@@ -150,7 +150,7 @@ fn check_passes_on_a_stable_config_and_on_an_unstable_one_by_distribution() {
     // The direct controller at Γ = 200 is unstable (sampled feedback gain 3.6 ≥ 2): rounding
     // grows until the engines part arm by arm, as f64 parts from itself with x(0) moved by
     // 1e-9. check tells that chaos from error, as verify does: it compares the case by
-    // distribution and passes (a real disagreement fails: tests/chaos.rs).
+    // distribution and passes (a real disagreement fails: tests/it/chaos.rs).
     let out = bin()
         .args([
             "check",
