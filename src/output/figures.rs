@@ -264,3 +264,108 @@ pub fn write_trace_svg(path: &Path, tr: &crate::study::trace::Trace, k: u32) -> 
         &[false, false, true, true],
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn summary(p5: f64, p50: f64, p95: f64) -> Summary {
+        Summary {
+            count: 1,
+            p5: Some(p5),
+            p50: Some(p50),
+            p95: Some(p95),
+            ..Summary::default()
+        }
+    }
+
+    /// Trial `trial` of 8 arms, `diverged` of them diverged; metric `k` of the finished arms
+    /// has percentiles (k, 10k, 100k) · (trial + 1), and t* over every arm is +∞ at p95.
+    fn trial(trial: usize, diverged: usize) -> TrialStats {
+        let s = (trial + 1) as f64;
+        let metrics: Vec<Summary> = (0..METRIC_NAMES.len())
+            .map(|k| summary(k as f64 * s, 10.0 * k as f64 * s, 100.0 * k as f64 * s))
+            .collect();
+        let mut all = vec![Summary::default(); METRIC_NAMES.len()];
+        all[T_TRACK] = summary(0.5, 1.0, f64::INFINITY);
+        TrialStats {
+            trial,
+            arms: 8,
+            diverged,
+            never: 0,
+            metrics,
+            all: all.clone(),
+            finished: all,
+        }
+    }
+
+    #[test]
+    fn a_metric_band_is_its_p5_p50_p95_per_trial_and_nan_where_missing() {
+        let mut short = trial(1, 0);
+        short.metrics.truncate(4);
+        let b = metric_band("case", &[trial(0, 0), short], 4);
+        assert_eq!(b.label, "case");
+        assert_eq!(b.x, [0.0, 1.0]);
+        assert_eq!((b.lo[0], b.mid[0], b.hi[0]), (4.0, 40.0, 400.0));
+        assert!(b.lo[1].is_nan() && b.mid[1].is_nan() && b.hi[1].is_nan());
+    }
+
+    #[test]
+    fn the_t_track_band_is_over_every_arm_with_failures_infinite() {
+        let b = t_track_band("t*", &[trial(0, 0), trial(1, 2)]);
+        assert_eq!(
+            b.mid,
+            [1.0, 1.0],
+            "from `all`, not the finished arms' metrics (80, 160)"
+        );
+        assert_eq!(b.hi, [f64::INFINITY; 2]);
+    }
+
+    #[test]
+    fn tail_panels_show_each_joint_s_tail_error_with_trials_from_one() {
+        let a = [trial(0, 0), trial(1, 0)];
+        let b = [trial(0, 0)];
+        let panels = tail_panels(&[("A".to_string(), &a[..]), ("B".to_string(), &b[..])]);
+        assert_eq!(panels.len(), 2);
+        assert_eq!(panels[1].title, "joint 2");
+        assert_eq!(panels[0].y_label, "tail sup |e1| (rad)");
+        let labels: Vec<&str> = panels[0].bands.iter().map(|b| b.label.as_str()).collect();
+        assert_eq!(labels, ["A", "B"]);
+        assert_eq!(panels[0].bands[0].x, [1.0, 2.0]);
+        // tail1 and tail2 are metrics 4 and 5.
+        assert_eq!(panels[0].bands[0].mid, [40.0, 80.0]);
+        assert_eq!(panels[1].bands[1].mid, [50.0]);
+    }
+
+    #[test]
+    fn the_finished_arms_note_gives_the_share_diverged_by_the_last_trial() {
+        assert_eq!(finished_tag(&[]), "");
+        assert_eq!(
+            finished_tag(&[trial(0, 0), trial(9, 1)]),
+            " (finished arms only; 12.5% diverged by trial 10)"
+        );
+        assert_eq!(
+            finished_tag(&[trial(2, 8)]),
+            " (finished arms only: none, all diverged by trial 3)"
+        );
+    }
+
+    #[test]
+    fn shown_points_traced_trials_and_units() {
+        assert!(shown_points(&[]).is_empty());
+        assert_eq!(shown_points(&[4]), [(4, "best")]);
+        assert_eq!(shown_points(&[4, 2]), [(4, "best"), (2, "worst")]);
+        assert_eq!(
+            shown_points(&[9, 8, 7, 6, 5, 4]),
+            [(9, "best"), (6, "median-ranked"), (4, "worst")]
+        );
+        assert_eq!(traced_trials(0), Vec::<u32>::new());
+        assert_eq!(traced_trials(4), [0, 1, 2, 3]);
+        assert_eq!(traced_trials(10), [0, 1, 5, 9]);
+        assert_eq!(key_unit("law.gamma_p"), "1/s²");
+        assert_eq!(key_unit("arm.m2"), "kg");
+        assert_eq!(key_unit("nominal.i1"), "kg·m²");
+        assert_eq!(key_unit("plant.noise_qd"), "rad/s");
+        assert_eq!(key_unit("law.a"), "");
+    }
+}

@@ -42,3 +42,67 @@ pub fn write_json(path: &Path, v: &Value) -> anyhow::Result<()> {
     s.push('\n');
     write_atomic(path, s.as_bytes())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn write_atomic_replaces_the_whole_file_and_leaves_no_temporary() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("a.csv");
+        write_atomic(&p, b"a much longer first version\n").unwrap();
+        write_atomic(&p, b"short\n").unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"short\n");
+        assert_eq!(names(d.path()), ["a.csv"]);
+    }
+
+    #[test]
+    fn write_atomic_where_it_cannot_write_fails_in_one_line_and_writes_nothing() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("missing").join("a.csv");
+        let err = format!("{:#}", write_atomic(&p, b"x").unwrap_err());
+        assert!(
+            err.starts_with("cannot write ") && err.contains("a.csv"),
+            "{err}"
+        );
+        assert!(!err.contains('\n'), "{err}");
+        assert!(names(d.path()).is_empty());
+    }
+
+    #[test]
+    fn floats_are_written_in_their_shortest_round_trip_form() {
+        assert_eq!(fmt_f(0.1), "0.1");
+        assert_eq!(fmt_f(1.0), "1");
+        assert_eq!(fmt_f(-2.5e-7), "-0.00000025");
+        assert_eq!(fmt_f(1.0 / 3.0), "0.3333333333333333");
+        assert_eq!(fmt_f(0.1 + 0.2), "0.30000000000000004");
+        assert_eq!(fmt_f(f64::INFINITY), "inf");
+        for x in [0.1 + 0.2, 1e-300, 123_456.789, f64::MAX, -0.0, 9.81] {
+            let back: f64 = fmt_f(x).parse().unwrap();
+            assert_eq!(back.to_bits(), x.to_bits(), "{x:e}");
+        }
+    }
+
+    #[test]
+    fn json_is_written_pretty_with_a_final_newline() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("m.json");
+        write_json(&p, &serde_json::json!({"a": 1, "b": [true]})).unwrap();
+        assert_eq!(
+            std::fs::read_to_string(&p).unwrap(),
+            "{\n  \"a\": 1,\n  \"b\": [\n    true\n  ]\n}\n"
+        );
+        prepare_dir(&d.path().join("x/y")).unwrap();
+        assert!(d.path().join("x/y").is_dir());
+    }
+}

@@ -459,3 +459,32 @@ pub fn profile_panels(
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cells_read_back_as_numbers_with_gaps_and_infinities() {
+        assert!(parse_num("").is_nan());
+        assert!(parse_num("  ").is_nan());
+        assert!(parse_num("n/a").is_nan());
+        assert_eq!(parse_num("inf"), f64::INFINITY);
+        assert_eq!(parse_num(" 0.25 "), 0.25);
+        assert_eq!(parse_num("-1e-3"), -0.001);
+        assert_eq!(metric_label("t_track"), "t_track (s)");
+        assert_eq!(metric_label("t_track_p95"), "t_track_p95 (s)");
+        assert_eq!(metric_label("tail1_p95"), "tail1_p95 (rad)");
+        assert_eq!(metric_label("diverged_fraction"), "diverged_fraction");
+    }
+
+    #[test]
+    fn log_spacing_needs_three_positive_values_in_one_ratio() {
+        assert!(log_spaced(&[0.1, 1.0, 10.0, 100.0]));
+        assert!(log_spaced(&[8.0, 4.0, 2.0]));
+        assert!(!log_spaced(&[1.0, 10.0]), "two values");
+        assert!(!log_spaced(&[1.0, 2.0, 3.0]), "linear");
+        assert!(!log_spaced(&[0.0, 1.0, 10.0]), "not positive");
+        assert!(!log_spaced(&[5.0, 5.0, 5.0]), "ratio 1");
+    }
+}

@@ -237,3 +237,185 @@ fn partial(dest: &Path) -> PathBuf {
     s.push(".partial");
     s.into()
 }
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::Vector4;
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    use parquet::record::RowAccessor;
+
+    use super::*;
+    use crate::physics::rollout::{TrialMetrics, TrialOutcome};
+
+    const M7: [f64; 9] = [0.5, 0.25, 1.5, 2.5, 3.5, 4.5, 5.5, 6.5, 7.5];
+    const M9: [f64; 9] = [0.125, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0];
+
+    fn done(v: [f64; 9]) -> TrialOutcome {
+        TrialOutcome::Done(TrialMetrics {
+            sup: [v[0], v[1]],
+            rms: [v[2], v[3]],
+            tail: [v[4], v[5]],
+            end: [v[6], v[7]],
+            t_track: v[8],
+        })
+    }
+
+    /// Arm 7 of point 3 (a finished trial, then a diverged one) and arm 9 of point 4.
+    fn records() -> Vec<(usize, ArmRecord)> {
+        vec![
+            (
+                3,
+                ArmRecord {
+                    arm: 7,
+                    x0: vec![
+                        Vector4::new(0.5, -0.25, 0.0, 2.0),
+                        Vector4::new(1.5, 0.0, 0.0, 0.0),
+                    ],
+                    outcomes: vec![done(M7), TrialOutcome::Diverged],
+                },
+            ),
+            (
+                4,
+                ArmRecord {
+                    arm: 9,
+                    x0: vec![Vector4::new(0.0, 0.0, 0.0, -1.0)],
+                    outcomes: vec![done(M9)],
+                },
+            ),
+        ]
+    }
+
+    fn text(bytes: anyhow::Result<Vec<u8>>) -> String {
+        String::from_utf8(bytes.unwrap()).unwrap()
+    }
+
+    const POINTED: RowsLayout = RowsLayout {
+        with_point: true,
+        plant: None,
+    };
+
+    #[test]
+    fn csv_rows_follow_the_header_and_leave_a_diverged_trial_s_metrics_empty() {
+        assert_eq!(
+            text(csv_header(POINTED)),
+            "point,arm,trial,q1_0,q2_0,qd1_0,qd2_0,sup1,sup2,rms1,rms2,tail1,tail2,end1,end2,\
+             t_track,diverged\n"
+        );
+        assert_eq!(
+            text(csv_chunk(&records(), POINTED)),
+            "3,7,1,0.5,-0.25,0,2,0.5,0.25,1.5,2.5,3.5,4.5,5.5,6.5,7.5,0\n\
+             3,7,2,1.5,0,0,0,,,,,,,,,,1\n\
+             4,9,1,0,0,0,-1,0.125,1,2,3,4,5,6,7,8,0\n"
+        );
+        // A run's rows: no point column; with --rows-plant, the arm's plant last.
+        let plant: PlantOf = &|p: usize, a: u64| ArmParams {
+            m1: p as f64,
+            m2: a as f64,
+            ..ArmParams::PAPER
+        };
+        let layout = RowsLayout {
+            with_point: false,
+            plant: Some(plant),
+        };
+        let header = text(csv_header(layout));
+        assert!(header.starts_with("arm,trial,q1_0,"), "{header}");
+        assert!(header.ends_with(",diverged,plant_m1,plant_m2,plant_l1,plant_l2,plant_lc1,plant_lc2,plant_i1,plant_i2,plant_g\n"));
+        let rows = text(csv_chunk(&records()[1..], layout));
+        assert_eq!(
+            rows,
+            "9,1,0,0,0,-1,0.125,1,2,3,4,5,6,7,8,0,4,9,0.5,0.5,0.25,0.25,0.1,0.1,9.81\n"
+        );
+    }
+
+    #[test]
+    fn csv_chunks_assemble_after_the_header_in_the_order_given() {
+        let d = tempfile::tempdir().unwrap();
+        let parts: Vec<PathBuf> = ["b\n", "c\nd\n"]
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                let p = d.path().join(format!("{i}.rows.csv"));
+                std::fs::write(&p, s).unwrap();
+                p
+            })
+            .collect();
+        let dest = d.path().join("trials.csv");
+        assemble_csv(&dest, b"h\n", &parts).unwrap();
+        assert_eq!(std::fs::read_to_string(&dest).unwrap(), "h\nb\nc\nd\n");
+        assemble_csv(&dest, b"h\n", &[parts[1].clone(), parts[0].clone()]).unwrap();
+        assert_eq!(std::fs::read_to_string(&dest).unwrap(), "h\nc\nd\nb\n");
+        assert!(!d.path().join("trials.csv.partial").exists());
+        let missing = [d.path().join("none.rows.csv")];
+        let err = format!("{:#}", assemble_csv(&dest, b"h\n", &missing).unwrap_err());
+        assert!(
+            err.starts_with("cannot read ") && err.contains("none.rows.csv"),
+            "{err}"
+        );
+        // The old file stays whole.
+        assert_eq!(std::fs::read_to_string(&dest).unwrap(), "h\nc\nd\nb\n");
+    }
+
+    #[test]
+    fn parquet_chunks_assemble_into_one_file_of_their_row_groups_in_order() {
+        let d = tempfile::tempdir().unwrap();
+        let recs = records();
+        let parts: Vec<PathBuf> = [&recs[..1], &recs[1..]]
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                let p = d.path().join(format!("{i}.rows.parquet"));
+                std::fs::write(&p, parquet_chunk(r, POINTED).unwrap()).unwrap();
+                p
+            })
+            .collect();
+        let dest = d.path().join("trials.parquet");
+        assemble_parquet(&dest, POINTED, &parts).unwrap();
+        let r = SerializedFileReader::new(File::open(&dest).unwrap()).unwrap();
+        assert_eq!(r.metadata().num_row_groups(), 2);
+        let rows: Vec<_> = r.get_row_iter(None).unwrap().map(|x| x.unwrap()).collect();
+        // point, arm, trial, q1_0..qd2_0 (3..7), the nine metrics (7..16), diverged (16).
+        let keys: Vec<(i64, i64, i32, bool)> = rows
+            .iter()
+            .map(|r| {
+                let k = (r.get_long(0), r.get_long(1), r.get_int(2), r.get_bool(16));
+                (k.0.unwrap(), k.1.unwrap(), k.2.unwrap(), k.3.unwrap())
+            })
+            .collect();
+        assert_eq!(keys, [(3, 7, 1, false), (3, 7, 2, true), (4, 9, 1, false)]);
+        let doubles = |row: usize, cols: std::ops::Range<usize>| -> Vec<f64> {
+            cols.map(|c| rows[row].get_double(c).unwrap()).collect()
+        };
+        assert_eq!(doubles(0, 3..7), [0.5, -0.25, 0.0, 2.0]);
+        assert_eq!(doubles(1, 3..7), [1.5, 0.0, 0.0, 0.0]);
+        assert_eq!(doubles(0, 7..16), M7);
+        assert_eq!(doubles(2, 7..16), M9);
+        assert!(
+            (7..16).all(|c| rows[1].get_double(c).is_err()),
+            "a diverged trial's metrics are null"
+        );
+        assert!(!d.path().join("trials.parquet.partial").exists());
+    }
+
+    #[test]
+    fn parquet_of_no_chunks_is_empty_with_the_csv_s_columns() {
+        let d = tempfile::tempdir().unwrap();
+        let plant: PlantOf = &|_: usize, _: u64| ArmParams::PAPER;
+        let layout = RowsLayout {
+            with_point: false,
+            plant: Some(plant),
+        };
+        let dest = d.path().join("trials.parquet");
+        assemble_parquet(&dest, layout, &[]).unwrap();
+        let r = SerializedFileReader::new(File::open(&dest).unwrap()).unwrap();
+        let meta = r.metadata().file_metadata();
+        assert_eq!(meta.num_rows(), 0);
+        let names: Vec<&str> = meta
+            .schema_descr()
+            .columns()
+            .iter()
+            .map(|c| c.name())
+            .collect();
+        assert_eq!(names.len(), 2 + 4 + 9 + 1 + 9);
+        assert_eq!(format!("{}\n", names.join(",")), text(csv_header(layout)));
+    }
+}

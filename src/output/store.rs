@@ -296,3 +296,176 @@ pub fn check_out(dir: &Path, force: bool) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stats::state::StatsMode;
+
+    const V: [f64; 9] = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.5];
+
+    fn state(index: u64) -> ChunkState {
+        ChunkState {
+            index,
+            units: (10 * index, 10 * index + 10),
+            points: vec![(0, PointState::new(2, StatsMode::Exact))],
+            sampled: vec![StoredRecord {
+                point: 1,
+                arm: 2,
+                x0: vec![[0.5, 0.0, -1.0, 2.0], [0.25, 0.0, 0.0, 0.0]],
+                outcomes: vec![Some(V), None],
+            }],
+            engine_seconds: 1.25,
+            arm_steps: 4096,
+        }
+    }
+
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn a_committed_chunk_loads_back_and_is_listed() {
+        let d = tempfile::tempdir().unwrap();
+        let s = StudyDir::new(&d.path().join("study"));
+        assert!(s.committed().unwrap().is_empty(), "no chunks/ yet");
+        s.create().unwrap();
+        s.commit(Some(("csv", b"1,2\n")), &state(5)).unwrap();
+        s.commit(None, &state(0)).unwrap();
+        assert_eq!(s.committed().unwrap(), BTreeSet::from([0, 5]));
+        assert_eq!(s.load(5).unwrap(), state(5));
+        assert_eq!(s.load(0).unwrap(), state(0));
+        assert_eq!(
+            names(&s.chunks_dir()),
+            ["000000.state", "000005.rows.csv", "000005.state"]
+        );
+        assert_eq!(std::fs::read(s.rows_path(5, "csv")).unwrap(), b"1,2\n");
+        let bytes = std::fs::read(s.chunks_dir().join("000005.state")).unwrap();
+        assert_eq!(&bytes[..12], b"ILCSTATE\x02\x00\x00\x00");
+    }
+
+    #[test]
+    fn load_refuses_what_is_not_a_chunk_state_of_this_format() {
+        let d = tempfile::tempdir().unwrap();
+        let s = StudyDir::new(d.path());
+        s.create().unwrap();
+        let put = |bytes: &[u8]| std::fs::write(s.chunks_dir().join("000001.state"), bytes);
+        let err = |s: &StudyDir| format!("{:#}", s.load(1).unwrap_err());
+        put(b"hello").unwrap();
+        assert!(
+            err(&s).ends_with("000001.state: not a chunk state"),
+            "{}",
+            err(&s)
+        );
+        put(b"ILCSTATE\x01\x00\x00\x00rest").unwrap();
+        assert!(
+            err(&s).ends_with("chunk state format 1, this ilcsweep reads 2"),
+            "{}",
+            err(&s)
+        );
+        put(b"ILCSTATE\x02\x00\x00\x00\xff").unwrap();
+        assert!(err(&s).contains("a damaged chunk state"), "{}", err(&s));
+        assert!(format!("{:#}", s.load(7).unwrap_err()).starts_with("cannot read "));
+    }
+
+    #[test]
+    fn cleaning_removes_temporaries_and_orphan_rows_of_the_chunks_asked_only() {
+        let d = tempfile::tempdir().unwrap();
+        let s = StudyDir::new(d.path());
+        s.create().unwrap();
+        s.commit(Some(("csv", b"r\n")), &state(1)).unwrap();
+        for f in [
+            "000002.rows.csv",
+            "000003.state.tmp",
+            "000004.rows.parquet.tmp",
+            "notes.txt",
+        ] {
+            std::fs::write(s.chunks_dir().join(f), b"x").unwrap();
+        }
+        // A shard owning chunks 2..4 leaves chunk 4's file in progress to its owner.
+        s.clean_partial_of(&(2..4)).unwrap();
+        assert_eq!(
+            names(&s.chunks_dir()),
+            [
+                "000001.rows.csv",
+                "000001.state",
+                "000004.rows.parquet.tmp",
+                "notes.txt"
+            ]
+        );
+        s.clean_partial().unwrap();
+        assert_eq!(
+            names(&s.chunks_dir()),
+            ["000001.rows.csv", "000001.state", "notes.txt"]
+        );
+        s.remove_rows().unwrap();
+        assert_eq!(names(&s.chunks_dir()), ["000001.state", "notes.txt"]);
+        assert_eq!(s.committed().unwrap(), BTreeSet::from([1]));
+    }
+
+    #[test]
+    fn check_out_refuses_a_used_directory_and_force_removes_only_our_files() {
+        let d = tempfile::tempdir().unwrap();
+        check_out(&d.path().join("absent"), false).unwrap();
+        check_out(d.path(), false).unwrap();
+        for f in [
+            "manifest.json",
+            "trials.csv",
+            "a.svg",
+            "x.partial",
+            "notes.txt",
+            "data.csv",
+        ] {
+            std::fs::write(d.path().join(f), b"x").unwrap();
+        }
+        for sub in ["chunks", "rounds", "mine"] {
+            std::fs::create_dir(d.path().join(sub)).unwrap();
+            std::fs::write(d.path().join(sub).join("000000.state"), b"x").unwrap();
+        }
+        let err = check_out(d.path(), false).unwrap_err();
+        assert!(
+            matches!(
+                err.downcast_ref::<ConfigError>(),
+                Some(ConfigError::Usage(_))
+            ),
+            "bad input, exit code 2"
+        );
+        let msg = err.to_string();
+        assert!(msg.contains("--force") && msg.contains("--resume"), "{msg}");
+        assert_eq!(names(d.path()).len(), 9, "a refusal removes nothing");
+        check_out(d.path(), true).unwrap();
+        assert_eq!(names(d.path()), ["data.csv", "mine", "notes.txt"]);
+    }
+
+    #[test]
+    fn a_stored_record_keeps_the_metrics_in_their_columns_order() {
+        let r = ArmRecord {
+            arm: 11,
+            x0: vec![[0.5, 0.0, -1.0, 2.0].into(), [0.0; 4].into()],
+            outcomes: vec![
+                TrialOutcome::Done(TrialMetrics {
+                    sup: [1.0, 2.0],
+                    rms: [3.0, 4.0],
+                    tail: [5.0, 6.0],
+                    end: [7.0, 8.0],
+                    t_track: 9.5,
+                }),
+                TrialOutcome::Diverged,
+            ],
+        };
+        let s = StoredRecord::new(3, &r);
+        assert_eq!((s.point, s.arm), (3, 11));
+        assert_eq!(s.x0, [[0.5, 0.0, -1.0, 2.0], [0.0; 4]]);
+        assert_eq!(s.outcomes, [Some(V), None]);
+        let back = s.record();
+        assert_eq!(
+            (back.arm, &back.x0, &back.outcomes),
+            (r.arm, &r.x0, &r.outcomes)
+        );
+    }
+}

@@ -399,3 +399,17 @@ pub fn profile_panels(
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shares_read_as_short_percentages() {
+        assert_eq!(pct(0.0), "0%");
+        assert_eq!(pct(0.031), "3.1%");
+        assert_eq!(pct(0.5), "50%");
+        assert_eq!(pct(1.0), "100%");
+        assert_eq!(pct(1.0 / 3.0), "33.3%");
+    }
+}

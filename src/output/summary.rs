@@ -197,4 +197,80 @@ mod tests {
             assert!(cols.iter().any(|x| x == c), "{c}");
         }
     }
+
+    fn cell(cells: &Cells, name: &str) -> Cell {
+        let found = cells.iter().find(|(n, _)| n == name);
+        found.unwrap_or_else(|| panic!("no cell {name}")).1
+    }
+
+    /// Trial 3 (index 2) of 10 arms, 2 diverged and 3 never tracked; t* over every arm has a
+    /// mean of 1.5 and an infinite p95.
+    fn trial() -> TrialStats {
+        let mut all = vec![Summary::default(); METRIC_NAMES.len()];
+        all[8].mean = Some(1.5);
+        all[8].p95 = Some(f64::INFINITY);
+        TrialStats {
+            trial: 2,
+            arms: 10,
+            diverged: 2,
+            never: 3,
+            metrics: vec![Summary::default(); METRIC_NAMES.len()],
+            all,
+            finished: vec![Summary::default(); METRIC_NAMES.len()],
+        }
+    }
+
+    #[test]
+    fn a_trial_s_cells_count_its_arms_and_write_its_statistics() {
+        let ratio = Summary {
+            count: 4,
+            p5: Some(0.5),
+            p50: Some(0.75),
+            ..Summary::default()
+        };
+        let c = trial_cells(&trial(), &ratio);
+        assert_eq!(cell(&c, "trial"), Cell::Count(3), "numbered from 1");
+        assert_eq!(cell(&c, "count"), Cell::Count(8));
+        assert_eq!(cell(&c, "tracked"), Cell::Count(5));
+        assert_eq!(cell(&c, "never_fraction"), Cell::Num(Some(0.3)));
+        assert_eq!(cell(&c, "diverged_fraction"), Cell::Num(Some(0.2)));
+        // Wilson's 95% interval of 2 in 10: [0.0567, 0.5098].
+        let Cell::Num(Some(lo)) = cell(&c, "diverged_lo95") else {
+            panic!()
+        };
+        let Cell::Num(Some(hi)) = cell(&c, "diverged_hi95") else {
+            panic!()
+        };
+        assert!(
+            (lo - 0.05668).abs() < 1e-4 && (hi - 0.50984).abs() < 1e-4,
+            "{lo} {hi}"
+        );
+        assert_eq!(cell(&c, "t_track_mean").csv(), "1.5");
+        assert_eq!(cell(&c, "t_track_p95").csv(), "inf");
+        assert_eq!(cell(&c, "t_track_p95").json(), json!("inf"));
+        assert_eq!(cell(&c, "finished_t_track_p95").json(), Value::Null);
+        assert_eq!(cell(&c, "ratio_count").csv(), "4");
+        assert_eq!(cell(&c, "ratio_p50").csv(), "0.75");
+        assert_eq!(cell(&c, "ratio_p95").csv(), "");
+        let obj = json_object(&c);
+        assert_eq!(obj["arms"], json!(10));
+        assert_eq!(obj["ratio_p5"], json!(0.5));
+        assert_eq!(csv_fields(&c).len(), c.len());
+    }
+
+    #[test]
+    fn the_trial_columns_are_every_metric_and_statistic_twice_once_each() {
+        let cols = trial_columns();
+        // 10 counts and shares, 9 metrics × 7 statistics over every arm and over the finished
+        // arms, 4 of the contraction ratio.
+        assert_eq!(cols.len(), 10 + 2 * 9 * 7 + 4);
+        assert_eq!(cols[10], "sup1_mean");
+        assert_eq!(cols[10 + 6], "sup1_max");
+        assert_eq!(cols[10 + 63], "finished_sup1_mean");
+        assert_eq!(cols[10 + 62], "t_track_max");
+        assert_eq!(cols.last().map(String::as_str), Some("ratio_p95"));
+        let distinct: std::collections::BTreeSet<&String> = cols.iter().collect();
+        assert_eq!(distinct.len(), cols.len());
+        assert_eq!(cols, names(&trial_cells(&trial(), &Summary::default())));
+    }
 }

@@ -273,3 +273,58 @@ fn axis_text(a: &crate::study::grid::Axis, v: f64) -> String {
         plot::fmt_num(v)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stats::interval::Interval;
+
+    fn inference(iv: Option<(f64, f64)>, same: Option<bool>, worse: Option<WorseBy>) -> Inference {
+        Inference {
+            interval: iv.map(|(lo, hi)| Interval {
+                lo,
+                hi,
+                method: "order-statistic",
+            }),
+            p_value: None,
+            indistinguishable: same,
+            worse_by: worse,
+        }
+    }
+
+    #[test]
+    fn intervals_and_verdicts_read_as_the_table_writes_them() {
+        assert_eq!(ci_text(None), "n/a");
+        assert_eq!(ci_text(Some(&inference(None, None, None))), "n/a");
+        let i = inference(Some((0.012345, 123_456.0)), Some(true), None);
+        assert_eq!(ci_text(Some(&i)), "[0.0123, 1.23e5]");
+        let i = inference(Some((1.5, f64::INFINITY)), Some(false), None);
+        assert_eq!(ci_text(Some(&i)), "[1.5, ∞]");
+        assert_eq!(same_text(Some(&inference(None, Some(true), None))), "≈");
+        assert_eq!(same_text(Some(&inference(None, Some(false), None))), "");
+        assert_eq!(same_text(None), "n/a");
+        for (w, text) in [
+            (WorseBy::Infeasible, "infeasible"),
+            (WorseBy::Infinite, "+∞ objective"),
+            (WorseBy::Interval, "interval above"),
+            (WorseBy::Paired, "paired test"),
+        ] {
+            assert_eq!(
+                worse_text(Some(&inference(None, Some(false), Some(w)))),
+                text
+            );
+        }
+        assert_eq!(worse_text(None), "");
+    }
+
+    #[test]
+    fn report_values_have_three_digits_and_mark_what_is_no_number() {
+        assert_eq!(f3(Some(3.14159)), "3.14");
+        assert_eq!(f3(Some(0.000_123_4)), "1.23e-4");
+        assert_eq!(f3(Some(250.0)), "250");
+        assert_eq!(f3(Some(f64::INFINITY)), "∞");
+        assert_eq!(f3(Some(f64::NEG_INFINITY)), "–");
+        assert_eq!(f3(Some(f64::NAN)), "–");
+        assert_eq!(f3(None), "–");
+    }
+}
