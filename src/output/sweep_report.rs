@@ -319,7 +319,7 @@ mod tests {
 
     #[test]
     fn report_values_have_three_digits_and_mark_what_is_no_number() {
-        assert_eq!(f3(Some(3.14159)), "3.14");
+        assert_eq!(f3(Some(4.56789)), "4.57");
         assert_eq!(f3(Some(0.000_123_4)), "1.23e-4");
         assert_eq!(f3(Some(250.0)), "250");
         assert_eq!(f3(Some(f64::INFINITY)), "∞");

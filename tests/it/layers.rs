@@ -324,8 +324,7 @@ fn expand_use(toks: &[Token]) -> Vec<(Vec<String>, Option<String>)> {
         out: &mut Vec<(Vec<String>, Option<String>)>,
     ) {
         let mut path = prefix.to_vec();
-        loop {
-            let Some(t) = toks.get(*i) else { break };
+        while let Some(t) = toks.get(*i) {
             if t.is("::") {
                 *i += 1;
             } else if t.is("{") {
