@@ -2,7 +2,7 @@
 //! controller (the seed paper), on the GPU through wgpu with an f64 CPU reference.
 //!
 //! One folder per layer; a module imports only from its own layer or the ones listed before it
-//! (`tests/layers.rs` checks this). The data path: config → validated [`setup::plan::Plan`] →
+//! (`tests/it/layers.rs` checks this). The data path: config → validated [`setup::plan::Plan`] →
 //! per-arm [`setup::plan::ArmJob`]s → an [`engine::Engine`] (CPU or GPU) →
 //! [`physics::rollout::TrialOutcome`]s → statistics → files. See docs/architecture.md.
 

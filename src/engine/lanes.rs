@@ -18,7 +18,7 @@
 //!
 //! Lane `i` computes bit for bit what [`CpuEngine`](super::cpu::CpuEngine) (now
 //! `--backend cpu-scalar`, the readable reference) computes for that arm: same operations in
-//! the same order (`physics/lanes.rs`); tests/lanes.rs compares the two on every metric, for
+//! the same order (`physics/lanes.rs`); tests/it/lanes.rs compares the two on every metric, for
 //! several block fills.
 
 use nalgebra::{Vector2, Vector4};

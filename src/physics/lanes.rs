@@ -9,8 +9,8 @@
 //! - [`Real::sincos`] runs [`fast_sincos`]'s reduction and kernel ([`sincos_kernel`]) per lane,
 //!   with `trunc` in place of `as i64` (equal for |x| < 1e5) and the quadrant chosen by masks;
 //!   a vector with a lane outside |x| < 1e5 (or NaN) falls back to libm for that vector. Its
-//!   error is therefore [`fast_sincos`]'s: within 2 ulp of libm (tests/physics.rs), and
-//!   identical to it (tests/lanes.rs).
+//!   error is therefore [`fast_sincos`]'s: within 2 ulp of libm (tests/it/physics.rs), and
+//!   identical to it (tests/it/lanes.rs).
 //! - `sin`, `cos` and `ln` (the sinusoidal disturbance, the noise) call libm per lane, as the
 //!   scalar engine does.
 

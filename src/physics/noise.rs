@@ -8,7 +8,7 @@
 //! (control step, trial, 0, 0); one call gives the four words of the four components
 //! (q1, q2, q̇1, q̇2). Philox is a bijection of the counter for every key, so two (arm, trial, step)
 //! never share a block, and unrelated keys give unrelated streams: no stream repeats or is a
-//! shifted copy of another (tests/noise.rs checks 10^6 arm-trials).
+//! shifted copy of another (tests/it/noise.rs checks 10^6 arm-trials).
 //!
 //! Twins in `shaders/common.wgsl`: `mulhilo`, `philox4x32_10`, `noise_words`, `gauss_pair`,
 //! `noise_sample`. Keep in sync.

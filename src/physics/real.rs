@@ -7,7 +7,7 @@
 //! comparison, a branch on it) goes through masks: [`Real::Mask`] is `bool` for a scalar, so
 //! the scalar code reads as plain branches, and one bit per lane for [`F64s`]. Every operation
 //! is IEEE-exact per lane and in the same order as the scalar code, so a lane computes exactly
-//! what the scalar engine computes for the same arm (tests/lanes.rs checks it bit for bit).
+//! what the scalar engine computes for the same arm (tests/it/lanes.rs checks it bit for bit).
 //!
 //! [`F64s`]: crate::physics::lanes::F64s
 
@@ -265,7 +265,7 @@ scalar_real!(
 
 /// `(sin x, cos x)` for `f64`: an inlined fdlibm kernel (Cody–Waite reduction by π/2, the
 /// minimax polynomials of fdlibm's `__kernel_sin`/`__kernel_cos`), within about 1 ulp of libm
-/// for |x| < 1e5 (tests/physics.rs checks 2 ulp) and libm beyond; for `f32`, libm.
+/// for |x| < 1e5 (tests/it/physics.rs checks 2 ulp) and libm beyond; for `f32`, libm.
 /// [`F64s`](crate::physics::lanes::F64s) runs the same operations per lane.
 #[inline(always)]
 #[allow(clippy::excessive_precision, clippy::neg_cmp_op_on_partial_ord)]

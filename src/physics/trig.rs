@@ -11,7 +11,7 @@
 //!
 //! [`Fma`] says how `fma` is evaluated: [`Fused`] (one rounding, as lavapipe and most GPUs do) or
 //! [`Unfused`] (a product then a sum, as HLSL's `mad` may). The f32 CPU engine uses [`Unfused`]
-//! (no libm `fmaf` call in its hot loop); `tests/trig.rs` checks the documented error bounds
+//! (no libm `fmaf` call in its hot loop); `tests/it/trig.rs` checks the documented error bounds
 //! ([`SIN_COS_ERR`], [`SIN_COS_ERR_WIDE`]) under both.
 //!
 //! Keep in sync with `sin_cos` in `shaders/common.wgsl`.
@@ -21,7 +21,7 @@
 #![allow(clippy::excessive_precision)]
 
 /// Largest absolute error of [`sin_cos`] against the exact values for |x| ≤ 40 rad (3t at
-/// T = 10 s is 30), fused or not: one f32 ulp at 1. Measured (tests/trig.rs, 2·10^5 angles):
+/// T = 10 s is 30), fused or not: one f32 ulp at 1. Measured (tests/it/trig.rs, 2·10^5 angles):
 /// 8.8e-8 fused, 9.0e-8 unfused (the two-part π/2 it replaces: 1.7e-6 unfused).
 pub const SIN_COS_ERR: f32 = 1.2e-7;
 /// Largest absolute error for |x| ≤ [`SIN_COS_EXACT_RANGE`], fused or not. Measured: 9.0e-8
