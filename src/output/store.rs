@@ -295,6 +295,7 @@ pub fn check_out(dir: &Path, force: bool) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::physics::rollout::TrialMetrics;
     use crate::stats::state::StatsMode;
 
     const V: [f64; 9] = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.5];

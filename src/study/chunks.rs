@@ -256,7 +256,7 @@ mod tests {
             assert_eq!(recs[2].arm, 2);
             assert_eq!(recs[2].outcomes, alone[0]);
         }
-        let v = verify_on_cpu("gpu", &points, &records, 4).unwrap();
+        let v = verify_on_cpu(crate::engine::EngineKind::Gpu, &points, &records, 4).unwrap();
         assert_eq!(v["arms"], 4);
         assert_eq!(v["max_abs"]["t_track"], 0.0);
         assert_eq!(v["divergence_flags_disagree"], 0);
