@@ -13,7 +13,8 @@ use crate::cli::args::ConfigArgs;
 use crate::setup::config::{Config, ConfigError};
 use crate::setup::plan::Plan;
 use crate::study::grid::{self, Axis};
-use crate::study::manifest::{FromPoint, Manifest, Status};
+use crate::study::manifest::{Manifest, Status};
+use crate::study::spec::FromPoint;
 
 /// Which point of the study.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

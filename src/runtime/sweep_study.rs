@@ -127,11 +127,7 @@ pub fn sweep(a: &SweepSpec, inv: &Invocation) -> anyhow::Result<SweepOutcome> {
             base, &axes, &points, &criterion, arms,
         )));
     }
-    let mut warned = warn_once(&axes, &points);
-    if let Some(w) = interval::sample_size_warning(&criterion.objective, arms) {
-        eprintln!("warning: {w}");
-        warned.push(w);
-    }
+    let warned = warnings(&axes, &points, &criterion, arms);
     let (mut eng, note) = checks::open_engine(&a.engine, base, inv, steps)?;
     let plant = |p: usize, arm: u64| points[p].plan.plant_of(arm);
     let mut spec = sweep_spec(
@@ -155,11 +151,7 @@ pub fn sweep(a: &SweepSpec, inv: &Invocation) -> anyhow::Result<SweepOutcome> {
     }
     let verify = verify::verify_on_cpu(eng.backend(), &points, &res.sampled, a.engine.verify)?;
     stream::check_stop(&spec, &dir)?;
-    let stats: Vec<PointStats> = points
-        .iter()
-        .zip(&res.states)
-        .map(|(p, s)| s.finish((p.plan.rho.eq16, p.plan.rho.u_model)))
-        .collect();
+    let stats = point_stats(&points, &res);
     let order = ranking::rank(&criterion, &stats);
     let stability = ranking::stability(&criterion, &stats, &order, 5);
     let inferred = inferred(&criterion, &stats, &res, &order);
@@ -198,6 +190,24 @@ pub fn sweep(a: &SweepSpec, inv: &Invocation) -> anyhow::Result<SweepOutcome> {
         criterion,
         inferred,
     })))
+}
+
+/// The points' warnings (each once) and the objective's sample-size warning, printed and
+/// returned for the manifest.
+fn warnings(axes: &[Axis], points: &[Point], c: &Criterion, arms: u64) -> Vec<String> {
+    let mut warned = warn_once(axes, points);
+    if let Some(w) = interval::sample_size_warning(&c.objective, arms) {
+        eprintln!("warning: {w}");
+        warned.push(w);
+    }
+    warned
+}
+
+/// Every point's statistics from its merged state.
+fn point_stats(points: &[Point], res: &Streamed) -> Vec<PointStats> {
+    (points.iter().zip(&res.states))
+        .map(|(p, s)| s.finish((p.plan.rho.eq16, p.plan.rho.u_model)))
+        .collect()
 }
 
 /// `--dry-run`: the grid's size, its work, and the arms the objective's interval needs (the

@@ -19,7 +19,7 @@ use crate::physics::law::{Pulse, Rectify};
 use crate::setup::config::{Config, ConfigError, Rows};
 use crate::setup::plan::Plan;
 use crate::setup::stability::{Rho, Stability};
-use crate::study::spec::StudySpec;
+use crate::study::spec::{FromPoint, StudySpec};
 
 /// The version of the manifest's layout. Version 1 is the first typed one; a manifest without
 /// the key was written before it (ilcsweep 0.1 before the typed manifest).
@@ -206,23 +206,6 @@ pub struct Timings {
 pub struct PlotRecord {
     pub file: String,
     pub caption: String,
-}
-
-/// The study point a run was taken from (`run --point`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct FromPoint {
-    pub dir: String,
-    pub command: String,
-    /// A sweep's point number (from 0).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub point: Option<usize>,
-    /// A tune's candidate number (from 0).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub candidate: Option<usize>,
-    /// The rank it was taken at (from 1), when taken by rank.
-    pub rank: Option<usize>,
-    /// Each axis's value as points.csv or candidates.csv records it.
-    pub values: BTreeMap<String, String>,
 }
 
 /// The rectifying pulse's area per trial, as the law applies it.

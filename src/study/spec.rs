@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::engine::backend::Backend;
 use crate::setup::config::Config;
-use crate::study::manifest::FromPoint;
+use std::collections::BTreeMap;
 
 /// How the engine is chosen (`--backend`, `--chunk-arms`, `--adapter`, `--gpu-memory`) and how
 /// many arms of a GPU study are re-run on the f64 CPU reference (`--verify`).
@@ -32,6 +32,23 @@ pub struct ObjectiveSpec {
     pub trial: Option<u32>,
     pub over: String,
     pub max_diverged: Option<f64>,
+}
+
+/// The study point a run was taken from (`run --point`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FromPoint {
+    pub dir: String,
+    pub command: String,
+    /// A sweep's point number (from 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub point: Option<usize>,
+    /// A tune's candidate number (from 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub candidate: Option<usize>,
+    /// The rank it was taken at (from 1), when taken by rank.
+    pub rank: Option<usize>,
+    /// Each axis's value as points.csv or candidates.csv records it.
+    pub values: BTreeMap<String, String>,
 }
 
 /// `run`: one configuration over its arms.

@@ -469,6 +469,8 @@ fn gpu_batches_of_several_chunks_give_the_same_bytes() {
 /// (here `--rows-plant`, `--heatmap`, `--heatmap-axes`, `--verify`, `--objective-over`, which a
 /// hand-kept list of flags once had to name); any other flag given with `--resume` makes this
 /// invocation's own study, which must match the recorded one: it is refused (exit 2), not dropped.
+/// (`--rows none`: a finished study has removed its chunks' rows, so the interruption is made
+/// by removing committed chunk states.)
 #[test]
 fn a_bare_resume_runs_the_recorded_spec_with_every_flag() {
     let d = tempfile::tempdir().unwrap();
@@ -497,6 +499,8 @@ fn a_bare_resume_runs_the_recorded_spec_with_every_flag() {
         "worst",
         "--chunk",
         "8",
+        "--rows",
+        "none",
         "-q",
     ]
     .map(String::from)
@@ -510,10 +514,8 @@ fn a_bare_resume_runs_the_recorded_spec_with_every_flag() {
     std::fs::write(part.join("manifest.json"), m.to_string()).unwrap();
     for c in 5..12 {
         std::fs::remove_file(part.join(format!("chunks/{c:06}.state"))).unwrap();
-        std::fs::remove_file(part.join(format!("chunks/{c:06}.rows.csv"))).ok();
     }
     let names = [
-        "trials.csv",
         "points.csv",
         "summary.csv",
         "convergence.csv",
@@ -547,13 +549,13 @@ fn a_bare_resume_runs_the_recorded_spec_with_every_flag() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     same_files(&full, &part, &names);
-    let header = std::fs::read_to_string(part.join("trials.csv")).unwrap();
-    assert!(
-        header.lines().next().unwrap().contains("plant_m1"),
-        "--rows-plant kept"
-    );
     let m = manifest(&part);
     assert_eq!(m["spec"]["kind"], "sweep");
     assert_eq!(m["spec"]["heatmap_axes"], "h,gamma");
     assert_eq!(m["identity"]["study"]["verify"], 3);
+    assert_eq!(
+        m["identity"]["study"]["rows_plant"], true,
+        "--rows-plant kept"
+    );
+    assert_eq!(m["timings"]["chunks_resumed"], 5);
 }
