@@ -1,7 +1,9 @@
-//! The options several commands share: the configuration (`--preset`, `--set`, `--trials`,
-//! `--seed`, a TOML file), the engine (`--backend`, `--chunk-arms`, `--verify`, `-q`) and what a
-//! ranking minimises (`--objective` and its companions: `sweep`, `tune`).
+//! The options of `sweep` and `tune`, and those several commands share: the configuration
+//! (`--preset`, `--set`, `--trials`, `--seed`, a TOML file), the engine (`--backend`,
+//! `--chunk-arms`, `--verify`, `-q`) and what a ranking minimises (`--objective` and its
+//! companions: `sweep`, `tune`).
 
+use crate::cli::study_args::StudyArgs;
 use crate::engine::backend::{self, Backend};
 use crate::engine::options::{EngineFlags, EngineOptions};
 use crate::engine::Engine;
@@ -81,6 +83,44 @@ impl ConfigArgs {
         sets
     }
 
+    /// The configuration a `--resume DIR` with flags starts from: the resolved one the study
+    /// there recorded (so the original file is not needed, and only the flags given can
+    /// differ), unless a file or another preset is given.
+    pub fn resumed(
+        &self,
+        resume: Option<&std::path::Path>,
+        command: &str,
+    ) -> anyhow::Result<Option<toml::Table>> {
+        let Some(dir) = resume else {
+            return Ok(None);
+        };
+        if self.config.is_some() || self.preset != "paper" {
+            return Ok(None);
+        }
+        let config = match crate::runtime::recorded_spec(dir, command)? {
+            crate::study::spec::StudySpec::Run(s) => s.config,
+            crate::study::spec::StudySpec::Sweep(s) => s.config,
+            crate::study::spec::StudySpec::Tune(s) => s.config,
+        };
+        Ok(Some(toml::Table::try_from(config)?))
+    }
+
+    /// The configuration: the file or preset (or `base`, a resumed study's) with the `--set`s,
+    /// `--trials`, `--seed` and then `extra` applied.
+    pub fn load(
+        &self,
+        base: Option<toml::Table>,
+        extra: &[String],
+    ) -> anyhow::Result<crate::setup::config::Config> {
+        let mut sets = self.overrides();
+        sets.extend_from_slice(extra);
+        let (cfg, _) = match base {
+            Some(b) => table::load_over(b, toml::Table::new(), &sets)?,
+            None => table::load(self.config.as_deref(), &self.preset, &sets)?,
+        };
+        Ok(cfg)
+    }
+
     pub fn plan(&self, extra: &[String]) -> anyhow::Result<Plan> {
         self.plan_over(None, extra)
     }
@@ -142,11 +182,18 @@ impl EngineArgs {
     /// The engine choice a study's spec records.
     pub fn choice(&self) -> EngineChoice {
         EngineChoice {
+            flags: self.flags(),
+            verify: self.verify,
+        }
+    }
+
+    /// The engine flags as given.
+    pub fn flags(&self) -> EngineFlags {
+        EngineFlags {
             backend: self.backend,
             chunk_arms: self.chunk_arms,
             adapter: self.adapter,
             gpu_memory_mib: self.gpu_memory,
-            verify: self.verify,
         }
     }
 
@@ -156,13 +203,7 @@ impl EngineArgs {
         &self,
         config: Option<&crate::setup::config::Config>,
     ) -> anyhow::Result<EngineOptions> {
-        let flags = EngineFlags {
-            backend: self.backend,
-            chunk_arms: self.chunk_arms,
-            adapter: self.adapter,
-            gpu_memory_mib: self.gpu_memory,
-        };
-        engine_options(&flags, config)
+        engine_options(&self.flags(), config)
     }
 }
 
@@ -208,4 +249,83 @@ pub fn parse_state(flag: &str, s: &str) -> anyhow::Result<Vector4<f64>> {
         crate::usage!("{flag} {s}: expected four finite numbers q1,q2,qd1,qd2");
     }
     Ok(Vector4::new(v[0], v[1], v[2], v[3]))
+}
+
+/// Options of `sweep`.
+#[derive(Args, Debug)]
+pub struct SweepArgs {
+    #[command(flatten)]
+    pub cfg: ConfigArgs,
+    /// A grid axis KEY=VALUES: VALUES is v1,v2,... or start:stop:count; KEY an alias (gamma,
+    /// gamma_p, gamma_d, gamma1, gamma_p2, a, h, ...) or any numeric key path (repeatable).
+    #[arg(long = "grid", value_name = "KEY=VALUES")]
+    pub grid: Vec<String>,
+    /// Monte Carlo arms per grid point (sets sweep.arms_per_point).
+    #[arg(long, value_name = "N")]
+    pub arms_per_point: Option<u64>,
+    #[command(flatten)]
+    pub obj: ObjectiveArgs,
+    /// The summary drawn in heatmap.svg, as an objective (default: the objective).
+    #[arg(long, value_name = "OBJECTIVE")]
+    pub heatmap: Option<String>,
+    /// The heatmap's two axes X,Y by name (default: the first two axes).
+    #[arg(long, value_name = "X,Y")]
+    pub heatmap_axes: Option<String>,
+    /// Adds each arm's sampled plant (plant_m1 … plant_g) to every row of trials.csv.
+    #[arg(long)]
+    pub rows_plant: bool,
+    #[command(flatten)]
+    pub study: StudyArgs,
+    #[command(flatten)]
+    pub engine: EngineArgs,
+    /// Output directory.
+    #[arg(long, default_value = "out/sweep")]
+    pub out: PathBuf,
+    /// Checks the grid and prints its size, the work and the arms the objective's interval
+    /// needs, then stops: nothing runs and nothing is written.
+    #[arg(long)]
+    pub dry_run: bool,
+}
+
+/// Options of `tune`.
+#[derive(Args, Debug)]
+pub struct TuneArgs {
+    #[command(flatten)]
+    pub cfg: ConfigArgs,
+    /// A dimension of the space KEY=LO:HI[:log]: KEY as `sweep --grid` takes it (gamma, a, h,
+    /// gamma_p1, any numeric key path); log samples log(value) uniformly (repeatable).
+    #[arg(long = "space", value_name = "KEY=LO:HI[:log]")]
+    pub space: Vec<String>,
+    /// Candidates from a grid instead of a design: KEY=VALUES as `sweep --grid` (repeatable).
+    #[arg(long = "grid", value_name = "KEY=VALUES")]
+    pub grid: Vec<String>,
+    /// Candidates of the Latin-hypercube design.
+    #[arg(long, default_value_t = 64)]
+    pub candidates: usize,
+    /// Seed of the design (default: sim.seed).
+    #[arg(long, value_name = "S")]
+    pub design_seed: Option<u64>,
+    /// Arms every candidate runs in the first round; each later round adds twice the last's.
+    #[arg(long, default_value_t = 4, value_name = "N")]
+    pub first_arms: u64,
+    /// The most arm-steps (arms × trials × steps, planned) the rounds may use in all.
+    #[arg(long, value_name = "ARM-STEPS")]
+    pub budget: Option<u64>,
+    /// The most rounds.
+    #[arg(long, default_value_t = 12, value_name = "R")]
+    pub max_rounds: usize,
+    /// What the race minimises, as `sweep --objective` and its companions.
+    #[command(flatten)]
+    pub obj: ObjectiveArgs,
+    /// Reads the rounds committed in --out (or --resume DIR) and prints what runs next (its last
+    /// line starts `next: none` once the race is over); runs no arm, writes nothing.
+    #[arg(long)]
+    pub dry_run: bool,
+    #[command(flatten)]
+    pub study: StudyArgs,
+    #[command(flatten)]
+    pub engine: EngineArgs,
+    /// Output directory.
+    #[arg(long, default_value = "out/tune")]
+    pub out: PathBuf,
 }

@@ -190,14 +190,11 @@ fn apply_axis(
 /// (and, for a sweep, `sim.arms` = its arms per point).
 pub fn take(given: &str, r: &PointRef) -> Result<Taken, ConfigError> {
     let dir = &r.dir;
-    let path = dir.join("manifest.json");
-    if !path.exists() {
-        return Err(bad(
-            given,
-            format!("cannot read {}: no such file", path.display()),
-        ));
-    }
-    let m = Manifest::read(dir, &format!("--point {given}"))?;
+    let m = Manifest::read(
+        dir,
+        &format!("--point {given}"),
+        "not a finished run, sweep or tune",
+    )?;
     let command = m.command.clone();
     let file = match command.as_str() {
         "sweep" => "points.csv",

@@ -44,7 +44,10 @@ fn spec(a: &RunArgs) -> anyhow::Result<RunSpec> {
         .into_iter()
         .collect();
     extra.extend(a.study.sets());
-    let (plan, taken) = crate::cli::point::plan(a.cfg, a.point, &extra)?;
+    let (plan, taken) = match a.cfg.resumed(a.study.resume.as_deref(), "run")? {
+        Some(base) if a.point.is_none() => (a.cfg.plan_over(Some(base), &extra)?, None),
+        _ => crate::cli::point::plan(a.cfg, a.point, &extra)?,
+    };
     Ok(RunSpec {
         config: plan.config,
         rows_plant: a.rows_plant,

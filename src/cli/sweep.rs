@@ -1,53 +1,11 @@
 //! `ilcsweep sweep`: arguments → [`SweepSpec`] → [`sweep_study::sweep`] → the ranking.
 
-use std::path::PathBuf;
-
-use clap::Args;
-
-use crate::cli::args::{ConfigArgs, EngineArgs, ObjectiveArgs};
-use crate::cli::study_args::StudyArgs;
+pub use crate::cli::args::SweepArgs;
 use crate::output::{study_figures, sweep_report};
 use crate::runtime::sweep_study::{self, DryRun, SweepDone, SweepOutcome};
 use crate::runtime::Invocation;
-use crate::setup::table;
 use crate::study::grid;
 use crate::study::spec::SweepSpec;
-
-/// Options of `sweep`.
-#[derive(Args, Debug)]
-pub struct SweepArgs {
-    #[command(flatten)]
-    pub cfg: ConfigArgs,
-    /// A grid axis KEY=VALUES: VALUES is v1,v2,... or start:stop:count; KEY an alias (gamma,
-    /// gamma_p, gamma_d, gamma1, gamma_p2, a, h, ...) or any numeric key path (repeatable).
-    #[arg(long = "grid", value_name = "KEY=VALUES")]
-    pub grid: Vec<String>,
-    /// Monte Carlo arms per grid point (sets sweep.arms_per_point).
-    #[arg(long, value_name = "N")]
-    pub arms_per_point: Option<u64>,
-    #[command(flatten)]
-    pub obj: ObjectiveArgs,
-    /// The summary drawn in heatmap.svg, as an objective (default: the objective).
-    #[arg(long, value_name = "OBJECTIVE")]
-    pub heatmap: Option<String>,
-    /// The heatmap's two axes X,Y by name (default: the first two axes).
-    #[arg(long, value_name = "X,Y")]
-    pub heatmap_axes: Option<String>,
-    /// Adds each arm's sampled plant (plant_m1 … plant_g) to every row of trials.csv.
-    #[arg(long)]
-    pub rows_plant: bool,
-    #[command(flatten)]
-    pub study: StudyArgs,
-    #[command(flatten)]
-    pub engine: EngineArgs,
-    /// Output directory.
-    #[arg(long, default_value = "out/sweep")]
-    pub out: PathBuf,
-    /// Checks the grid and prints its size, the work and the arms the objective's interval
-    /// needs, then stops: nothing runs and nothing is written.
-    #[arg(long)]
-    pub dry_run: bool,
-}
 
 /// `ilcsweep sweep`.
 pub fn cmd_sweep(a: &SweepArgs) -> anyhow::Result<()> {
@@ -76,9 +34,8 @@ pub fn report(o: SweepOutcome) {
 /// The sweep's spec: the base configuration (file or preset, `--set`s, `--rows`) and the
 /// grid, objective and heatmap as given.
 fn spec(a: &SweepArgs) -> anyhow::Result<SweepSpec> {
-    let mut sets = a.cfg.overrides();
-    sets.extend(a.study.sets());
-    let (base, _) = table::load(a.cfg.config.as_deref(), &a.cfg.preset, &sets)?;
+    let resumed = a.cfg.resumed(a.study.resume.as_deref(), "sweep")?;
+    let base = a.cfg.load(resumed, &a.study.sets())?;
     Ok(SweepSpec {
         config: base,
         grid: a.grid.clone(),

@@ -54,18 +54,14 @@ impl serde::Serialize for Backend {
 
 impl<'de> serde::Deserialize<'de> for Backend {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Backend, D::Error> {
+        use clap::ValueEnum;
         let s = String::deserialize(d)?;
-        [
-            Backend::Auto,
-            Backend::Gpu,
-            Backend::Cpu,
-            Backend::CpuScalar,
-        ]
-        .into_iter()
-        .find(|b| b.name() == s)
-        .ok_or_else(|| {
+        let all = Backend::value_variants();
+        all.iter().copied().find(|b| b.name() == s).ok_or_else(|| {
+            let names: Vec<&str> = all.iter().map(|b| b.name()).collect();
             serde::de::Error::custom(format!(
-                "backend {s:?}: expected auto, gpu, cpu or cpu-scalar"
+                "backend {s:?}: expected one of {}",
+                names.join(", ")
             ))
         })
     }
@@ -87,7 +83,7 @@ pub struct AdapterChoice {
 
 /// The settings given as flags (`--backend`, `--chunk-arms`, `--adapter`, `--gpu-memory`), or as
 /// a binding's arguments; `None` where not given.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct EngineFlags {
     pub backend: Backend,
     pub chunk_arms: Option<u64>,

@@ -72,12 +72,7 @@ impl Source {
     /// Opens `dir` (a finished `run` or `sweep`), labelled `label` or by its directory name.
     pub fn open(dir: &Path, label: Option<&str>) -> anyhow::Result<Source> {
         let flag = format!("plot {}", dir.display());
-        if !dir.join("manifest.json").exists() {
-            return Err(anyhow!(
-                "{flag}: no manifest.json, so not a run or sweep output"
-            ));
-        }
-        let man = Manifest::read(dir, &flag)?;
+        let man = Manifest::read(dir, &flag, "not a run or sweep output")?;
         let command = man.command.as_str();
         if command != "run" && command != "sweep" {
             return Err(anyhow!(

@@ -185,33 +185,96 @@ pub fn parquet_chunk(
     Ok(w.into_inner()?)
 }
 
+/// The chunks' rows files in order, each read and verified by the caller (its bytes, or why it
+/// cannot be trusted).
+pub type Parts<'a> = &'a mut dyn Iterator<Item = anyhow::Result<Vec<u8>>>;
+
 /// Writes `dest` (atomically: a temporary name, then a rename) as trials.csv: the header, then
-/// the chunk fragments in order.
-pub fn assemble_csv(dest: &Path, header: &[u8], parts: &[PathBuf]) -> anyhow::Result<()> {
+/// the chunk fragments in order. Nothing is left at the temporary name when it fails.
+pub fn assemble_csv(dest: &Path, header: &[u8], parts: Parts) -> anyhow::Result<()> {
     let tmp = partial(dest);
-    let mut out = File::create(&tmp).with_context(|| format!("cannot write {}", tmp.display()))?;
-    out.write_all(header)?;
-    for p in parts {
-        let mut f = File::open(p).with_context(|| format!("cannot read {}", p.display()))?;
-        std::io::copy(&mut f, &mut out)
-            .with_context(|| format!("cannot write {}", tmp.display()))?;
+    let written = (|| {
+        let mut out =
+            File::create(&tmp).with_context(|| format!("cannot write {}", tmp.display()))?;
+        let mut put = |b: &[u8]| {
+            out.write_all(b)
+                .with_context(|| format!("cannot write {}", tmp.display()))
+        };
+        put(header)?;
+        for p in parts {
+            put(&p?)?;
+        }
+        out.sync_all()
+            .with_context(|| format!("cannot write {}", tmp.display()))
+    })();
+    finish_partial(&tmp, dest, written)
+}
+
+/// Renames the temporary `tmp` to `dest` once it is `written`; removes it otherwise.
+fn finish_partial(tmp: &Path, dest: &Path, written: anyhow::Result<()>) -> anyhow::Result<()> {
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(tmp);
+        return Err(e);
     }
-    out.sync_all()?;
-    std::fs::rename(&tmp, dest).with_context(|| format!("cannot write {}", dest.display()))?;
-    Ok(())
+    std::fs::rename(tmp, dest).with_context(|| format!("cannot write {}", dest.display()))
+}
+
+/// Decodes every column of the Parquet file `bytes` and returns its rows, refusing a file one of
+/// whose columns does not hold every row of its row group.
+pub fn parquet_rows(bytes: &[u8]) -> anyhow::Result<u64> {
+    use parquet::column::reader::ColumnReader;
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    let reader = SerializedFileReader::new(bytes::Bytes::copy_from_slice(bytes))?;
+    let mut total = 0;
+    for g in 0..reader.num_row_groups() {
+        let rg = reader.get_row_group(g)?;
+        let n = rg.metadata().num_rows() as usize;
+        for c in 0..rg.num_columns() {
+            let mut defs = Vec::with_capacity(n);
+            let got = match rg.get_column_reader(c)? {
+                ColumnReader::Int64ColumnReader(mut r) => {
+                    r.read_records(n, Some(&mut defs), None, &mut Vec::with_capacity(n))?
+                }
+                ColumnReader::Int32ColumnReader(mut r) => {
+                    r.read_records(n, Some(&mut defs), None, &mut Vec::with_capacity(n))?
+                }
+                ColumnReader::DoubleColumnReader(mut r) => {
+                    r.read_records(n, Some(&mut defs), None, &mut Vec::with_capacity(n))?
+                }
+                ColumnReader::BoolColumnReader(mut r) => {
+                    r.read_records(n, Some(&mut defs), None, &mut Vec::with_capacity(n))?
+                }
+                _ => anyhow::bail!("column {c} has a type the rows do not have"),
+            };
+            if got.0 != n {
+                anyhow::bail!("column {c} holds {} of its {n} rows", got.0);
+            }
+        }
+        total += n as u64;
+    }
+    Ok(total)
 }
 
 /// Writes `dest` as one Parquet file holding every row group of `parts` in order, copied
-/// without decoding. With no parts, an empty file of the layout's schema.
-pub fn assemble_parquet(dest: &Path, layout: RowsLayout, parts: &[PathBuf]) -> anyhow::Result<()> {
+/// without re-encoding. With no parts, an empty file of the layout's schema. Nothing is left at
+/// the temporary name when it fails.
+pub fn assemble_parquet(dest: &Path, layout: RowsLayout, parts: Parts) -> anyhow::Result<()> {
     let tmp = partial(dest);
-    let out = File::create(&tmp).with_context(|| format!("cannot write {}", tmp.display()))?;
+    let written = (|| {
+        let out = File::create(&tmp).with_context(|| format!("cannot write {}", tmp.display()))?;
+        copy_row_groups(out, layout, parts, &tmp)
+    })();
+    finish_partial(&tmp, dest, written)
+}
+
+/// Appends the row groups of every part to a Parquet writer on `out` (the file `tmp`).
+fn copy_row_groups(out: File, layout: RowsLayout, parts: Parts, tmp: &Path) -> anyhow::Result<()> {
     let mut w = SerializedFileWriter::new(out, schema(layout)?, properties())?;
     for p in parts {
-        let input = File::open(p).with_context(|| format!("cannot read {}", p.display()))?;
+        let input = bytes::Bytes::from(p?);
         let meta = ParquetMetaDataReader::new()
             .parse_and_finish(&input)
-            .with_context(|| format!("cannot read {}", p.display()))?;
+            .context("a chunk's rows: cannot read its Parquet footer")?;
         for rg in meta.row_groups() {
             let mut rg_out = w.next_row_group()?;
             for column in rg.columns() {
@@ -229,9 +292,8 @@ pub fn assemble_parquet(dest: &Path, layout: RowsLayout, parts: &[PathBuf]) -> a
         }
     }
     let f = w.into_inner()?;
-    f.sync_all()?;
-    std::fs::rename(&tmp, dest).with_context(|| format!("cannot write {}", dest.display()))?;
-    Ok(())
+    f.sync_all()
+        .with_context(|| format!("cannot write {}", tmp.display()))
 }
 
 fn partial(dest: &Path) -> PathBuf {
@@ -329,49 +391,63 @@ mod tests {
         );
     }
 
+    /// Parts that are these bytes, in order.
+    fn ok_parts(parts: &[Vec<u8>]) -> impl Iterator<Item = anyhow::Result<Vec<u8>>> + '_ {
+        parts.iter().map(|p| Ok(p.clone()))
+    }
+
     #[test]
     fn csv_chunks_assemble_after_the_header_in_the_order_given() {
         let d = tempfile::tempdir().unwrap();
-        let parts: Vec<PathBuf> = ["b\n", "c\nd\n"]
-            .iter()
-            .enumerate()
-            .map(|(i, s)| {
-                let p = d.path().join(format!("{i}.rows.csv"));
-                std::fs::write(&p, s).unwrap();
-                p
-            })
-            .collect();
+        let parts = [b"b\n".to_vec(), b"c\nd\n".to_vec()];
         let dest = d.path().join("trials.csv");
-        assemble_csv(&dest, b"h\n", &parts).unwrap();
+        assemble_csv(&dest, b"h\n", &mut ok_parts(&parts)).unwrap();
         assert_eq!(std::fs::read_to_string(&dest).unwrap(), "h\nb\nc\nd\n");
-        assemble_csv(&dest, b"h\n", &[parts[1].clone(), parts[0].clone()]).unwrap();
+        let swapped = [parts[1].clone(), parts[0].clone()];
+        assemble_csv(&dest, b"h\n", &mut ok_parts(&swapped)).unwrap();
         assert_eq!(std::fs::read_to_string(&dest).unwrap(), "h\nc\nd\nb\n");
         assert!(!d.path().join("trials.csv.partial").exists());
-        let missing = [d.path().join("none.rows.csv")];
-        let err = format!("{:#}", assemble_csv(&dest, b"h\n", &missing).unwrap_err());
-        assert!(
-            err.starts_with("cannot read ") && err.contains("none.rows.csv"),
-            "{err}"
-        );
-        // The old file stays whole.
+        let mut bad = [
+            Ok(b"x\n".to_vec()),
+            Err(anyhow::anyhow!("000001.rows.csv: damaged")),
+        ]
+        .into_iter();
+        let err = format!("{:#}", assemble_csv(&dest, b"h\n", &mut bad).unwrap_err());
+        assert_eq!(err, "000001.rows.csv: damaged");
+        // The old file stays whole, and no temporary is left.
         assert_eq!(std::fs::read_to_string(&dest).unwrap(), "h\nc\nd\nb\n");
+        assert!(!d.path().join("trials.csv.partial").exists());
+    }
+
+    #[test]
+    fn parquet_rows_decodes_every_column_and_refuses_a_damaged_file() {
+        let recs = records();
+        let bytes = parquet_chunk(&recs, POINTED).unwrap();
+        let n: usize = recs.iter().map(|(_, r)| r.outcomes.len()).sum();
+        assert_eq!(parquet_rows(&bytes).unwrap(), n as u64);
+        // A flipped bit in the pages, or a truncated file, does not decode to the rows.
+        let mut refused = 0;
+        for at in (4..bytes.len() - 8).step_by(7) {
+            let mut b = bytes.clone();
+            b[at] ^= 0x10;
+            if parquet_rows(&b).map_or(true, |r| r != n as u64) {
+                refused += 1;
+            }
+        }
+        assert!(refused > 0, "no flipped bit was caught by decoding");
+        assert!(parquet_rows(&bytes[..bytes.len() / 2]).is_err());
     }
 
     #[test]
     fn parquet_chunks_assemble_into_one_file_of_their_row_groups_in_order() {
         let d = tempfile::tempdir().unwrap();
         let recs = records();
-        let parts: Vec<PathBuf> = [&recs[..1], &recs[1..]]
+        let parts: Vec<Vec<u8>> = [&recs[..1], &recs[1..]]
             .iter()
-            .enumerate()
-            .map(|(i, r)| {
-                let p = d.path().join(format!("{i}.rows.parquet"));
-                std::fs::write(&p, parquet_chunk(r, POINTED).unwrap()).unwrap();
-                p
-            })
+            .map(|r| parquet_chunk(r, POINTED).unwrap())
             .collect();
         let dest = d.path().join("trials.parquet");
-        assemble_parquet(&dest, POINTED, &parts).unwrap();
+        assemble_parquet(&dest, POINTED, &mut ok_parts(&parts)).unwrap();
         let r = SerializedFileReader::new(File::open(&dest).unwrap()).unwrap();
         assert_eq!(r.metadata().num_row_groups(), 2);
         let rows: Vec<_> = r.get_row_iter(None).unwrap().map(|x| x.unwrap()).collect();
@@ -407,7 +483,7 @@ mod tests {
             plant: Some(plant),
         };
         let dest = d.path().join("trials.parquet");
-        assemble_parquet(&dest, layout, &[]).unwrap();
+        assemble_parquet(&dest, layout, &mut std::iter::empty()).unwrap();
         let r = SerializedFileReader::new(File::open(&dest).unwrap()).unwrap();
         let meta = r.metadata().file_metadata();
         assert_eq!(meta.num_rows(), 0);

@@ -6,6 +6,11 @@
 //! A chunk is committed by writing both files under temporary names, fsyncing them, renaming
 //! the rows and then the state, and fsyncing the directory: a chunk without a `.state` does not
 //! exist, so a `kill -9` or a power cut at any moment leaves a directory that resume accepts.
+//!
+//! Every chunk is self-verifying (format 3): its `.state` ends with the xxh3-64 of all its
+//! bytes before, and seals ([`Seal`]) the hash of the study's identity and its rows file's
+//! length, xxh3-64 and row count. [`StudyDir::verify`] checks all of it (Parquet rows are
+//! decoded, not only hashed) and names the file of a [`ChunkFault`].
 
 use std::collections::BTreeSet;
 use std::fs::File;
@@ -22,8 +27,62 @@ use crate::setup::config::ConfigError;
 use crate::stats::state::PointState;
 
 /// The version of the `.state` format; a directory with another is refused by resume and merge.
-pub const STATE_FORMAT: u32 = 2;
+pub const STATE_FORMAT: u32 = 3;
 const MAGIC: &[u8; 8] = b"ILCSTATE";
+/// Magic, format, and the trailing xxh3-64 of a `.state`.
+const HEADER: usize = 12;
+const TRAILER: usize = 8;
+
+/// What a committed chunk seals besides its statistics: the study it belongs to and its rows.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Seal {
+    /// The study's hash ([`Identity::hash`](crate::study::manifest::Identity::hash)).
+    pub study: u64,
+    /// The rows file, `None` with `--rows none`.
+    pub rows: Option<RowsSeal>,
+}
+
+/// A rows file as committed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RowsSeal {
+    /// `csv` or `parquet`.
+    pub ext: String,
+    pub bytes: u64,
+    pub xxh3: u64,
+    /// Rows: one per arm and trial.
+    pub rows: u64,
+}
+
+impl RowsSeal {
+    pub fn of(ext: &str, bytes: &[u8], rows: u64) -> RowsSeal {
+        RowsSeal {
+            ext: ext.into(),
+            bytes: bytes.len() as u64,
+            xxh3: xxhash_rust::xxh3::xxh3_64(bytes),
+            rows,
+        }
+    }
+}
+
+/// Why a committed chunk cannot be trusted; each names its file.
+#[derive(Debug, thiserror::Error)]
+pub enum ChunkFault {
+    #[error("{0}: missing")]
+    Missing(PathBuf),
+    #[error("{0}: damaged ({1})")]
+    Damaged(PathBuf, String),
+    #[error("{0}: a chunk of another study (its study hash is {1:016x}, this study's {2:016x})")]
+    Foreign(PathBuf, u64, u64),
+}
+
+impl ChunkFault {
+    /// The file at fault.
+    pub fn path(&self) -> &Path {
+        match self {
+            ChunkFault::Missing(p) | ChunkFault::Damaged(p, _) | ChunkFault::Foreign(p, ..) => p,
+        }
+    }
+}
 
 /// An arm's record as stored (the verify sample's arms, so that a resumed or merged GPU study
 /// is verified on all of them).
@@ -78,6 +137,7 @@ pub struct ChunkState {
     pub sampled: Vec<StoredRecord>,
     pub engine_seconds: f64,
     pub arm_steps: u64,
+    pub seal: Seal,
 }
 
 /// A study directory.
@@ -92,11 +152,16 @@ fn fsync_dir(dir: &Path) -> anyhow::Result<()> {
         .with_context(|| format!("cannot sync {}", dir.display()))
 }
 
-fn write_synced(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let mut f = File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
-    f.write_all(bytes)
-        .and_then(|_| f.sync_all())
-        .with_context(|| format!("cannot write {}", path.display()))
+/// Writes `bytes` to the temporary `tmp`, synced, and renames it to `path`; on a failure (a full
+/// disk) nothing is left at either name, and the error names the file.
+fn write_synced(tmp: &Path, path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let written = File::create(tmp)
+        .and_then(|mut f| f.write_all(bytes).and_then(|_| f.sync_all()))
+        .and_then(|_| std::fs::rename(tmp, path));
+    written.map_err(|e| {
+        let _ = std::fs::remove_file(tmp);
+        anyhow::anyhow!("cannot write {}: {e}", path.display())
+    })
 }
 
 impl StudyDir {
@@ -110,7 +175,7 @@ impl StudyDir {
         self.root.join("chunks")
     }
 
-    fn state_path(&self, c: u64) -> PathBuf {
+    pub fn state_path(&self, c: u64) -> PathBuf {
         self.chunks_dir().join(format!("{c:06}.state"))
     }
 
@@ -130,17 +195,15 @@ impl StudyDir {
         let c = state.index;
         if let Some((ext, bytes)) = rows {
             let path = self.rows_path(c, ext);
-            let tmp = path.with_extension(format!("{ext}.tmp"));
-            write_synced(&tmp, bytes)?;
-            std::fs::rename(&tmp, &path)?;
+            write_synced(&path.with_extension(format!("{ext}.tmp")), &path, bytes)?;
         }
         let mut bytes = MAGIC.to_vec();
         bytes.extend_from_slice(&STATE_FORMAT.to_le_bytes());
         bytes.extend(postcard::to_stdvec(state).context("cannot encode a chunk state")?);
+        let sum = xxhash_rust::xxh3::xxh3_64(&bytes);
+        bytes.extend_from_slice(&sum.to_le_bytes());
         let path = self.state_path(c);
-        let tmp = path.with_extension("state.tmp");
-        write_synced(&tmp, &bytes)?;
-        std::fs::rename(&tmp, &path)?;
+        write_synced(&path.with_extension("state.tmp"), &path, &bytes)?;
         fsync_dir(&self.chunks_dir())
     }
 
@@ -165,23 +228,82 @@ impl StudyDir {
         Ok(out)
     }
 
-    /// Reads chunk `c`'s state.
-    pub fn load(&self, c: u64) -> anyhow::Result<ChunkState> {
+    /// Reads chunk `c`'s state, refusing one whose checksum or format is not right.
+    pub fn load(&self, c: u64) -> Result<ChunkState, ChunkFault> {
         let path = self.state_path(c);
-        let bytes =
-            std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
-        if bytes.len() < 12 || &bytes[..8] != MAGIC {
-            anyhow::bail!("{}: not a chunk state", path.display());
+        let damaged = |why: String| ChunkFault::Damaged(path.clone(), why);
+        let bytes = match std::fs::read(&path) {
+            Ok(b) => b,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Err(ChunkFault::Missing(path))
+            }
+            Err(e) => return Err(damaged(format!("cannot read it: {e}"))),
+        };
+        if bytes.len() < HEADER || &bytes[..8] != MAGIC {
+            return Err(damaged("not a chunk state".into()));
         }
-        let v = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+        let v = u32::from_le_bytes(bytes[8..HEADER].try_into().expect("4 bytes"));
         if v != STATE_FORMAT {
-            anyhow::bail!(
-                "{}: chunk state format {v}, this ilcsweep reads {STATE_FORMAT}",
-                path.display()
-            );
+            return Err(damaged(format!(
+                "chunk state format {v}, this ilcsweep reads {STATE_FORMAT}"
+            )));
         }
-        postcard::from_bytes(&bytes[12..])
-            .with_context(|| format!("{}: a damaged chunk state", path.display()))
+        if bytes.len() < HEADER + TRAILER {
+            return Err(damaged("truncated".into()));
+        }
+        let (body, sum) = bytes.split_at(bytes.len() - TRAILER);
+        if xxhash_rust::xxh3::xxh3_64(body).to_le_bytes() != sum {
+            return Err(damaged("its checksum does not match its bytes".into()));
+        }
+        postcard::from_bytes(&body[HEADER..]).map_err(|e| damaged(format!("cannot decode: {e}")))
+    }
+
+    /// Chunk `c` as committed by the study of hash `study`: its state (checksum, format, the
+    /// study it belongs to) and its rows file (length, checksum, and its rows decoded and
+    /// counted against the seal). Returns the state and the rows file's bytes.
+    pub fn verify(&self, c: u64, study: u64) -> Result<(ChunkState, Option<Vec<u8>>), ChunkFault> {
+        let st = self.load(c)?;
+        if st.seal.study != study {
+            return Err(ChunkFault::Foreign(
+                self.state_path(c),
+                st.seal.study,
+                study,
+            ));
+        }
+        let rows = match &st.seal.rows {
+            Some(seal) => Some(self.verify_rows(c, seal)?),
+            None => None,
+        };
+        Ok((st, rows))
+    }
+
+    /// Chunk `c`'s rows file, checked against its seal.
+    pub fn verify_rows(&self, c: u64, seal: &RowsSeal) -> Result<Vec<u8>, ChunkFault> {
+        let path = self.rows_path(c, &seal.ext);
+        let bytes = match std::fs::read(&path) {
+            Ok(b) => b,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Err(ChunkFault::Missing(path))
+            }
+            Err(e) => return Err(ChunkFault::Damaged(path, format!("cannot read it: {e}"))),
+        };
+        check_rows(&bytes, seal).map_err(|why| ChunkFault::Damaged(path, why))?;
+        Ok(bytes)
+    }
+
+    /// Removes chunk `c`'s files (a damaged chunk, to be run again).
+    pub fn forget(&self, c: u64) -> anyhow::Result<()> {
+        let mut paths = vec![self.state_path(c)];
+        paths.extend(["csv", "parquet"].map(|e| self.rows_path(c, e)));
+        for p in paths {
+            match std::fs::remove_file(&p) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(anyhow::anyhow!("cannot remove {}: {e}", p.display()))
+                }
+                _ => {}
+            }
+        }
+        Ok(())
     }
 
     /// Removes what an interrupted commit left: temporary files, and rows without a state.
@@ -228,6 +350,33 @@ impl StudyDir {
         }
         Ok(())
     }
+}
+
+/// Why `bytes` are not the rows `seal` describes, if they are not: length, checksum, then the
+/// rows themselves (CSV lines; Parquet decoded column by column) against the seal's count.
+pub fn check_rows(bytes: &[u8], seal: &RowsSeal) -> Result<(), String> {
+    if bytes.len() as u64 != seal.bytes {
+        return Err(format!(
+            "{} bytes, and the chunk committed {}",
+            bytes.len(),
+            seal.bytes
+        ));
+    }
+    if xxhash_rust::xxh3::xxh3_64(bytes) != seal.xxh3 {
+        return Err("its checksum does not match the one committed".into());
+    }
+    let rows = match seal.ext.as_str() {
+        "csv" => bytes.iter().filter(|&&b| b == b'\n').count() as u64,
+        "parquet" => crate::output::rows::parquet_rows(bytes).map_err(|e| format!("{e:#}"))?,
+        other => return Err(format!("rows of an unknown kind `{other}`")),
+    };
+    if rows != seal.rows {
+        return Err(format!(
+            "{rows} rows, and the chunk committed {}",
+            seal.rows
+        ));
+    }
+    Ok(())
 }
 
 /// The files a run or sweep writes into its directory (removed by `--force`).
@@ -295,6 +444,7 @@ pub fn check_out(dir: &Path, force: bool) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::output::files::tests::names;
     use crate::physics::rollout::TrialMetrics;
     use crate::stats::state::StatsMode;
 
@@ -313,16 +463,19 @@ mod tests {
             }],
             engine_seconds: 1.25,
             arm_steps: 4096,
+            seal: Seal {
+                study: 0xfeed,
+                rows: None,
+            },
         }
     }
 
-    fn names(dir: &Path) -> Vec<String> {
-        let mut v: Vec<String> = std::fs::read_dir(dir)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .collect();
-        v.sort();
-        v
+    /// Chunk `index`'s state sealing the CSV rows `rows`.
+    fn with_rows(index: u64, rows: &[u8]) -> ChunkState {
+        let mut s = state(index);
+        let n = rows.iter().filter(|&&b| b == b'\n').count() as u64;
+        s.seal.rows = Some(RowsSeal::of("csv", rows, n));
+        s
     }
 
     #[test]
@@ -342,7 +495,67 @@ mod tests {
         );
         assert_eq!(std::fs::read(s.rows_path(5, "csv")).unwrap(), b"1,2\n");
         let bytes = std::fs::read(s.chunks_dir().join("000005.state")).unwrap();
-        assert_eq!(&bytes[..12], b"ILCSTATE\x02\x00\x00\x00");
+        assert_eq!(&bytes[..12], b"ILCSTATE\x03\x00\x00\x00");
+    }
+
+    #[test]
+    fn verify_catches_damage_in_either_file_and_a_chunk_of_another_study() {
+        let d = tempfile::tempdir().unwrap();
+        let s = StudyDir::new(d.path());
+        s.create().unwrap();
+        let rows = b"1,2\n3,4\n".to_vec();
+        s.commit(Some(("csv", &rows)), &with_rows(2, &rows))
+            .unwrap();
+        let (st, got) = s.verify(2, 0xfeed).unwrap();
+        assert_eq!((st, got), (with_rows(2, &rows), Some(rows.clone())));
+        let msg = |e: ChunkFault| e.to_string();
+        let foreign = msg(s.verify(2, 0xbeef).unwrap_err());
+        assert!(
+            foreign.contains("000002.state: a chunk of another study"),
+            "{foreign}"
+        );
+        // Every single flipped bit of the state is caught by its checksum.
+        let path = s.state_path(2);
+        let good = std::fs::read(&path).unwrap();
+        for i in 0..good.len() {
+            let mut b = good.clone();
+            b[i] ^= 1 << (i % 8);
+            std::fs::write(&path, &b).unwrap();
+            assert!(
+                matches!(s.verify(2, 0xfeed), Err(ChunkFault::Damaged(..))),
+                "bit {i} of the state"
+            );
+        }
+        std::fs::write(&path, &good).unwrap();
+        // The rows: one changed digit, a truncation, an empty file, none at all.
+        let rows_path = s.rows_path(2, "csv");
+        for (bad, why) in [
+            (&b"1,2\n3,5\n"[..], "checksum"),
+            (&b"1,2\n"[..], "bytes"),
+            (&b""[..], "bytes"),
+        ] {
+            std::fs::write(&rows_path, bad).unwrap();
+            let e = msg(s.verify(2, 0xfeed).unwrap_err());
+            assert!(
+                e.contains("000002.rows.csv: damaged") && e.contains(why),
+                "{e}"
+            );
+        }
+        std::fs::remove_file(&rows_path).unwrap();
+        let e = msg(s.verify(2, 0xfeed).unwrap_err());
+        assert!(e.contains("000002.rows.csv: missing"), "{e}");
+        s.forget(2).unwrap();
+        assert!(s.committed().unwrap().is_empty());
+    }
+
+    #[test]
+    fn rows_are_counted_against_the_seal() {
+        let rows = b"1\n2\n3\n";
+        let mut seal = RowsSeal::of("csv", rows, 3);
+        assert_eq!(check_rows(rows, &seal), Ok(()));
+        seal.rows = 4;
+        let e = check_rows(rows, &seal).unwrap_err();
+        assert_eq!(e, "3 rows, and the chunk committed 4");
     }
 
     #[test]
@@ -354,19 +567,22 @@ mod tests {
         let err = |s: &StudyDir| format!("{:#}", s.load(1).unwrap_err());
         put(b"hello").unwrap();
         assert!(
-            err(&s).ends_with("000001.state: not a chunk state"),
+            err(&s).ends_with("000001.state: damaged (not a chunk state)"),
             "{}",
             err(&s)
         );
-        put(b"ILCSTATE\x01\x00\x00\x00rest").unwrap();
+        put(b"ILCSTATE\x02\x00\x00\x00rest").unwrap();
         assert!(
-            err(&s).ends_with("chunk state format 1, this ilcsweep reads 2"),
+            err(&s).ends_with("(chunk state format 2, this ilcsweep reads 3)"),
             "{}",
             err(&s)
         );
-        put(b"ILCSTATE\x02\x00\x00\x00\xff").unwrap();
-        assert!(err(&s).contains("a damaged chunk state"), "{}", err(&s));
-        assert!(format!("{:#}", s.load(7).unwrap_err()).starts_with("cannot read "));
+        put(b"ILCSTATE\x03\x00\x00\x00\xff").unwrap();
+        assert!(err(&s).ends_with("damaged (truncated)"), "{}", err(&s));
+        put(b"ILCSTATE\x03\x00\x00\x00\xff\x00\x00\x00\x00\x00\x00\x00\x00").unwrap();
+        assert!(err(&s).contains("checksum does not match"), "{}", err(&s));
+        let missing = format!("{:#}", s.load(7).unwrap_err());
+        assert!(missing.ends_with("000007.state: missing"), "{missing}");
     }
 
     #[test]

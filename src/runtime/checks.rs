@@ -27,46 +27,86 @@ pub fn gib(b: u64) -> String {
     format!("{:.2} GiB", b as f64 / (1u64 << 30) as f64)
 }
 
-/// The disk the rows and chunk states will take, and the host memory, estimated; refuses a
-/// study that does not fit, naming the amount and what to change.
-pub fn check_fits(
-    out: &Path,
-    rows: Rows,
-    arm_trials: u64,
-    values: u64,
-    mode: StatsMode,
-    points: u64,
-    chunk_arm_trials: u64,
-) -> Result<(), ConfigError> {
-    let row_bytes = match rows {
-        Rows::Csv => CSV_ROW_BYTES,
-        Rows::Parquet => PARQUET_ROW_BYTES,
-        Rows::None => 0,
-    };
-    let state_bytes = match mode {
-        // The values, and every arm's values again for intervals and the paired test.
-        StatsMode::Exact => values * 16,
-        StatsMode::Sketched => points * 64 * 1024,
-    };
-    // The rows are written twice for a moment: the chunks', then the assembled file.
-    let disk = arm_trials.saturating_mul(row_bytes).saturating_mul(2) + state_bytes;
+/// Bytes of a chunk's `.state` per trial of its arms (sketched statistics; docs/cluster.md
+/// measured about 100 KB per chunk at 3 trials and 300 KB at 10), and per exact value.
+const STATE_BYTES_PER_CHUNK_TRIAL: u64 = 32 * 1024;
+const STATE_BYTES_PER_VALUE: u64 = 8;
+
+/// What a study will write and hold, for the checks before it runs.
+pub struct StudySize {
+    pub rows: Rows,
+    /// Rows (arm-trials) of this invocation's share of the study (a shard's, or all).
+    pub arm_trials: u64,
+    /// Values of the statistics state: every arm's, when exact.
+    pub values: u64,
+    pub mode: StatsMode,
+    pub points: u64,
+    /// Chunks of this invocation's share, those already committed (a resume), and the rows
+    /// and trials of one chunk.
+    pub chunks: u64,
+    pub committed: u64,
+    pub chunk_arm_trials: u64,
+    pub trials: u32,
+    /// Whether this invocation assembles trials.csv or trials.parquet (a shard does not).
+    pub assembles: bool,
+}
+
+impl StudySize {
+    /// Disk still to be written: the rows of the chunks still to run, the assembled rows file
+    /// (all rows again, for a moment both), and the chunks' states.
+    pub fn disk(&self) -> u64 {
+        let row_bytes = match self.rows {
+            Rows::Csv => CSV_ROW_BYTES,
+            Rows::Parquet => PARQUET_ROW_BYTES,
+            Rows::None => 0,
+        };
+        let todo = self.chunks.saturating_sub(self.committed);
+        let todo_rows = (self.arm_trials / self.chunks.max(1)).saturating_mul(todo);
+        let assembled = if self.assembles { self.arm_trials } else { 0 };
+        let per_state = match self.mode {
+            StatsMode::Exact => {
+                (self.values / self.chunks.max(1)).saturating_mul(STATE_BYTES_PER_VALUE)
+            }
+            StatsMode::Sketched => STATE_BYTES_PER_CHUNK_TRIAL.saturating_mul(self.trials as u64),
+        };
+        (todo_rows.saturating_add(assembled))
+            .saturating_mul(row_bytes)
+            .saturating_add(per_state.saturating_mul(todo))
+    }
+
+    /// Host memory: two chunks in flight and the statistics state.
+    pub fn host(&self) -> u64 {
+        let state = match self.mode {
+            // The values, and every arm's values again for intervals and the paired test.
+            StatsMode::Exact => self.values * 16,
+            StatsMode::Sketched => self.points * 64 * 1024,
+        };
+        (self.chunk_arm_trials)
+            .saturating_mul(HOST_BYTES_PER_ARM_TRIAL)
+            .saturating_mul(2)
+            .saturating_add(state.saturating_mul(2))
+    }
+}
+
+/// Refuses a study whose disk still to write or host memory ([`StudySize`], estimated) does
+/// not fit, naming the amount and what to change.
+pub fn check_fits(out: &Path, size: &StudySize) -> Result<(), ConfigError> {
+    let (disk, rows) = (size.disk(), size.rows);
     if let Some(free) = free_space(out) {
         if disk > free {
             return Err(ConfigError::Usage(format!(
-                "--out {}: the study needs about {} of disk ({} rows of {}{}), and {} is free there; use --rows parquet or --rows none, fewer arms, or shards",
+                "--out {}: the study needs about {} more of disk ({} rows of {}{} and {} chunk states still to write), and {} is free there; use --rows parquet or --rows none, fewer arms, or shards",
                 out.display(),
                 gib(disk),
-                arm_trials,
+                size.arm_trials,
                 rows.name(),
                 if rows == Rows::Csv { " at ~260 B" } else { "" },
+                size.chunks.saturating_sub(size.committed),
                 gib(free)
             )));
         }
     }
-    let host = chunk_arm_trials
-        .saturating_mul(HOST_BYTES_PER_ARM_TRIAL)
-        .saturating_mul(2)
-        + state_bytes * 2;
+    let host = size.host();
     if let Some(avail) = mem_available() {
         if host > avail {
             return Err(ConfigError::Usage(format!(
@@ -77,6 +117,16 @@ pub fn check_fits(
         }
     }
     Ok(())
+}
+
+/// Chunks already committed in the study this invocation resumes (none for a new study).
+pub fn committed_chunks(inv: &crate::runtime::Invocation) -> anyhow::Result<u64> {
+    if !inv.resume {
+        return Ok(0);
+    }
+    Ok(crate::output::store::StudyDir::new(&inv.out)
+        .committed()?
+        .len() as u64)
 }
 
 /// The disk space free where `out` is or will be (its nearest existing ancestor), bytes.
@@ -179,4 +229,42 @@ pub fn open_engine(
         eprintln!("{n}");
     }
     Ok((eng, note))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn size(committed: u64, assembles: bool) -> StudySize {
+        StudySize {
+            rows: Rows::Csv,
+            arm_trials: 1000,
+            values: 0,
+            mode: StatsMode::Sketched,
+            points: 1,
+            chunks: 10,
+            committed,
+            chunk_arm_trials: 100,
+            trials: 2,
+            assembles,
+        }
+    }
+
+    #[test]
+    fn the_disk_estimate_counts_what_is_still_to_write_and_the_states() {
+        let state = 2 * STATE_BYTES_PER_CHUNK_TRIAL;
+        // New: every chunk's rows, the assembled file, every chunk's state.
+        assert_eq!(size(0, true).disk(), 2000 * CSV_ROW_BYTES + 10 * state);
+        // Resumed at 6 of 10: 4 chunks' rows and states still to write, and the whole file.
+        assert_eq!(size(6, true).disk(), 1400 * CSV_ROW_BYTES + 4 * state);
+        // A shard assembles nothing.
+        assert_eq!(size(6, false).disk(), 400 * CSV_ROW_BYTES + 4 * state);
+        let exact = StudySize {
+            mode: StatsMode::Exact,
+            values: 5000,
+            rows: Rows::None,
+            ..size(0, true)
+        };
+        assert_eq!(exact.disk(), 5000 * STATE_BYTES_PER_VALUE);
+    }
 }

@@ -2,7 +2,7 @@
 //! invocation's environment ([`EngineOptions::resolve`]), or the one a merge finishes with,
 //! recorded by the shards, which runs no arm.
 
-use crate::engine::options::{EngineFlags, EngineOptions};
+use crate::engine::options::EngineOptions;
 use crate::engine::{Engine, EngineKind};
 use crate::runtime::Invocation;
 use crate::setup::config::Config;
@@ -52,14 +52,12 @@ pub fn options(
     config: &Config,
     inv: &Invocation,
 ) -> anyhow::Result<EngineOptions> {
-    let flags = EngineFlags {
-        backend: choice.backend,
-        chunk_arms: choice.chunk_arms,
-        adapter: choice.adapter,
-        gpu_memory_mib: choice.gpu_memory_mib,
-    };
     let env = |k: &str| inv.env.get(k).cloned();
-    Ok(EngineOptions::resolve(&flags, Some(&config.engine), &env)?)
+    Ok(EngineOptions::resolve(
+        &choice.flags,
+        Some(&config.engine),
+        &env,
+    )?)
 }
 
 /// The engine for a study: the recorded one (backend, description) for a merge, else the

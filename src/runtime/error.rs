@@ -72,7 +72,8 @@ mod tests {
         let stop: anyhow::Error = Interrupted::Outputs { hint: "x".into() }.into();
         assert_eq!(kind(&stop).exit_code(), 130);
         assert_eq!(kind(&anyhow::anyhow!("disk full")).exit_code(), 1);
-        let m: anyhow::Error = ManifestError::Missing("--resume d".into()).into();
+        let m: anyhow::Error =
+            ManifestError::Missing("--resume d".into(), "not a study".into()).into();
         assert_eq!(kind(&m), Kind::Usage);
     }
 }

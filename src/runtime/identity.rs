@@ -36,14 +36,51 @@ pub fn identity(
     })
 }
 
-/// Refuses to resume when the recorded identity differs from this invocation's.
+/// Refuses to resume when the recorded identity differs from this invocation's (compared as
+/// values), naming the flag that sets the first key that differs, its value there and here.
 pub fn check_identity(dir: &Path, recorded: &Identity, here: &Identity) -> Result<(), ConfigError> {
     match recorded.first_difference(here) {
         None => Ok(()),
         Some((path, there, now)) => Err(ConfigError::Usage(format!(
-            "--resume {}: the study there differs in `{path}` ({there} there, {now} here)",
-            dir.display()
+            "--resume {}: {} is {now} here and {there} in the study there (`{path}`); a resume continues the study as it was started: leave the flag out, or start a new study",
+            dir.display(),
+            flag_of(&path)
         ))),
+    }
+}
+
+/// The flag that sets the identity key `path` (a configuration key: `--set KEY`).
+pub fn flag_of(path: &str) -> String {
+    let named = [
+        ("config.sim.seed", "--seed"),
+        ("config.sim.trials", "--trials"),
+        ("config.sim.arms", "--arms"),
+        ("config.output.rows", "--rows"),
+        ("backend", "--backend"),
+        ("chunk_units", "--chunk"),
+        ("stats_mode", "metrics.exact_values (--set)"),
+        ("study.verify", "--verify"),
+        ("study.rows_plant", "--rows-plant"),
+        ("study.axes", "--grid"),
+        ("study.arms_per_point", "--arms-per-point"),
+        ("study.candidates", "--space or --grid"),
+        ("study.first_arms", "--first-arms"),
+        ("study.budget", "--budget"),
+        ("study.max_rounds", "--max-rounds"),
+        ("study.objective", "--objective"),
+        ("study.objective_over", "--objective-over"),
+        ("study.objective_trial", "--objective-trial"),
+        ("study.max_diverged", "--max-diverged"),
+    ];
+    let key = |k: &str| {
+        path == k || path.starts_with(&format!("{k}.")) || path.starts_with(&format!("{k}["))
+    };
+    match named.iter().find(|(k, _)| key(k)) {
+        Some((_, flag)) => flag.to_string(),
+        None => match path.strip_prefix("config.") {
+            Some(k) => format!("--set {}", k.split('[').next().unwrap_or(k)),
+            None => format!("`{path}`"),
+        },
     }
 }
 
@@ -77,12 +114,7 @@ pub fn resume_record(argv: &[String], cwd: &Path) -> ResumeRecord {
 /// or is already complete.
 pub fn resumable(dir: &Path, command: &str) -> Result<Manifest, ConfigError> {
     let what = format!("--resume {}", dir.display());
-    if !dir.join("manifest.json").exists() {
-        return Err(ConfigError::Usage(format!(
-            "{what}: no manifest.json there (not the --out of a run or sweep)"
-        )));
-    }
-    let m = Manifest::read(dir, &what)?;
+    let m = Manifest::read(dir, &what, "not the --out of a study")?;
     if m.command != command {
         return Err(ConfigError::Usage(format!(
             "{what}: the study there is a `{}`, not a `{command}`",

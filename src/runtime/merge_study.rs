@@ -46,13 +46,7 @@ fn usage(msg: String) -> anyhow::Error {
 }
 
 fn read_piece(dir: &Path) -> anyhow::Result<Piece> {
-    if !dir.join("manifest.json").exists() {
-        return Err(usage(format!(
-            "merge: {}: no manifest.json (not a shard)",
-            dir.display()
-        )));
-    }
-    let manifest = Manifest::read(dir, &format!("merge: {}", dir.display()))?;
+    let manifest = Manifest::read(dir, &format!("merge: {}", dir.display()), "not a shard")?;
     let num = |f: fn(&ShardRecord) -> Option<u64>| {
         (manifest.shard.as_ref().and_then(f)).map_or("?".into(), |i| i.to_string())
     };
@@ -147,6 +141,21 @@ fn check_pieces(pieces: &[Piece]) -> anyhow::Result<BTreeSet<u64>> {
     Ok(held)
 }
 
+/// Verifies every chunk the pieces hold as a chunk of the study of hash `study`, before
+/// anything is written: a damaged or foreign one is refused, naming its file.
+fn verify_pieces(pieces: &[Piece], study: u64) -> anyhow::Result<()> {
+    for p in pieces {
+        let from = StudyDir::new(&p.dir);
+        for &(x, y) in &p.coverage {
+            for c in x..y {
+                from.verify(c, study)
+                    .map_err(|f| usage(format!("merge: {f}")))?;
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Links (or copies) chunk `c`'s files from `from` into `to`.
 fn bring(from: &StudyDir, to: &StudyDir, c: u64, rows_ext: Option<&str>) -> anyhow::Result<()> {
     let name = |d: &StudyDir, ext: &str| d.chunks_dir().join(format!("{c:06}.{ext}"));
@@ -200,6 +209,7 @@ pub fn merge(
             list.join(", ")
         )));
     }
+    verify_pieces(&pieces, first.identity("merge")?.hash())?;
     check_out(out, force)?;
     let to = StudyDir::new(out);
     to.create()?;

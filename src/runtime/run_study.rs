@@ -8,7 +8,7 @@ use crate::engine::EngineKind;
 use crate::output::rows::{self as rows_out, PlantOf, RowsLayout};
 use crate::output::store::StudyDir;
 use crate::output::{files, run_files, study_figures};
-use crate::runtime::stream::{self, ShardDone, Spec, Streamed};
+use crate::runtime::stream::{self, Ran, ShardDone, Spec, Streamed};
 use crate::runtime::{checks, identity, Invocation};
 use crate::setup::config::Rows;
 use crate::setup::plan::Plan;
@@ -48,34 +48,40 @@ pub enum RunOutcome {
 /// Runs (or resumes, or runs a shard of) the run `spec` into `inv.out`.
 pub fn run(spec: &RunSpec, inv: &Invocation) -> anyhow::Result<RunOutcome> {
     let plan = Plan::new(spec.config.clone())?;
-    checks::check_horizon(spec.engine.backend, plan.sim.steps)?;
+    checks::check_horizon(spec.engine.flags.backend, plan.sim.steps)?;
     let out = inv.out.as_path();
     let (recorded, shard) = checks::open_study(inv, "run")?;
     let k = plan.trials as u64;
     let mode = StatsMode::for_study(plan.arms, plan.trials, plan.config.metrics.exact_values);
-    let values = (plan.arms).saturating_mul(StatsMode::values_per_arm(plan.trials));
-    let arm_trials = plan.arms.saturating_mul(k) / shard.map_or(1, |s| s.count);
-    let rows = plan.config.output.rows;
-    checks::check_fits(out, rows, arm_trials, values, mode, 1, spec.chunk * k)?;
+    let per = shard.map_or(1, |s| s.count);
+    let chunks = WorkList::run(&plan, spec.chunk).chunks().div_ceil(per);
+    checks::check_fits(
+        out,
+        &checks::StudySize {
+            rows: plan.config.output.rows,
+            arm_trials: plan.arms.saturating_mul(k) / per,
+            values: (plan.arms).saturating_mul(StatsMode::values_per_arm(plan.trials)),
+            mode,
+            points: 1,
+            chunks,
+            committed: checks::committed_chunks(inv)?,
+            chunk_arm_trials: spec.chunk * k,
+            trials: plan.trials,
+            assembles: shard.is_none(),
+        },
+    )?;
     for w in &plan.warnings {
         eprintln!("warning: {w}");
     }
     let (mut eng, note) = checks::open_engine(&spec.engine, &plan.config, inv, plan.sim.steps)?;
     let plant = |_: usize, a: u64| plan.plant_of(a);
     let mut ss = run_spec(&plan, spec, inv, mode, recorded, eng.backend(), &plant)?;
-    ss.shard = shard.map(|s| (s, ss.work.shard_chunks(s.index, s.count)));
-    ss.batch_arms = checks::batch_arms(eng.as_ref());
     let t0 = Instant::now();
     let dir = StudyDir::new(out);
-    let res = stream::stream(eng.as_mut(), &ss, &dir, inv.resume)?;
-    if ss.shard.is_some() {
-        return Ok(RunOutcome::Shard(stream::finish_shard(
-            &ss,
-            &dir,
-            &res,
-            eng.as_ref(),
-        )?));
-    }
+    let res = match stream::run_streamed(eng.as_mut(), &mut ss, shard, &dir, inv.resume)? {
+        Ran::Whole(res) => res,
+        Ran::Shard(done) => return Ok(RunOutcome::Shard(done)),
+    };
     let verify = verify::verify_sample(eng.as_ref(), &plan, &res.sampled[0], spec.engine.verify)?;
     stream::check_stop(&ss, &dir)?;
     let stats = res.states[0].finish((plan.rho.eq16, plan.rho.u_model));
@@ -126,6 +132,7 @@ fn run_spec<'a>(
             &ident,
         )?;
     }
+    let study = ident.hash();
     man.identity = Some(ident);
     man.resume = Some(
         recorded
@@ -150,6 +157,7 @@ fn run_spec<'a>(
             .map(|a| (0, a))
             .collect(),
         manifest: man,
+        study,
         quiet: inv.quiet,
         label: "run",
         shard: None,
@@ -171,7 +179,7 @@ fn write_run_files(
     mut m: Manifest,
 ) -> anyhow::Result<Vec<String>> {
     let out = dir.root.as_path();
-    let mut written = write_rows(dir, spec, spec.rows)?;
+    let mut written = write_rows(dir, spec, res, spec.rows)?;
     stream::check_stop(spec, dir)?;
     files::write_atomic(&out.join("summary.csv"), &run_files::summary_csv(stats)?)?;
     files::write_json(&out.join("summary.json"), &run_files::summary_json(stats))?;
@@ -209,19 +217,36 @@ pub fn timings(wall: f64, res: &Streamed) -> Timings {
     }
 }
 
-/// Assembles the chunks' rows into trials.csv or trials.parquet; returns the file written.
-pub fn write_rows(dir: &StudyDir, spec: &Spec, rows: Rows) -> anyhow::Result<Vec<String>> {
+/// Assembles the chunks' rows into trials.csv or trials.parquet, each chunk's file verified
+/// against the seal its state committed (`res.rows`: length, checksum, rows decoded and
+/// counted); returns the file written. A chunk that cannot be trusted is refused, naming its
+/// file (the study's resume runs it again).
+pub fn write_rows(
+    dir: &StudyDir,
+    spec: &Spec,
+    res: &Streamed,
+    rows: Rows,
+) -> anyhow::Result<Vec<String>> {
     let Some(ext) = stream::rows_ext(rows) else {
         return Ok(Vec::new());
     };
-    let parts: Vec<PathBuf> = (0..spec.work.chunks())
-        .map(|c| dir.rows_path(c, ext))
-        .collect();
+    let mut parts = (0..spec.work.chunks()).map(|c| {
+        let seal = (res.rows.get(&c)).ok_or_else(|| {
+            anyhow::anyhow!(
+                "{}: chunk {c} committed no rows file",
+                dir.state_path(c).display()
+            )
+        })?;
+        (dir.verify_rows(c, seal))
+            .map_err(|f| anyhow::anyhow!("{f}; `{}` runs the chunk again", spec.resume_hint(dir)))
+    });
     let name = format!("trials.{ext}");
     let dest = dir.root.join(&name);
     match rows {
-        Rows::Csv => rows_out::assemble_csv(&dest, &rows_out::csv_header(spec.layout)?, &parts)?,
-        _ => rows_out::assemble_parquet(&dest, spec.layout, &parts)?,
+        Rows::Csv => {
+            rows_out::assemble_csv(&dest, &rows_out::csv_header(spec.layout)?, &mut parts)?
+        }
+        _ => rows_out::assemble_parquet(&dest, spec.layout, &mut parts)?,
     }
     Ok(vec![name])
 }

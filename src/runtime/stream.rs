@@ -15,11 +15,11 @@ use crate::engine::ArmRecord;
 use crate::engine::Engine;
 use crate::output::files;
 use crate::output::rows::{self, RowsLayout};
-use crate::output::store::{ChunkState, StoredRecord, StudyDir};
+use crate::output::store::{ChunkFault, ChunkState, RowsSeal, Seal, StoredRecord, StudyDir};
 use crate::runtime::error::Interrupted;
 use crate::runtime::shard::Shard;
 use crate::runtime::signals::StopFlag;
-use crate::setup::config::Rows;
+use crate::setup::config::{ConfigError, Rows};
 use crate::stats::state::{PointState, StatsMode};
 use crate::study::chunks::{ChunkResult, WorkList};
 use crate::study::manifest::{ChunksRecord, Manifest, ShardRecord, Status, Timings};
@@ -36,6 +36,9 @@ pub struct Spec<'a> {
     pub sampled: BTreeSet<(usize, u64)>,
     /// The study's identity (resume and merge compare it) and the manifest's other fields.
     pub manifest: Manifest,
+    /// The study's hash, sealed into every chunk ([`Identity::hash`](crate::study::manifest::Identity::hash));
+    /// a chunk sealed with another is refused as foreign.
+    pub study: u64,
     pub quiet: bool,
     pub label: &'static str,
     /// Shard I/N and its chunks, or `None` for the whole study.
@@ -94,6 +97,8 @@ pub struct Streamed {
     pub chunks: u64,
     /// Chunks found committed when the run started (resume).
     pub resumed: u64,
+    /// Every chunk's rows file as committed (assembly checks each against it).
+    pub rows: BTreeMap<u64, RowsSeal>,
 }
 
 impl Streamed {
@@ -107,6 +112,7 @@ impl Streamed {
             arm_steps: 0,
             chunks: spec.work.chunks(),
             resumed: 0,
+            rows: BTreeMap::new(),
         }
     }
 
@@ -119,6 +125,9 @@ impl Streamed {
         }
         self.engine_seconds += st.engine_seconds;
         self.arm_steps += st.arm_steps;
+        if let Some(r) = &st.seal.rows {
+            self.rows.insert(st.index, r.clone());
+        }
     }
 }
 
@@ -171,6 +180,12 @@ fn encode(spec: &Spec, r: &ChunkResult) -> anyhow::Result<(ChunkState, Option<Ve
         Rows::Parquet => Some(rows::parquet_chunk(&r.records, spec.layout)?),
         Rows::None => None,
     };
+    let count: usize = r.records.iter().map(|(_, rec)| rec.outcomes.len()).sum();
+    let seal = Seal {
+        study: spec.study,
+        rows: (rows_ext(spec.rows).zip(rows.as_deref()))
+            .map(|(ext, b)| RowsSeal::of(ext, b, count as u64)),
+    };
     let state = ChunkState {
         index: r.index,
         units: (r.units.start, r.units.end),
@@ -178,6 +193,7 @@ fn encode(spec: &Spec, r: &ChunkResult) -> anyhow::Result<(ChunkState, Option<Ve
         sampled,
         engine_seconds: r.engine_seconds,
         arm_steps: r.arm_steps,
+        seal,
     };
     Ok((state, rows))
 }
@@ -203,8 +219,10 @@ fn writer(
     Ok(acc)
 }
 
-/// Loads the chunks committed in `dir` (resume), checking that they are this study's. In a
-/// shared directory only this shard's chunks are loaded (and cleaned); the others' are theirs.
+/// Loads the chunks committed in `dir` (resume), each verified ([`verified`]). A damaged
+/// chunk, or one whose rows are missing, is removed and runs again (with a warning); a chunk
+/// of another study is refused. In a shared directory only this shard's chunks are loaded (and
+/// cleaned); the others' are theirs.
 fn load_committed(
     spec: &Spec,
     dir: &StudyDir,
@@ -220,37 +238,73 @@ fn load_committed(
     if spec.shared {
         committed.retain(|c| own.contains(c));
     }
-    for &c in &committed {
-        let st = dir.load(c)?;
-        check_chunk(spec, dir, c, &st)?;
-        if !own.contains(&c) {
-            anyhow::bail!(
-                "--resume {}: chunk {c} is not this shard's",
-                dir.root.display()
-            );
-        }
-        acc.absorb(&st);
-    }
-    acc.resumed = committed.len() as u64;
-    Ok(committed)
-}
-
-/// Refuses a committed chunk that is not this study's chunk `c`.
-fn check_chunk(spec: &Spec, dir: &StudyDir, c: u64, st: &ChunkState) -> anyhow::Result<()> {
-    let want = spec.work.chunk_units(c);
-    if c >= spec.work.chunks() || st.units != (want.start, want.end) {
+    if let Some(c) = committed.iter().find(|c| !own.contains(c)) {
         anyhow::bail!(
-            "--resume {}: chunk {c} holds units {}..{}, not this study's",
-            dir.root.display(),
-            st.units.0,
-            st.units.1
+            "--resume {}: chunk {c} is not this shard's",
+            dir.root.display()
         );
     }
-    Ok(())
+    // Every chunk is verified before any is removed: a foreign one refuses the resume with the
+    // directory as it was.
+    let mut good = BTreeSet::new();
+    let mut bad = Vec::new();
+    for &c in &committed {
+        match verified(spec, dir, c) {
+            Ok(st) => {
+                acc.absorb(&st);
+                good.insert(c);
+            }
+            Err(f @ ChunkFault::Foreign(..)) => {
+                return Err(ConfigError::Usage(f.to_string()).into())
+            }
+            Err(f) => bad.push((c, f)),
+        }
+    }
+    for (c, f) in bad {
+        eprintln!("warning: {f}; chunk {c} runs again");
+        dir.forget(c)?;
+    }
+    acc.resumed = good.len() as u64;
+    Ok(good)
+}
+
+/// Committed chunk `c` of `dir`, verified as this study's: its checksums and seal
+/// ([`StudyDir::verify`]), its units, and its rows counted against the arms and trials of
+/// those units.
+pub fn verified(spec: &Spec, dir: &StudyDir, c: u64) -> Result<ChunkState, ChunkFault> {
+    let (st, _) = dir.verify(c, spec.study)?;
+    let damaged = |why: String| ChunkFault::Damaged(dir.state_path(c), why);
+    if c >= spec.work.chunks() {
+        return Err(damaged(format!(
+            "this study has chunks 0..{} only",
+            spec.work.chunks()
+        )));
+    }
+    let want = spec.work.chunk_units(c);
+    if st.index != c || st.units != (want.start, want.end) {
+        return Err(damaged(format!(
+            "it holds units {}..{}, and this study's chunk {c} is units {}..{}",
+            st.units.0, st.units.1, want.start, want.end
+        )));
+    }
+    if let Some(r) = &st.seal.rows {
+        let rows: u64 = (want.clone())
+            .map(|u| spec.work.plan(spec.work.unit(u).0).trials as u64)
+            .sum();
+        if r.rows != rows {
+            return Err(damaged(format!(
+                "its rows file holds {} rows, and its units make {rows}",
+                r.rows
+            )));
+        }
+    }
+    Ok(st)
 }
 
 /// Every chunk's results when every chunk of `spec` is committed in `dir` (by any shard), read
-/// in chunk order without writing anything; `None` while some are missing.
+/// in chunk order and verified without writing anything; `None` while some are missing or
+/// cannot be trusted (named in a warning: the resume of their study or shard runs them again).
+/// A chunk of another study is refused.
 pub fn load_complete(spec: &Spec, dir: &StudyDir) -> anyhow::Result<Option<Streamed>> {
     let committed = dir.committed()?;
     if (0..spec.work.chunks()).any(|c| !committed.contains(&c)) {
@@ -258,9 +312,16 @@ pub fn load_complete(spec: &Spec, dir: &StudyDir) -> anyhow::Result<Option<Strea
     }
     let mut acc = Streamed::new(spec);
     for c in 0..spec.work.chunks() {
-        let st = dir.load(c)?;
-        check_chunk(spec, dir, c, &st)?;
-        acc.absorb(&st);
+        match verified(spec, dir, c) {
+            Ok(st) => acc.absorb(&st),
+            Err(f @ ChunkFault::Foreign(..)) => {
+                return Err(ConfigError::Usage(f.to_string()).into())
+            }
+            Err(f) => {
+                eprintln!("warning: {f}; chunk {c} runs again when its study or shard is resumed");
+                return Ok(None);
+            }
+        }
     }
     acc.resumed = acc.chunks;
     Ok(Some(acc))
@@ -368,6 +429,32 @@ fn progress_for(spec: &Spec, done: u64) -> Progress {
     }
     progress.add(done);
     progress
+}
+
+/// What [`run_streamed`] gives: a whole study's streamed results, or a shard's part,
+/// committed for `merge`.
+pub enum Ran {
+    Whole(Streamed),
+    Shard(ShardDone),
+}
+
+/// The part a run and a sweep share once the engine is open: streams `spec` (only the chunks
+/// of `shard`, if given, in batches the engine fits) on `engine` into `dir`, and finishes a
+/// shard's part.
+pub fn run_streamed(
+    engine: &mut dyn Engine,
+    spec: &mut Spec,
+    shard: Option<Shard>,
+    dir: &StudyDir,
+    resume: bool,
+) -> anyhow::Result<Ran> {
+    spec.shard = shard.map(|s| (s, spec.work.shard_chunks(s.index, s.count)));
+    spec.batch_arms = crate::runtime::checks::batch_arms(engine);
+    let res = stream(engine, spec, dir, resume)?;
+    if spec.shard.is_some() {
+        return Ok(Ran::Shard(finish_shard(spec, dir, &res, engine)?));
+    }
+    Ok(Ran::Whole(res))
 }
 
 /// After the last chunk, between the outputs: when the stop is set, records the interruption

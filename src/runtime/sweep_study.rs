@@ -9,7 +9,7 @@ use crate::engine::EngineKind;
 use crate::output::store::StudyDir;
 use crate::output::sweep_files;
 use crate::output::{files, study_figures, sweep_report};
-use crate::runtime::stream::{self, ShardDone, Spec, Streamed};
+use crate::runtime::stream::{self, Ran, ShardDone, Spec, Streamed};
 use crate::runtime::{checks, identity, shard, Invocation};
 use crate::setup::config::{Config, ConfigError};
 use crate::stats::convergence::PointStats;
@@ -119,7 +119,7 @@ pub fn sweep(a: &SweepSpec, inv: &Invocation) -> anyhow::Result<SweepOutcome> {
     let criterion = criterion(&a.objective, base, &points)?;
     let heat = heatmap_spec(a, &axes, &criterion)?;
     let steps = points.iter().map(|p| p.plan.sim.steps).max().unwrap_or(0);
-    checks::check_horizon(a.engine.backend, steps)?;
+    checks::check_horizon(a.engine.flags.backend, steps)?;
     let out = inv.out.as_path();
     let (recorded, mode, shard) = precheck(a, inv, &points)?;
     if inv.dry_run {
@@ -140,15 +140,12 @@ pub fn sweep(a: &SweepSpec, inv: &Invocation) -> anyhow::Result<SweepOutcome> {
         eng.backend(),
         &plant,
     )?;
-    spec.shard = shard.map(|s| (s, spec.work.shard_chunks(s.index, s.count)));
-    spec.batch_arms = checks::batch_arms(eng.as_ref());
     let t0 = Instant::now();
     let dir = StudyDir::new(out);
-    let res = stream::stream(eng.as_mut(), &spec, &dir, inv.resume)?;
-    if spec.shard.is_some() {
-        let done = stream::finish_shard(&spec, &dir, &res, eng.as_ref())?;
-        return Ok(SweepOutcome::Shard(done));
-    }
+    let res = match stream::run_streamed(eng.as_mut(), &mut spec, shard, &dir, inv.resume)? {
+        Ran::Whole(res) => res,
+        Ran::Shard(done) => return Ok(SweepOutcome::Shard(done)),
+    };
     let verify = verify::verify_on_cpu(eng.backend(), &points, &res.sampled, a.engine.verify)?;
     stream::check_stop(&spec, &dir)?;
     let stats = point_stats(&points, &res);
@@ -258,11 +255,25 @@ fn precheck(
     let k = points.iter().map(|p| p.plan.trials).max().unwrap_or(1);
     let units = points.len() as u64 * points[0].plan.arms;
     let mode = StatsMode::for_study(units, k, a.config.metrics.exact_values);
-    let values = units.saturating_mul(StatsMode::values_per_arm(k));
-    let arm_trials = units.saturating_mul(k as u64) / shard.map_or(1, |s| s.count);
-    let n = points.len() as u64;
-    let rows = a.config.output.rows;
-    checks::check_fits(out, rows, arm_trials, values, mode, n, a.chunk * k as u64)?;
+    let per = shard.map_or(1, |s| s.count);
+    let chunks = WorkList::sweep(points, points[0].plan.arms, a.chunk)
+        .chunks()
+        .div_ceil(per);
+    checks::check_fits(
+        out,
+        &checks::StudySize {
+            rows: a.config.output.rows,
+            arm_trials: units.saturating_mul(k as u64) / per,
+            values: units.saturating_mul(StatsMode::values_per_arm(k)),
+            mode,
+            points: points.len() as u64,
+            chunks,
+            committed: checks::committed_chunks(inv)?,
+            chunk_arm_trials: a.chunk * k as u64,
+            trials: k,
+            assembles: shard.is_none(),
+        },
+    )?;
     Ok((recorded, mode, shard))
 }
 
@@ -293,6 +304,7 @@ fn sweep_spec<'a>(
     if let Some(m) = &recorded {
         identity::check_identity(&inv.out, m.identity("--resume")?, &ident)?;
     }
+    let hash = ident.hash();
     man.identity = Some(ident);
     man.resume = Some(
         recorded
@@ -317,6 +329,7 @@ fn sweep_spec<'a>(
             .into_iter()
             .collect(),
         manifest: man,
+        study: hash,
         quiet: inv.quiet,
         label: "sweep",
         shard: None,
@@ -445,7 +458,7 @@ fn write_outputs(
     );
     let wall = d.t0.elapsed().as_secs_f64();
     let mut man = manifest(spec, d, verify, wall);
-    let mut written = crate::runtime::run_study::write_rows(dir, spec, spec.rows)?;
+    let mut written = crate::runtime::run_study::write_rows(dir, spec, d.run, spec.rows)?;
     stream::check_stop(spec, dir)?;
     files::write_atomic(&out.join("points.csv"), &points_csv)?;
     files::write_atomic(&out.join("summary.csv"), &summary_csv)?;

@@ -159,47 +159,48 @@ pub struct Rounds<'a> {
     pub ran: Option<usize>,
     pub engine_s: f64,
     pub stop: StopFlag,
-}
-
-/// A round's spec: the candidates `alive` (renumbered from 0) over `arms`.
-fn round_spec<'p>(
-    round: &'p [Point],
-    alive: &[usize],
-    arms: &Range<u64>,
-    chunk: u64,
-    quiet: bool,
-    out: &Path,
-    stop: &StopFlag,
-) -> Spec<'p> {
-    let man = Manifest {
-        candidates: Some(alive.to_vec()),
-        arms: Some(ArmsField::Range([arms.start, arms.end])),
-        command: "tune-round".into(),
-        manifest_version: crate::study::manifest::MANIFEST_VERSION,
-        ..Manifest::default()
-    };
-    Spec {
-        work: WorkList::sweep(round, arms.end - arms.start, chunk).from_arm(arms.start),
-        points: round.len(),
-        mode: StatsMode::Exact,
-        rows: Rows::None,
-        layout: RowsLayout {
-            with_point: true,
-            plant: None,
-        },
-        sampled: Default::default(),
-        manifest: man,
-        quiet,
-        label: "tune",
-        shard: None,
-        batch_arms: 0,
-        resume_dir: Some(out.to_path_buf()),
-        shared: false,
-        stop: stop.clone(),
-    }
+    /// The tune's hash ([`Identity::hash`](crate::study::manifest::Identity::hash)); a round's
+    /// chunks seal it with the round's number.
+    pub study: u64,
 }
 
 impl Rounds<'_> {
+    /// Round `r`'s spec: the candidates `alive` (renumbered from 0 in `round`) over `arms`;
+    /// its chunks seal the tune's hash with the round's number.
+    fn round_spec<'p>(
+        &self,
+        r: usize,
+        round: &'p [Point],
+        alive: &[usize],
+        arms: &Range<u64>,
+    ) -> Spec<'p> {
+        let man = Manifest {
+            candidates: Some(alive.to_vec()),
+            arms: Some(ArmsField::Range([arms.start, arms.end])),
+            ..Manifest::bare("tune-round")
+        };
+        Spec {
+            work: WorkList::sweep(round, arms.end - arms.start, self.chunk).from_arm(arms.start),
+            points: round.len(),
+            mode: StatsMode::Exact,
+            rows: Rows::None,
+            layout: RowsLayout {
+                with_point: true,
+                plant: None,
+            },
+            sampled: Default::default(),
+            manifest: man,
+            study: xxhash_rust::xxh3::xxh3_64(format!("{}/{r}", self.study).as_bytes()),
+            quiet: self.quiet,
+            label: "tune",
+            shard: None,
+            batch_arms: 0,
+            resume_dir: Some(self.out.to_path_buf()),
+            shared: false,
+            stop: self.stop.clone(),
+        }
+    }
+
     /// Round `r`'s directory.
     pub fn dir(&self, r: usize) -> PathBuf {
         self.out.join("rounds").join(format!("{:02}", r + 1))
@@ -220,11 +221,9 @@ impl Rounds<'_> {
                 ..self.points[c].clone()
             })
             .collect();
-        let (dir, chunk) = (self.dir(r), self.chunk);
+        let dir = self.dir(r);
         let sd = StudyDir::new(&dir);
-        let mut spec = round_spec(
-            &round, alive, &arms, chunk, self.quiet, self.out, &self.stop,
-        );
+        let mut spec = self.round_spec(r, &round, alive, &arms);
         if let Some(res) = stream::load_complete(&spec, &sd)? {
             if self.mode == Mode::Whole {
                 let m = stream::finish_manifest(&spec);

@@ -198,6 +198,59 @@ pub enum TuneOutcome {
     Over(Box<Race>, Mode),
 }
 
+impl TuneOutcome {
+    /// What a shard or a dry run says when it stops at a round or finds the race over (one
+    /// line about the tune in `out`); `None` for a finished tune.
+    pub fn stop_text(&self, out: &Path) -> Option<String> {
+        match self {
+            TuneOutcome::Done(_) => None,
+            TuneOutcome::Pending(p, mode) => Some(pending_text(p, *mode, out)),
+            TuneOutcome::Over(race, mode) => {
+                let who = match mode {
+                    Mode::Shard(sh) => format!("shard {}/{}: ", sh.index, sh.count),
+                    _ => "next: none: ".into(),
+                };
+                Some(format!(
+                    "{who}the race is over ({} after round {}); `ilcsweep tune --resume {}` writes the outputs",
+                    race.stop.text(),
+                    race.rounds.len(),
+                    out.display()
+                ))
+            }
+        }
+    }
+}
+
+/// What a shard or a dry run says when it stops at the round `p`.
+fn pending_text(p: &Pending, mode: Mode, out: &Path) -> String {
+    let again = "run the shards again once all have (each then runs its part of the next round)";
+    match (mode, p.ran) {
+        (Mode::Shard(sh), Some(r)) if r == p.round => {
+            format!("shard {}/{}: ran its part of {p}; {again}", sh.index, sh.count)
+        }
+        (Mode::Shard(sh), Some(r)) => format!(
+            "shard {}/{}: ran its part of round {}, which completed it; next: {p}; run the shards again",
+            sh.index,
+            sh.count,
+            r + 1
+        ),
+        (Mode::Shard(sh), None) => format!(
+            "shard {}/{}: its part of round {} was committed before; waiting for the others: {p}",
+            sh.index,
+            sh.count,
+            p.round + 1
+        ),
+        _ if !out.join("manifest.json").exists() => {
+            format!("next: {p}; no tune is in {} yet", out.display())
+        }
+        _ => format!(
+            "next: {p}; `ilcsweep tune --resume {} --shard I/N` runs a shard's part, `ilcsweep tune --resume {}` the rest",
+            out.display(),
+            out.display()
+        ),
+    }
+}
+
 /// Runs (or resumes, or runs a shard's part of, or dry-runs) the tune `a` into `inv.out`:
 /// space → candidates (validated) → rounds (each one streamed engine batch) → the race's
 /// files.
@@ -210,7 +263,7 @@ pub fn tune(a: &TuneSpec, inv: &Invocation) -> anyhow::Result<TuneOutcome> {
     let criterion = crate::runtime::sweep_study::criterion(&a.objective, base, &cands.points)?;
     let plan = |c: usize| &cands.points[c].plan;
     let steps = (cands.points.iter()).map(|p| p.plan.sim.steps).max();
-    checks::check_horizon(a.engine.backend, steps.unwrap_or(0))?;
+    checks::check_horizon(a.engine.flags.backend, steps.unwrap_or(0))?;
     let arm_cost = |c: usize| plan(c).trials as u64 * plan(c).sim.steps as u64;
     let rho = |c: usize| (plan(c).rho.eq16, plan(c).rho.u_model);
     let spec = RaceSpec {
@@ -245,6 +298,7 @@ pub fn tune(a: &TuneSpec, inv: &Invocation) -> anyhow::Result<TuneOutcome> {
         ran: None,
         engine_s: 0.0,
         stop: inv.stop.clone(),
+        study: ident.hash(),
     };
     let race = match race::race(&spec, |r, alive, arms| rounds.run(&mut eng, r, alive, arms)) {
         Ok(race) if mode == Mode::Whole => race,

@@ -20,6 +20,8 @@ use crate::setup::config::{Config, ConfigError, Rows};
 use crate::setup::plan::Plan;
 use crate::setup::stability::{Rho, Stability};
 use crate::study::spec::{FromPoint, StudySpec};
+pub use crate::study::values::first_difference;
+use crate::study::values::hash_value;
 
 /// The version of the manifest's layout. Version 1 is the first typed one; a manifest without
 /// the key was written before it (ilcsweep 0.1 before the typed manifest).
@@ -126,35 +128,20 @@ pub struct Identity {
 }
 
 impl Identity {
-    /// The first key where `self` (recorded) and `here` differ: (path, there, here).
+    /// The first key where `self` (recorded) and `here` differ as values (a number written
+    /// `1` equals `1.0`): (path, there, here).
     pub fn first_difference(&self, here: &Identity) -> Option<(String, String, String)> {
         let v = |i: &Identity| serde_json::to_value(i).unwrap_or(Value::Null);
         first_difference(&v(self), &v(here), "")
     }
-}
 
-/// The first place two JSON values differ, as `path` (there, here).
-pub fn first_difference(a: &Value, b: &Value, path: &str) -> Option<(String, String, String)> {
-    match (a, b) {
-        (Value::Object(x), Value::Object(y)) => {
-            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
-            keys.sort();
-            keys.dedup();
-            keys.into_iter().find_map(|k| {
-                let p = if path.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{path}.{k}")
-                };
-                first_difference(
-                    x.get(k).unwrap_or(&Value::Null),
-                    y.get(k).unwrap_or(&Value::Null),
-                    &p,
-                )
-            })
-        }
-        _ if a == b => None,
-        _ => Some((path.to_string(), a.to_string(), b.to_string())),
+    /// The study's hash, sealed into every chunk it commits (xxh3-64 of the identity as
+    /// values: key order and the spelling of numbers do not count, so a manifest rewritten
+    /// by a JSON tool keeps it).
+    pub fn hash(&self) -> u64 {
+        let mut h = xxhash_rust::xxh3::Xxh3::new();
+        hash_value(&serde_json::to_value(self).unwrap_or(Value::Null), &mut h);
+        h.digest()
     }
 }
 
@@ -431,8 +418,9 @@ pub struct Manifest {
 /// Why a manifest could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum ManifestError {
-    #[error("{0}: no manifest.json there")]
-    Missing(String),
+    /// `{what}: no manifest.json there ({what it is then not})`.
+    #[error("{0}: no manifest.json there ({1})")]
+    Missing(String, String),
     #[error("{0}: manifest.json is damaged ({1})")]
     Damaged(String, String),
     #[error("{0}: manifest.json was not written by ilcsweep")]
@@ -451,9 +439,17 @@ impl Manifest {
     /// A manifest of `command` at this version, tool and ilcsweep version set.
     pub fn new(command: &str) -> Manifest {
         Manifest {
-            manifest_version: MANIFEST_VERSION,
             tool: Some("ilcsweep".into()),
             version: Some(env!("CARGO_PKG_VERSION").into()),
+            ..Manifest::bare(command)
+        }
+    }
+
+    /// The manifest of a part inside a study (a tune's round): its version and command, no
+    /// `tool` or `version` (the study's own manifest carries them).
+    pub fn bare(command: &str) -> Manifest {
+        Manifest {
+            manifest_version: MANIFEST_VERSION,
             command: command.into(),
             ..Manifest::default()
         }
@@ -511,15 +507,17 @@ impl Manifest {
         })
     }
 
-    /// Reads `dir/manifest.json` (or the file `path` itself when it is not a directory).
-    pub fn read(path: &Path, what: &str) -> Result<Manifest, ManifestError> {
+    /// Reads `dir/manifest.json` (or the file `path` itself when it is not a directory); a
+    /// missing one is refused as `{what}: no manifest.json there ({not})`, `not` saying what
+    /// the directory then is not (e.g. "not a shard").
+    pub fn read(path: &Path, what: &str, not: &str) -> Result<Manifest, ManifestError> {
         let file = if path.is_dir() {
             path.join("manifest.json")
         } else {
             path.to_path_buf()
         };
-        let text =
-            std::fs::read_to_string(&file).map_err(|_| ManifestError::Missing(what.into()))?;
+        let text = std::fs::read_to_string(&file)
+            .map_err(|_| ManifestError::Missing(what.into(), not.into()))?;
         Manifest::parse(&text, what)
     }
 

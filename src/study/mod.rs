@@ -19,4 +19,5 @@ pub mod replay;
 pub mod runner;
 pub mod spec;
 pub mod trace;
+pub mod values;
 pub mod verify;

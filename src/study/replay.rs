@@ -125,10 +125,11 @@ fn read_manifest(dir: &Path) -> anyhow::Result<Manifest> {
     if !dir.is_dir() {
         crate::usage!("{from}: no such directory");
     }
-    if !dir.join("manifest.json").exists() {
-        anyhow::bail!("{from}: no manifest.json, so not the output of an ilcsweep run or sweep");
-    }
-    Ok(Manifest::read(dir, &from)?)
+    Ok(Manifest::read(
+        dir,
+        &from,
+        "not the output of an ilcsweep run or sweep",
+    )?)
 }
 
 /// The manifest's resolved configuration (a sweep's: before the grid was applied).

@@ -8,19 +8,18 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::engine::backend::Backend;
+use crate::engine::options::EngineFlags;
 use crate::setup::config::Config;
 use std::collections::BTreeMap;
 
 /// How the engine is chosen (`--backend`, `--chunk-arms`, `--adapter`, `--gpu-memory`) and how
 /// many arms of a GPU study are re-run on the f64 CPU reference (`--verify`).
+/// Recorded as `spec.engine`: the flags' keys (`backend`, `chunk_arms`, `adapter`,
+/// `gpu_memory_mib`) beside `verify`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EngineChoice {
-    pub backend: Backend,
-    pub chunk_arms: Option<u64>,
-    pub adapter: Option<usize>,
-    /// MiB.
-    pub gpu_memory_mib: Option<u64>,
+    #[serde(flatten)]
+    pub flags: EngineFlags,
     pub verify: u64,
 }
 

@@ -349,7 +349,8 @@ fn resume_refuses_another_configuration_with_one_line() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(
-        err.contains("config.sim.seed") && err.contains("1 there") && err.contains("9 here"),
+        err.contains("config.sim.seed")
+            && err.contains("--seed is 9 here and 1 in the study there"),
         "{err}"
     );
     let o = bin()
