@@ -16,12 +16,14 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
         s.push(format!(".{}.partial", std::process::id()));
         s.into()
     };
-    let mut f =
-        std::fs::File::create(&tmp).with_context(|| format!("cannot write {}", tmp.display()))?;
-    f.write_all(bytes)
-        .and_then(|_| f.sync_all())
-        .with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
+    let written = std::fs::File::create(&tmp)
+        .and_then(|mut f| f.write_all(bytes).and_then(|_| f.sync_all()))
+        .and_then(|_| std::fs::rename(&tmp, path));
+    if let Err(e) = written {
+        // No temporary is left behind (a full disk, a directory that went away).
+        let _ = std::fs::remove_file(&tmp);
+        return Err(anyhow::Error::new(e).context(format!("cannot write {}", path.display())));
+    }
     Ok(())
 }
 
@@ -72,7 +74,7 @@ mod tests {
         let p = d.path().join("missing").join("a.csv");
         let err = format!("{:#}", write_atomic(&p, b"x").unwrap_err());
         assert!(
-            err.starts_with("cannot write ") && err.contains("a.csv"),
+            err.starts_with("cannot write ") && err.contains("a.csv:"),
             "{err}"
         );
         assert!(!err.contains('\n'), "{err}");

@@ -3,10 +3,13 @@
 //! report ([`sweep_report`]), tune's files, race plot and report ([`tune_files`]), the plots
 //! ([`plot`]), plot data built from statistics ([`figures`]), the run's and the sweep's figures
 //! ([`study_figures`]), the paper's reproduction ([`paper`], [`paper_plots`], [`paper_pulse`]),
-//! and redrawing from finished outputs ([`redraw`]).
+//! and redrawing from finished outputs ([`redraw`]); the study directory and its committed
+//! chunks ([`store`]), per-arm rows ([`rows`]), and one writer per study directory with a
+//! `--force` that loses nothing ([`claim`]: the lock, the old study set aside).
 //!
 //! May use every layer below: `physics`, `setup`, `engine`, `stats`, `study`.
 
+pub mod claim;
 pub mod figures;
 pub mod files;
 pub mod paper;

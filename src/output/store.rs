@@ -92,6 +92,14 @@ fn fsync_dir(dir: &Path) -> anyhow::Result<()> {
         .with_context(|| format!("cannot sync {}", dir.display()))
 }
 
+fn rename(from: &Path, to: &Path) -> anyhow::Result<()> {
+    std::fs::rename(from, to).with_context(|| format!("cannot write {}", to.display()))
+}
+
+fn remove_file(path: &Path) -> anyhow::Result<()> {
+    std::fs::remove_file(path).with_context(|| format!("cannot remove {}", path.display()))
+}
+
 fn write_synced(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     let mut f = File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
     f.write_all(bytes)
@@ -132,7 +140,7 @@ impl StudyDir {
             let path = self.rows_path(c, ext);
             let tmp = path.with_extension(format!("{ext}.tmp"));
             write_synced(&tmp, bytes)?;
-            std::fs::rename(&tmp, &path)?;
+            rename(&tmp, &path)?;
         }
         let mut bytes = MAGIC.to_vec();
         bytes.extend_from_slice(&STATE_FORMAT.to_le_bytes());
@@ -140,7 +148,7 @@ impl StudyDir {
         let path = self.state_path(c);
         let tmp = path.with_extension("state.tmp");
         write_synced(&tmp, &bytes)?;
-        std::fs::rename(&tmp, &path)?;
+        rename(&tmp, &path)?;
         fsync_dir(&self.chunks_dir())
     }
 
@@ -154,7 +162,9 @@ impl StudyDir {
         for e in
             std::fs::read_dir(&dir).with_context(|| format!("cannot read {}", dir.display()))?
         {
-            let name = e?.file_name();
+            let name = e
+                .with_context(|| format!("cannot read {}", dir.display()))?
+                .file_name();
             let name = name.to_string_lossy();
             if let Some(stem) = name.strip_suffix(".state") {
                 if let Ok(c) = stem.parse::<u64>() {
@@ -203,8 +213,13 @@ impl StudyDir {
         if !dir.exists() {
             return Ok(());
         }
-        for e in std::fs::read_dir(&dir)? {
-            let path = e?.path();
+        let read = |e: std::io::Result<std::fs::DirEntry>| {
+            e.with_context(|| format!("cannot read {}", dir.display()))
+        };
+        for e in
+            std::fs::read_dir(&dir).with_context(|| format!("cannot read {}", dir.display()))?
+        {
+            let path = read(e)?.path();
             let name = path
                 .file_name()
                 .map(|n| n.to_string_lossy().to_string())
@@ -212,7 +227,7 @@ impl StudyDir {
             let chunk = name.split('.').next().and_then(|s| s.parse::<u64>().ok());
             let orphan = chunk.is_some_and(|c| !committed.contains(&c));
             if (name.ends_with(".tmp") || orphan) && mine(chunk) {
-                std::fs::remove_file(&path)?;
+                remove_file(&path)?;
             }
         }
         Ok(())
@@ -220,17 +235,27 @@ impl StudyDir {
 
     /// Removes the chunks' rows files (once trials.csv or trials.parquet holds them).
     pub fn remove_rows(&self) -> anyhow::Result<()> {
-        for e in std::fs::read_dir(self.chunks_dir())? {
-            let path = e?.path();
+        let dir = self.chunks_dir();
+        for e in
+            std::fs::read_dir(&dir).with_context(|| format!("cannot read {}", dir.display()))?
+        {
+            let path = e
+                .with_context(|| format!("cannot read {}", dir.display()))?
+                .path();
             if path.to_string_lossy().contains(".rows.") {
-                std::fs::remove_file(&path)?;
+                remove_file(&path)?;
             }
         }
         Ok(())
     }
 }
 
-/// The files a run or sweep writes into its directory (removed by `--force`).
+/// The lock file of a study directory (`output::claim`): not the study's, never removed.
+pub const LOCK_FILE: &str = ".ilcsweep.lock";
+/// Where `--force` keeps the old study until the new one commits (`output::claim`).
+pub const REPLACED_DIR: &str = ".ilcsweep-replaced";
+
+/// The files a run or sweep writes into its directory (replaced by `--force`).
 const OWN_FILES: [&str; 15] = [
     "manifest.json",
     "candidates.csv",
@@ -249,47 +274,40 @@ const OWN_FILES: [&str; 15] = [
     "heatmap.svg",
 ];
 
-/// Refuses an existing non-empty `--out` unless `force`; with `force`, removes what an earlier
-/// run or sweep wrote there (its files, plots and chunks), nothing else.
-pub fn check_out(dir: &Path, force: bool) -> anyhow::Result<()> {
-    let non_empty = std::fs::read_dir(dir).is_ok_and(|mut d| d.next().is_some());
-    if !non_empty {
-        return Ok(());
-    }
-    if !force {
-        return Err(ConfigError::Usage(format!(
-            "--out {}: the directory is not empty; give --force to replace what is there, or --resume {} to finish an unfinished run",
-            dir.display(),
-            dir.display()
-        ))
-        .into());
-    }
-    let rm = |p: PathBuf| {
-        if p.is_dir() {
-            std::fs::remove_dir_all(&p)
-        } else if p.exists() {
-            std::fs::remove_file(&p)
-        } else {
-            Ok(())
-        }
-    };
-    let mut targets: Vec<PathBuf> = OWN_FILES.iter().map(|f| dir.join(f)).collect();
-    targets.push(dir.join("chunks"));
-    targets.push(dir.join("rounds"));
+/// The entries of `dir` that a study writes (its files, plots and `chunks/`, `rounds/`, and
+/// temporary `.partial` files): what `--force` replaces, nothing else.
+pub fn own_entries(dir: &Path) -> Vec<PathBuf> {
+    let mut out: Vec<PathBuf> = OWN_FILES.iter().map(|f| dir.join(f)).collect();
+    out.push(dir.join("chunks"));
+    out.push(dir.join("rounds"));
+    out.retain(|p| p.symlink_metadata().is_ok());
     if let Ok(d) = std::fs::read_dir(dir) {
-        targets.extend(
+        out.extend(
             d.flatten()
                 .map(|e| e.path())
                 .filter(|p| p.extension().is_some_and(|x| x == "svg" || x == "partial")),
         );
     }
-    for t in targets {
-        // A failure to remove is the machine's (permissions, a busy file), not the user's
-        // input: exit code 1.
-        rm(t.clone())
-            .map_err(|e| anyhow::anyhow!("--force: cannot remove {}: {e}", t.display()))?;
+    out.sort();
+    out.dedup();
+    out
+}
+
+/// Refuses an existing non-empty `--out` unless `force` (its lock file, `.ilcsweep.lock`, does
+/// not count). Nothing is removed here: `--force` sets the old study aside only once the new
+/// one starts (`output::claim`).
+pub fn check_out(dir: &Path, force: bool) -> anyhow::Result<()> {
+    let non_empty =
+        std::fs::read_dir(dir).is_ok_and(|d| d.flatten().any(|e| e.file_name() != LOCK_FILE));
+    if !non_empty || force {
+        return Ok(());
     }
-    Ok(())
+    Err(ConfigError::Usage(format!(
+        "--out {}: the directory is not empty; give --force to replace what is there, or --resume {} to finish an unfinished run",
+        dir.display(),
+        dir.display()
+    ))
+    .into())
 }
 
 #[cfg(test)]
@@ -405,10 +423,13 @@ mod tests {
     }
 
     #[test]
-    fn check_out_refuses_a_used_directory_and_force_removes_only_our_files() {
+    fn check_out_refuses_a_used_directory_and_our_entries_are_named_not_removed() {
         let d = tempfile::tempdir().unwrap();
         check_out(&d.path().join("absent"), false).unwrap();
         check_out(d.path(), false).unwrap();
+        std::fs::write(d.path().join(LOCK_FILE), b"1\n").unwrap();
+        check_out(d.path(), false).expect("the lock file alone is an empty study directory");
+        std::fs::remove_file(d.path().join(LOCK_FILE)).unwrap();
         for f in [
             "manifest.json",
             "trials.csv",
@@ -435,7 +456,27 @@ mod tests {
         assert!(msg.contains("--force") && msg.contains("--resume"), "{msg}");
         assert_eq!(names(d.path()).len(), 9, "a refusal removes nothing");
         check_out(d.path(), true).unwrap();
-        assert_eq!(names(d.path()), ["data.csv", "mine", "notes.txt"]);
+        assert_eq!(
+            names(d.path()).len(),
+            9,
+            "--force removes nothing before the study starts"
+        );
+        let mut own: Vec<String> = own_entries(d.path())
+            .iter()
+            .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+            .collect();
+        own.sort();
+        assert_eq!(
+            own,
+            [
+                "a.svg",
+                "chunks",
+                "manifest.json",
+                "rounds",
+                "trials.csv",
+                "x.partial"
+            ]
+        );
     }
 
     #[test]

@@ -38,6 +38,8 @@ pub enum Status {
     Complete,
     /// A merge gathered every chunk; the outputs are being written.
     Merging,
+    /// The study stopped on an error (`error` says which); `--resume` finishes it.
+    Failed,
 }
 
 impl Status {
@@ -47,6 +49,7 @@ impl Status {
             Status::Interrupted => "interrupted",
             Status::Complete => "complete",
             Status::Merging => "merging",
+            Status::Failed => "failed",
         }
     }
 }
@@ -177,6 +180,9 @@ pub struct ShardRecord {
     pub count: Option<u64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub chunks: Option<[u64; 2]>,
+    /// The shards (of `count`) a partial merge holds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shards: Option<Vec<u64>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub merged: Option<Vec<String>>,
 }
@@ -296,6 +302,9 @@ pub struct Manifest {
     pub command: String,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub status: Option<Status>,
+    /// Why a `failed` study stopped (the error, one line).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
     /// This invocation's argv, as given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub argv: Option<Vec<String>>,
