@@ -30,30 +30,25 @@ pub struct MergeArgs {
 
 /// `ilcsweep merge`: checks, gathers the chunks into `--out`, then finishes the study there.
 pub fn cmd_merge(a: &MergeArgs) -> anyhow::Result<()> {
-    let m = match merge_study::merge(&a.dirs, &a.out, a.partial, a.force)? {
-        MergeOutcome::Partial {
-            pieces,
-            held,
-            total,
-        } => {
-            println!(
-                "partial merge of {pieces} pieces: {held} of {total} chunks in {}; merge it with the rest later",
-                a.out.display()
-            );
-            return Ok(());
-        }
-        MergeOutcome::Whole(m) => m,
-    };
     let inv = Invocation {
+        force: a.force,
         quiet: a.quiet,
         stop: crate::runtime::signals::on_signals()?,
         argv: std::env::args().collect(),
         env: std::env::vars().collect(),
         ..Invocation::new(&a.out)
     };
-    match merge_study::finish(&m, &inv)? {
-        Finished::Run(o) => crate::cli::run::report(o),
-        Finished::Sweep(o) => crate::cli::sweep::report(o),
+    match merge_study::merge(&a.dirs, &inv, a.partial)? {
+        MergeOutcome::Partial {
+            pieces,
+            held,
+            total,
+        } => println!(
+            "partial merge of {pieces} pieces: {held} of {total} chunks in {}; merge it with the rest later",
+            a.out.display()
+        ),
+        MergeOutcome::Whole(Finished::Run(o)) => crate::cli::run::report(o),
+        MergeOutcome::Whole(Finished::Sweep(o)) => crate::cli::sweep::report(o),
     }
     Ok(())
 }

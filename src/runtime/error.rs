@@ -26,6 +26,10 @@ pub enum Interrupted {
     /// After every chunk, while the outputs were written.
     #[error("interrupted while writing the outputs; `{hint}` writes them")]
     Outputs { hint: String },
+    /// A new study, before its first chunk was committed: what it wrote is gone, and what
+    /// `--force` set aside is back (`what` says which).
+    #[error("interrupted before the first chunk was committed; {what}")]
+    Early { what: String },
 }
 
 /// The kinds of failure.

@@ -7,11 +7,12 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
+use crate::output::claim::Claim;
 use crate::output::files;
 use crate::output::store::{check_out, StudyDir};
 use crate::runtime::run_study::{self, RunOutcome};
 use crate::runtime::sweep_study::{self, SweepOutcome};
-use crate::runtime::Invocation;
+use crate::runtime::{guard, Invocation};
 use crate::setup::config::ConfigError;
 use crate::study::manifest::{Manifest, ShardRecord, Status};
 use crate::study::spec::StudySpec;
@@ -31,8 +32,8 @@ pub enum MergeOutcome {
         held: usize,
         total: u64,
     },
-    /// Every chunk is gathered: [`finish`] writes the outputs from this manifest.
-    Whole(Box<Manifest>),
+    /// Every chunk was gathered, and [`finish`] wrote the outputs.
+    Whole(Finished),
 }
 
 /// The finished study of a whole merge.
@@ -162,45 +163,39 @@ fn bring(from: &StudyDir, to: &StudyDir, c: u64, rows_ext: Option<&str>) -> anyh
     Ok(())
 }
 
-/// Checks the pieces `dirs`, gathers their chunks into `out`; for a whole merge, leaves the
-/// manifest that [`finish`] completes.
-pub fn merge(
+/// Checks the pieces `dirs` and `inv.out` (apart from every piece), gathers their chunks into
+/// `inv.out` and, for a whole merge, finishes the study there ([`finish`]). The directory is
+/// claimed around it all ([`guard`]): a merge that fails leaves no `--out` (and puts back what
+/// `--force` set aside).
+pub fn merge(dirs: &[PathBuf], inv: &Invocation, partial: bool) -> anyhow::Result<MergeOutcome> {
+    check_apart(dirs, &inv.out)?;
+    let claim = guard::open(inv, guard::Study::Merge)?;
+    let r = merge_claimed(dirs, inv, partial, &claim);
+    guard::close(claim, r)
+}
+
+fn merge_claimed(
     dirs: &[PathBuf],
-    out: &Path,
+    inv: &Invocation,
     partial: bool,
-    force: bool,
+    claim: &Claim,
 ) -> anyhow::Result<MergeOutcome> {
+    let out = inv.out.as_path();
     let pieces = (dirs.iter())
         .map(|d| read_piece(d))
         .collect::<anyhow::Result<Vec<_>>>()?;
     let held = check_pieces(&pieces)?;
     let first = &pieces[0].manifest;
     let total = first.chunks.map_or(0, |c| c.total);
-    let count = first.shard.as_ref().and_then(|s| s.count).unwrap_or(1);
     let gaps = missing(
         pieces.iter().flat_map(|p| p.coverage.clone()).collect(),
         total,
     );
     if !gaps.is_empty() && !partial {
-        let list: Vec<String> = gaps.iter().map(|(x, y)| format!("{x}..{y}")).collect();
-        let given: BTreeSet<u64> = (pieces.iter())
-            .filter_map(|p| p.manifest.shard.as_ref().and_then(|s| s.index))
-            .collect();
-        let absent: Vec<String> = (1..=count)
-            .filter(|i| !given.contains(i))
-            .map(|i| format!("{i}/{count}"))
-            .collect();
-        let which = if given.len() == pieces.len() {
-            format!("shards {} not given", absent.join(", "))
-        } else {
-            "add the missing shards' directories".into()
-        };
-        return Err(usage(format!(
-            "merge: chunks {} of {total} are missing ({which}; or --partial for a partial merge)",
-            list.join(", ")
-        )));
+        return Err(missing_shards(&pieces, &gaps, total));
     }
-    check_out(out, force)?;
+    check_out(out, inv.force)?;
+    guard::begin(claim, inv)?;
     let to = StudyDir::new(out);
     to.create()?;
     let ext =
@@ -215,7 +210,10 @@ pub fn merge(
     }
     let mut m = first.clone();
     m.coverage = Some(runs(&held).into_iter().map(|(x, y)| [x, y]).collect());
+    let shards = shards_held(&pieces);
     m.shard = Some(ShardRecord {
+        count: shards.as_ref().map(|s| s.0),
+        shards: shards.map(|s| s.1.into_iter().collect()),
         merged: Some(dirs.iter().map(|d| d.display().to_string()).collect()),
         ..ShardRecord::default()
     });
@@ -236,7 +234,93 @@ pub fn merge(
     m.shard = None;
     m.coverage = None;
     files::write_json(&out.join("manifest.json"), &m.to_value())?;
-    Ok(MergeOutcome::Whole(Box::new(m)))
+    Ok(MergeOutcome::Whole(finish(&m, inv)?))
+}
+
+/// The shard count the pieces share and the shards they hold (a shard its own, a partial merge
+/// those it records); `None` when a piece does not say or their counts differ.
+fn shards_held(pieces: &[Piece]) -> Option<(u64, BTreeSet<u64>)> {
+    let mut count = None;
+    let mut held = BTreeSet::new();
+    for p in pieces {
+        let s = p.manifest.shard.as_ref()?;
+        let n = s.count?;
+        if count.is_some_and(|c| c != n) {
+            return None;
+        }
+        count = Some(n);
+        match (s.index, &s.shards) {
+            (Some(i), _) => {
+                held.insert(i);
+            }
+            (None, Some(list)) => held.extend(list),
+            (None, None) => return None,
+        }
+    }
+    Some((count?, held))
+}
+
+/// The refusal of a merge whose pieces leave the chunks `gaps` of `total` missing: the ranges,
+/// and the shards not given when the pieces say which they hold.
+fn missing_shards(pieces: &[Piece], gaps: &[(u64, u64)], total: u64) -> anyhow::Error {
+    let list: Vec<String> = gaps.iter().map(|(x, y)| format!("{x}..{y}")).collect();
+    let absent: Vec<String> = shards_held(pieces).map_or_else(Vec::new, |(n, held)| {
+        (1..=n)
+            .filter(|i| !held.contains(i))
+            .map(|i| format!("{i}/{n}"))
+            .collect()
+    });
+    let which = match absent.is_empty() {
+        false => format!("shards {} not given", absent.join(", ")),
+        true => "add the missing shards' directories".into(),
+    };
+    usage(format!(
+        "merge: chunks {} of {total} are missing ({which}; or --partial for a partial merge)",
+        list.join(", ")
+    ))
+}
+
+/// `p` made absolute with its symbolic links resolved, as far as it exists.
+fn absolute(p: &Path) -> PathBuf {
+    let mut head = std::env::current_dir().unwrap_or_default().join(p);
+    let mut tail = Vec::new();
+    loop {
+        if let Ok(mut c) = head.canonicalize() {
+            c.extend(tail.iter().rev());
+            return c;
+        }
+        match (head.parent(), head.file_name()) {
+            (Some(parent), Some(name)) => {
+                tail.push(name.to_owned());
+                head = parent.to_path_buf();
+            }
+            _ => return p.to_path_buf(),
+        }
+    }
+}
+
+/// Refuses an `--out` that is one of the pieces, inside one, or holds one (before anything is
+/// touched).
+fn check_apart(dirs: &[PathBuf], out: &Path) -> anyhow::Result<()> {
+    let o = absolute(out);
+    for d in dirs {
+        let i = absolute(d);
+        let how = if o == i {
+            "is"
+        } else if o.starts_with(&i) {
+            "is inside"
+        } else if i.starts_with(&o) {
+            "holds"
+        } else {
+            continue;
+        };
+        return Err(usage(format!(
+            "merge --out {}: it {how} the input {}; give an --out apart from the pieces",
+            out.display(),
+            d.display()
+        )));
+    }
+    Ok(())
 }
 
 /// Finishes a whole merge: the recorded spec of `m`, resumed in `inv.out` with the engine the

@@ -6,7 +6,9 @@
 //! flag and the signals that set it ([`signals`]; the runtime never exits the process), resume
 //! from the recorded spec ([`recorded_spec`]), shards ([`shard`]), the checks before any work
 //! ([`checks`]), the study's identity ([`identity`]), tune's rounds ([`tune_rounds`]), the
-//! engine it runs on ([`engines`]) and the kinds of failure ([`error`]: exit codes 2, 1, 130).
+//! engine it runs on ([`engines`]), the kinds of failure ([`error`]: exit codes 2, 1, 130) and
+//! what a study does with its directory around its work ([`guard`]: one writer, `--force` that
+//! checks first and loses nothing, a manifest that says how the study stopped).
 //!
 //! May use: every layer below (physics … output). Prints warnings and notes on stderr; the
 //! caller prints the results.
@@ -14,6 +16,7 @@
 pub mod checks;
 pub mod engines;
 pub mod error;
+pub mod guard;
 pub mod identity;
 pub mod merge_study;
 pub mod run_study;

@@ -5,11 +5,12 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use crate::engine::EngineKind;
+use crate::output::claim::Claim;
 use crate::output::rows::{self as rows_out, PlantOf, RowsLayout};
 use crate::output::store::StudyDir;
 use crate::output::{files, run_files, study_figures};
 use crate::runtime::stream::{self, ShardDone, Spec, Streamed};
-use crate::runtime::{checks, identity, Invocation};
+use crate::runtime::{checks, guard, identity, Invocation};
 use crate::setup::config::Rows;
 use crate::setup::plan::Plan;
 use crate::stats::convergence::PointStats;
@@ -45,8 +46,15 @@ pub enum RunOutcome {
     Shard(ShardDone),
 }
 
-/// Runs (or resumes, or runs a shard of) the run `spec` into `inv.out`.
+/// Runs (or resumes, or runs a shard of) the run `spec` into `inv.out`, its directory claimed
+/// around the work ([`guard`]).
 pub fn run(spec: &RunSpec, inv: &Invocation) -> anyhow::Result<RunOutcome> {
+    let claim = guard::open(inv, guard::Study::Streamed)?;
+    let r = run_claimed(spec, inv, &claim);
+    guard::close(claim, r)
+}
+
+fn run_claimed(spec: &RunSpec, inv: &Invocation, claim: &Claim) -> anyhow::Result<RunOutcome> {
     let plan = Plan::new(spec.config.clone())?;
     checks::check_horizon(spec.engine.backend, plan.sim.steps)?;
     let out = inv.out.as_path();
@@ -65,6 +73,7 @@ pub fn run(spec: &RunSpec, inv: &Invocation) -> anyhow::Result<RunOutcome> {
     let mut ss = run_spec(&plan, spec, inv, mode, recorded, eng.backend(), &plant)?;
     ss.shard = shard.map(|s| (s, ss.work.shard_chunks(s.index, s.count)));
     ss.batch_arms = checks::batch_arms(eng.as_ref());
+    ss.claim = Some(claim);
     let t0 = Instant::now();
     let dir = StudyDir::new(out);
     let res = stream::stream(eng.as_mut(), &ss, &dir, inv.resume)?;
@@ -157,6 +166,7 @@ fn run_spec<'a>(
         resume_dir: None,
         shared: false,
         stop: inv.stop.clone(),
+        claim: None,
     })
 }
 

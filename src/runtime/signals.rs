@@ -2,7 +2,8 @@
 //!
 //! The runtime never exits the process: a study whose flag is set stops at its next check and
 //! returns [`Interrupted`](super::error::Interrupted). The command line sets the flag on SIGINT
-//! and SIGTERM ([`on_signals`]); another caller (the Python package) passes its own.
+//! and SIGTERM ([`on_signals`], installed first thing in `cli::main`, so that a signal at any
+//! moment gives exit code 130); another caller (the Python package) passes its own.
 
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, OnceLock};

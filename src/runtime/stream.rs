@@ -13,6 +13,7 @@ use std::sync::Mutex;
 use crate::engine::progress::Progress;
 use crate::engine::ArmRecord;
 use crate::engine::Engine;
+use crate::output::claim::Claim;
 use crate::output::files;
 use crate::output::rows::{self, RowsLayout};
 use crate::output::store::{ChunkState, StoredRecord, StudyDir};
@@ -50,6 +51,9 @@ pub struct Spec<'a> {
     pub shared: bool,
     /// Stops the study when set.
     pub stop: StopFlag,
+    /// The claim on the study's directory, told of every commit (the first one removes what
+    /// `--force` set aside).
+    pub claim: Option<&'a Claim>,
 }
 
 impl Spec<'_> {
@@ -140,6 +144,7 @@ fn manifest_with(spec: &Spec, status: Status, committed: &BTreeSet<u64>) -> Mani
             index: Some(sh.index),
             count: Some(sh.count),
             chunks: Some([r.start, r.end]),
+            shards: None,
             merged: None,
         });
     }
@@ -198,6 +203,9 @@ fn writer(
         dir.commit(ext.zip(rows.as_deref()), &state)?;
         c.insert(state.index);
         drop(c);
+        if let Some(claim) = spec.claim {
+            claim.committed();
+        }
         acc.absorb(&state);
     }
     Ok(acc)
@@ -278,7 +286,8 @@ fn batches(todo: &[u64], per: u64) -> Vec<Range<u64>> {
     out
 }
 
-/// Runs every chunk of `spec` not yet committed in `dir` and returns the merged results. When
+/// Runs every chunk of `spec` not yet committed in `dir` and returns the merged results (the
+/// study's claim begins first: `--force` sets the old study aside there). When
 /// `spec.stop` is set (a signal, or the caller), the engine's batch in flight is abandoned, the
 /// chunks already handed to the writer are committed, the manifest says `interrupted`, and the
 /// error is [`Interrupted`].
@@ -289,6 +298,9 @@ pub fn stream(
     resume: bool,
 ) -> anyhow::Result<Streamed> {
     let mut acc = Streamed::new(spec);
+    if let Some(claim) = spec.claim {
+        claim.begin()?;
+    }
     dir.create()?;
     let done_chunks = if resume {
         load_committed(spec, dir, &mut acc)?

@@ -6,11 +6,12 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use crate::engine::EngineKind;
+use crate::output::claim::Claim;
 use crate::output::store::StudyDir;
 use crate::output::sweep_files;
 use crate::output::{files, study_figures, sweep_report};
 use crate::runtime::stream::{self, ShardDone, Spec, Streamed};
-use crate::runtime::{checks, identity, shard, Invocation};
+use crate::runtime::{checks, guard, identity, shard, Invocation};
 use crate::setup::config::{Config, ConfigError};
 use crate::stats::convergence::PointStats;
 use crate::stats::interval;
@@ -110,8 +111,15 @@ pub fn criterion(o: &ObjectiveSpec, base: &Config, points: &[Point]) -> anyhow::
 }
 
 /// Runs (or resumes, or runs a shard of, or dry-runs) the sweep `spec` into `inv.out`: grid →
-/// validated points → streamed chunks → statistics → files.
+/// validated points → streamed chunks → statistics → files; its directory claimed around the
+/// work ([`guard`]).
 pub fn sweep(a: &SweepSpec, inv: &Invocation) -> anyhow::Result<SweepOutcome> {
+    let claim = guard::open(inv, guard::Study::Streamed)?;
+    let r = sweep_claimed(a, inv, &claim);
+    guard::close(claim, r)
+}
+
+fn sweep_claimed(a: &SweepSpec, inv: &Invocation, claim: &Claim) -> anyhow::Result<SweepOutcome> {
     let base = &a.config;
     let axes = sweep_axes(a, base)?;
     let arms = a.arms_per_point.unwrap_or(base.sweep.arms_per_point);
@@ -120,7 +128,6 @@ pub fn sweep(a: &SweepSpec, inv: &Invocation) -> anyhow::Result<SweepOutcome> {
     let heat = heatmap_spec(a, &axes, &criterion)?;
     let steps = points.iter().map(|p| p.plan.sim.steps).max().unwrap_or(0);
     checks::check_horizon(a.engine.backend, steps)?;
-    let out = inv.out.as_path();
     let (recorded, mode, shard) = precheck(a, inv, &points)?;
     if inv.dry_run {
         return Ok(SweepOutcome::DryRun(dry_run(
@@ -142,8 +149,9 @@ pub fn sweep(a: &SweepSpec, inv: &Invocation) -> anyhow::Result<SweepOutcome> {
     )?;
     spec.shard = shard.map(|s| (s, spec.work.shard_chunks(s.index, s.count)));
     spec.batch_arms = checks::batch_arms(eng.as_ref());
+    spec.claim = Some(claim);
     let t0 = Instant::now();
-    let dir = StudyDir::new(out);
+    let dir = StudyDir::new(&inv.out);
     let res = stream::stream(eng.as_mut(), &spec, &dir, inv.resume)?;
     if spec.shard.is_some() {
         let done = stream::finish_shard(&spec, &dir, &res, eng.as_ref())?;
@@ -182,7 +190,7 @@ pub fn sweep(a: &SweepSpec, inv: &Invocation) -> anyhow::Result<SweepOutcome> {
         engine_seconds: res.engine_seconds,
         arm_steps: res.arm_steps,
         arms,
-        out: out.to_path_buf(),
+        out: inv.out.clone(),
         axes,
         points,
         stats,
@@ -324,6 +332,7 @@ fn sweep_spec<'a>(
         resume_dir: None,
         shared: false,
         stop: inv.stop.clone(),
+        claim: None,
     })
 }
 

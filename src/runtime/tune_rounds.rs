@@ -159,6 +159,8 @@ pub struct Rounds<'a> {
     pub ran: Option<usize>,
     pub engine_s: f64,
     pub stop: StopFlag,
+    /// The claim on the tune's directory (told of every commit).
+    pub claim: Option<&'a crate::output::claim::Claim>,
 }
 
 /// A round's spec: the candidates `alive` (renumbered from 0) over `arms`.
@@ -196,6 +198,7 @@ fn round_spec<'p>(
         resume_dir: Some(out.to_path_buf()),
         shared: false,
         stop: stop.clone(),
+        claim: None,
     }
 }
 
@@ -225,6 +228,7 @@ impl Rounds<'_> {
         let mut spec = round_spec(
             &round, alive, &arms, chunk, self.quiet, self.out, &self.stop,
         );
+        spec.claim = self.claim;
         if let Some(res) = stream::load_complete(&spec, &sd)? {
             if self.mode == Mode::Whole {
                 let m = stream::finish_manifest(&spec);
@@ -285,7 +289,12 @@ impl Rounds<'_> {
 /// for one being written by a sibling shard that created the directory.
 pub fn joined_manifest(out: &Path) -> anyhow::Result<Option<Manifest>> {
     let path = out.join("manifest.json");
-    let non_empty = |p: &Path| std::fs::read_dir(p).is_ok_and(|mut d| d.next().is_some());
+    let non_empty = |p: &Path| {
+        std::fs::read_dir(p).is_ok_and(|d| {
+            d.flatten()
+                .any(|e| e.file_name() != crate::output::claim::LOCK_FILE)
+        })
+    };
     for _ in 0..100 {
         if path.exists() || !non_empty(out) {
             break;

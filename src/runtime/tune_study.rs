@@ -6,10 +6,11 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use crate::output::claim::Claim;
 use crate::output::files;
 use crate::output::tune_files::{self as tune_out, TuneData};
 use crate::runtime::tune_rounds::{self, LazyEngine, Mode, Pending, Rounds};
-use crate::runtime::{checks, identity, Invocation};
+use crate::runtime::{checks, guard, identity, Invocation};
 use crate::setup::config::Config;
 use crate::stats::convergence::PointStats;
 use crate::stats::objective::Criterion;
@@ -200,8 +201,14 @@ pub enum TuneOutcome {
 
 /// Runs (or resumes, or runs a shard's part of, or dry-runs) the tune `a` into `inv.out`:
 /// space → candidates (validated) → rounds (each one streamed engine batch) → the race's
-/// files.
+/// files; its directory claimed around the work ([`guard`]: shared by the shards).
 pub fn tune(a: &TuneSpec, inv: &Invocation) -> anyhow::Result<TuneOutcome> {
+    let claim = guard::open(inv, guard::Study::Tune)?;
+    let r = tune_claimed(a, inv, &claim);
+    guard::close(claim, r)
+}
+
+fn tune_claimed(a: &TuneSpec, inv: &Invocation, claim: &Claim) -> anyhow::Result<TuneOutcome> {
     check_spec(a)?;
     let mode = mode(inv);
     let out = inv.out.as_path();
@@ -234,6 +241,9 @@ pub fn tune(a: &TuneSpec, inv: &Invocation) -> anyhow::Result<TuneOutcome> {
     let mut eng = LazyEngine::new(&a.engine, base, inv, recorded_engine)?;
     eng.check(steps.unwrap_or(0))?;
     let ident = tune_identity(a, &cands, &criterion, eng.backend())?;
+    if mode != Mode::DryRun {
+        guard::begin(claim, inv)?;
+    }
     let recorded = prepare_out(a, inv, &ident, joined.as_ref(), mode, &eng.describe())?;
     let t0 = Instant::now();
     let mut rounds = Rounds {
@@ -245,6 +255,7 @@ pub fn tune(a: &TuneSpec, inv: &Invocation) -> anyhow::Result<TuneOutcome> {
         ran: None,
         engine_s: 0.0,
         stop: inv.stop.clone(),
+        claim: Some(claim),
     };
     let race = match race::race(&spec, |r, alive, arms| rounds.run(&mut eng, r, alive, arms)) {
         Ok(race) if mode == Mode::Whole => race,
@@ -362,7 +373,7 @@ fn prepare_out(
     if mode == Mode::DryRun || (joined.is_some() && mode != Mode::Whole) {
         return Ok(recorded);
     }
-    std::fs::create_dir_all(out)?;
+    files::prepare_dir(out)?;
     let mut m = tune_manifest(a, ident, recorded.clone(), inv);
     m.status = Some(Status::Running);
     m.engine = Some(engine.into());
