@@ -20,6 +20,7 @@ mod validate;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::Ordering;
 
 use clap::parser::ValueSource;
 use clap::{ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
@@ -127,6 +128,15 @@ pub enum Command {
 
 /// Entry point of the binary.
 pub fn main() -> ExitCode {
+    // First of all: from here on a SIGINT or SIGTERM stops the study (exit code 130) instead of
+    // killing the process, however early it comes.
+    let stop = match crate::runtime::signals::on_signals() {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: cannot install the handlers of SIGINT and SIGTERM: {e:#}");
+            return ExitCode::from(1);
+        }
+    };
     let parsed = Cli::command()
         .try_get_matches()
         .and_then(|m| Cli::from_arg_matches(&m).map(|c| (c, m)));
@@ -146,6 +156,13 @@ pub fn main() -> ExitCode {
             .find_subcommand(name)
             .is_some_and(|c| bare(c, m))
     });
+    if !cli.command.watches_stop() {
+        exit_on_stop(stop.clone());
+    }
+    if stop.load(Ordering::Relaxed) {
+        eprintln!("interrupted before any work; nothing was written");
+        return ExitCode::from(Kind::Interrupted.exit_code());
+    }
     match dispatch(cli.command, bare_resume) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -158,6 +175,30 @@ pub fn main() -> ExitCode {
             ExitCode::from(kind.exit_code())
         }
     }
+}
+
+impl Command {
+    /// Whether the command is a study that watches the stop flag (and stops with exit code 130
+    /// and its work committed); the others end at once on a signal ([`exit_on_stop`]).
+    fn watches_stop(&self) -> bool {
+        matches!(
+            self,
+            Command::Run { .. } | Command::Sweep(_) | Command::Tune(_) | Command::Merge(_)
+        )
+    }
+}
+
+/// Ends the process with exit code 130 as soon as `stop` is set (a command that does not watch
+/// the flag: SIGINT and SIGTERM end it as they did before the handlers, with the code of an
+/// interruption).
+fn exit_on_stop(stop: crate::runtime::signals::StopFlag) {
+    std::thread::spawn(move || loop {
+        if stop.load(Ordering::Relaxed) {
+            eprintln!("interrupted");
+            std::process::exit(Kind::Interrupted.exit_code().into());
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    });
 }
 
 /// The options that say how an invocation runs, not what the study is: with `--resume DIR`
