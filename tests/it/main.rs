@@ -16,6 +16,7 @@ mod config_keys;
 mod config_props;
 mod engine;
 mod exit_codes;
+mod faults_safety;
 mod gpu;
 mod gpu_cli;
 mod gpu_faults;
