@@ -11,7 +11,8 @@
 # with their timings (`timings`, `wall_s`, `engine_s` …), the argv and the working directory
 # left out (argv without the binary's path), and it prints which manifest keys were added or
 # removed (`manifest_version` and `spec`, added by the typed manifest, are not differences). Chunk states (chunks/*.state,
-# kept by shards and resumable studies) hold engine times and are not compared.
+# kept by shards and resumable studies) hold engine times and are not compared, and a study
+# directory's lock file (.ilcsweep.lock, its last writer's PID) is no output.
 set -euo pipefail
 
 if [[ "${1:-}" == "--compare" ]]; then
@@ -41,8 +42,11 @@ def keys(v, p=""):
 bad = 0
 files = 0
 states = 0
+LOCK = ".ilcsweep.lock"
 for root, _, names in os.walk(a):
     for n in sorted(names):
+        if n == LOCK:
+            continue
         pa = os.path.join(root, n)
         rel = os.path.relpath(pa, a)
         pb = os.path.join(b, rel)
@@ -69,6 +73,8 @@ for root, _, names in os.walk(a):
             print(f"differs: {rel}"); bad += 1
 for root, _, names in os.walk(b):
     for n in names:
+        if n == LOCK:
+            continue
         rel = os.path.relpath(os.path.join(root, n), b)
         if not os.path.exists(os.path.join(a, rel)):
             print(f"only in {b}: {rel}"); bad += 1
