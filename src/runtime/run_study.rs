@@ -5,11 +5,12 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use crate::engine::EngineKind;
+use crate::output::claim::Claim;
 use crate::output::rows::{self as rows_out, PlantOf, RowsLayout};
 use crate::output::store::StudyDir;
 use crate::output::{files, run_files, study_figures};
 use crate::runtime::stream::{self, Ran, ShardDone, Spec, Streamed};
-use crate::runtime::{checks, identity, Invocation};
+use crate::runtime::{checks, guard, identity, Invocation};
 use crate::setup::config::Rows;
 use crate::setup::plan::Plan;
 use crate::stats::convergence::PointStats;
@@ -45,8 +46,15 @@ pub enum RunOutcome {
     Shard(ShardDone),
 }
 
-/// Runs (or resumes, or runs a shard of) the run `spec` into `inv.out`.
+/// Runs (or resumes, or runs a shard of) the run `spec` into `inv.out`, its directory claimed
+/// around the work ([`guard`]).
 pub fn run(spec: &RunSpec, inv: &Invocation) -> anyhow::Result<RunOutcome> {
+    let claim = guard::open(inv, guard::Study::Streamed)?;
+    let r = run_claimed(spec, inv, &claim);
+    guard::close(claim, r)
+}
+
+fn run_claimed(spec: &RunSpec, inv: &Invocation, claim: &Claim) -> anyhow::Result<RunOutcome> {
     let plan = Plan::new(spec.config.clone())?;
     checks::check_horizon(spec.engine.flags.backend, plan.sim.steps)?;
     let out = inv.out.as_path();
@@ -76,6 +84,7 @@ pub fn run(spec: &RunSpec, inv: &Invocation) -> anyhow::Result<RunOutcome> {
     let (mut eng, note) = checks::open_engine(&spec.engine, &plan.config, inv, plan.sim.steps)?;
     let plant = |_: usize, a: u64| plan.plant_of(a);
     let mut ss = run_spec(&plan, spec, inv, mode, recorded, eng.backend(), &plant)?;
+    ss.claim = Some(claim);
     let t0 = Instant::now();
     let dir = StudyDir::new(out);
     let res = match stream::run_streamed(eng.as_mut(), &mut ss, shard, &dir, inv.resume)? {
@@ -165,6 +174,7 @@ fn run_spec<'a>(
         resume_dir: None,
         shared: false,
         stop: inv.stop.clone(),
+        claim: None,
     })
 }
 

@@ -162,6 +162,8 @@ pub struct Rounds<'a> {
     /// The tune's hash ([`Identity::hash`](crate::study::manifest::Identity::hash)); a round's
     /// chunks seal it with the round's number.
     pub study: u64,
+    /// The claim on the tune's directory (told of every commit).
+    pub claim: Option<&'a crate::output::claim::Claim>,
 }
 
 impl Rounds<'_> {
@@ -198,6 +200,7 @@ impl Rounds<'_> {
             resume_dir: Some(self.out.to_path_buf()),
             shared: false,
             stop: self.stop.clone(),
+            claim: None,
         }
     }
 
@@ -224,6 +227,7 @@ impl Rounds<'_> {
         let dir = self.dir(r);
         let sd = StudyDir::new(&dir);
         let mut spec = self.round_spec(r, &round, alive, &arms);
+        spec.claim = self.claim;
         if let Some(res) = stream::load_complete(&spec, &sd)? {
             if self.mode == Mode::Whole {
                 let m = stream::finish_manifest(&spec);
@@ -284,7 +288,12 @@ impl Rounds<'_> {
 /// for one being written by a sibling shard that created the directory.
 pub fn joined_manifest(out: &Path) -> anyhow::Result<Option<Manifest>> {
     let path = out.join("manifest.json");
-    let non_empty = |p: &Path| std::fs::read_dir(p).is_ok_and(|mut d| d.next().is_some());
+    let non_empty = |p: &Path| {
+        std::fs::read_dir(p).is_ok_and(|d| {
+            d.flatten()
+                .any(|e| e.file_name() != crate::output::claim::LOCK_FILE)
+        })
+    };
     for _ in 0..100 {
         if path.exists() || !non_empty(out) {
             break;

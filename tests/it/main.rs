@@ -17,6 +17,7 @@ mod config_props;
 mod engine;
 mod exit_codes;
 mod faults_chunks;
+mod faults_safety;
 mod gpu;
 mod gpu_cli;
 mod gpu_faults;
