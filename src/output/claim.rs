@@ -4,8 +4,8 @@
 //!   writes the study, with the holder's PID as text. The kernel releases it when its holder
 //!   dies, so a file left by a killed process means nothing: only the lock does. Whole studies,
 //!   resumes and `--force` take it exclusive; the shards of a tune, which share one directory,
-//!   take it shared. A process that already holds a directory's lock takes it again (a merge
-//!   finishing its study). The file itself is never removed (removing it would let two
+//!   take it shared. The thread that holds a directory's lock takes it again (a merge
+//!   finishing its study); another thread of the process is a second writer. The file itself is never removed (removing it would let two
 //!   processes lock two different files), except with a directory this invocation created and
 //!   rolls back.
 //! - **The old study** under `--force` is moved into `DIR/.ilcsweep-replaced/` just before the
@@ -41,6 +41,9 @@ struct Held {
     file: File,
     mode: LockMode,
     count: usize,
+    /// The thread that took it: only that one takes it again (a merge finishing its study);
+    /// another thread of this process is a second writer.
+    thread: std::thread::ThreadId,
 }
 
 static HELD: Mutex<Vec<Held>> = Mutex::new(Vec::new());
@@ -66,6 +69,9 @@ impl StudyLock {
             .with_context(|| format!("cannot open {}", dir.display()))?;
         let mut all = held();
         if let Some(h) = all.iter_mut().find(|h| h.dir == key) {
+            if h.thread != std::thread::current().id() {
+                return Err(refusal(what, Some(std::process::id())));
+            }
             if mode == LockMode::Exclusive && h.mode == LockMode::Shared {
                 try_lock(&h.file, mode, &dir.join(LOCK_FILE), what)?;
                 h.mode = mode;
@@ -82,6 +88,7 @@ impl StudyLock {
             file,
             mode,
             count: 1,
+            thread: std::thread::current().id(),
         });
         Ok(StudyLock {
             dir: key,
@@ -130,11 +137,7 @@ fn try_lock(file: &File, mode: LockMode, path: &Path, what: &str) -> anyhow::Res
     };
     match r {
         Ok(()) => Ok(()),
-        Err(fs4::TryLockError::WouldBlock) => Err(ConfigError::Usage(format!(
-            "{what}: the study there is being written by another ilcsweep ({}); wait for it to finish, or stop it",
-            holder(path).map_or("PID unknown".into(), |p| format!("PID {p}"))
-        ))
-        .into()),
+        Err(fs4::TryLockError::WouldBlock) => Err(refusal(what, holder(path))),
         Err(fs4::TryLockError::Error(e)) => {
             // A file system without flock (some cluster file systems): the study runs, unlocked.
             eprintln!(
@@ -144,6 +147,16 @@ fn try_lock(file: &File, mode: LockMode, path: &Path, what: &str) -> anyhow::Res
             Ok(())
         }
     }
+}
+
+/// The refusal of a second writer: one line naming `what` and the holder's PID (a usage
+/// error: exit code 2).
+fn refusal(what: &str, pid: Option<u32>) -> anyhow::Error {
+    ConfigError::Usage(format!(
+        "{what}: the study there is being written by another ilcsweep ({}); wait for it to finish, or stop it",
+        pid.map_or("PID unknown".into(), |p| format!("PID {p}"))
+    ))
+    .into()
 }
 
 /// Whether `file` is still the file at `path` (not removed or replaced since it was opened).
@@ -513,10 +526,19 @@ mod tests {
         assert!(!lock.nested);
         let text = std::fs::read_to_string(d.path().join(LOCK_FILE)).unwrap();
         assert_eq!(text.trim(), std::process::id().to_string());
-        // This process again: nested, not refused.
+        // This thread again: nested, not refused; another thread of this process: refused.
         let again = StudyLock::take(d.path(), LockMode::Exclusive, "--out d").unwrap();
         assert!(again.nested);
         drop(again);
+        let dir = d.path().to_path_buf();
+        let other = std::thread::spawn(move || {
+            StudyLock::take(&dir, LockMode::Exclusive, "--out d").map(|_| ())
+        });
+        let err = other.join().unwrap().unwrap_err().to_string();
+        assert!(
+            err.contains(&format!("PID {}", std::process::id())),
+            "{err}"
+        );
         drop(lock);
         // Another open file description holding it: refused, naming the PID in the file.
         let other = File::open(d.path().join(LOCK_FILE)).unwrap();

@@ -562,16 +562,27 @@ fn a_signal_at_any_moment_exits_130_and_no_manifest_says_running() {
             early_signal(&tune, &d.path().join(format!("tune{sig}{ms}")), sig, ms);
         }
     }
-    // A command that does not stream a study ends at once with 130 too.
+    // A command that does not stream a study ends at once with 130 too (reproduce takes
+    // seconds: it has not finished 20 ms after its start).
     let c = child()
-        .args(["validate", "--set", "sim.arms=4"])
+        .args([
+            "reproduce",
+            "--arms",
+            "8",
+            "--literal-only",
+            "--backend",
+            "cpu",
+            "--out",
+        ])
+        .arg(d.path().join("reproduce"))
         .stdout(Stdio::null())
-        .stderr(Stdio::null())
+        .stderr(Stdio::piped())
         .spawn()
         .unwrap();
+    std::thread::sleep(Duration::from_millis(20));
     signal(&c, "-TERM");
-    let (code, _) = finish(c);
-    assert!(matches!(code, Some(130 | 0)), "{code:?}");
+    let (code, err) = finish(c);
+    assert_eq!(code, Some(130), "{err}");
 }
 
 #[test]
