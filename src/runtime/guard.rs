@@ -94,7 +94,8 @@ pub fn close<T>(claim: Claim, r: anyhow::Result<T>) -> anyhow::Result<T> {
             })
         }
         Ok(Rolled::Kept) => {
-            if claim.exclusive() {
+            // A refusal (bad input, a foreign chunk) leaves the study as it was.
+            if claim.exclusive() && error::kind(&e) != Kind::Usage {
                 record(claim.root(), &e, interrupted);
             }
             Err(e)

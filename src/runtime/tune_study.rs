@@ -285,11 +285,8 @@ fn tune_claimed(a: &TuneSpec, inv: &Invocation, claim: &Claim) -> anyhow::Result
     check_size(a, &spec, &cands, out)?;
     let joined = existing(inv, mode)?;
     let recorded_engine = joined.as_ref().map(|m| {
-        let backend = m.identity.as_ref().map(|i| i.backend);
-        (
-            backend.unwrap_or(crate::engine::EngineKind::Cpu),
-            m.engine.clone().unwrap_or_default(),
-        )
+        let backend = (m.identity.as_ref()).map_or(crate::engine::EngineKind::Cpu, |i| i.backend);
+        (backend, m.engine.clone().unwrap_or_default())
     });
     let mut eng = LazyEngine::new(&a.engine, base, inv, recorded_engine)?;
     eng.check(steps.unwrap_or(0))?;

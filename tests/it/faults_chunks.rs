@@ -96,7 +96,8 @@ fn refused(o: &Output, code: i32, file: &Path) -> String {
     err
 }
 
-/// Every file of `dir` (recursively) with its bytes.
+/// Every file of `dir` (recursively) with its bytes, but the lock file (which holds the PID of
+/// the last writer and is no part of the study).
 fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
     let mut out = Vec::new();
     let mut todo = vec![dir.to_path_buf()];
@@ -105,7 +106,7 @@ fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
             let p = e.path();
             if p.is_dir() {
                 todo.push(p);
-            } else {
+            } else if !p.ends_with(".ilcsweep.lock") {
                 out.push((p.clone(), std::fs::read(&p).unwrap()));
             }
         }
