@@ -277,14 +277,22 @@ impl StudyDir {
             ));
         }
         let rows = match &st.seal.rows {
-            Some(seal) => Some(self.verify_rows(c, seal)?),
+            Some(seal) => Some(self.verify_rows(c, seal, true)?),
             None => None,
         };
         Ok((st, rows))
     }
 
-    /// Chunk `c`'s rows file, checked against its seal.
-    pub fn verify_rows(&self, c: u64, seal: &RowsSeal) -> Result<Vec<u8>, ChunkFault> {
+    /// Chunk `c`'s rows file, checked against its seal: its length and checksum, and its rows
+    /// counted (Parquet decoded) when `decode`. The study that committed the chunk in this
+    /// process decoded its Parquet rows before committing them; its final assembly only needs
+    /// to know the bytes are still those.
+    pub fn verify_rows(
+        &self,
+        c: u64,
+        seal: &RowsSeal,
+        decode: bool,
+    ) -> Result<Vec<u8>, ChunkFault> {
         let path = self.rows_path(c, &seal.ext);
         let bytes = match std::fs::read(&path) {
             Ok(b) => b,
@@ -293,7 +301,7 @@ impl StudyDir {
             }
             Err(e) => return Err(ChunkFault::Damaged(path, format!("cannot read it: {e}"))),
         };
-        check_rows(&bytes, seal).map_err(|why| ChunkFault::Damaged(path, why))?;
+        check_rows(&bytes, seal, decode).map_err(|why| ChunkFault::Damaged(path, why))?;
         Ok(bytes)
     }
 
@@ -369,8 +377,9 @@ impl StudyDir {
 }
 
 /// Why `bytes` are not the rows `seal` describes, if they are not: length, checksum, then the
-/// rows themselves (CSV lines; Parquet decoded column by column) against the seal's count.
-pub fn check_rows(bytes: &[u8], seal: &RowsSeal) -> Result<(), String> {
+/// rows themselves (CSV lines; Parquet decoded column by column, when `decode`) against the
+/// seal's count.
+pub fn check_rows(bytes: &[u8], seal: &RowsSeal, decode: bool) -> Result<(), String> {
     if bytes.len() as u64 != seal.bytes {
         return Err(format!(
             "{} bytes, and the chunk committed {}",
@@ -383,6 +392,7 @@ pub fn check_rows(bytes: &[u8], seal: &RowsSeal) -> Result<(), String> {
     }
     let rows = match seal.ext.as_str() {
         "csv" => bytes.iter().filter(|&&b| b == b'\n').count() as u64,
+        "parquet" if !decode => seal.rows,
         "parquet" => crate::output::rows::parquet_rows(bytes).map_err(|e| format!("{e:#}"))?,
         other => return Err(format!("rows of an unknown kind `{other}`")),
     };
@@ -566,10 +576,16 @@ mod tests {
     fn rows_are_counted_against_the_seal() {
         let rows = b"1\n2\n3\n";
         let mut seal = RowsSeal::of("csv", rows, 3);
-        assert_eq!(check_rows(rows, &seal), Ok(()));
+        assert_eq!(check_rows(rows, &seal, true), Ok(()));
         seal.rows = 4;
-        let e = check_rows(rows, &seal).unwrap_err();
+        let e = check_rows(rows, &seal, false).unwrap_err();
         assert_eq!(e, "3 rows, and the chunk committed 4");
+        // Parquet rows are decoded only when asked: otherwise the checksum is what is trusted
+        // (the committing process decoded them before it sealed them).
+        let not_parquet = b"PAR1 this is not a Parquet file PAR1";
+        let seal = RowsSeal::of("parquet", not_parquet, 3);
+        assert_eq!(check_rows(not_parquet, &seal, false), Ok(()));
+        assert!(check_rows(not_parquet, &seal, true).is_err());
     }
 
     #[test]

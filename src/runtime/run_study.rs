@@ -247,7 +247,7 @@ pub fn write_rows(
                 dir.state_path(c).display()
             )
         })?;
-        (dir.verify_rows(c, seal))
+        (dir.verify_rows(c, seal, false))
             .map_err(|f| anyhow::anyhow!("{f}; `{}` runs the chunk again", spec.resume_hint(dir)))
     });
     let name = format!("trials.{ext}");

@@ -186,6 +186,16 @@ fn encode(spec: &Spec, r: &ChunkResult) -> anyhow::Result<(ChunkState, Option<Ve
         Rows::None => None,
     };
     let count: usize = r.records.iter().map(|(_, rec)| rec.outcomes.len()).sum();
+    if let (Rows::Parquet, Some(b)) = (spec.rows, &rows) {
+        // Decoded once before it is committed: a chunk's rows are trusted from then on by
+        // their checksum (resume and merge decode them again).
+        let n = rows::parquet_rows(b)?;
+        anyhow::ensure!(
+            n == count as u64,
+            "chunk {}: its Parquet rows decode to {n} rows, not {count}",
+            r.index
+        );
+    }
     let seal = Seal {
         study: spec.study,
         rows: (rows_ext(spec.rows).zip(rows.as_deref()))
