@@ -6,6 +6,9 @@
 //! per-arm [`setup::plan::ArmJob`]s → an [`engine::Engine`] (CPU or GPU) →
 //! [`physics::rollout::TrialOutcome`]s → statistics → files. See docs/architecture.md.
 
+/// This library's version (Cargo.toml), as the binary and the Python package report it.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
 pub mod cli;
 pub mod engine;
 pub mod output;

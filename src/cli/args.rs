@@ -9,7 +9,7 @@ use crate::engine::options::{EngineFlags, EngineOptions};
 use crate::engine::Engine;
 use crate::setup::plan::Plan;
 use crate::setup::table;
-use crate::study::spec::{EngineChoice, ObjectiveSpec};
+use crate::study::spec::{defaults, EngineChoice, ObjectiveSpec};
 use clap::Args;
 use nalgebra::Vector4;
 use std::path::PathBuf;
@@ -28,7 +28,7 @@ pub struct ObjectiveArgs {
     pub objective_trial: Option<u32>,
     /// How the objective combines trials: single (at trial J), worst (the largest over the
     /// trials from J on) or mean (their mean).
-    #[arg(long, value_name = "single|worst|mean", default_value = "single")]
+    #[arg(long, value_name = "single|worst|mean", default_value = defaults::OBJECTIVE_OVER)]
     pub objective_over: String,
     /// A constraint instead of +inf: points with a larger share of arms diverged by the last
     /// trial are infeasible (ranked after every feasible point), and the objective is over the
@@ -171,7 +171,7 @@ pub struct EngineArgs {
     #[arg(long, value_name = "MIB")]
     pub gpu_memory: Option<u64>,
     /// Arms of a GPU run re-run on the f64 CPU engine to check it (0 to skip).
-    #[arg(long, value_name = "N", default_value_t = 8)]
+    #[arg(long, value_name = "N", default_value_t = defaults::VERIFY)]
     pub verify: u64,
     /// No progress bar.
     #[arg(long, short)]
@@ -300,19 +300,19 @@ pub struct TuneArgs {
     #[arg(long = "grid", value_name = "KEY=VALUES")]
     pub grid: Vec<String>,
     /// Candidates of the Latin-hypercube design.
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = defaults::CANDIDATES)]
     pub candidates: usize,
     /// Seed of the design (default: sim.seed).
     #[arg(long, value_name = "S")]
     pub design_seed: Option<u64>,
     /// Arms every candidate runs in the first round; each later round adds twice the last's.
-    #[arg(long, default_value_t = 4, value_name = "N")]
+    #[arg(long, default_value_t = defaults::FIRST_ARMS, value_name = "N")]
     pub first_arms: u64,
     /// The most arm-steps (arms × trials × steps, planned) the rounds may use in all.
     #[arg(long, value_name = "ARM-STEPS")]
     pub budget: Option<u64>,
     /// The most rounds.
-    #[arg(long, default_value_t = 12, value_name = "R")]
+    #[arg(long, default_value_t = defaults::MAX_ROUNDS, value_name = "R")]
     pub max_rounds: usize,
     /// What the race minimises, as `sweep --objective` and its companions.
     #[command(flatten)]

@@ -55,6 +55,7 @@ impl StudyArgs {
             force: self.force,
             shard: self.shard()?,
             quiet,
+            watch: None,
             stop: crate::runtime::signals::on_signals()?,
             argv: std::env::args().collect(),
             cwd: std::env::current_dir().unwrap_or_default(),

@@ -9,12 +9,10 @@ use nalgebra::Vector4;
 
 use crate::cli::args::{parse_state, ConfigArgs};
 use crate::engine::EngineKind;
-use crate::output::{figures, files, run_files};
-use crate::setup::plan::{ArmJob, Plan};
+use crate::runtime::trace_arm::{self, Subject};
 use crate::stats::trial::{tracking, Tracking};
-use crate::study::manifest::{Manifest, ReplayRecord};
-use crate::study::replay::{self, Agreement, RecordedTrial, Replay};
-use crate::study::trace::{self, Trace};
+use crate::study::replay::{Agreement, Replay};
+use crate::study::trace::Trace;
 
 /// Options of `trace`.
 #[derive(Args, Debug)]
@@ -42,44 +40,16 @@ pub struct TraceArgs {
     pub out: PathBuf,
 }
 
-/// What is traced: the plan, the arm's job, every initial state (one per trial, and the one
-/// after the last with law.reference = next), and for a replay its source and recorded rows.
-struct Subject {
-    plan: Plan,
-    job: ArmJob,
-    states: Vec<Vector4<f64>>,
-    replay: Option<(Replay, Vec<RecordedTrial>)>,
-}
-
 pub fn cmd_trace(a: &TraceArgs) -> anyhow::Result<()> {
     let s = match &a.from {
         Some(dir) => from_dir(a, dir)?,
         None => from_x0(a)?,
     };
-    for w in &s.plan.warnings {
-        eprintln!("warning: {w}");
-    }
-    let tr = trace::trace_job(&s.plan, &s.job);
-    let agreement = s
-        .replay
-        .as_ref()
-        .map(|(_, rows)| replay::agreement(rows, &tr.outcomes));
-    let csv = trace::trace_csv(&tr)?;
-    let point = s
-        .replay
-        .as_ref()
-        .and_then(|(r, _)| r.point.as_ref().map(|p| p.0));
-    let record = trace::trace_record(&s.job, &tr);
-    let trials = run_files::arm_trials_csv(point, &record, &s.job.setup.plant)?;
-    let man = manifest(&s, agreement.as_ref());
-    files::prepare_dir(&a.out)?;
-    files::write_atomic(&a.out.join("trace.csv"), &csv)?;
-    files::write_atomic(&a.out.join("trials.csv"), &trials)?;
-    figures::write_trace_svg(&a.out.join("trace.svg"), &tr, s.plan.trials)?;
-    files::write_json(&a.out.join("manifest.json"), &man.to_value())?;
+    let d = trace_arm::trace(s, &a.out, std::env::args().collect())?;
+    let s = &d.subject;
     println!("{}", crate::cli::validate::pulse_line(&s.plan));
-    print_table(&tr, s.plan.config.metrics.tol);
-    if let (Some((r, _)), Some(ag)) = (&s.replay, &agreement) {
+    print_table(&d.trace, s.plan.config.metrics.tol);
+    if let (Some((r, _)), Some(ag)) = (&s.replay, &d.agreement) {
         print_agreement(r, ag);
     }
     println!(
@@ -115,35 +85,7 @@ fn from_x0(a: &TraceArgs) -> anyhow::Result<Subject> {
         a.x0.iter()
             .map(|s| parse_state("--x0", s))
             .collect::<anyhow::Result<_>>()?;
-    let states = x0_states(&plan, given)?;
-    let job = plan.job_with_states(0, &states);
-    Ok(Subject {
-        plan,
-        job,
-        states,
-        replay: None,
-    })
-}
-
-/// The states of every trial from `--x0`: one state for all, or exactly one per trial (plus the
-/// one after the last with law.reference = next). Never padded.
-fn x0_states(plan: &Plan, given: Vec<Vector4<f64>>) -> anyhow::Result<Vec<Vector4<f64>>> {
-    let need = plan.states_per_arm();
-    match given.len() {
-        1 => Ok(vec![given[0]; need]),
-        n if n == need => Ok(given),
-        n => {
-            let k = plan.trials;
-            let why = if need > k as usize {
-                format!(
-                    "one per trial of sim.trials = {k}, plus the state after the last trial, which law.reference = next compares with"
-                )
-            } else {
-                format!("one per trial of sim.trials = {k}")
-            };
-            crate::usage!("--x0 given {n} times: give it once (the same state in every trial) or {need} times ({why})")
-        }
-    }
+    trace_arm::from_x0(plan, given)
 }
 
 /// `--from DIR --arm I [--point P]`: the run's plan rebuilt, the arm's job as the run had it,
@@ -180,61 +122,7 @@ fn from_dir(a: &TraceArgs, dir: &Path) -> anyhow::Result<Subject> {
         .as_deref()
         .map(|s| parse_index("--point", s))
         .transpose()?;
-    // Whatever DIR lacks (manifest.json, its axes, trials.csv) is bad input, as is DIR itself.
-    let bad_dir = |e: anyhow::Error| crate::setup::config::ConfigError::Usage(format!("{e:#}"));
-    let r = replay::open(dir, arm, point).map_err(bad_dir)?;
-    let rows = replay::recorded_trials(&r).map_err(bad_dir)?;
-    let job = r.plan.job(arm);
-    replay::check_states(&r, &job, &rows)?;
-    if r.version != env!("CARGO_PKG_VERSION") {
-        eprintln!(
-            "warning: {} was written by ilcsweep {}, this is {}",
-            dir.display(),
-            r.version,
-            env!("CARGO_PKG_VERSION")
-        );
-    }
-    let states = (0..r.plan.states_per_arm() as u32)
-        .map(|j| r.plan.initial_state(arm, j))
-        .collect();
-    Ok(Subject {
-        plan: r.plan.clone(),
-        job,
-        states,
-        replay: Some((r, rows)),
-    })
-}
-
-/// The trace's manifest.json: the shared parts, the arm, every initial state, its plant, and
-/// for a replay where it came from and how it agrees.
-fn manifest(s: &Subject, agreement: Option<&Agreement>) -> Manifest {
-    let plant = (run_files::PLANT_COLUMNS.iter())
-        .zip(run_files::plant_values(&s.job.setup.plant))
-        .map(|(k, v)| (k.trim_start_matches("plant_").to_string(), v))
-        .collect();
-    Manifest {
-        argv: Some(std::env::args().collect()),
-        backend: Some(EngineKind::Cpu),
-        arm: Some(s.job.sample),
-        x0: Some(
-            s.states
-                .iter()
-                .map(|x| vec![x[0], x[1], x[2], x[3]])
-                .collect(),
-        ),
-        plant: Some(plant),
-        replay: s.replay.as_ref().map(|(r, _)| ReplayRecord {
-            from: r.dir.display().to_string(),
-            command: r.command.clone(),
-            version: r.version.clone(),
-            backend: r.backend_name().to_string(),
-            arm: r.arm,
-            point: r.point.as_ref().map(|p| p.0),
-            params: r.point.as_ref().map(|p| p.1.clone()),
-            agreement_with_trials_csv: agreement.copied(),
-        }),
-        ..Manifest::of_plan(&s.plan, "trace")
-    }
+    crate::runtime::trace_arm::from_dir(dir, arm, point)
 }
 
 /// The per-trial table on stdout, trials numbered from 1: t* of a trial that never tracked

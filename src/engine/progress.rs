@@ -3,7 +3,7 @@
 
 use std::io::IsTerminal;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -19,6 +19,30 @@ pub struct Progress {
     /// Set when the study is to stop (a signal, or the caller): engines check it between arms
     /// or trials and return early; the caller discards that batch's results.
     stop: Option<Arc<AtomicBool>>,
+    /// The caller's own view of the count ([`Watch`]), when it draws its own bar.
+    watch: Option<Arc<Watch>>,
+}
+
+/// What a caller polls to draw its own progress bar (the Python package's tqdm bar): the
+/// arm-steps of the work in flight, done and in all, and its label. A study sets `total` and
+/// `label` when it starts streaming (each tune round anew) and adds to `done` as its engines do.
+#[derive(Debug, Default)]
+pub struct Watch {
+    pub done: AtomicU64,
+    pub total: AtomicU64,
+    pub label: Mutex<String>,
+}
+
+impl Watch {
+    /// (done, total, label).
+    pub fn read(&self) -> (u64, u64, String) {
+        let label = self.label.lock().map(|l| l.clone()).unwrap_or_default();
+        (
+            self.done.load(Ordering::Relaxed),
+            self.total.load(Ordering::Relaxed),
+            label,
+        )
+    }
 }
 
 impl Progress {
@@ -44,6 +68,7 @@ impl Progress {
             arm_size: AtomicU64::new(0),
             total,
             stop: None,
+            watch: None,
         }
     }
 
@@ -55,6 +80,9 @@ impl Progress {
     /// Adds `arm_steps` finished arm-steps.
     pub fn add(&self, arm_steps: u64) {
         let done = self.done.fetch_add(arm_steps, Ordering::Relaxed) + arm_steps;
+        if let Some(w) = &self.watch {
+            w.done.store(done, Ordering::Relaxed);
+        }
         if let Some(b) = &self.bar {
             b.set_position(done);
             let rate = done as f64 / self.start.elapsed().as_secs_f64().max(1e-9);
@@ -71,6 +99,19 @@ impl Progress {
     /// Shows arms done, counting `arm_steps` arm-steps (trials × steps) per arm.
     pub fn with_arm_size(self, arm_steps: u64) -> Progress {
         self.arm_size.store(arm_steps, Ordering::Relaxed);
+        self
+    }
+
+    /// Mirrors the count into `watch` (from 0, with this counter's total and `label`).
+    pub fn with_watch(mut self, watch: Option<Arc<Watch>>, label: &str) -> Progress {
+        if let Some(w) = &watch {
+            w.done.store(self.done(), Ordering::Relaxed);
+            w.total.store(self.total, Ordering::Relaxed);
+            if let Ok(mut l) = w.label.lock() {
+                *l = label.to_string();
+            }
+        }
+        self.watch = watch;
         self
     }
 

@@ -140,10 +140,10 @@ fn try_lock(file: &File, mode: LockMode, path: &Path, what: &str) -> anyhow::Res
         Err(fs4::TryLockError::WouldBlock) => Err(refusal(what, holder(path))),
         Err(fs4::TryLockError::Error(e)) => {
             // A file system without flock (some cluster file systems): the study runs, unlocked.
-            eprintln!(
+            crate::engine::notes::note(&format!(
                 "warning: cannot lock {} ({e}): a second writer of this study would not be refused",
                 path.display()
-            );
+            ));
             Ok(())
         }
     }
@@ -423,7 +423,7 @@ fn remove_replaced(root: &Path) {
     let aside = root.join(REPLACED_DIR);
     if aside.exists() {
         if let Err(e) = remove(&aside) {
-            eprintln!("warning: {e:#}; remove it yourself");
+            crate::engine::notes::note(&format!("warning: {e:#}; remove it yourself"));
         }
     }
 }

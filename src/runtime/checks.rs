@@ -226,7 +226,7 @@ pub fn open_engine(
     let (eng, note) = crate::runtime::engines::engine_for(choice, config, inv)?;
     check_engine(eng.as_ref(), steps)?;
     if let Some(n) = &note {
-        eprintln!("{n}");
+        crate::engine::notes::note(n);
     }
     Ok((eng, note))
 }

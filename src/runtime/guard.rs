@@ -131,10 +131,10 @@ fn record(dir: &Path, e: &anyhow::Error, interrupted: bool) {
     }
     let text = serde_json::to_string_pretty(&v).unwrap_or_default() + "\n";
     if let Err(w) = std::fs::write(&path, text) {
-        eprintln!(
+        crate::engine::notes::note(&format!(
             "warning: cannot record in {} that the study stopped: {w}",
             path.display()
-        );
+        ));
     }
 }
 

@@ -24,6 +24,7 @@ pub mod shard;
 pub mod signals;
 pub mod stream;
 pub mod sweep_study;
+pub mod trace_arm;
 pub mod tune_rounds;
 pub mod tune_study;
 
@@ -46,6 +47,8 @@ pub struct Invocation {
     pub shard: Option<shard::Shard>,
     /// No progress bar.
     pub quiet: bool,
+    /// The caller's own view of the progress, polled to draw its bar (the Python package).
+    pub watch: Option<std::sync::Arc<crate::engine::progress::Watch>>,
     /// Stops the study when set.
     pub stop: signals::StopFlag,
     /// This invocation's argv (manifest.json `argv`) and working directory.
@@ -69,6 +72,7 @@ impl Invocation {
             force: false,
             shard: None,
             quiet: true,
+            watch: None,
             stop: signals::never(),
             argv: Vec::new(),
             cwd: std::env::current_dir().unwrap_or_default(),

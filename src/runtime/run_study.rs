@@ -79,7 +79,7 @@ fn run_claimed(spec: &RunSpec, inv: &Invocation, claim: &Claim) -> anyhow::Resul
         },
     )?;
     for w in &plan.warnings {
-        eprintln!("warning: {w}");
+        crate::engine::notes::note(&format!("warning: {w}"));
     }
     let (mut eng, note) = checks::open_engine(&spec.engine, &plan.config, inv, plan.sim.steps)?;
     let plant = |_: usize, a: u64| plan.plant_of(a);
@@ -168,6 +168,7 @@ fn run_spec<'a>(
         manifest: man,
         study,
         quiet: inv.quiet,
+        watch: inv.watch.clone(),
         label: "run",
         shard: None,
         batch_arms: 0,

@@ -41,6 +41,8 @@ pub struct Spec<'a> {
     /// a chunk sealed with another is refused as foreign.
     pub study: u64,
     pub quiet: bool,
+    /// The caller's view of the progress ([`Invocation::watch`](super::Invocation::watch)).
+    pub watch: Option<std::sync::Arc<crate::engine::progress::Watch>>,
     pub label: &'static str,
     /// Shard I/N and its chunks, or `None` for the whole study.
     pub shard: Option<(Shard, Range<u64>)>,
@@ -279,7 +281,7 @@ fn load_committed(
         }
     }
     for (c, f) in bad {
-        eprintln!("warning: {f}; chunk {c} runs again");
+        crate::engine::notes::note(&format!("warning: {f}; chunk {c} runs again"));
         dir.forget(c)?;
     }
     acc.resumed = good.len() as u64;
@@ -336,7 +338,9 @@ pub fn load_complete(spec: &Spec, dir: &StudyDir) -> anyhow::Result<Option<Strea
                 return Err(ConfigError::Usage(f.to_string()).into())
             }
             Err(f) => {
-                eprintln!("warning: {f}; chunk {c} runs again when its study or shard is resumed");
+                crate::engine::notes::note(&format!(
+                    "warning: {f}; chunk {c} runs again when its study or shard is resumed"
+                ));
                 return Ok(None);
             }
         }
@@ -450,7 +454,7 @@ fn progress_for(spec: &Spec, done: u64) -> Progress {
         progress = progress.with_arm_size(sizes[0]);
     }
     progress.add(done);
-    progress
+    progress.with_watch(spec.watch.clone(), spec.label)
 }
 
 /// What [`run_streamed`] gives: a whole study's streamed results, or a shard's part,

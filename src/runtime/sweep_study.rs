@@ -203,7 +203,7 @@ fn sweep_claimed(a: &SweepSpec, inv: &Invocation, claim: &Claim) -> anyhow::Resu
 fn warnings(axes: &[Axis], points: &[Point], c: &Criterion, arms: u64) -> Vec<String> {
     let mut warned = warn_once(axes, points);
     if let Some(w) = interval::sample_size_warning(&c.objective, arms) {
-        eprintln!("warning: {w}");
+        crate::engine::notes::note(&format!("warning: {w}"));
         warned.push(w);
     }
     warned
@@ -340,6 +340,7 @@ fn sweep_spec<'a>(
         manifest: man,
         study: hash,
         quiet: inv.quiet,
+        watch: inv.watch.clone(),
         label: "sweep",
         shard: None,
         batch_arms: 0,
@@ -432,11 +433,11 @@ fn warn_once(axes: &[Axis], points: &[Point]) -> Vec<String> {
     for p in points {
         for w in &p.plan.warnings {
             if !warned.contains(w) {
-                eprintln!(
+                crate::engine::notes::note(&format!(
                     "warning: grid point {} ({}): {w}",
                     p.index,
                     grid::point_label(axes, &p.values)
-                );
+                ));
                 warned.push(w.clone());
             }
         }

@@ -143,7 +143,7 @@ impl<'a> LazyEngine<'a> {
 fn make(choice: &EngineChoice, base: &Config, inv: &Invocation) -> anyhow::Result<Box<dyn Engine>> {
     let (e, note) = engines::engine_for(choice, base, inv)?;
     if let Some(n) = note {
-        eprintln!("{n}");
+        crate::engine::notes::note(&n);
     }
     Ok(e)
 }
@@ -154,6 +154,7 @@ pub struct Rounds<'a> {
     pub points: &'a [Point],
     pub chunk: u64,
     pub quiet: bool,
+    pub watch: Option<std::sync::Arc<crate::engine::progress::Watch>>,
     pub mode: Mode,
     /// The round a shard ran its slice of (it runs one round per invocation).
     pub ran: Option<usize>,
@@ -194,6 +195,7 @@ impl Rounds<'_> {
             manifest: man,
             study: xxhash_rust::xxh3::xxh3_64(format!("{}/{r}", self.study).as_bytes()),
             quiet: self.quiet,
+            watch: self.watch.clone(),
             label: "tune",
             shard: None,
             batch_arms: 0,

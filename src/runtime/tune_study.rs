@@ -301,6 +301,7 @@ fn tune_claimed(a: &TuneSpec, inv: &Invocation, claim: &Claim) -> anyhow::Result
         points: &cands.points,
         chunk: a.chunk,
         quiet: inv.quiet,
+        watch: inv.watch.clone(),
         mode,
         ran: None,
         engine_s: 0.0,

@@ -12,6 +12,21 @@ use crate::engine::options::EngineFlags;
 use crate::setup::config::Config;
 use std::collections::BTreeMap;
 
+/// What a spec holds when its caller leaves it out (the command line's defaults and the
+/// Python package's).
+pub mod defaults {
+    /// Arms of a GPU study re-run on the f64 CPU reference (`--verify`).
+    pub const VERIFY: u64 = 8;
+    /// How an objective combines trials (`--objective-over`).
+    pub const OBJECTIVE_OVER: &str = "single";
+    /// Candidates of a tune's Latin-hypercube design (`--candidates`).
+    pub const CANDIDATES: usize = 64;
+    /// Arms every candidate runs in a tune's first round (`--first-arms`).
+    pub const FIRST_ARMS: u64 = 4;
+    /// A tune's most rounds (`--max-rounds`).
+    pub const MAX_ROUNDS: usize = 12;
+}
+
 /// How the engine is chosen (`--backend`, `--chunk-arms`, `--adapter`, `--gpu-memory`) and how
 /// many arms of a GPU study are re-run on the f64 CPU reference (`--verify`).
 /// Recorded as `spec.engine`: the flags' keys (`backend`, `chunk_arms`, `adapter`,

@@ -65,18 +65,18 @@ pub fn verify_on_cpu(
         "[point, arm] pairs re-run on the f64 CPU engine; deviations (of the well-conditioned points, compared arm by arm) in the units of trials.csv; a chaotic point (f64 with x(0) moved by 1e-9, or the f32 CPU engine, departs beyond the tolerance) is compared by distribution (`points`)"
     );
     if !far.is_empty() {
-        eprintln!(
+        crate::engine::notes::note(&format!(
             "warning: at {} well-conditioned sampled point(s) ({}) the sweep's GPU results differ from the f64 CPU reference beyond tolerance, arm by arm; see manifest.json verify (docs/gpu.md)",
             far.len(),
             list(&far)
-        );
+        ));
     }
     if !dist_disagree.is_empty() {
-        eprintln!(
+        crate::engine::notes::note(&format!(
             "warning: at {} chaotic sampled point(s) ({}) the sweep's GPU t* or diverged share differ in distribution from the f64 CPU reference; see manifest.json verify",
             dist_disagree.len(),
             list(&dist_disagree)
-        );
+        ));
     }
     Ok(v)
 }
@@ -249,17 +249,17 @@ pub fn verify_sample(
 ) -> anyhow::Result<serde_json::Value> {
     let (v, ok, arms) = verify_quiet(engine, plan, records, n)?;
     if !ok && v["comparison"] == "distribution" {
-        eprintln!(
+        crate::engine::notes::note(&format!(
             "warning: the GPU run's t* or diverged share differ in distribution from the f64 CPU reference over {} arms (a chaotic case, compared by distribution); see manifest.json verify",
             v["distribution"]["arms"]
-        );
+        ));
     } else if !ok {
-        eprintln!(
+        crate::engine::notes::note(&format!(
             "warning: on {arms} sampled arms the GPU run differs from the f64 CPU reference beyond tolerance in {} of {} metric values and {} divergence flags, in a well-conditioned case (f64 with x(0) moved by 1e-9 stays within tolerance); see manifest.json verify (docs/gpu.md)",
             v["values_beyond_tolerance"],
             v["trials_compared"].as_u64().unwrap_or(0) * 9,
             v["divergence_flags_disagree"]
-        );
+        ));
     }
     Ok(v)
 }

@@ -312,7 +312,7 @@ impl GpuEngine {
             "--backend auto: the GPU engine failed after {} arms ({e}); running the remaining arms on the f64 CPU engine (manifest: adapter.ran_on_cpu)",
             self.arms_on_gpu
         );
-        eprintln!("warning: {note}");
+        crate::engine::notes::note(&format!("warning: {note}"));
         self.fell_back = Some(note);
         self.bufs = None;
     }
