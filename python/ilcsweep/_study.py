@@ -5,9 +5,10 @@ from __future__ import annotations
 import json
 import math
 import pathlib
-from typing import Any, Dict, Optional, Union
+from typing import TYPE_CHECKING, Any, Dict, Optional, Union
 
-import pandas as pd
+if TYPE_CHECKING:  # pandas is imported when a table is first read (import ilcsweep stays quick)
+    import pandas as pd
 
 PathLike = Union[str, "pathlib.Path"]
 
@@ -151,6 +152,8 @@ class Study:
                 elif k not in row:
                     row[k] = v
             rows.append(row)
+        import pandas as pd
+
         return pd.DataFrame(rows)
 
     @property
@@ -180,6 +183,8 @@ class Study:
             from . import RunError
 
             raise RunError(f"{self.path}: no {name} (a {self.command} that is not complete writes none)")
+        import pandas as pd
+
         return pd.read_csv(p)
 
     def _best_json(self) -> Dict[str, Any]:
