@@ -102,7 +102,8 @@ impl Progress {
         self
     }
 
-    /// Mirrors the count into `watch` (from 0, with this counter's total and `label`).
+    /// Mirrors the count into `watch` (from what is counted so far, with this counter's total
+    /// and `label`).
     pub fn with_watch(mut self, watch: Option<Arc<Watch>>, label: &str) -> Progress {
         if let Some(w) = &watch {
             w.done.store(self.done(), Ordering::Relaxed);
