@@ -16,12 +16,17 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
         s.push(format!(".{}.partial", std::process::id()));
         s.into()
     };
-    let written = std::fs::File::create(&tmp)
+    write_via(&tmp, path, bytes)
+}
+
+/// Writes `bytes` to `tmp`, syncs it and renames it over `path`; on failure removes `tmp` (no
+/// temporary is left behind: a full disk, a directory that went away).
+pub fn write_via(tmp: &Path, path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let written = std::fs::File::create(tmp)
         .and_then(|mut f| f.write_all(bytes).and_then(|_| f.sync_all()))
-        .and_then(|_| std::fs::rename(&tmp, path));
+        .and_then(|_| std::fs::rename(tmp, path));
     if let Err(e) = written {
-        // No temporary is left behind (a full disk, a directory that went away).
-        let _ = std::fs::remove_file(&tmp);
+        let _ = std::fs::remove_file(tmp);
         return Err(anyhow::Error::new(e).context(format!("cannot write {}", path.display())));
     }
     Ok(())

@@ -14,7 +14,6 @@
 
 use std::collections::BTreeSet;
 use std::fs::File;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
@@ -156,18 +155,6 @@ fn remove_file(path: &Path) -> anyhow::Result<()> {
     std::fs::remove_file(path).with_context(|| format!("cannot remove {}", path.display()))
 }
 
-/// Writes `bytes` to the temporary `tmp`, synced, and renames it to `path`; on a failure (a full
-/// disk) nothing is left at either name, and the error names the file.
-fn write_synced(tmp: &Path, path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let written = File::create(tmp)
-        .and_then(|mut f| f.write_all(bytes).and_then(|_| f.sync_all()))
-        .and_then(|_| std::fs::rename(tmp, path));
-    written.map_err(|e| {
-        let _ = std::fs::remove_file(tmp);
-        anyhow::anyhow!("cannot write {}: {e}", path.display())
-    })
-}
-
 impl StudyDir {
     pub fn new(root: &Path) -> StudyDir {
         StudyDir {
@@ -199,7 +186,11 @@ impl StudyDir {
         let c = state.index;
         if let Some((ext, bytes)) = rows {
             let path = self.rows_path(c, ext);
-            write_synced(&path.with_extension(format!("{ext}.tmp")), &path, bytes)?;
+            crate::output::files::write_via(
+                &path.with_extension(format!("{ext}.tmp")),
+                &path,
+                bytes,
+            )?;
         }
         let mut bytes = MAGIC.to_vec();
         bytes.extend_from_slice(&STATE_FORMAT.to_le_bytes());
@@ -207,7 +198,7 @@ impl StudyDir {
         let sum = xxhash_rust::xxh3::xxh3_64(&bytes);
         bytes.extend_from_slice(&sum.to_le_bytes());
         let path = self.state_path(c);
-        write_synced(&path.with_extension("state.tmp"), &path, &bytes)?;
+        crate::output::files::write_via(&path.with_extension("state.tmp"), &path, &bytes)?;
         fsync_dir(&self.chunks_dir())
     }
 

@@ -5,10 +5,9 @@
 //! from another study; the manifest edited consistently, or rewritten by a JSON tool.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command as Proc, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Output;
 
-use crate::common::{bin, child, manifest, ok, same_files};
+use crate::common::{bin, interrupt, manifest, ok, resume, same_files, snapshot};
 
 /// A run of 30 chunks of 8 arms (CPU engine, 3 trials, T = 2 s), with `extra` flags.
 fn args(extra: &[&str]) -> Vec<String> {
@@ -51,34 +50,11 @@ fn chunk_files(dir: &Path, suffix: &str) -> Vec<PathBuf> {
 }
 
 /// Runs `args` into `out` and stops it with SIGINT once `chunks` chunks are committed; asserts
-/// exit 130 and that chunks 0 and 1 are committed with their rows.
+/// exit 130 and a manifest that says so.
 fn interrupted(args: &[String], out: &Path, chunks: usize) {
-    let mut c = child()
-        .args(args)
-        .arg("--out")
-        .arg(out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let t0 = Instant::now();
-    while chunk_files(out, ".state").len() < chunks {
-        assert!(t0.elapsed() < Duration::from_secs(120), "no progress");
-        if let Some(s) = c.try_wait().unwrap() {
-            panic!("finished before the signal: {s}");
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    Proc::new("kill")
-        .args(["-INT", &c.id().to_string()])
-        .status()
-        .unwrap();
-    assert_eq!(c.wait().unwrap().code(), Some(130));
+    let (code, _) = interrupt(args, out, chunks, "-INT");
+    assert_eq!(code, Some(130));
     assert_eq!(manifest(out)["status"], "interrupted");
-}
-
-fn resume(out: &Path) -> Output {
-    bin().args(["run", "--resume"]).arg(out).output().unwrap()
 }
 
 fn stderr(o: &Output) -> String {
@@ -94,25 +70,6 @@ fn refused(o: &Output, code: i32, file: &Path) -> String {
     assert!(err.contains(name.as_ref()), "{err:?} does not name {name}");
     assert!(!err.contains("panicked"), "{err}");
     err
-}
-
-/// Every file of `dir` (recursively) with its bytes, but the lock file (which holds the PID of
-/// the last writer and is no part of the study).
-fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
-    let mut out = Vec::new();
-    let mut todo = vec![dir.to_path_buf()];
-    while let Some(d) = todo.pop() {
-        for e in std::fs::read_dir(&d).unwrap().flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                todo.push(p);
-            } else if !p.ends_with(".ilcsweep.lock") {
-                out.push((p.clone(), std::fs::read(&p).unwrap()));
-            }
-        }
-    }
-    out.sort();
-    out
 }
 
 fn flip_bit(p: &Path, at: usize) {
@@ -168,7 +125,7 @@ fn a_damaged_csv_chunk_is_named_and_run_again() {
         let rows = chunk_files(&out, ".rows.csv")[1].clone();
         let state = chunk_files(&out, ".state")[1].clone();
         damage(&rows, &state);
-        let o = resume(&out);
+        let o = resume("run", &out);
         let err = stderr(&o);
         assert!(o.status.success(), "{what}: {err}");
         let named = if what.contains("state") {
@@ -199,7 +156,7 @@ fn a_flipped_bit_in_a_parquet_chunk_is_caught() {
     let rows = chunk_files(&out, ".rows.parquet")[0].clone();
     let n = std::fs::metadata(&rows).unwrap().len() as usize;
     flip_bit(&rows, n / 3);
-    let o = resume(&out);
+    let o = resume("run", &out);
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
     assert!(err.contains("000000.rows.parquet"), "{err}");
@@ -222,7 +179,7 @@ fn a_foreign_chunk_is_refused_and_nothing_is_lost() {
     }
     let before = snapshot(&out);
     let state = chunk_files(&out, ".state")[1].clone();
-    let err = refused(&resume(&out), 2, &state);
+    let err = refused(&resume("run", &out), 2, &state);
     assert!(err.contains("another study"), "{err}");
     assert!(
         snapshot(&out) == before,
@@ -245,7 +202,7 @@ fn a_consistently_edited_manifest_is_refused() {
     m["seed"] = 7.into();
     std::fs::write(&path, serde_json::to_string_pretty(&m).unwrap()).unwrap();
     let before = snapshot(&out);
-    let o = resume(&out);
+    let o = resume("run", &out);
     let err = refused(&o, 2, &chunk_files(&out, ".state")[0]);
     assert!(err.contains("another study"), "{err}");
     assert!(
@@ -285,7 +242,7 @@ fn a_manifest_rewritten_by_a_json_tool_still_resumes() {
     let mut m = manifest(&out);
     integral(&mut m);
     std::fs::write(&path, serde_json::to_string(&m).unwrap()).unwrap();
-    let o = resume(&out);
+    let o = resume("run", &out);
     assert!(o.status.success(), "{}", stderr(&o));
     same_files(&full, &out, &CSV_FILES);
 }

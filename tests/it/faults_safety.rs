@@ -6,12 +6,14 @@
 //! for a signal at any moment, and a manifest that says `interrupted` or `failed` (with the
 //! error), never `running`, once the process is gone; a full disk named, resumed byte for byte.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command as Proc, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::common::{bin, child, manifest, ok, same_files};
+use crate::common::{
+    bin, child, code_err, manifest, merge, ok, resume, run_out, same_files, snapshot, states,
+    SMALL_TUNE,
+};
 
 const LOCK: &str = ".ilcsweep.lock";
 const REPLACED: &str = ".ilcsweep-replaced";
@@ -49,24 +51,6 @@ fn long_args(arms: &str, chunk: &str, t_end: &str) -> Vec<String> {
     cpu(base(arms, "3", t_end, chunk))
 }
 
-/// Every file under `dir` (relative path → bytes), the lock file aside (its holder's PID).
-fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    let mut out = BTreeMap::new();
-    let mut todo = vec![dir.to_path_buf()];
-    while let Some(d) = todo.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                todo.push(p);
-            } else if p.file_name().unwrap() != LOCK {
-                let rel = p.strip_prefix(dir).unwrap().display().to_string();
-                out.insert(rel, std::fs::read(&p).unwrap());
-            }
-        }
-    }
-    out
-}
-
 /// Every temporary file (`.partial`, `.tmp`) under `dir`.
 fn temporaries(dir: &Path) -> Vec<String> {
     snapshot(dir)
@@ -75,36 +59,12 @@ fn temporaries(dir: &Path) -> Vec<String> {
         .collect()
 }
 
-/// Runs `args` with `extra` into `out`; returns (exit code, stderr).
-fn try_run(args: &[String], extra: &[&str], out: &Path) -> (Option<i32>, String) {
-    let o = bin()
-        .args(args)
-        .args(extra)
-        .arg("--out")
-        .arg(out)
-        .output()
-        .unwrap();
-    (
-        o.status.code(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
-}
-
 /// Asserts a refusal of bad input: exit code 2 and one line on stderr containing `needle`.
 fn one_line_2(code: Option<i32>, err: &str, needle: &str) {
     assert_eq!(code, Some(2), "{err}");
     assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err}");
     assert!(err.contains(needle), "{err:?} lacks {needle:?}");
     assert!(!err.contains("panicked"), "{err}");
-}
-
-/// The committed chunk states in `dir/chunks`.
-fn states(dir: &Path) -> usize {
-    std::fs::read_dir(dir.join("chunks")).map_or(0, |d| {
-        d.flatten()
-            .filter(|e| e.file_name().to_string_lossy().ends_with(".state"))
-            .count()
-    })
 }
 
 /// Starts `args` into `out` in the background (stderr piped).
@@ -198,7 +158,7 @@ fn force_refused_by_any_check_leaves_the_old_study_byte_for_byte() {
     for (args, extra, needle, code) in cases {
         let mut extra = extra.to_vec();
         extra.push("--force");
-        let (got, err) = try_run(args, &extra, &old);
+        let (got, err) = code_err(&run_out(args, &extra, &old));
         match code {
             Some(_) => one_line_2(got, &err, needle),
             None => {
@@ -220,7 +180,7 @@ fn force_refused_by_any_check_leaves_the_old_study_byte_for_byte() {
     ]
     .map(String::from)
     .to_vec();
-    let (got, err) = try_run(&sweep, &[], &old);
+    let (got, err) = code_err(&run_out(&sweep, &[], &old));
     one_line_2(got, &err, "gama");
     let tune: Vec<String> = [
         "tune",
@@ -232,7 +192,7 @@ fn force_refused_by_any_check_leaves_the_old_study_byte_for_byte() {
     ]
     .map(String::from)
     .to_vec();
-    let (got, err) = try_run(&tune, &[], &old);
+    let (got, err) = code_err(&run_out(&tune, &[], &old));
     one_line_2(got, &err, "--space gamma=400:20");
     assert!(before == snapshot(&old));
 }
@@ -306,22 +266,6 @@ fn shards(dir: &Path, n: u32) -> Vec<PathBuf> {
         .collect()
 }
 
-fn merge(dirs: &[&Path], out: &Path, extra: &[&str]) -> (Option<i32>, String) {
-    let o = bin()
-        .arg("merge")
-        .args(dirs)
-        .args(extra)
-        .arg("--out")
-        .arg(out)
-        .arg("-q")
-        .output()
-        .unwrap();
-    (
-        o.status.code(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
-}
-
 #[test]
 fn merge_into_one_of_its_inputs_is_refused_and_every_shard_stays() {
     let d = tempfile::tempdir().unwrap();
@@ -337,7 +281,7 @@ fn merge_into_one_of_its_inputs_is_refused_and_every_shard_stays() {
         (d.path().to_path_buf(), &["--force"], "holds the input"),
     ];
     for (out, extra, needle) in cases {
-        let (code, err) = merge(&ins, &out, extra);
+        let (code, err) = code_err(&merge(&ins, &out, extra));
         one_line_2(code, &err, needle);
         assert!(err.contains("merge --out"), "{err}");
         for (x, b) in s.iter().zip(&before) {
@@ -353,14 +297,14 @@ fn a_failed_merge_leaves_no_out_and_names_the_missing_shards() {
     let s = shards(d.path(), 4);
     let out = d.path().join("m");
     let (s1, s3, s4) = (s[0].as_path(), s[2].as_path(), s[3].as_path());
-    let (code, err) = merge(&[s1, s3], &out, &[]);
+    let (code, err) = code_err(&merge(&[s1, s3], &out, &[]));
     one_line_2(code, &err, "shards 2/4, 4/4 not given");
     assert!(!out.exists());
     // A partial merge says which shards it holds: the one missing beside it is named.
     let p13 = d.path().join("p13");
-    let (code, err) = merge(&[s1, s3], &p13, &["--partial"]);
+    let (code, err) = code_err(&merge(&[s1, s3], &p13, &["--partial"]));
     assert_eq!(code, Some(0), "{err}");
-    let (code, err) = merge(&[p13.as_path(), s4], &out, &[]);
+    let (code, err) = code_err(&merge(&[p13.as_path(), s4], &out, &[]));
     one_line_2(code, &err, "(shards 2/4 not given;");
     assert!(!out.exists());
     // A damaged chunk in a shard: the merge fails, leaves no --out, and with --force puts back
@@ -371,7 +315,7 @@ fn a_failed_merge_leaves_no_out_and_names_the_missing_shards() {
     let good = std::fs::read(&damaged).unwrap();
     std::fs::write(&damaged, b"ILCSTATE\x02\x00\x00\x00\xff\xff").unwrap();
     let ins: Vec<&Path> = s.iter().map(|x| x.as_path()).collect();
-    let (code, err) = merge(&ins, &out, &[]);
+    let (code, err) = code_err(&merge(&ins, &out, &[]));
     assert!(matches!(code, Some(1 | 2)), "{err}");
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     assert!(err.contains(".state"), "{err}");
@@ -379,7 +323,7 @@ fn a_failed_merge_leaves_no_out_and_names_the_missing_shards() {
     let old = d.path().join("old");
     ok(&run_args("64", "16"), &[], &old);
     let before = snapshot(&old);
-    let (code, err) = merge(&ins, &old, &["--force"]);
+    let (code, err) = code_err(&merge(&ins, &old, &["--force"]));
     assert!(matches!(code, Some(1 | 2)), "{err}");
     assert!(
         before == snapshot(&old),
@@ -387,7 +331,7 @@ fn a_failed_merge_leaves_no_out_and_names_the_missing_shards() {
     );
     // Mended, the same merge succeeds and removes what --force set aside.
     std::fs::write(&damaged, good).unwrap();
-    let (code, err) = merge(&ins, &old, &["--force"]);
+    let (code, err) = code_err(&merge(&ins, &old, &["--force"]));
     assert_eq!(code, Some(0), "{err}");
     assert!(!old.join(REPLACED).exists());
     assert_eq!(manifest(&old)["status"], "complete");
@@ -438,36 +382,22 @@ fn a_second_writer_is_refused_naming_the_pid_and_a_killed_ones_lock_is_taken_ove
     let (code, _) = finish(c);
     assert_eq!(code, None, "killed by a signal");
     assert!(killed.join(LOCK).exists());
-    let o = bin()
-        .args(["run", "--resume"])
-        .arg(&killed)
-        .output()
-        .unwrap();
+    let o = resume("run", &killed);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     same_files(&reference, &killed, &files);
 }
 
-/// A small tune (12 candidates of a Latin hypercube over two gains, 4 trials), T left to the
-/// caller.
-const TUNE: [&str; 13] = [
-    "tune",
-    "--space",
-    "gamma=20:400:log",
-    "--space",
-    "a=1:2",
-    "--candidates",
-    "12",
-    "--set",
-    "sim.trials=4",
-    "--chunk",
-    "5",
-    "--backend",
-    "cpu",
-];
+/// What the tunes here add to [`SMALL_TUNE`] (T left to the caller).
+const TUNE_EXTRA: [&str; 4] = ["--chunk", "5", "--backend", "cpu"];
 
-/// [`TUNE`] with `extra`.
+/// [`SMALL_TUNE`] with [`TUNE_EXTRA`] and `extra`.
 fn tune_args(extra: &[&str]) -> Vec<String> {
-    TUNE.iter().chain(extra).map(|s| s.to_string()).collect()
+    SMALL_TUNE
+        .iter()
+        .chain(&TUNE_EXTRA)
+        .chain(extra)
+        .map(|s| s.to_string())
+        .collect()
 }
 
 #[test]
@@ -598,7 +528,7 @@ fn an_interrupted_tune_says_so_and_resumes_to_the_same_files() {
     let (code, err) = finish(c);
     assert_eq!(code, Some(130), "{err}");
     assert_eq!(manifest(&out)["status"], "interrupted");
-    let o = bin().args(["tune", "--resume"]).arg(&out).output().unwrap();
+    let o = resume("tune", &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     same_files(&whole, &out, &["candidates.csv", "rounds.csv", "best.json"]);
     assert_eq!(manifest(&out)["status"], "complete");
@@ -634,7 +564,7 @@ fn a_run_that_fails_while_running_says_failed_with_the_error_and_resumes() {
         .all(|t| t.starts_with("chunks.moved")));
     std::fs::remove_file(&chunks).unwrap();
     std::fs::rename(&moved, &chunks).unwrap();
-    let o = bin().args(["run", "--resume"]).arg(&out).output().unwrap();
+    let o = resume("run", &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     same_files(&reference, &out, &RUN_FILES);
     assert_eq!(manifest(&out)["status"], "complete");
@@ -704,7 +634,7 @@ fn a_full_disk_is_named_leaves_no_temporary_and_resumes_byte_for_byte() {
     assert!(temporaries(&out).is_empty(), "{:?}", temporaries(&out));
     assert_eq!(manifest(&out)["status"], "failed");
     std::fs::remove_file(&filler).unwrap();
-    let o = bin().args(["run", "--resume"]).arg(&out).output().unwrap();
+    let o = resume("run", &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     same_files(&reference, &out, &RUN_FILES);
 }

@@ -2,11 +2,11 @@
 //! an Indexed Job's variables) and merged is byte for byte the unsharded run; merge refuses
 //! pieces that are missing, overlap, unfinished or of another study; partial merges compose.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Command as Proc, Stdio};
 use std::time::{Duration, Instant};
 
-use crate::common::{bin, child, ok, same_files};
+use crate::common::{bin, child, merge, ok, same_files};
 
 fn run_args() -> Vec<String> {
     run_args_of("90", "sim.t_end=1")
@@ -20,18 +20,6 @@ fn run_args_of(arms: &str, t_end: &str) -> Vec<String> {
     .chain(["--backend", "cpu", "-q"])
     .map(String::from)
     .collect()
-}
-
-fn merge(dirs: &[&PathBuf], out: &Path, extra: &[&str]) -> std::process::Output {
-    bin()
-        .arg("merge")
-        .args(dirs)
-        .args(extra)
-        .arg("--out")
-        .arg(out)
-        .arg("-q")
-        .output()
-        .unwrap()
 }
 
 fn one_line_2(o: &std::process::Output) -> String {

@@ -3,10 +3,8 @@
 //! before work starts, and memory that does not grow with the number of arms.
 
 use std::path::Path;
-use std::process::{Command as Proc, Stdio};
-use std::time::{Duration, Instant};
 
-use crate::common::{bin, child, manifest, ok, same_files};
+use crate::common::{bin, interrupt, manifest, ok, resume, same_files};
 
 /// A short run's arguments (CPU engine, 3 trials, T = 0.5 s).
 fn run_args(arms: &str) -> Vec<String> {
@@ -123,11 +121,7 @@ fn sweep_summaries_do_not_depend_on_the_chunk_size() {
     let out = d.path().join("int");
     let (code, _) = interrupt(&args, &out, 4, "-INT");
     assert_eq!(code, Some(130));
-    let o = bin()
-        .args(["sweep", "--resume"])
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = resume("sweep", &out);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     same_files(&full, &out, &files);
     same_files(
@@ -198,7 +192,7 @@ fn a_non_empty_out_is_refused_unless_forced() {
     ok(&args, &["--force", "--seed", "5"], &out);
     assert_ne!(std::fs::read(out.join("trials.csv")).unwrap(), before);
     // Resuming a complete run, or another configuration, is refused with one line.
-    let o = bin().args(["run", "--resume"]).arg(&out).output().unwrap();
+    let o = resume("run", &out);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("complete"));
 }
@@ -236,43 +230,6 @@ fn studies_that_do_not_fit_are_refused_before_any_work() {
     assert!(!out.exists());
 }
 
-/// Starts `args` into `out`, sends `signal` once `chunks` chunks are committed, and returns
-/// the exit code and the seconds from the signal to the exit.
-fn interrupt(args: &[String], out: &Path, chunks: usize, signal: &str) -> (Option<i32>, f64) {
-    let mut child = child()
-        .args(args)
-        .arg("--out")
-        .arg(out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let states = || {
-        std::fs::read_dir(out.join("chunks"))
-            .map(|d| {
-                d.flatten()
-                    .filter(|e| e.path().extension().is_some_and(|x| x == "state"))
-                    .count()
-            })
-            .unwrap_or(0)
-    };
-    let t0 = Instant::now();
-    while states() < chunks {
-        assert!(t0.elapsed() < Duration::from_secs(120), "no progress");
-        if let Some(s) = child.try_wait().unwrap() {
-            panic!("finished before the signal: {s}");
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    Proc::new("kill")
-        .args([signal, &child.id().to_string()])
-        .status()
-        .unwrap();
-    let t1 = Instant::now();
-    let status = child.wait().unwrap();
-    (status.code(), t1.elapsed().as_secs_f64())
-}
-
 #[test]
 fn sigint_and_sigterm_stop_the_run_and_resume_is_byte_identical() {
     let d = tempfile::tempdir().unwrap();
@@ -289,7 +246,7 @@ fn sigint_and_sigterm_stop_the_run_and_resume_is_byte_identical() {
         assert_eq!(m["status"], "interrupted");
         assert!(m["chunks"]["committed"].as_u64().unwrap() >= 3);
         assert!(!out.join("trials.csv").exists());
-        let o = bin().args(["run", "--resume"]).arg(&out).output().unwrap();
+        let o = resume("run", &out);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         same_files(
             &full,
@@ -319,7 +276,7 @@ fn kill_9_leaves_a_directory_that_resume_accepts() {
         let out = d.path().join(format!("k{i}"));
         let (code, _) = interrupt(&args, &out, chunks, "-KILL");
         assert_eq!(code, None, "killed by a signal");
-        let o = bin().args(["run", "--resume"]).arg(&out).output().unwrap();
+        let o = resume("run", &out);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         same_files(
             &full,

@@ -17,18 +17,7 @@ const GRID: [&str; 6] = [
 ];
 const SHORT: [&str; 6] = ["--set", "sim.t_end=2", "--backend", "cpu", "-q", "--out"];
 
-/// A small tune: 12 candidates of a Latin hypercube over two gains, 4 trials.
-const SMALL: [&str; 9] = [
-    "tune",
-    "--space",
-    "gamma=20:400:log",
-    "--space",
-    "a=1:2",
-    "--candidates",
-    "12",
-    "--set",
-    "sim.trials=4",
-];
+const SMALL: [&str; 9] = crate::common::SMALL_TUNE;
 
 fn run(args: &[&str], out: &Path) {
     let o = bin().args(args).args(SHORT).arg(out).output().unwrap();

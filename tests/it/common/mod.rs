@@ -25,15 +25,28 @@ pub fn bin() -> Command {
     c
 }
 
-/// Runs `args`, then `extra`, then `--out out`, and asserts that it succeeded.
-pub fn ok(args: &[String], extra: &[&str], out: &Path) -> Output {
-    let o = bin()
+/// Runs `args`, then `extra`, then `--out out`.
+pub fn run_out(args: &[String], extra: &[&str], out: &Path) -> Output {
+    bin()
         .args(args)
         .args(extra)
         .arg("--out")
         .arg(out)
         .output()
-        .unwrap();
+        .unwrap()
+}
+
+/// (exit code, stderr) of `o`.
+pub fn code_err(o: &Output) -> (Option<i32>, String) {
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+/// Runs `args`, then `extra`, then `--out out`, and asserts that it succeeded.
+pub fn ok(args: &[String], extra: &[&str], out: &Path) -> Output {
+    let o = run_out(args, extra, out);
     assert!(
         o.status.success(),
         "{extra:?}: {}",
@@ -116,4 +129,92 @@ pub fn svg_texts(path: &Path) -> Vec<String> {
                 .to_string()
         })
         .collect()
+}
+
+/// `ilcsweep COMMAND --resume DIR` (a bare resume).
+pub fn resume(command: &str, dir: &Path) -> Output {
+    bin().args([command, "--resume"]).arg(dir).output().unwrap()
+}
+
+/// `ilcsweep merge DIRS… EXTRA… --out OUT -q`.
+pub fn merge<P: AsRef<std::ffi::OsStr>>(dirs: &[P], out: &Path, extra: &[&str]) -> Output {
+    bin()
+        .arg("merge")
+        .args(dirs)
+        .args(extra)
+        .arg("--out")
+        .arg(out)
+        .arg("-q")
+        .output()
+        .unwrap()
+}
+
+/// A small tune: 12 candidates of a Latin hypercube over two gains, 4 trials.
+pub const SMALL_TUNE: [&str; 9] = [
+    "tune",
+    "--space",
+    "gamma=20:400:log",
+    "--space",
+    "a=1:2",
+    "--candidates",
+    "12",
+    "--set",
+    "sim.trials=4",
+];
+
+/// Every file of `dir` (recursively, by path relative to `dir`) with its bytes, but the lock
+/// file (which holds the PID of the last writer and is no part of the study).
+pub fn snapshot(dir: &Path) -> std::collections::BTreeMap<String, Vec<u8>> {
+    let mut out = std::collections::BTreeMap::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                todo.push(p);
+            } else if p.file_name().unwrap() != ".ilcsweep.lock" {
+                let rel = p.strip_prefix(dir).unwrap().display().to_string();
+                out.insert(rel, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    out
+}
+
+/// The committed chunk states in `dir/chunks`.
+pub fn states(dir: &Path) -> usize {
+    std::fs::read_dir(dir.join("chunks")).map_or(0, |d| {
+        d.flatten()
+            .filter(|e| e.file_name().to_string_lossy().ends_with(".state"))
+            .count()
+    })
+}
+
+/// Starts `args` into `out`, sends `signal` (`-INT`, `-TERM`) once `chunks` chunks are
+/// committed, and returns the exit code and the seconds from the signal to the exit.
+pub fn interrupt(args: &[String], out: &Path, chunks: usize, signal: &str) -> (Option<i32>, f64) {
+    use std::time::{Duration, Instant};
+    let mut c = child()
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while states(out) < chunks {
+        assert!(t0.elapsed() < Duration::from_secs(120), "no progress");
+        if let Some(s) = c.try_wait().unwrap() {
+            panic!("finished before the signal: {s}");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::process::Command::new("kill")
+        .args([signal, &c.id().to_string()])
+        .status()
+        .unwrap();
+    let t1 = Instant::now();
+    let status = c.wait().unwrap();
+    (status.code(), t1.elapsed().as_secs_f64())
 }
