@@ -21,6 +21,11 @@ const CONTROLLER_DIRECT: u32 = 1u;
 // Keep in sync with LawKind::code() in src/physics/law.rs.
 const LAW_CURRENT: u32 = 0u;
 const LAW_PREVIOUS: u32 = 1u;
+// The classical laws (LawKind::is_classical: law >= LAW_PD), learned between trials (learn.wgsl).
+const LAW_PD: u32 = 2u;
+const LAW_GRADIENT: u32 = 3u;
+const LAW_INVERSE: u32 = 4u;
+const LAW_NORM_OPTIMAL: u32 = 5u;
 // Keep in sync with Pulse::code() in src/physics/law.rs.
 const PULSE_SAMPLED: u32 = 0u;
 const PULSE_AVERAGED: u32 = 1u;
@@ -65,7 +70,8 @@ struct ArmSetup {
     noise_q: f32,
     noise_qd: f32,
     sample: u32,
-    _pad: u32,
+    // The arm's pair of norm-optimal gain tables (learn.wgsl; 0 for the other laws).
+    learn_table: u32,
     plant: ArmParams,
     nominal: ArmParams,
 }
@@ -464,6 +470,7 @@ fn metric_observe(acc: ptr<function, MetricAcc>, n: u32, e: vec2<f32>, tail_star
     }
 }
 
+// Twin of control_step in src/physics/law.rs: keep in sync.
 struct StepOut {
     v: vec2<f32>,
     next: vec2<f32>,
@@ -477,6 +484,11 @@ fn control_step(law: u32, keep_rectify: bool, prev: vec2<f32>, learn: vec2<f32>,
     if (law == LAW_CURRENT) {
         let v = prev + learn + rect;
         return StepOut(v, prev + learn + kept);
+    }
+    if (law >= LAW_PD) {
+        // A classical law: the stored feedforward plus the current-trial feedback; the
+        // feedforward is learned between trials (learn.wgsl).
+        return StepOut(prev + learn + rect, prev);
     }
     let v = prev + rect;
     return StepOut(v, prev + kept + learn);

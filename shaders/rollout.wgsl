@@ -38,6 +38,10 @@ override SUBSTEPS: u32 = 1u;
 // 2p + 1 (zw). Two steps per element halve the loads and stores, which lavapipe performs lane
 // by lane. Segments start at even steps (the host keeps them so).
 @group(0) @binding(6) var<storage, read_write> stored: array<vec4<f32>>;
+// A classical law (LAW >= LAW_PD): the measured error e_j[n] of every sample n = 0..S of the
+// trial, of arm i at errs[n * chunk.n_arms + i], which the between-trial update reads
+// (learn.wgsl); a placeholder of one element otherwise. Twin of `errs` in `rollout_lanes`.
+@group(0) @binding(7) var<storage, read_write> errs: array<vec2<f32>>;
 
 // The uniforms the step loop reads, copied once per invocation: read inside a loop that also
 // writes a storage buffer, lavapipe gathers a uniform lane by lane at every use.
@@ -111,6 +115,9 @@ fn arm_step(l: ptr<function, Lane>, a: ArmSetup, inp: TrialInput, n: u32, prev: 
     }
     let e = d.y - qm;
     let ed = d.yd - qdm;
+    if (LAW >= LAW_PD && (*l).alive && on) {
+        errs[n * chunk.n_arms + (*l).i] = e;
+    }
     let learn = a.gamma_p * e + a.gamma_d * ed;
     let rect = inp.rect * rectify_pulse(PULSE, t, un.dt, inp.window);
     let out = control_step(LAW, KEEP_RECTIFY, prev, learn, rect);
@@ -164,6 +171,15 @@ fn lane_finish(l: ptr<function, Lane>, a: ArmSetup) {
         metric_observe(&acc, sim.steps, e_end, sim.tail_start, sim.tol);
         st.end = bitcast<vec2<f32>>(abs_bits2(e_end));
         st.status = STATUS_DONE;
+        if (LAW >= LAW_PD) {
+            // The error measured at T, as at every step: the classical laws' last ε.
+            var qm = x.xy;
+            if (NOISY) {
+                let g = noise_sample(sim.noise_key, a.sample, seg.trial, sim.steps);
+                qm = x.xy + g.xy * a.noise_q;
+            }
+            errs[sim.steps * chunk.n_arms + (*l).i] = d.y - qm;
+        }
         if (!(finite2(acc.sup) && finite2(acc.sumsq) && finite2(acc.tail) && finite2(st.end))) {
             st.status = STATUS_DIVERGED;
         }

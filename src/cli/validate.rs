@@ -36,6 +36,17 @@ pub fn cmd_validate(cfg: &ConfigArgs) -> anyhow::Result<()> {
         (plan.arms * plan.sim.steps as u64 * 8) as f64 / (1024.0 * 1024.0)
     );
     println!("{}", pulse_line(&plan));
+    if let Some(k) = &plan.ilc_check {
+        println!(
+            "monotone convergence of law.kind = {} (nominal model, lifted 2-norm): {}: joint 1 {:.4}, joint 2 {:.4}, bound {}: {}",
+            kebab(&plan.config.law.kind),
+            k.what,
+            k.value[0],
+            k.value[1],
+            k.bound,
+            if k.holds { "holds" } else { "does not hold" }
+        );
+    }
     println!(
         "{}",
         sample_size_line(plan.arms, plan.config.sweep.arms_per_point)

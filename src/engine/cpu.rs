@@ -7,20 +7,32 @@ use nalgebra::Vector2;
 use rayon::prelude::*;
 
 use super::{ArmOutcomes, Engine, EngineKind};
+use crate::engine::learn::Learner;
 use crate::engine::progress::Progress;
 use crate::physics::real::RealScalar;
 use crate::physics::rollout::{desired_table, rollout_trial, SimParams, TrialInput, TrialOutcome};
 use crate::setup::plan::ArmJob;
 
-/// Runs all trials of one arm, reusing `stored` for its command (reset to `v_{−1} = 0`).
+/// One worker's buffers: the stored command (one `v` or feedforward `f` per control step) and
+/// the measured error of a trial (S + 1 entries, for a classical law).
+pub type Scratch<T> = (Vec<Vector2<T>>, Vec<Vector2<T>>);
+
+/// Runs all trials of one arm, reusing `scratch` for its command (reset to `v_{−1} = 0`) and,
+/// with a classical law (`learner`), its error, learning between trials.
 pub fn run_arm<T: RealScalar>(
     sim: &SimParams,
     job: &ArmJob,
-    stored: &mut Vec<Vector2<T>>,
+    scratch: &mut Scratch<T>,
+    learner: Option<&Learner>,
     progress: &Progress,
 ) -> ArmOutcomes {
+    let (stored, errs) = scratch;
     stored.clear();
     stored.resize(sim.steps as usize, Vector2::zeros());
+    errs.clear();
+    if learner.is_some() {
+        errs.resize(sim.steps as usize + 1, Vector2::zeros());
+    }
     let setup = job.setup.cast::<T>();
     let table = desired_table(&setup.traj, sim.dt, sim.steps);
     let mut out = Vec::with_capacity(job.inputs.len());
@@ -41,8 +53,12 @@ pub fn run_arm<T: RealScalar>(
             stored,
             &table,
             None,
+            learner.map(|_| &mut errs[..]),
         );
         diverged = matches!(o, TrialOutcome::Diverged);
+        if let (Some(l), false) = (learner, diverged) {
+            l.update(sim, &job.setup, stored, errs);
+        }
         progress.add(sim.steps as u64);
         out.push(o);
     }
@@ -86,9 +102,10 @@ impl CpuEngine {
         jobs: &[ArmJob],
         progress: &Progress,
     ) -> Vec<ArmOutcomes> {
+        let learner = Learner::new(sim, jobs);
         jobs.par_iter()
-            .map_init(Vec::<Vector2<T>>::new, |stored, job| {
-                run_arm::<T>(sim, job, stored, progress)
+            .map_init(Scratch::<T>::default, |scratch, job| {
+                run_arm::<T>(sim, job, scratch, learner.as_ref(), progress)
             })
             .collect()
     }

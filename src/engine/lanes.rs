@@ -21,16 +21,21 @@
 //! the same order (`physics/lanes.rs`); tests/it/lanes.rs compares the two on every metric, for
 //! several block fills.
 
+use std::marker::PhantomData;
+
 use nalgebra::{Vector2, Vector4};
 use rayon::prelude::*;
 
 use super::{ArmOutcomes, Engine, EngineKind};
+use crate::engine::cpu::Scratch;
+use crate::engine::learn::Learner;
 use crate::engine::progress::Progress;
 use crate::physics::lanes::{Broadcast, F64s};
 use crate::physics::model::ArmParams;
 use crate::physics::real::{Mask, Real};
 use crate::physics::rollout::{
-    desired_table, rollout_lanes, trial_outcome, ArmSetup, SimParams, TrialInput, TrialOutcome,
+    desired_table, rollout_lanes, trial_outcome, ArmSetup, LaneEnd, SimParams, TrialInput,
+    TrialOutcome,
 };
 use crate::physics::trajectory::{desired, DesiredAt, Disturbance, Trajectory};
 use crate::setup::plan::ArmJob;
@@ -140,29 +145,115 @@ impl Engine for LaneEngine {
     ) -> anyhow::Result<Vec<ArmOutcomes>> {
         let shared = shared_table(sim, jobs);
         let shared = shared.as_deref();
-        let blocks: Vec<Vec<ArmOutcomes>> = match self.isa {
-            #[cfg(target_arch = "x86_64")]
-            Isa::Avx512(simd) => jobs
-                .par_chunks(8)
-                .map_init(Vec::new, |st, b| {
-                    pulp::Simd::vectorize(simd, Block::<8>(sim, b, st, progress, shared))
-                })
-                .collect(),
-            #[cfg(target_arch = "x86_64")]
-            Isa::Avx2(simd) => jobs
-                .par_chunks(8)
-                .map_init(Vec::new, |st, b| {
-                    pulp::Simd::vectorize(simd, Block::<8>(sim, b, st, progress, shared))
-                })
-                .collect(),
-            Isa::Portable => jobs
-                .par_chunks(4)
-                .map_init(Vec::new, |st, b| {
-                    run_block::<4>(sim, b, st, progress, shared)
-                })
-                .collect(),
+        let learner = Learner::new(sim, jobs);
+        let ctx = Ctx {
+            sim,
+            progress,
+            shared,
+            learner: learner.as_ref(),
+        };
+        // One compiled block function per sink: a classical law's recording of the error is a
+        // second copy of the inlined rollout, kept out of the function that runs without it (in
+        // one function, LLVM's optimisation of the four copies took over 20 minutes).
+        let blocks = match ctx.learner {
+            Some(_) => blocks::<Learn>(self.isa, ctx, jobs),
+            None => blocks::<NoLearn>(self.isa, ctx, jobs),
         };
         Ok(blocks.into_iter().flatten().collect())
+    }
+}
+
+/// Every block of `jobs`, on `isa`, with the sink `M`.
+fn blocks<M: Mode>(isa: Isa, ctx: Ctx<'_>, jobs: &[ArmJob]) -> Vec<Vec<ArmOutcomes>> {
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512(simd) => jobs
+            .par_chunks(8)
+            .map_init(Default::default, |st, b| {
+                pulp::Simd::vectorize(simd, Block::<8, M>(ctx, b, st, PhantomData))
+            })
+            .collect(),
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2(simd) => jobs
+            .par_chunks(8)
+            .map_init(Default::default, |st, b| {
+                pulp::Simd::vectorize(simd, Block::<8, M>(ctx, b, st, PhantomData))
+            })
+            .collect(),
+        Isa::Portable => jobs
+            .par_chunks(4)
+            .map_init(Default::default, |st, b| run_block::<4, M>(ctx, b, st))
+            .collect(),
+    }
+}
+
+/// Whether a block records each trial's measured error for a classical law's update: a type,
+/// so that each compiled block function holds one rollout per trajectory table.
+trait Mode {
+    /// [`rollout_lanes`] with this mode's error sink (`errs`: S + 1 entries when recording).
+    #[allow(clippy::too_many_arguments)]
+    fn rollout<const N: usize, Y: DesiredAt<F64s<N>> + ?Sized>(
+        sim: &SimParams,
+        setup: &ArmSetup<F64s<N>>,
+        input: &TrialInput<F64s<N>>,
+        arms: &[u32; N],
+        trial: u32,
+        stored: &mut [Vector2<F64s<N>>],
+        table: &Y,
+        alive: <F64s<N> as Real>::Mask,
+        errs: &mut [Vector2<F64s<N>>],
+    ) -> LaneEnd<F64s<N>>;
+}
+
+/// No classical law: nothing recorded.
+struct NoLearn;
+/// A classical law: the error recorded into `errs`.
+struct Learn;
+
+impl Mode for NoLearn {
+    #[inline(always)]
+    fn rollout<const N: usize, Y: DesiredAt<F64s<N>> + ?Sized>(
+        sim: &SimParams,
+        setup: &ArmSetup<F64s<N>>,
+        input: &TrialInput<F64s<N>>,
+        arms: &[u32; N],
+        trial: u32,
+        stored: &mut [Vector2<F64s<N>>],
+        table: &Y,
+        alive: <F64s<N> as Real>::Mask,
+        _: &mut [Vector2<F64s<N>>],
+    ) -> LaneEnd<F64s<N>> {
+        rollout_lanes(
+            sim,
+            setup,
+            input,
+            arms,
+            trial,
+            stored,
+            table,
+            alive,
+            None,
+            (),
+        )
+    }
+}
+
+impl Mode for Learn {
+    #[inline(always)]
+    fn rollout<const N: usize, Y: DesiredAt<F64s<N>> + ?Sized>(
+        sim: &SimParams,
+        setup: &ArmSetup<F64s<N>>,
+        input: &TrialInput<F64s<N>>,
+        arms: &[u32; N],
+        trial: u32,
+        stored: &mut [Vector2<F64s<N>>],
+        table: &Y,
+        alive: <F64s<N> as Real>::Mask,
+        errs: &mut [Vector2<F64s<N>>],
+    ) -> LaneEnd<F64s<N>> {
+        rollout_lanes(
+            sim, setup, input, arms, trial, stored, table, alive, None, errs,
+        )
     }
 }
 
@@ -184,24 +275,39 @@ fn shared_table(sim: &SimParams, jobs: &[ArmJob]) -> Option<Vec<(Vector2<f64>, V
         .then(|| desired_table(first, sim.dt, sim.steps))
 }
 
+/// What every block of a batch shares.
+#[derive(Clone, Copy)]
+struct Ctx<'a> {
+    sim: &'a SimParams,
+    progress: &'a Progress,
+    /// The batch's desired-trajectory table, when every arm follows the same one.
+    shared: Option<&'a Table<f64>>,
+    /// A classical law's between-trial update.
+    learner: Option<&'a Learner>,
+}
+
+/// A block's buffers, reused by a rayon worker: the stored command in lanes (`v`, or a
+/// classical law's `f`), a classical law's measured error in lanes (S + 1), and one lane's `f`
+/// and error in scalars for its update.
+#[derive(Default)]
+struct Buffers<const N: usize> {
+    stored: Vec<Vector2<F64s<N>>>,
+    errs: Vec<Vector2<F64s<N>>>,
+    lane: Scratch<f64>,
+}
+
 /// One block's work, for pulp to run inside a function compiled for its instruction set: all
 /// of it is inlined there (`#[inline(always)]` down to the physics' leaves), so that the
 /// compiler vectorises the lane loops with those instructions.
 #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
-struct Block<'a, const N: usize>(
-    &'a SimParams,
-    &'a [ArmJob],
-    &'a mut Vec<Vector2<F64s<N>>>,
-    &'a Progress,
-    Option<&'a Table<f64>>,
-);
+struct Block<'a, const N: usize, M>(Ctx<'a>, &'a [ArmJob], &'a mut Buffers<N>, PhantomData<M>);
 
-impl<const N: usize> pulp::WithSimd for Block<'_, N> {
+impl<const N: usize, M: Mode> pulp::WithSimd for Block<'_, N, M> {
     type Output = Vec<ArmOutcomes>;
 
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _: S) -> Self::Output {
-        run_block::<N>(self.0, self.1, self.2, self.3, self.4)
+        run_block::<N, M>(self.0, self.1, self.2)
     }
 }
 
@@ -209,38 +315,41 @@ impl<const N: usize> pulp::WithSimd for Block<'_, N> {
 /// desired trajectory comes from `shared` (broadcast) if the batch has one, else from a table
 /// of the block's own trajectories, computed here in lanes.
 #[inline(always)]
-fn run_block<const N: usize>(
-    sim: &SimParams,
+fn run_block<const N: usize, M: Mode>(
+    ctx: Ctx<'_>,
     block: &[ArmJob],
-    stored: &mut Vec<Vector2<F64s<N>>>,
-    progress: &Progress,
-    shared: Option<&Table<f64>>,
+    bufs: &mut Buffers<N>,
 ) -> Vec<ArmOutcomes> {
     let job = |i: usize| &block[if i < block.len() { i } else { 0 }];
     let setup: ArmSetup<F64s<N>> = gather_setup(|i| &job(i).setup);
-    match shared {
-        Some(table) => run_trials(sim, block, &setup, stored, progress, &Broadcast(table)),
+    match ctx.shared {
+        Some(table) => run_trials::<N, M, _>(ctx, block, &setup, bufs, &Broadcast(table)),
         None => {
-            let table = lane_table(sim, &setup.traj);
-            run_trials(sim, block, &setup, stored, progress, &table[..])
+            let table = lane_table(ctx.sim, &setup.traj);
+            run_trials::<N, M, _>(ctx, block, &setup, bufs, &table[..])
         }
     }
 }
 
 /// The trials of a block (see [`run_block`]), reading the desired trajectory from `table`.
 #[inline(always)]
-fn run_trials<const N: usize, Y: DesiredAt<F64s<N>> + ?Sized>(
-    sim: &SimParams,
+fn run_trials<const N: usize, M: Mode, Y: DesiredAt<F64s<N>> + ?Sized>(
+    ctx: Ctx<'_>,
     block: &[ArmJob],
     setup: &ArmSetup<F64s<N>>,
-    stored: &mut Vec<Vector2<F64s<N>>>,
-    progress: &Progress,
+    bufs: &mut Buffers<N>,
     table: &Y,
 ) -> Vec<ArmOutcomes> {
+    let (sim, progress) = (ctx.sim, ctx.progress);
     let job = |i: usize| &block[if i < block.len() { i } else { 0 }];
     let arms: [u32; N] = std::array::from_fn(|i| job(i).sample as u32);
+    let Buffers { stored, errs, lane } = bufs;
     stored.clear();
     stored.resize(sim.steps as usize, Vector2::zeros());
+    errs.clear();
+    if ctx.learner.is_some() {
+        errs.resize(sim.steps as usize + 1, Vector2::zeros());
+    }
     let trials = block[0].inputs.len();
     let mut out: Vec<ArmOutcomes> = block.iter().map(|_| Vec::with_capacity(trials)).collect();
     let mut alive = <F64s<N> as Real>::Mask::splat(true);
@@ -251,8 +360,17 @@ fn run_trials<const N: usize, Y: DesiredAt<F64s<N>> + ?Sized>(
             continue;
         }
         let input = gather_input(|i| &job(i).inputs[j]);
-        let end = rollout_lanes(
-            sim, setup, &input, &arms, j as u32, stored, table, alive, None,
+        let trial = j as u32;
+        let end = M::rollout(
+            sim,
+            setup,
+            &input,
+            &arms,
+            trial,
+            stored,
+            table,
+            alive,
+            &mut errs[..],
         );
         let live = (0..block.len()).filter(|&i| alive.lane(i)).count() as u64;
         progress.add(live * sim.steps as u64);
@@ -271,8 +389,38 @@ fn run_trials<const N: usize, Y: DesiredAt<F64s<N>> + ?Sized>(
             o.push(outcome);
         }
         alive = next;
+        if let Some(l) = ctx.learner {
+            learn_lanes(l, sim, block, alive, stored, errs, lane);
+        }
     }
     out
+}
+
+/// A classical law's between-trial update of every live lane of a block: each lane's
+/// feedforward and error taken out of the lanes, updated by the scalar f64 code the scalar
+/// engine runs ([`Learner::update`]), and put back, so that lane `i` stays bit for bit what the
+/// scalar engine computes for its arm.
+fn learn_lanes<const N: usize>(
+    learner: &Learner,
+    sim: &SimParams,
+    block: &[ArmJob],
+    alive: <F64s<N> as Real>::Mask,
+    stored: &mut [Vector2<F64s<N>>],
+    errs: &[Vector2<F64s<N>>],
+    (f, e): &mut Scratch<f64>,
+) {
+    let take = |v: &Vector2<F64s<N>>, i: usize| Vector2::new(v[0].lane(i), v[1].lane(i));
+    for (i, job) in block.iter().enumerate().filter(|(i, _)| alive.lane(*i)) {
+        f.clear();
+        f.extend(stored.iter().map(|v| take(v, i)));
+        e.clear();
+        e.extend(errs.iter().map(|v| take(v, i)));
+        learner.update(sim, &job.setup, f, e);
+        for (s, x) in stored.iter_mut().zip(f.iter()) {
+            s[0].0[i] = x[0];
+            s[1].0[i] = x[1];
+        }
+    }
 }
 
 /// [`desired_table`] of a block's trajectories, computed in lanes (the lane `sincos` and

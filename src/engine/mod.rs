@@ -12,6 +12,7 @@ pub mod compare;
 pub mod cpu;
 pub mod gpu;
 pub mod lanes;
+pub mod learn;
 pub mod notes;
 pub mod options;
 pub mod progress;

@@ -20,7 +20,8 @@ use crate::physics::control::ControllerKind;
 use crate::physics::model::{mass_matrix, trig, ArmParams};
 use crate::physics::real::Real;
 
-/// Whose error the learning term uses (MODEL.md §3 a).
+/// The learning law: the paper's two readings of whose error it learns from (MODEL.md §3 a),
+/// or a classical ILC law learned between trials (`physics::ilc`, ILC_LAWS.md).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum LawKind {
@@ -28,6 +29,60 @@ pub enum LawKind {
     Current,
     /// The error of the previous trial, learned between trials (eq. 18).
     Previous,
+    /// PD-type (Arimoto) ILC with a Q-filter: `f_{j+1} = Q(λ f_j + Lp ε_j + Ld Δε_j/dt)`.
+    Pd,
+    /// Gradient ILC on the nominal model: `f_{j+1} = f_j + β Gᵀ ε_j`.
+    Gradient,
+    /// Inverse-model ILC with a Q-filter: `f_{j+1} = Q(f_j + β G⁻¹ ε_j)`.
+    Inverse,
+    /// Norm-optimal ILC (Amann, Owens and Rogers 1996).
+    NormOptimal,
+}
+
+/// The classical laws' settings, the same for every arm of a batch (`[ilc]`, docs/config.md):
+/// the gains of each law and the Q-filter (`physics::ilc`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Learning {
+    /// PD-type gains on the lead error (1/s²) and its difference (1/s), per joint.
+    pub lp: [f64; 2],
+    pub ld: [f64; 2],
+    /// PD-type forgetting factor λ.
+    pub forget: f64,
+    /// Gradient step β, 1/s⁴.
+    pub gradient_step: f64,
+    /// Inverse learning gain β.
+    pub inverse_gain: f64,
+    /// Norm-optimal weights w (error) and ρ (change of feedforward).
+    pub w: f64,
+    pub rho: f64,
+    /// The Q-filter of the PD-type and inverse laws.
+    pub q_filter: crate::physics::ilc::QKind,
+    pub q_order: u32,
+    /// Hz.
+    pub q_cutoff: f64,
+}
+
+/// Where a trial's measured errors go: nowhere (`()`, the paper's laws: compiled out) or, for
+/// a classical law, one entry per sample `n = 0..=S` of a slice (twin of `errs` in
+/// `shaders/rollout.wgsl`).
+pub trait ErrorSink<T> {
+    /// Whether errors are kept (a compile-time constant of the sink type).
+    const ON: bool;
+    fn put(&mut self, n: usize, e: Vector2<T>);
+}
+
+impl<T> ErrorSink<T> for () {
+    const ON: bool = false;
+    #[inline(always)]
+    fn put(&mut self, _: usize, _: Vector2<T>) {}
+}
+
+impl<T> ErrorSink<T> for &mut [Vector2<T>] {
+    const ON: bool = true;
+    #[inline(always)]
+    fn put(&mut self, n: usize, e: Vector2<T>) {
+        self[n] = e;
+    }
 }
 
 /// The window of the rectifying pulse `φ_j` (MODEL.md §3 b, e).
@@ -88,8 +143,30 @@ impl LawKind {
         match self {
             LawKind::Current => 0,
             LawKind::Previous => 1,
+            LawKind::Pd => 2,
+            LawKind::Gradient => 3,
+            LawKind::Inverse => 4,
+            LawKind::NormOptimal => 5,
         }
     }
+
+    /// Whether this is a classical ILC law: within a trial `v = f_j + Kp e + Kd ė` (the
+    /// current-trial feedback, `law.gamma_p`, `law.gamma_d`) with the feedforward `f_j`
+    /// unchanged, and `f_{j+1}` learned between trials from the trial's error (`physics::ilc`).
+    /// The paper's rectifying term does not apply to them.
+    pub fn is_classical(self) -> bool {
+        !matches!(self, LawKind::Current | LawKind::Previous)
+    }
+
+    /// Every kind, in `code()` order.
+    pub const ALL: [LawKind; 6] = [
+        LawKind::Current,
+        LawKind::Previous,
+        LawKind::Pd,
+        LawKind::Gradient,
+        LawKind::Inverse,
+        LawKind::NormOptimal,
+    ];
 }
 
 /// The window length of trial `j`'s pulse, s (0 when there is no rectifying term).
@@ -206,4 +283,32 @@ pub fn rectifying_vector(
         }
     };
     gamma_p.component_mul(&e0) + b_pinv(controller, nominal, xj, &dx)
+}
+
+/// The learning law at one control step: from the stored command `prev` (`v_{j−1}(t)`, or for
+/// the previous-trial law `v_{j−1}(t) + Γ e_{j−1}(t)`), the learning term `learn = Γp e + Γd ė`
+/// of this instant and the rectifying term `rect = φ_j(t) R_j`, returns the command applied now
+/// and the value stored for the next trial.
+#[inline(always)]
+pub fn control_step<T: Real>(
+    law: LawKind,
+    keep_rectify: bool,
+    prev: Vector2<T>,
+    learn: Vector2<T>,
+    rect: Vector2<T>,
+) -> (Vector2<T>, Vector2<T>) {
+    let kept = if keep_rectify { rect } else { Vector2::zeros() };
+    match law {
+        LawKind::Current => {
+            let v = prev + learn + rect;
+            (v, prev + learn + kept)
+        }
+        LawKind::Previous => {
+            let v = prev + rect;
+            (v, prev + kept + learn)
+        }
+        // A classical law: the stored feedforward plus the current-trial feedback; the
+        // feedforward is learned between trials (`physics::ilc`).
+        _ => (prev + learn + rect, prev),
+    }
 }

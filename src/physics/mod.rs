@@ -8,6 +8,7 @@
 //! other layers.
 
 pub mod control;
+pub mod ilc;
 pub mod lanes;
 pub mod law;
 pub mod metric;

@@ -1,7 +1,7 @@
 //! One trial of one arm: the control loop, RK4 integration of the plant and the per-trial
 //! metrics, generic over the float type. This is the CPU reference; `shaders/rollout.wgsl`
 //! mirrors it function for function (`integrate_step`, `rk4_step`, `metric_observe`,
-//! `control_step`, `rollout_trial`).
+//! `rollout_trial`; `control_step` is in `physics::law`).
 //!
 //! [`rollout_lanes`] is written over [`Real`], so it runs one arm in `f64`/`f32` and several
 //! arms at once in SIMD lanes ([`F64s`](crate::physics::lanes::F64s)); what differs between
@@ -12,7 +12,7 @@
 use nalgebra::{Vector2, Vector4};
 
 use crate::physics::control::{control_torque, ControllerKind};
-use crate::physics::law::{rectify_pulse, LawKind, Pulse};
+use crate::physics::law::{control_step, rectify_pulse, ErrorSink, LawKind, Learning, Pulse};
 use crate::physics::model::{state_derivative, state_trig, trig, ArmParams, Trig};
 use crate::physics::noise::noise_sample;
 use crate::physics::real::{Mask, Real, RealScalar};
@@ -96,6 +96,8 @@ pub struct SimParams {
     pub bound: f64,
     /// 32-bit key of the measurement noise.
     pub noise_key: u32,
+    /// The classical laws' settings (`[ilc]`; unused by the paper's laws).
+    pub learning: Learning,
 }
 
 /// The inputs of one trial the CPU prepares for each arm.
@@ -383,7 +385,8 @@ pub struct TraceRow<T> {
 /// Runs trial `trial` of arm `arm` (its global index, for the noise) from `input`, updating the
 /// stored command `stored` (one `v` per control step) in place, as the learning law says.
 /// `yd_table` is [`desired_table`] of the arm's trajectory. `trace`, if given, receives every
-/// sample. Returns the trial's outcome.
+/// sample. `errs`, if given (S + 1 entries), receives the measured error `e_j[n]` of every
+/// sample `n = 0..=S`, which the classical laws learn from. Returns the trial's outcome.
 pub fn rollout_trial<T: RealScalar>(
     sim: &SimParams,
     arm_setup: &ArmSetup<T>,
@@ -393,18 +396,26 @@ pub fn rollout_trial<T: RealScalar>(
     stored: &mut [Vector2<T>],
     yd_table: &[(Vector2<T>, Vector2<T>)],
     trace: Option<TraceSink<'_, T>>,
+    errs: Option<&mut [Vector2<T>]>,
 ) -> TrialOutcome {
-    let end = rollout_lanes(
-        sim,
-        arm_setup,
-        input,
-        &[arm],
-        trial,
-        stored,
-        yd_table,
-        true,
-        trace,
-    );
+    let (arms, on) = (&[arm], true);
+    let end = match errs {
+        Some(e) => rollout_lanes(
+            sim, arm_setup, input, arms, trial, stored, yd_table, on, trace, e,
+        ),
+        None => rollout_lanes(
+            sim,
+            arm_setup,
+            input,
+            arms,
+            trial,
+            stored,
+            yd_table,
+            on,
+            trace,
+            (),
+        ),
+    };
     if end.alive {
         trial_outcome(&end.acc, end.e_end, sim)
     } else {
@@ -419,6 +430,8 @@ pub struct LaneEnd<T: Real> {
     pub alive: T::Mask,
     pub acc: MetricAcc<T>,
     pub e_end: Vector2<T>,
+    /// The state at T (meaningless in a lane that diverged).
+    pub x_end: Vector4<T>,
 }
 
 /// [`rollout_trial`] for `T::LANES` arms at once (`arms[i]` is lane `i`'s global index): lanes
@@ -438,6 +451,7 @@ pub fn rollout_lanes<T: Real, Y: DesiredAt<T> + ?Sized>(
     yd_table: &Y,
     mut alive: T::Mask,
     mut trace: Option<TraceSink<'_, T>>,
+    mut errs: impl ErrorSink<T>,
 ) -> LaneEnd<T> {
     let s = arm_setup;
     let (dt, tol, bound) = (T::lit(sim.dt), T::lit(sim.tol), T::lit(sim.bound));
@@ -456,6 +470,7 @@ pub fn rollout_lanes<T: Real, Y: DesiredAt<T> + ?Sized>(
         let (qm, qdm, trm) = measure(sim, s, noisy, arms, trial, n, q, qd, tr);
         let e = yd - qm;
         let ed = ydd - qdm;
+        errs.put(n as usize, e);
         let learn = s.gamma_p.component_mul(&e) + s.gamma_d.component_mul(&ed);
         let rect = input.rect * rectify_pulse(sim.pulse, t, dt, input.window);
         let prev = stored[n as usize];
@@ -483,6 +498,7 @@ pub fn rollout_lanes<T: Real, Y: DesiredAt<T> + ?Sized>(
                 alive,
                 acc,
                 e_end: Vector2::zeros(),
+                x_end: x,
             };
         }
         x = select4(alive, next_x, input.x0);
@@ -491,21 +507,60 @@ pub fn rollout_lanes<T: Real, Y: DesiredAt<T> + ?Sized>(
     let (yd, _) = yd_table.at(sim.steps as usize);
     let e_end = yd - Vector2::new(x[0], x[1]);
     metric_observe(&mut acc, sim.steps, e_end, sim.tail_start, tol);
+    record_end(sim, s, noisy, arms, trial, &x, yd, &mut errs);
     if let Some(f) = trace {
-        f(&TraceRow {
-            n: sim.steps,
-            t: t_end,
-            x,
-            yd,
-            e: e_end,
-            v: None,
-            u: None,
-            measured: None,
-            rect: None,
-            window: input.window,
-        });
+        f(&end_row(sim.steps, t_end, x, yd, e_end, input.window));
     }
-    LaneEnd { alive, acc, e_end }
+    LaneEnd {
+        alive,
+        acc,
+        e_end,
+        x_end: x,
+    }
+}
+
+/// Keeps the error measured at T in `errs` (when the sink keeps errors), as at every step:
+/// the classical laws' last ε.
+#[inline(always)]
+fn record_end<T: Real, E: ErrorSink<T>>(
+    sim: &SimParams,
+    s: &ArmSetup<T>,
+    noisy: T::Mask,
+    arms: &[u32],
+    trial: u32,
+    x: &Vector4<T>,
+    yd: Vector2<T>,
+    errs: &mut E,
+) {
+    if E::ON {
+        let q = Vector2::new(x[0], x[1]);
+        let qd = Vector2::new(x[2], x[3]);
+        let (qm, _, _) = measure(sim, s, noisy, arms, trial, sim.steps, q, qd, trig(q));
+        errs.put(sim.steps as usize, yd - qm);
+    }
+}
+
+/// The trace's row at the end of a trial (step `n` = S, time `t` = T): no command is applied.
+fn end_row<T: Real>(
+    n: u32,
+    t: T,
+    x: Vector4<T>,
+    yd: Vector2<T>,
+    e: Vector2<T>,
+    window: T,
+) -> TraceRow<T> {
+    TraceRow {
+        n,
+        t,
+        x,
+        yd,
+        e,
+        v: None,
+        u: None,
+        measured: None,
+        rect: None,
+        window,
+    }
 }
 
 /// The measured `q`, `q̇` and `trig(q)` the controller sees at step `n`: the true ones plus the
@@ -539,29 +594,4 @@ fn measure<T: Real>(
     let qdm = qd + Vector2::new(g(2), g(3)) * s.noise_qd;
     let trm = Trig::select(noisy, trig(qm), tr);
     (select2(noisy, qm, q), select2(noisy, qdm, qd), trm)
-}
-
-/// The learning law at one control step: from the stored command `prev` (`v_{j−1}(t)`, or for
-/// the previous-trial law `v_{j−1}(t) + Γ e_{j−1}(t)`), the learning term `learn = Γp e + Γd ė`
-/// of this instant and the rectifying term `rect = φ_j(t) R_j`, returns the command applied now
-/// and the value stored for the next trial.
-#[inline(always)]
-pub fn control_step<T: Real>(
-    law: LawKind,
-    keep_rectify: bool,
-    prev: Vector2<T>,
-    learn: Vector2<T>,
-    rect: Vector2<T>,
-) -> (Vector2<T>, Vector2<T>) {
-    let kept = if keep_rectify { rect } else { Vector2::zeros() };
-    match law {
-        LawKind::Current => {
-            let v = prev + learn + rect;
-            (v, prev + learn + kept)
-        }
-        LawKind::Previous => {
-            let v = prev + rect;
-            (v, prev + kept + learn)
-        }
-    }
 }

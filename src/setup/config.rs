@@ -12,6 +12,8 @@ use serde::{Deserialize, Serialize};
 use crate::physics::control::ControllerKind;
 use crate::physics::law::{LawKind, Pulse, Rectify, Reference};
 use crate::physics::model::{mass_matrix_as_printed, ArmParams};
+use crate::setup::ilc_config::{is_default_jitter, DEFAULT_JITTER};
+pub use crate::setup::ilc_config::{IlcConfig, Redraw};
 pub use crate::setup::mismatch::{Mismatch, MismatchTable};
 
 /// The whole configuration, as written in TOML. Defaults are the paper's setup (`--preset paper`).
@@ -30,6 +32,9 @@ pub struct Config {
     pub sweep: SweepConfig,
     pub output: OutputConfig,
     pub engine: EngineConfig,
+    /// The classical ILC laws' settings; left out of a resolved config while all default.
+    #[serde(skip_serializing_if = "IlcConfig::is_default")]
+    pub ilc: IlcConfig,
 }
 
 /// Which form of eq. 32 the arm uses.
@@ -312,6 +317,15 @@ pub struct InitConfig {
     pub half_width: [f64; 4],
     /// For `gaussian`: standard deviations for q1, q2 (rad), q̇1, q̇2 (rad/s).
     pub sigma: [f64; 4],
+    /// How the initial state changes between trials: `"every-trial"` (a fresh draw, the
+    /// paper's), `"once"` (trial 1's draw in every trial), `"jitter"` (trial 1's draw plus
+    /// U(±jitter) per trial). Left out of a resolved config while `"every-trial"`.
+    #[serde(skip_serializing_if = "Redraw::is_every_trial")]
+    pub redraw: Redraw,
+    /// For `jitter`: half widths of the per-trial perturbation for q1, q2 (rad), q̇1, q̇2
+    /// (rad/s). Left out while default.
+    #[serde(skip_serializing_if = "is_default_jitter")]
+    pub jitter: [f64; 4],
 }
 
 impl Default for InitConfig {
@@ -320,6 +334,8 @@ impl Default for InitConfig {
             kind: InitKind::UnitUniform,
             half_width: [0.5; 4],
             sigma: [0.1; 4],
+            redraw: Redraw::EveryTrial,
+            jitter: DEFAULT_JITTER,
         }
     }
 }

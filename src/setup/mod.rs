@@ -8,6 +8,8 @@
 
 pub mod cases;
 pub mod config;
+pub mod ilc_check;
+pub mod ilc_config;
 pub mod mismatch;
 pub mod plan;
 pub mod stability;

@@ -11,7 +11,8 @@ use crate::physics::model::ArmParams;
 use crate::physics::noise::noise_key;
 use crate::physics::rollout::{ArmSetup, SimParams, TrialInput};
 use crate::physics::trajectory::{desired_state0, Disturbance, Trajectory};
-use crate::setup::config::{as_printed_error, ArmModel, Config, ConfigError, InitKind};
+use crate::setup::config::{as_printed_error, ArmModel, Config, ConfigError, InitKind, Redraw};
+use crate::setup::ilc_check::{ilc_check, validate_ilc, IlcCheck};
 use crate::setup::stability::{check_stability, rho, Rho, Stability};
 use crate::setup::validate::{
     validate_arm, validate_init_metrics, validate_inputs, validate_law, validate_sim,
@@ -29,6 +30,8 @@ pub struct Plan {
     pub seed: u64,
     pub stability: Stability,
     pub rho: Rho,
+    /// A classical law's monotone-convergence condition on the nominal model (`validate`).
+    pub ilc_check: Option<IlcCheck>,
     /// Things worth knowing that do not stop the run.
     pub warnings: Vec<String>,
 }
@@ -58,6 +61,7 @@ fn sim_params(c: &Config, steps: u32) -> SimParams {
         tol: m.tol,
         bound: s.divergence_bound,
         noise_key: noise_key(s.seed),
+        learning: c.ilc.learning(),
     }
 }
 
@@ -66,6 +70,9 @@ fn arm_setup(c: &Config, plant: ArmParams<f64>, nominal: ArmParams<f64>) -> ArmS
     let (t, d, l, pl) = (&c.trajectory, &c.plant.disturbance, &c.law, &c.plant);
     let ua = c.controller.ua_hat;
     let v2 = |v: [f64; 2]| Vector2::new(v[0], v[1]);
+    // A classical law without its current-trial feedback: Kp = Kd = 0.
+    let fb = !(l.kind.is_classical() && !c.ilc.feedback);
+    let gain = |g: [f64; 2]| if fb { v2(g) } else { Vector2::zeros() };
     ArmSetup {
         plant,
         nominal,
@@ -82,8 +89,8 @@ fn arm_setup(c: &Config, plant: ArmParams<f64>, nominal: ArmParams<f64>) -> ArmS
             phase: d.phase,
         },
         ua_hat: v2(ua),
-        gamma_p: v2(l.gamma_p),
-        gamma_d: v2(l.gamma_d),
+        gamma_p: gain(l.gamma_p),
+        gamma_d: gain(l.gamma_d),
         noise_q: pl.noise_q,
         noise_qd: pl.noise_qd,
     }
@@ -104,7 +111,15 @@ impl Plan {
         validate_law(&c.law)?;
         let steps = validate_sim(c)?;
         validate_init_metrics(c)?;
-        let (stab, warnings) = check_stability(c, &plant, &nominal)?;
+        let (stab, mut warnings) = check_stability(c, &plant, &nominal)?;
+        let q = validate_ilc(c, steps)?;
+        let ilc_check = ilc_check(c, steps, q.as_ref());
+        if let Some(k) = ilc_check.as_ref().filter(|k| !k.holds) {
+            warnings.push(format!(
+                "law.kind = \"{}\" is not monotonically convergent on the nominal model: {} = [{:.3}, {:.3}], not below {}",
+                crate::setup::cases::kebab(&c.law.kind), k.what, k.value[0], k.value[1], k.bound
+            ));
+        }
         let sim = sim_params(c, steps);
         let base = arm_setup(c, plant, nominal);
         let rho = rho(&plant, c.law.gamma_d);
@@ -117,6 +132,7 @@ impl Plan {
             seed: s.seed,
             stability: stab,
             rho,
+            ilc_check,
             warnings,
             config,
         })
@@ -130,6 +146,9 @@ impl Plan {
 
     /// The window of trial `j`'s rectifying pulse, s.
     pub fn window(&self, trial: u32) -> f64 {
+        if self.sim.law.is_classical() {
+            return 0.0;
+        }
         rectify_window(
             self.config.law.rectify,
             self.config.law.a,
@@ -180,8 +199,24 @@ impl Plan {
         r
     }
 
-    /// The initial state of trial `trial` of arm `sample`.
+    /// The initial state of trial `trial` of arm `sample`, as `init.redraw` says: a fresh draw
+    /// (`every-trial`), trial 0's draw (`once`), or trial 0's draw plus U(±`init.jitter`) per
+    /// component from the arm's own stream (`jitter`; trial 0 is perturbed too).
     pub fn initial_state(&self, sample: u64, trial: u32) -> Vector4<f64> {
+        let i = &self.config.init;
+        match i.redraw {
+            Redraw::EveryTrial => self.draw_state(sample, trial),
+            Redraw::Once => self.draw_state(sample, 0),
+            Redraw::Jitter => {
+                let mut r = self.rng(sample, 3, trial as u64);
+                let x = self.draw_state(sample, 0);
+                Vector4::from_fn(|k, _| x[k] + i.jitter[k] * (2.0 * r.random::<f64>() - 1.0))
+            }
+        }
+    }
+
+    /// Draw `trial` of arm `sample`'s initial-state stream (`init.kind`).
+    fn draw_state(&self, sample: u64, trial: u32) -> Vector4<f64> {
         let mut r = self.rng(sample, 1, trial as u64);
         let i = &self.config.init;
         let xd0 = desired_state0(&self.base.traj);

@@ -86,7 +86,9 @@ pub fn stability(cfg: &Config, plant: &ArmParams<f64>, nominal: &ArmParams<f64>)
         ControllerKind::UModel => max_gain_ratio(plant, nominal) * margin,
         ControllerKind::Direct => max_inv_mass_eig(plant) / (1.0 - p),
     };
-    let feedback = cfg.law.kind == LawKind::Current;
+    // The current-trial law and the classical laws feed the error back within the trial.
+    let feedback =
+        cfg.law.kind == LawKind::Current || (cfg.law.kind.is_classical() && cfg.ilc.feedback);
     let mut lambda: f64 = 0.0;
     let mut sampled: f64 = 0.0;
     if feedback {

@@ -3,6 +3,7 @@
 use nalgebra::{Vector2, Vector4};
 
 use crate::engine::cpu::cast_input;
+use crate::engine::learn::Learner;
 use crate::engine::ArmRecord;
 use crate::physics::rollout::{desired_table, rollout_trial, TraceRow, TrialOutcome};
 use crate::setup::plan::{ArmJob, Plan};
@@ -34,6 +35,9 @@ pub fn trace_arm(plan: &Plan, sample: u64, states: &[Vector4<f64>]) -> Trace {
 pub fn trace_job(plan: &Plan, job: &ArmJob) -> Trace {
     let mut stored = vec![Vector2::<f64>::zeros(); plan.sim.steps as usize];
     let table = desired_table(&job.setup.traj, plan.sim.dt, plan.sim.steps);
+    // A classical law learns between trials, as the engines do.
+    let learner = Learner::new(&plan.sim, std::slice::from_ref(job));
+    let mut errs = vec![Vector2::<f64>::zeros(); plan.sim.steps as usize + 1];
     let mut samples = Vec::new();
     let mut outcomes = Vec::new();
     let mut diverged = false;
@@ -58,8 +62,12 @@ pub fn trace_job(plan: &Plan, job: &ArmJob) -> Trace {
             &mut stored,
             &table,
             Some(&mut sink),
+            learner.as_ref().map(|_| &mut errs[..]),
         );
         diverged = matches!(o, TrialOutcome::Diverged);
+        if let (Some(l), false) = (learner.as_ref(), diverged) {
+            l.update(&plan.sim, &job.setup, &mut stored, &mut errs);
+        }
         outcomes.push(o);
     }
     Trace { samples, outcomes }

@@ -328,8 +328,9 @@ fn gpu_buffer_bytes_count_every_chunk_in_flight() {
     let jobs: Vec<_> = (0..p.arms).map(|i| p.job(i)).collect();
     g.run_batch(&p.sim, &jobs, &Progress::hidden())
         .expect("run");
-    let n = g.arms_in_flight(p.sim.steps).min(p.arms);
-    let held = n.div_ceil(16) * 16 * ilcsweep::engine::gpu::device_bytes_per_arm(p.sim.steps);
+    let n = g.arms_in_flight(p.sim.steps, false).min(p.arms);
+    let held =
+        n.div_ceil(16) * 16 * ilcsweep::engine::gpu::device_bytes_per_arm(p.sim.steps, false);
     let bytes = g.gpu_buffer_bytes().expect("a GPU engine holds buffers");
     // The chunks' buffers, plus the uniforms (a few dozen bytes per chunk).
     assert!(
@@ -449,4 +450,84 @@ fn averaged_pulse_agrees() {
         !deviation(&gr, &cr).ok(),
         "the GPU's averaged pulse is within tolerance of the CPU's sampled one: the test cannot see the reading"
     );
+}
+
+/// The classical laws (`law.kind = "pd"`, `"gradient"`, `"inverse"`, `"norm-optimal"`): the
+/// GPU's between-trial update (`shaders/learn.wgsl`) against the f64 CPU engines'
+/// (`physics::ilc`), with both Q-filters, noise and mismatch, several feedback gains (so that
+/// norm-optimal has several table pairs) and chunks smaller than the batch; and the GPU result
+/// does not depend on the chunk size or the command layout.
+#[test]
+fn classical_laws_agree() {
+    let Some(mut g) = gpu("classical_laws_agree") else {
+        return;
+    };
+    for law in crate::ilc::LAWS {
+        for q in ["zero-phase", "first-order"] {
+            let sets = [
+                "sim.arms=19".to_string(),
+                "sim.trials=4".to_string(),
+                "sim.t_end=1".to_string(),
+                "init.redraw=jitter".to_string(),
+                // Near the desired start, where every law converges (from the paper's U[0, 1)
+                // states the inverse law diverges, and rounding differences grow with it).
+                "init.kind=box".to_string(),
+                "init.half_width=0.02".to_string(),
+                "plant.mismatch=0.1".to_string(),
+                "plant.noise_q=0.0002".to_string(),
+                format!("law.kind={law}"),
+                format!("ilc.q_filter={q}"),
+            ];
+            let sets: Vec<&str> = sets.iter().map(String::as_str).collect();
+            assert_agree(&mut g, &format!("{law}, {q}"), &sets);
+        }
+        // One batch whose arms have different feedback gains (as a sweep over Γ runs them):
+        // norm-optimal then shares one table pair per distinct gain pair.
+        let mixed: Vec<_> = ["[200,200]", "[150,250]", "[200,200]", "[90,40]"]
+            .iter()
+            .flat_map(|gain| {
+                let p = plan(&[
+                    "sim.arms=5",
+                    "sim.trials=3",
+                    "sim.t_end=0.5",
+                    "init.kind=box",
+                    "init.half_width=0.02",
+                    &format!("law.gamma_p={gain}"),
+                    &format!("law.kind={law}"),
+                ]);
+                (0..5).map(move |a| p.job(a))
+            })
+            .collect();
+        let sim = plan(&["sim.trials=3", "sim.t_end=0.5", &format!("law.kind={law}")]).sim;
+        let go = g.run_batch(&sim, &mixed, &Progress::hidden()).unwrap();
+        let co = CpuEngine::default()
+            .run_batch(&sim, &mixed, &Progress::hidden())
+            .unwrap();
+        let mut d = Deviation::new(0.001);
+        for (a, (x, y)) in go.iter().zip(&co).enumerate() {
+            d.add(a as u64, x, y);
+        }
+        assert!(
+            d.ok() && d.trials_compared > 0,
+            "{law}, mixed gains\n{}",
+            d.table()
+        );
+        let p = plan(&[
+            "sim.arms=21",
+            "sim.trials=3",
+            "sim.t_end=0.5",
+            "init.redraw=once",
+            &format!("law.kind={law}"),
+        ]);
+        let want = outcomes(&run(&mut *g, &p));
+        for chunk in [8, 1] {
+            g.set_chunk_arms(Some(chunk));
+            assert_eq!(outcomes(&run(&mut *g, &p)), want, "{law}: chunk {chunk}");
+        }
+        g.set_chunk_arms(None);
+        for layout in [CommandLayout::StepMajor, CommandLayout::ArmMajor] {
+            g.set_command_layout(layout);
+            assert_eq!(outcomes(&run(&mut *g, &p)), want, "{law}: {layout:?}");
+        }
+    }
 }

@@ -216,7 +216,7 @@ fn allocation_failure_halves_arms_in_flight_and_fails_below_the_floor() {
     let want = run(&mut *g, &p, &js);
     // A device with room for 100 arms: the group of 300 halves to 150, then 75 arms in flight
     // (four groups), with the same results bit for bit; the halving is kept for later batches.
-    let per_arm = ilcsweep::engine::gpu::device_bytes_per_arm(p.sim.steps);
+    let per_arm = ilcsweep::engine::gpu::device_bytes_per_arm(p.sim.steps, false);
     g.set_alloc_limit(Some(100 * per_arm));
     assert_eq!(run(&mut *g, &p, &js), want);
     assert_eq!(g.preferred_chunk(), 75);

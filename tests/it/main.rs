@@ -22,6 +22,7 @@ mod gpu;
 mod gpu_cli;
 mod gpu_faults;
 mod guidance;
+mod ilc;
 mod lanes;
 mod layers;
 mod noise;

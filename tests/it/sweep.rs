@@ -331,7 +331,7 @@ fn bad_grids_are_one_line_errors_without_output() {
     refuse(&["--grid", "a=1:4"], "start:stop:count");
     refuse(
         &["--grid", "law.kind=1,2"],
-        "unknown variant `1`, expected `current` or `previous`",
+        "unknown variant `1`, expected one of `current`, `previous`, `pd`, `gradient`, `inverse`, `norm-optimal`",
     );
     refuse(&["--grid", "law.gamma_p.3=1"], "not .3");
     refuse(&["--grid", "sim.arms=1,2"], "--arms-per-point");

@@ -11,10 +11,12 @@ use serde_json::json;
 use super::types::*;
 use crate::engine::options::AdapterChoice;
 
-/// Storage buffers the shader binds (`shaders/rollout.wgsl`).
-const STORAGE_BINDINGS: u32 = 4;
-/// Uniform buffers the shader binds.
-const UNIFORM_BINDINGS: u32 = 3;
+/// Storage buffers a pipeline binds: `shaders/rollout.wgsl`'s five (group 0) and the gain
+/// tables of `shaders/learn.wgsl` (group 1). WebGPU's default limit is 8; the downlevel
+/// defaults' 4 is raised to this when the device is opened ([`open_device`]).
+const STORAGE_BINDINGS: u32 = 6;
+/// Uniform buffers a pipeline binds: rollout.wgsl's three and learn.wgsl's `Learn`.
+const UNIFORM_BINDINGS: u32 = 4;
 
 /// What can go wrong on the GPU; every message is one line.
 #[derive(Debug, thiserror::Error)]
@@ -41,6 +43,8 @@ pub enum GpuError {
     /// A bad adapter choice (`--adapter`, `ILCSWEEP_ADAPTER`): a usage error.
     #[error("{0}")]
     Adapter(String),
+    #[error("sim.t_end / sim.dt: S = {steps} control steps: a classical law's between-trial update runs {need} loop iterations per arm, beyond the {have} a CPU adapter (llvmpipe) runs in one dispatch (use a shorter trial, a GPU, or --backend cpu)")]
+    LearnTooLong { steps: u32, need: u64, have: u64 },
     #[error("sim.t_end / sim.dt: S = {0} control steps; the GPU engine counts time as f32(n)·dt, exact only up to 2^24 = 16777216 steps (use a larger sim.dt or --backend cpu)")]
     StepsBeyondF32(u32),
 }
@@ -260,6 +264,10 @@ pub(super) fn open_device(
         max_storage_buffer_binding_size: al.max_storage_buffer_binding_size,
         max_buffer_size: al.max_buffer_size,
         max_compute_workgroups_per_dimension: al.max_compute_workgroups_per_dimension,
+        max_storage_buffers_per_shader_stage: STORAGE_BINDINGS
+            .max(base.max_storage_buffers_per_shader_stage),
+        max_uniform_buffers_per_shader_stage: UNIFORM_BINDINGS
+            .max(base.max_uniform_buffers_per_shader_stage),
         ..base
     };
     pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {

@@ -6,6 +6,7 @@
 use std::sync::Mutex;
 
 use super::adapter::{one_line, take_errors, GpuError};
+use super::learn_pass::{learn_pass, LearnPass};
 use super::pipeline::{entry, PipelineKey, Pipelines};
 use super::sizing::{segment_len, MIN_ARMS_IN_FLIGHT};
 use super::types::*;
@@ -20,9 +21,20 @@ const SETUP_SIZE: u64 = std::mem::size_of::<GpuArmSetup>() as u64;
 const INPUT_SIZE: u64 = std::mem::size_of::<GpuTrialInput>() as u64;
 
 /// Device bytes per arm in flight at `steps` control steps: stored command, setup, trial input,
-/// state and its readback.
-pub fn device_bytes_per_arm(steps: u32) -> u64 {
-    command_bytes_per_arm(steps) + SETUP_SIZE + INPUT_SIZE + 2 * STATE_SIZE
+/// state and its readback, and with a classical law (`learning`) the trial's measured error.
+pub fn device_bytes_per_arm(steps: u32, learning: bool) -> u64 {
+    let errs = if learning {
+        error_bytes_per_arm(steps)
+    } else {
+        0
+    };
+    command_bytes_per_arm(steps) + errs + SETUP_SIZE + INPUT_SIZE + 2 * STATE_SIZE
+}
+
+/// Bytes of one arm's measured error of a trial, `e_j[n]` for `n = 0..=S` (`errs` in
+/// `shaders/rollout.wgsl`).
+pub fn error_bytes_per_arm(steps: u32) -> u64 {
+    (steps as u64 + 1) * 8
 }
 
 /// One chunk's buffers, for up to `cap` arms, and its bind group.
@@ -33,6 +45,8 @@ struct Slot {
     inputs: wgpu::Buffer,
     state: wgpu::Buffer,
     stored: wgpu::Buffer,
+    /// The trial's measured error (a classical law), else a placeholder.
+    errs: wgpu::Buffer,
     bind: wgpu::BindGroup,
 }
 
@@ -40,6 +54,8 @@ struct Slot {
 /// the chunks share. Kept by the engine between batches and reused while a batch fits.
 pub(super) struct Buffers {
     steps: u32,
+    /// Whether the chunks hold a classical law's error buffers.
+    learning: bool,
     cap: usize,
     slots: Vec<Slot>,
     /// Every arm's state after a trial, copied from the chunks' state buffers.
@@ -62,14 +78,16 @@ impl Buffers {
                     + s.inputs.size()
                     + s.state.size()
                     + s.stored.size()
+                    + s.errs.size()
             })
             .sum();
         chunks + self.readback.size() + self.seg.size() + self.sim.size()
     }
 
     /// Whether a group of `n` arms at `steps` in chunks of at most `chunk` arms fits these.
-    fn fits(&self, steps: u32, n: usize, chunk: usize) -> bool {
+    fn fits(&self, steps: u32, learning: bool, n: usize, chunk: usize) -> bool {
         self.steps == steps
+            && self.learning == learning
             && self.cap >= chunk.min(n)
             && self.cap <= chunk
             && self.cap * self.slots.len() >= n
@@ -120,7 +138,8 @@ impl Runner<'_> {
             let group = &jobs[start..start + n];
             let key = PipelineKey::new(sim, group, self.arms_per_invocation);
             let pipeline = self.pipelines.pipeline(self.device, key)?;
-            if let Err(e) = self.ensure_buffers(sim.steps, n, chunk) {
+            let learn = learn_pass(self.device, self.pipelines, sim, group, key)?;
+            if let Err(e) = self.ensure_buffers(sim.steps, learn.is_some(), n, chunk) {
                 // Less device memory than the budget: halve the arms in flight (nothing ran).
                 let floor = MIN_ARMS_IN_FLIGHT.min(jobs.len() as u64);
                 if n as u64 / 2 >= floor {
@@ -129,7 +148,7 @@ impl Runner<'_> {
                 }
                 return Err(below_floor(e, floor));
             }
-            out.extend(self.run_group(sim, group, &pipeline, progress)?);
+            out.extend(self.run_group(sim, group, &pipeline, learn.as_ref(), progress)?);
             start += n;
         }
         Ok(out)
@@ -138,15 +157,25 @@ impl Runner<'_> {
     /// Makes sure the engine's buffers hold a group of `n` arms at `steps` in chunks of at most
     /// `chunk`: keeps them if they do, else frees them and allocates new ones inside
     /// out-of-memory and validation error scopes (a failure is [`GpuError::Alloc`]).
-    fn ensure_buffers(&mut self, steps: u32, n: usize, chunk: usize) -> Result<(), GpuError> {
-        if self.bufs.as_ref().is_some_and(|b| b.fits(steps, n, chunk)) {
+    fn ensure_buffers(
+        &mut self,
+        steps: u32,
+        learning: bool,
+        n: usize,
+        chunk: usize,
+    ) -> Result<(), GpuError> {
+        if self
+            .bufs
+            .as_ref()
+            .is_some_and(|b| b.fits(steps, learning, n, chunk))
+        {
             return Ok(());
         }
         *self.bufs = None;
         let d = self.device;
         let cap = chunk.min(n);
         let slots = n.div_ceil(cap);
-        let bytes = (slots * cap) as u64 * device_bytes_per_arm(steps);
+        let bytes = (slots * cap) as u64 * device_bytes_per_arm(steps, learning);
         #[cfg(feature = "fault-injection")]
         if let Some(limit) = self.alloc_limit.filter(|&l| bytes > l) {
             return Err(GpuError::Alloc {
@@ -174,7 +203,7 @@ impl Runner<'_> {
             U::MAP_READ | U::COPY_DST,
         );
         let slots: Vec<Slot> = (0..slots)
-            .map(|_| self.slot(cap, steps, &sim, &seg))
+            .map(|_| self.slot(cap, steps, learning, &sim, &seg))
             .collect();
         let val_err = pollster::block_on(val.pop());
         let oom_err = pollster::block_on(oom.pop());
@@ -188,6 +217,7 @@ impl Runner<'_> {
         take_errors(self.errors)?;
         *self.bufs = Some(Buffers {
             steps,
+            learning,
             cap,
             slots,
             readback,
@@ -198,7 +228,14 @@ impl Runner<'_> {
     }
 
     /// Creates one chunk's buffers for `cap` arms at `steps` and its bind group.
-    fn slot(&self, cap: usize, steps: u32, sim: &wgpu::Buffer, seg: &wgpu::Buffer) -> Slot {
+    fn slot(
+        &self,
+        cap: usize,
+        steps: u32,
+        learning: bool,
+        sim: &wgpu::Buffer,
+        seg: &wgpu::Buffer,
+    ) -> Slot {
         use wgpu::BufferUsages as U;
         let d = self.device;
         let buf = |label: &str, size: u64, usage: wgpu::BufferUsages| {
@@ -223,6 +260,12 @@ impl Runner<'_> {
             n * command_bytes_per_arm(steps),
             U::STORAGE | U::COPY_DST,
         );
+        let err_bytes = if learning {
+            n * error_bytes_per_arm(steps)
+        } else {
+            8
+        };
+        let errs = buf("measured error", err_bytes, U::STORAGE);
         let bind = d.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("rollout"),
             layout: self.pipelines.bind_group_layout(),
@@ -234,6 +277,7 @@ impl Runner<'_> {
                 entry(4, &inputs),
                 entry(5, &state),
                 entry(6, &stored),
+                entry(7, &errs),
             ],
         });
         Slot {
@@ -243,6 +287,7 @@ impl Runner<'_> {
             inputs,
             state,
             stored,
+            errs,
             bind,
         }
     }
@@ -253,13 +298,14 @@ impl Runner<'_> {
         sim: &SimParams,
         jobs: &[ArmJob],
         pipeline: &wgpu::ComputePipeline,
+        learn: Option<&LearnPass>,
         progress: &Progress,
     ) -> Result<Vec<ArmOutcomes>, GpuError> {
         let n = jobs.len();
         let steps = sim.steps;
         let trials = jobs[0].inputs.len();
         let bufs = self.bufs.take().expect("buffers ensured");
-        let used = self.write_group(&bufs, sim, jobs);
+        let used = self.write_group(&bufs, sim, jobs, learn);
         let seg_len = segment_len(
             self.segment_steps,
             n as u64,
@@ -291,7 +337,10 @@ impl Runner<'_> {
                     stamp: *self.stamp,
                 };
                 let clear = trial == 0 && n0 == 0;
-                self.run_segment(&bufs, &used, pipeline, &seg, clear, n1 == steps);
+                let last = n1 == steps;
+                // A classical law learns after every trial but the last.
+                let learning = learn.filter(|_| last && trial + 1 < trials);
+                self.run_segment(&bufs, &used, pipeline, &seg, clear, last, learning);
                 n0 = n1;
             }
             result = self.read_states(&bufs.readback, n).and_then(|states| {
@@ -319,14 +368,25 @@ impl Runner<'_> {
     }
 
     /// Writes a group's uniforms and setups; returns the arms of each slot in use.
-    fn write_group(&self, bufs: &Buffers, sim: &SimParams, jobs: &[ArmJob]) -> Vec<usize> {
+    fn write_group(
+        &self,
+        bufs: &Buffers,
+        sim: &SimParams,
+        jobs: &[ArmJob],
+        learn: Option<&LearnPass>,
+    ) -> Vec<usize> {
         let q = self.queue;
         q.write_buffer(&bufs.sim, 0, bytemuck::bytes_of(&GpuSim::from(sim)));
         let mut used = Vec::new();
-        for (s, cj) in bufs.slots.iter().zip(jobs.chunks(bufs.cap)) {
+        for (c, (s, cj)) in bufs.slots.iter().zip(jobs.chunks(bufs.cap)).enumerate() {
             let setups: Vec<GpuArmSetup> = cj
                 .iter()
-                .map(|j| GpuArmSetup::new(&j.setup, j.sample))
+                .enumerate()
+                .map(|(k, j)| {
+                    let mut g = GpuArmSetup::new(&j.setup, j.sample);
+                    g.learn_table = learn.map_or(0, |l| l.tables_of[c * bufs.cap + k]);
+                    g
+                })
                 .collect();
             q.write_buffer(&s.setups, 0, bytemuck::cast_slice(&setups));
             let c = GpuChunk::new(
@@ -366,6 +426,7 @@ impl Runner<'_> {
         seg: &GpuSegment,
         clear: bool,
         last: bool,
+        learn: Option<&LearnPass>,
     ) {
         let d = self.device;
         self.queue
@@ -391,6 +452,19 @@ impl Runner<'_> {
                 pass.set_bind_group(0, &s.bind, &[]);
                 let lanes = (len as u32).div_ceil(self.arms_per_invocation);
                 pass.dispatch_workgroups(lanes.div_ceil(WORKGROUP_SIZE), 1, 1);
+            }
+        }
+        if let Some(l) = learn {
+            // The between-trial update, after the trial's last segment, in its own pass.
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("learn"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&l.pipeline);
+            pass.set_bind_group(1, &l.bind, &[]);
+            for (s, len) in slots() {
+                pass.set_bind_group(0, &s.bind, &[]);
+                pass.dispatch_workgroups((len as u32).div_ceil(WORKGROUP_SIZE), 1, 1);
             }
         }
         if last {

@@ -7,9 +7,12 @@ use std::sync::{Arc, Mutex};
 
 use super::adapter::default_arms_per_invocation;
 use super::adapter::{self, adapter_json, choose_adapter, command_layout, instance, GpuError};
-use super::dispatch::{device_bytes_per_arm, Buffers, Runner};
+use super::dispatch::{device_bytes_per_arm, error_bytes_per_arm, Buffers, Runner};
 use super::pipeline::{PipelineKey, Pipelines};
-use super::sizing::{self, MAX_BINDING_BYTES, MAX_GPU_STEPS, MIN_ARMS_IN_FLIGHT};
+use super::sizing::{
+    self, learn_loop_iterations, LOOP_ITERATIONS, MAX_BINDING_BYTES, MAX_GPU_STEPS,
+    MIN_ARMS_IN_FLIGHT,
+};
 use super::types::*;
 use crate::engine::cpu::CpuEngine;
 use crate::engine::options::{Backend, EngineOptions};
@@ -158,8 +161,8 @@ impl GpuEngine {
 
     /// Arms in flight at `steps` control steps: the adapter's target, lowered by earlier
     /// allocation failures, within the memory budget (at least [`MIN_ARMS_IN_FLIGHT`]).
-    pub fn arms_in_flight(&self, steps: u32) -> u64 {
-        let by_budget = self.memory_budget / device_bytes_per_arm(steps);
+    pub fn arms_in_flight(&self, steps: u32, learning: bool) -> u64 {
+        let by_budget = self.memory_budget / device_bytes_per_arm(steps, learning);
         self.flight.min(by_budget).max(MIN_ARMS_IN_FLIGHT)
     }
 
@@ -220,6 +223,12 @@ impl GpuEngine {
     /// The most arms one chunk can hold for `steps` control steps (each binding within the
     /// device's limits), or why none fits.
     pub fn max_chunk_arms(&self, steps: u32) -> Result<u64, GpuError> {
+        self.max_chunk_arms_for(steps, false)
+    }
+
+    /// [`max_chunk_arms`](Self::max_chunk_arms), with a classical law's error buffer
+    /// (`learning`), one more binding per chunk.
+    pub fn max_chunk_arms_for(&self, steps: u32, learning: bool) -> Result<u64, GpuError> {
         let l = &self.limits;
         let bind = l
             .max_storage_buffer_binding_size
@@ -233,7 +242,13 @@ impl GpuEngine {
                 have: bind,
             });
         }
+        let errs = if learning {
+            error_bytes_per_arm(steps)
+        } else {
+            0
+        };
         let per_arm = per_arm_cmd
+            .max(errs)
             .max(std::mem::size_of::<GpuArmSetup>() as u64)
             .max(std::mem::size_of::<GpuArmState>() as u64);
         let by_dispatch = l.max_compute_workgroups_per_dimension as u64 * WORKGROUP_SIZE as u64;
@@ -242,7 +257,12 @@ impl GpuEngine {
 
     /// The chunk size for `steps` control steps: the forced one (checked) or the largest.
     pub fn chunk_size(&self, steps: u32) -> Result<u64, GpuError> {
-        let fit = self.max_chunk_arms(steps)?;
+        self.chunk_size_for(steps, false)
+    }
+
+    /// [`chunk_size`](Self::chunk_size) with a classical law's error buffer (`learning`).
+    pub fn chunk_size_for(&self, steps: u32, learning: bool) -> Result<u64, GpuError> {
+        let fit = self.max_chunk_arms_for(steps, learning)?;
         match self.chunk_arms {
             Some(0) => Err(GpuError::Chunk(0, "must be at least 1".into())),
             Some(n) if n > fit => Err(GpuError::Chunk(
@@ -278,8 +298,21 @@ impl GpuEngine {
                 )));
             }
         }
-        let chunk = self.chunk_size(sim.steps)?.min(jobs.len() as u64) as usize;
-        let start = self.arms_in_flight(sim.steps);
+        let chunk = self
+            .chunk_size_for(sim.steps, sim.law.is_classical())?
+            .min(jobs.len() as u64) as usize;
+        let learning = sim.law.is_classical();
+        if learning && self.info.device_type == wgpu::DeviceType::Cpu {
+            let need = learn_loop_iterations(sim);
+            if need > LOOP_ITERATIONS {
+                return Err(GpuError::LearnTooLong {
+                    steps: sim.steps,
+                    need,
+                    have: LOOP_ITERATIONS,
+                });
+            }
+        }
+        let start = self.arms_in_flight(sim.steps, learning);
         let mut flight = start;
         let mut runner = Runner {
             device: &self.device,

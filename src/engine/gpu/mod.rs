@@ -20,12 +20,13 @@
 //! The files, each importing only those before it: `types.rs` (the structs shared with the
 //! WGSL), `sizing.rs` (the memory budget, submission and segment sizes), `adapter.rs` (errors,
 //! adapter choice, limits, device), `pipeline.rs` (the shader, its bind group layout and
-//! pipelines), `probe.rs` (one-dispatch probes of the adapter's arithmetic), `dispatch.rs` (a batch's groups, buffers, segments and readback), `engine.rs` (the
+//! pipelines), `probe.rs` (one-dispatch probes of the adapter's arithmetic), `learn_pass.rs` (the classical laws' between-trial pass), `dispatch.rs` (a batch's groups, buffers, segments and readback), `engine.rs` (the
 //! engine itself); this file only declares them and re-exports their public items.
 
 mod adapter;
 mod dispatch;
 mod engine;
+mod learn_pass;
 mod pipeline;
 mod probe;
 mod sizing;
@@ -35,7 +36,7 @@ pub use self::adapter::{adapter_json, adapters, choose_adapter, choose_index, in
 pub use self::adapter::{command_layout, default_arms_per_invocation};
 pub use self::dispatch::{device_bytes_per_arm, finish};
 pub use self::engine::GpuEngine;
-pub use self::pipeline::{PipelineKey, SHADER_COMMON, SHADER_ROLLOUT};
+pub use self::pipeline::{PipelineKey, SHADER_COMMON, SHADER_LEARN, SHADER_ROLLOUT};
 pub use self::probe::{Numerics, Probe};
 pub use self::sizing::{even_segment, max_segment_steps, segment_len, LOOP_ITERATIONS};
 pub use self::sizing::{MAX_BINDING_BYTES, MAX_GPU_STEPS, MIN_ARMS_IN_FLIGHT};

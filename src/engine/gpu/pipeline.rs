@@ -12,6 +12,8 @@ use crate::setup::plan::ArmJob;
 /// The WGSL of the engine: the shared file, then the entry point.
 pub const SHADER_COMMON: &str = include_str!("../../../shaders/common.wgsl");
 pub const SHADER_ROLLOUT: &str = include_str!("../../../shaders/rollout.wgsl");
+/// The classical laws' between-trial update (entry point `learn`).
+pub const SHADER_LEARN: &str = include_str!("../../../shaders/learn.wgsl");
 
 /// The pipeline constants of `shaders/rollout.wgsl` (keep in sync with its `override`s).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -82,8 +84,11 @@ impl PipelineKey {
 pub(super) struct Pipelines {
     module: wgpu::ShaderModule,
     pipeline_layout: wgpu::PipelineLayout,
-    cache: HashMap<PipelineKey, wgpu::ComputePipeline>,
+    cache: HashMap<(PipelineKey, &'static str), wgpu::ComputePipeline>,
     layout: wgpu::BindGroupLayout,
+    /// Group 1 of the `learn` entry point (its uniform and gain tables) and its pipeline layout.
+    learn_layout: wgpu::BindGroupLayout,
+    learn_pipeline_layout: wgpu::PipelineLayout,
     /// The adapter's name, for the error messages.
     adapter: String,
 }
@@ -92,7 +97,7 @@ impl Pipelines {
     /// Compiles the shader on `device` (of adapter `name`), or says why it does not compile.
     pub(super) fn new(device: &wgpu::Device, name: &str) -> Result<Pipelines, GpuError> {
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let source = format!("{SHADER_COMMON}\n{SHADER_ROLLOUT}");
+        let source = format!("{SHADER_COMMON}\n{SHADER_ROLLOUT}\n{SHADER_LEARN}");
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("rollout.wgsl"),
             source: wgpu::ShaderSource::Wgsl(Cow::Owned(source)),
@@ -101,6 +106,12 @@ impl Pipelines {
         let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("rollout"),
             bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let learn_layout = learn_group_layout(device);
+        let learn_pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("learn"),
+            bind_group_layouts: &[Some(&layout), Some(&learn_layout)],
             immediate_size: 0,
         });
         if let Some(e) = pollster::block_on(scope.pop()) {
@@ -114,6 +125,8 @@ impl Pipelines {
             pipeline_layout: pl,
             cache: HashMap::new(),
             layout,
+            learn_layout,
+            learn_pipeline_layout: learn_pl,
             adapter: name.to_string(),
         })
     }
@@ -123,23 +136,51 @@ impl Pipelines {
         &self.layout
     }
 
-    /// The pipeline for `key` on `device` (the one [`Pipelines::new`] compiled the shader on),
-    /// compiled on first use.
+    /// The bind group layout of group 1 of the `learn` entry point.
+    pub(super) fn learn_group_layout(&self) -> &wgpu::BindGroupLayout {
+        &self.learn_layout
+    }
+
+    /// The rollout pipeline for `key` on `device` (the one [`Pipelines::new`] compiled the
+    /// shader on), compiled on first use.
     pub(super) fn pipeline(
         &mut self,
         device: &wgpu::Device,
         key: PipelineKey,
     ) -> Result<wgpu::ComputePipeline, GpuError> {
-        if let Some(p) = self.cache.get(&key) {
+        self.compiled(device, key, "rollout")
+    }
+
+    /// The between-trial update's pipeline (entry point `learn`) for `key`'s law.
+    pub(super) fn learn_pipeline(
+        &mut self,
+        device: &wgpu::Device,
+        key: PipelineKey,
+    ) -> Result<wgpu::ComputePipeline, GpuError> {
+        self.compiled(device, key, "learn")
+    }
+
+    fn compiled(
+        &mut self,
+        device: &wgpu::Device,
+        key: PipelineKey,
+        entry: &'static str,
+    ) -> Result<wgpu::ComputePipeline, GpuError> {
+        if let Some(p) = self.cache.get(&(key, entry)) {
             return Ok(p.clone());
         }
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let constants = key.constants();
+        let layout = if entry == "learn" {
+            &self.learn_pipeline_layout
+        } else {
+            &self.pipeline_layout
+        };
         let p = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("rollout"),
-            layout: Some(&self.pipeline_layout),
+            label: Some(entry),
+            layout: Some(layout),
             module: &self.module,
-            entry_point: Some("rollout"),
+            entry_point: Some(entry),
             compilation_options: wgpu::PipelineCompilationOptions {
                 constants: &constants,
                 zero_initialize_workgroup_memory: false,
@@ -152,7 +193,7 @@ impl Pipelines {
                 msg: format!("the shader does not compile: {}", one_line(&e.to_string())),
             });
         }
-        self.cache.insert(key, p.clone());
+        self.cache.insert((key, entry), p.clone());
         Ok(p)
     }
 }
@@ -196,6 +237,29 @@ fn bind_group_layout(d: &wgpu::Device) -> wgpu::BindGroupLayout {
             storage(4, true),
             storage(5, false),
             storage(6, false),
+            storage(7, false),
+        ],
+    })
+}
+
+/// The layout of group 1 of `shaders/learn.wgsl` (keep in sync with its bindings): the
+/// batch's `Learn` uniform and the norm-optimal gain tables.
+fn learn_group_layout(d: &wgpu::Device) -> wgpu::BindGroupLayout {
+    let entry = |b: u32, ty: wgpu::BufferBindingType| wgpu::BindGroupLayoutEntry {
+        binding: b,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty,
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    };
+    d.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("learn"),
+        entries: &[
+            entry(0, wgpu::BufferBindingType::Uniform),
+            entry(1, wgpu::BufferBindingType::Storage { read_only: true }),
         ],
     })
 }

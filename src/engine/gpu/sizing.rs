@@ -31,6 +31,27 @@ pub const SUBMIT_ARM_SUBSTEPS: u64 = 1 << 24;
 /// [`SUBMIT_ARM_SUBSTEPS`] only.
 pub const LOOP_ITERATIONS: u64 = 1 << 15;
 
+/// Loop iterations of a classical law's between-trial update of one arm (`shaders/learn.wgsl`),
+/// counted as [`LOOP_ITERATIONS`] counts them: one pass over the trial for the law (two for
+/// norm-optimal), and for a Q-filter the forward pass over the padded trial and the backward
+/// pass (zero-phase) or one more pass (first order).
+pub fn learn_loop_iterations(sim: &crate::physics::rollout::SimParams) -> u64 {
+    use crate::physics::ilc::QKind;
+    use crate::physics::law::LawKind;
+    let s = sim.steps as u64;
+    let pad = 3 * (sim.learning.q_order as u64 + 1);
+    let filter = match sim.learning.q_filter {
+        QKind::None => 0,
+        QKind::FirstOrder => s,
+        QKind::ZeroPhase => 2 * s + 4 * pad,
+    };
+    match sim.law {
+        LawKind::Pd | LawKind::Inverse => s + filter,
+        LawKind::NormOptimal => 2 * s,
+        _ => s,
+    }
+}
+
 /// Default arms in flight for an adapter type: enough for 8 warps per scheduler on a large
 /// discrete GPU (an H100's 132 SMs × 4 schedulers × 8 warps × 32 lanes = 135,168; 262,144 leaves
 /// room for latency hiding), fewer on shared-memory or CPU adapters (lavapipe is saturated by a

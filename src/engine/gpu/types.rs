@@ -84,7 +84,8 @@ pub struct GpuArmSetup {
     pub noise_qd: f32,
     /// The arm's sample index (the stream of its measurement noise).
     pub sample: u32,
-    pub _pad: u32,
+    /// The arm's pair of norm-optimal gain tables (`learn.wgsl`; 0 for the other laws).
+    pub learn_table: u32,
     pub plant: GpuArmParams,
     pub nominal: GpuArmParams,
 }
@@ -110,7 +111,7 @@ impl GpuArmSetup {
             noise_q: s.noise_q as f32,
             noise_qd: s.noise_qd as f32,
             sample: sample as u32,
-            _pad: 0,
+            learn_table: 0,
             plant: (&s.plant).into(),
             nominal: (&s.nominal).into(),
         }
@@ -257,6 +258,87 @@ impl GpuChunk {
     }
 }
 
+/// What every arm of a batch shares for the classical laws' between-trial update (keep in sync
+/// with `Learn` in `shaders/learn.wgsl`): the gains, and the zero-phase Q-filter's sections,
+/// `(b0, b1, b2, a1)` in `coef` and `(a2, zi0, zi1, 0)` in `coef2`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
+pub struct GpuLearn {
+    pub lp: [f32; 2],
+    pub ld: [f32; 2],
+    pub forget: f32,
+    /// `ilc.gradient_step` or `ilc.inverse_gain`.
+    pub beta: f32,
+    pub dt: f32,
+    pub steps: u32,
+    pub q_kind: u32,
+    pub n_sections: u32,
+    pub pad: u32,
+    pub alpha: f32,
+    pub coef: [[f32; 4]; 4],
+    pub coef2: [[f32; 4]; 4],
+}
+
+impl GpuLearn {
+    pub fn new(sim: &SimParams, q: &crate::physics::ilc::QDesign) -> Self {
+        use crate::physics::ilc::QKind;
+        use crate::physics::law::LawKind;
+        let l = &sim.learning;
+        let f = |v: [f64; 2]| [v[0] as f32, v[1] as f32];
+        let beta = match sim.law {
+            LawKind::Inverse => l.inverse_gain,
+            _ => l.gradient_step,
+        };
+        let mut g = GpuLearn {
+            lp: f(l.lp),
+            ld: f(l.ld),
+            forget: l.forget as f32,
+            beta: beta as f32,
+            dt: sim.dt as f32,
+            steps: sim.steps,
+            q_kind: match q.kind {
+                QKind::None => 0,
+                QKind::ZeroPhase => 1,
+                QKind::FirstOrder => 2,
+            },
+            n_sections: q.sections.len() as u32,
+            pad: q.pad as u32,
+            alpha: q.alpha as f32,
+            ..Default::default()
+        };
+        for (s, (c, z)) in q.sections.iter().zip(&q.zi).enumerate().take(4) {
+            g.coef[s] = [c[0] as f32, c[1] as f32, c[2] as f32, c[3] as f32];
+            g.coef2[s] = [c[4] as f32, z[0] as f32, z[1] as f32, 0.0];
+        }
+        g
+    }
+}
+
+/// One step of one joint's norm-optimal gains in f32 (keep in sync with `NoGain` in
+/// `shaders/learn.wgsl`; `physics::ilc::NoGain`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
+pub struct GpuNoGain {
+    pub m: [f32; 4],
+    pub k: [f32; 2],
+    pub g: [f32; 2],
+    pub b: [f32; 2],
+    pub _pad: [f32; 2],
+}
+
+impl From<&crate::physics::ilc::NoGain<f64>> for GpuNoGain {
+    fn from(n: &crate::physics::ilc::NoGain<f64>) -> Self {
+        let c = n.cast::<f32>();
+        GpuNoGain {
+            m: c.m,
+            k: c.k,
+            g: c.g,
+            b: c.b,
+            _pad: [0.0; 2],
+        }
+    }
+}
+
 // The WGSL sizes (alignment rules of WGSL's storage/uniform address spaces).
 const _: () = assert!(std::mem::size_of::<GpuArmParams>() == 36);
 const _: () = assert!(std::mem::size_of::<GpuTrajectory>() == 32);
@@ -267,3 +349,5 @@ const _: () = assert!(std::mem::size_of::<GpuArmState>() == 64);
 const _: () = assert!(std::mem::size_of::<GpuSim>() == 32);
 const _: () = assert!(std::mem::size_of::<GpuSegment>() == 16);
 const _: () = assert!(std::mem::size_of::<GpuChunk>() == 16);
+const _: () = assert!(std::mem::size_of::<GpuLearn>() == 176);
+const _: () = assert!(std::mem::size_of::<GpuNoGain>() == 48);
