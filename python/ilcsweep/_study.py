@@ -157,6 +157,20 @@ class Study:
         return pd.DataFrame(rows)
 
     @property
+    def robust(self) -> pd.DataFrame:
+        """A sweep's robust ranking (robust.csv; `objective_over="worst:AXIS"` or
+        `"mean:AXIS"`): one row per combination of the other axes, best first, with its
+        combined objective and interval, the ≈ mark, where the worst is, its members and
+        diverged share (docs/sweep.md, "Robust selection")."""
+        if self.complete and not (self.path / "robust.csv").is_file():
+            from . import RunError
+
+            raise RunError(
+                f"{self.path}: no robust.csv (the sweep ran without objective_over='worst:AXIS' or 'mean:AXIS')"
+            )
+        return self._csv("robust.csv")
+
+    @property
     def best(self) -> Dict[str, Any]:
         """The best point or candidate (best.json `best`), with "inf" made float('inf')."""
         return _numbers(self._best_json().get("best", {}))

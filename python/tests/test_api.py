@@ -51,6 +51,25 @@ def test_a_sweep_ranks_with_intervals_and_marks(tmp_path):
     assert set(s.summary["point"]) == set(range(6))
 
 
+def test_a_robust_sweep_ranks_the_other_axes_by_their_worst(tmp_path):
+    s = ilcsweep.sweep({"sim.t_end": 0.3}, grid={"gamma": [50, 100, 200], "mismatch": [0, 0.1, 0.2]}, arms=8,
+                       trials=3, seed=1, backend="cpu", objective="p50-tail", objective_over="worst:mismatch",
+                       out=tmp_path / "w", progress=False)
+    assert s.manifest["objective_over"] == "worst:mismatch"
+    r = s.robust
+    assert list(r["rank"]) == [1, 2, 3] and set(r["combine"]) == {"worst"} and set(r["axis"]) == {"mismatch"}
+    assert r["objective"].is_monotonic_increasing
+    # Each robust point's value is the worst of its gamma's points' objectives.
+    last = s.summary[s.summary["trial"] == 3]
+    per = last.assign(v=last[["tail1_p50", "tail2_p50"]].max(axis=1)).groupby("gamma")["v"].max()
+    for _, row in r.iterrows():
+        assert row["objective"] == per[row["gamma"]]
+    with pytest.raises(ilcsweep.ConfigError, match="not an axis of the grid"):
+        ilcsweep.sweep({"sim.t_end": 0.3}, grid={"gamma": [50, 100]}, arms=4, trials=2, backend="cpu",
+                       objective_over="worst:mismatch", out=tmp_path / "bad", progress=False)
+    assert not (tmp_path / "bad").exists()
+
+
 def test_a_tune_races_and_names_its_best(tmp_path):
     s = ilcsweep.tune(SMALL, space={"gamma": (20, 400, "log"), "h": "0.02:0.08"}, candidates=6,
                       budget=2_000_000, trials=2, seed=3, backend="cpu", out=tmp_path / "t", progress=False)

@@ -27,8 +27,10 @@ pub struct ObjectiveArgs {
     #[arg(long, value_name = "J")]
     pub objective_trial: Option<u32>,
     /// How the objective combines trials: single (at trial J), worst (the largest over the
-    /// trials from J on) or mean (their mean).
-    #[arg(long, value_name = "single|worst|mean", default_value = defaults::OBJECTIVE_OVER)]
+    /// trials from J on) or mean (their mean). sweep also takes worst:AXIS or mean:AXIS (robust
+    /// selection): each combination of the other grid axes ranked by the worst or the mean of
+    /// its points' objectives (at trial J) over AXIS's values (robust.csv; docs/sweep.md).
+    #[arg(long, value_name = "single|worst|mean|worst:AXIS|mean:AXIS", default_value = defaults::OBJECTIVE_OVER)]
     pub objective_over: String,
     /// A constraint instead of +inf: points with a larger share of arms diverged by the last
     /// trial are infeasible (ranked after every feasible point), and the objective is over the

@@ -1,6 +1,7 @@
 //! `ilcsweep sweep`: arguments → [`SweepSpec`] → [`sweep_study::sweep`] → the ranking.
 
 pub use crate::cli::args::SweepArgs;
+use crate::output::sweep_robust::RobustRanking;
 use crate::output::{study_figures, sweep_report};
 use crate::runtime::sweep_study::{self, DryRun, SweepDone, SweepOutcome};
 use crate::runtime::Invocation;
@@ -25,7 +26,10 @@ pub fn run_recorded(spec: &SweepSpec, inv: &Invocation) -> anyhow::Result<()> {
 /// What a sweep invocation did, on stdout.
 pub fn report(o: SweepOutcome) {
     match o {
-        SweepOutcome::Done(d) => print_ranking(&d),
+        SweepOutcome::Done(d) => match &d.robust {
+            Some(r) => print_robust(&d, r),
+            None => print_ranking(&d),
+        },
         SweepOutcome::Shard(s) => println!("{s}"),
         SweepOutcome::DryRun(d) => print_dry_run(&d),
     }
@@ -129,6 +133,78 @@ fn print_ranking(d: &SweepDone) {
         println!("diverged (tN): the share at trial N that made the point infeasible");
     }
     if let Some(t) = &d.inferred.tie {
+        println!("note: {t}");
+    }
+}
+
+/// The top five robust points (`--objective-over worst:AXIS` or `mean:AXIS`) and the one-line
+/// summary, on stdout: each with its combined value (or "infeasible"), interval, ≈, where the
+/// worst is, the fewest arms a member rests on, the combined diverged share and the other axes.
+fn print_robust(d: &SweepDone, r: &RobustRanking) {
+    let c = &d.criterion;
+    let axis = r.axis(&d.axes);
+    println!(
+        "rank  robust  {} over {} of {} ({}, {})  {}  ≈best  {}n  diverged  params",
+        r.spec.combine(),
+        axis.name,
+        c.objective.name(),
+        c.objective.unit(),
+        c.trials_text(),
+        r.interval_label(),
+        if r.worst_at(&d.axes, &r.points[0]).is_some() {
+            format!("worst at {}  ", axis.name)
+        } else {
+            String::new()
+        }
+    );
+    for (pos, &i) in r.order.iter().take(5).enumerate() {
+        let rp = &r.points[i];
+        let inf = r.inference.rows.get(pos);
+        let value = match rp.value {
+            _ if !rp.feasible => "infeasible".to_string(),
+            v if v == f64::INFINITY => "inf".into(),
+            v => crate::output::plot::fmt_num(v),
+        };
+        let worst = r.worst_at(&d.axes, rp);
+        println!(
+            "{:>4}  {:>6}  {:>12}  {:>18}  {:>5}  {}{:>4}  {:>7}  {}",
+            pos + 1,
+            i,
+            value,
+            sweep_report::ci_text(inf).replace('∞', "inf"),
+            sweep_report::same_text(inf),
+            worst.map_or(String::new(), |(p, v)| format!("{v:>8} (#{p})  ")),
+            rp.arms,
+            study_figures::pct(rp.diverged),
+            r.spec.label(&d.axes, &d.points[rp.members[0]].values)
+        );
+    }
+    println!(
+        "{} points ({} robust points × {} values of {}) × {} arms × {} trials on {} in {:.2} s ({:.3e} arm-steps/s); wrote {}",
+        d.points.len(),
+        r.points.len(),
+        axis.values.len(),
+        axis.name,
+        d.arms,
+        d.base.sim.trials,
+        d.engine,
+        d.engine_seconds,
+        d.rate(),
+        d.out.display()
+    );
+    println!(
+        "≈: not distinguishably worse than the best robust point ({}); {} of {} robust points ≈; intervals combine the {} members' 95% intervals: {} (best.json `robust.rule`); every robust point: robust.csv",
+        if r.paired {
+            "not infeasible, not +inf, interval not above the best's, paired test on the same arms"
+        } else {
+            "not infeasible, not +inf, interval not above the best's; sketched statistics: no paired test"
+        },
+        r.inference.same_as_best.len(),
+        r.points.len(),
+        axis.values.len(),
+        r.coverage_pct().map_or("no coverage bound (too many members for Bonferroni)".into(), |p| format!("coverage at least {p}%, not 95%"))
+    );
+    if let Some(t) = r.tie_text() {
         println!("note: {t}");
     }
 }

@@ -1,6 +1,6 @@
 //! Outputs: files written atomically ([`files`]), the summary columns `run` and `sweep` share
-//! ([`summary`]), the run's CSV and JSON ([`run_files`]), the sweep's ([`sweep_files`]) and its
-//! report ([`sweep_report`]), tune's files, race plot and report ([`tune_files`]), the plots
+//! ([`summary`]), the run's CSV and JSON ([`run_files`]), the sweep's ([`sweep_files`]), its
+//! robust ranking ([`sweep_robust`]) and its report ([`sweep_report`]), tune's files, race plot and report ([`tune_files`]), the plots
 //! ([`plot`]), plot data built from statistics ([`figures`]), the run's and the sweep's figures
 //! ([`study_figures`]), the paper's reproduction ([`paper`], [`paper_plots`], [`paper_pulse`]),
 //! and redrawing from finished outputs ([`redraw`]); the study directory and its committed
@@ -24,4 +24,5 @@ pub mod study_figures;
 pub mod summary;
 pub mod sweep_files;
 pub mod sweep_report;
+pub mod sweep_robust;
 pub mod tune_files;

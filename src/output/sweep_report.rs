@@ -5,6 +5,7 @@ use std::fmt::Write as _;
 use crate::engine::EngineKind;
 use crate::output::figures::Figure;
 use crate::output::sweep_files::Inferred;
+use crate::output::sweep_robust::RobustRanking;
 use crate::output::{plot, study_figures};
 use crate::stats::convergence::PointStats;
 use crate::stats::objective::{self, Criterion};
@@ -36,6 +37,8 @@ pub struct ReportData<'a> {
     pub figs: &'a [Figure],
     /// The top rows' intervals and paired comparisons (their count is the table's length).
     pub inferred: &'a Inferred,
+    /// The robust ranking (`--objective-over worst:AXIS` or `mean:AXIS`).
+    pub robust: Option<&'a RobustRanking>,
 }
 
 /// A 95% interval for the report: "[lo, hi]", or "n/a" when unavailable.
@@ -56,7 +59,7 @@ pub fn same_text(i: Option<&Inference>) -> &'static str {
 }
 
 /// Why a row is distinguishably worse than the best, for the report: "" when it is not.
-fn worse_text(i: Option<&Inference>) -> &'static str {
+pub fn worse_text(i: Option<&Inference>) -> &'static str {
     match i.and_then(|x| x.worse_by) {
         Some(WorseBy::Infeasible) => "infeasible",
         Some(WorseBy::Infinite) => "+∞ objective",
@@ -109,6 +112,9 @@ pub fn report_md(info: &ReportInfo, d: &ReportData) -> String {
                 .join(", "),
             vals.join(", ")
         );
+    }
+    if let Some(r) = d.robust {
+        robust_md(&mut s, d, r);
     }
     let feasible = d.stats.iter().filter(|p| c.feasible(p)).count();
     let _ = writeln!(
@@ -221,6 +227,112 @@ pub fn report_md(info: &ReportInfo, d: &ReportData) -> String {
         info.config_toml
     );
     s
+}
+
+/// The section on the robust ranking: its rule and its ten best robust points.
+// layout: report template
+fn robust_md(s: &mut String, d: &ReportData, r: &RobustRanking) {
+    let c = d.criterion;
+    let axis = r.axis(d.axes);
+    let others: Vec<&Axis> = (d.axes.iter().enumerate())
+        .filter(|(k, _)| *k != r.spec.axis)
+        .map(|(_, a)| a)
+        .collect();
+    let values: Vec<String> = axis.values.iter().map(|v| axis_text(axis, *v)).collect();
+    let feasible = r.points.iter().filter(|p| p.feasible).count();
+    let _ = writeln!(
+        s,
+        "\n## Robust ranking: {} over `{}` (`--objective-over {}`)\n\n{} robust points, one per combination of {}, each over the {} values of `{}` ({}): objective `{}` ({}, minimised) {}, {} (column `{}`), {} over them.{}\n\nRule: {}.\n",
+        r.spec.combine(),
+        axis.name,
+        r.spec.given,
+        r.points.len(),
+        others.iter().map(|a| format!("`{}`", a.name)).collect::<Vec<_>>().join(", "),
+        values.len(),
+        axis.name,
+        values.join(", "),
+        c.objective.name(),
+        c.objective.unit(),
+        c.trials_text(),
+        c.basis_text(),
+        c.column(),
+        r.spec.combine(),
+        match c.max_diverged {
+            Some(f) => format!(" {feasible} of {} robust points are feasible ({} share of their members' arms diverged by the last trial at most {f}).", r.points.len(), r.spec.combine()),
+            None => String::new(),
+        },
+        r.note
+    );
+    if let Some(t) = r.tie_text() {
+        let _ = writeln!(s, "**Note: {t}.**\n");
+    }
+    let mut head = String::from("| rank | robust point |");
+    let mut rule = String::from("|---:|---:|");
+    for a in &others {
+        let _ = write!(head, " {} |", a.name);
+        rule.push_str("---:|");
+    }
+    let at = if r.spec.over == objective::Over::Worst {
+        format!(" worst at `{}` (point) |", axis.name)
+    } else {
+        String::new()
+    };
+    let _ = writeln!(
+        s,
+        "{head} {} | {} | ≈ best | worse by |{at} n | diverged | members |\n{rule}---:|---:|:---:|:---:|{}---:|---:|---|",
+        r.spec.combine(),
+        r.interval_label(),
+        if at.is_empty() { "" } else { "---:|" }
+    );
+    for (pos, &i) in r
+        .order
+        .iter()
+        .take(crate::output::sweep_robust::TOP)
+        .enumerate()
+    {
+        let rp = &r.points[i];
+        let inf = r.inference.rows.get(pos);
+        let first = &d.points[rp.members[0]].values;
+        let mut row = format!("| {} | {} |", pos + 1, i);
+        for (a, v) in r.spec.others(d.axes, first) {
+            let _ = write!(row, " {} |", axis_text(a, v));
+        }
+        let value = if rp.feasible {
+            f3(Some(rp.value))
+        } else {
+            format!("infeasible ({})", f3(Some(rp.value)))
+        };
+        let worst = match rp.worst_at {
+            Some(m) => format!(
+                " {} (#{}) |",
+                axis_text(axis, axis.values[m]),
+                rp.members[m]
+            ),
+            None => String::new(),
+        };
+        let members: Vec<String> = rp.members.iter().map(|m| format!("#{m}")).collect();
+        let _ = writeln!(
+            s,
+            "{row} {value} | {} | {} | {} |{worst} {} | {} | {} |",
+            ci_text(inf),
+            same_text(inf),
+            worse_text(inf),
+            rp.arms,
+            study_figures::pct(rp.diverged),
+            members.join(" ")
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\n`n`: the fewest arms a member's value rests on; `diverged`: the {} of the members' shares of arms diverged by the last trial; `members`: the points combined (numbered as in points.csv). \
+         ≈: {}. Every robust point: robust.csv; best.json `robust`. The points' ranking below ranks the single grid points at the same trial.",
+        r.spec.combine(),
+        if r.paired {
+            "not distinguishably worse than the best robust point on the same arms"
+        } else {
+            "not infeasible, +∞ or with an interval wholly above the best's (sketched statistics: no paired test)"
+        }
+    );
 }
 
 /// The section on how stable the ranking is across trials.

@@ -9,6 +9,7 @@ use crate::engine::EngineKind;
 use crate::output::claim::Claim;
 use crate::output::store::StudyDir;
 use crate::output::sweep_files;
+use crate::output::sweep_robust::{self, RobustRanking};
 use crate::output::{files, study_figures, sweep_report};
 use crate::runtime::stream::{self, Ran, ShardDone, Spec, Streamed};
 use crate::runtime::{checks, guard, identity, shard, Invocation};
@@ -22,6 +23,7 @@ use crate::study::chunks::WorkList;
 use crate::study::grid::{self, Axis};
 use crate::study::manifest::{AxisRecord, IdentityStudy, Manifest};
 use crate::study::points::{self as sweep, Point};
+use crate::study::robust::RobustSpec;
 use crate::study::spec::{ObjectiveSpec, StudySpec, SweepSpec};
 use crate::study::verify;
 
@@ -35,6 +37,8 @@ pub struct SweepDone {
     pub order: Vec<usize>,
     pub criterion: Criterion,
     pub inferred: sweep_files::Inferred,
+    /// The robust ranking (`--objective-over worst:AXIS` or `mean:AXIS`).
+    pub robust: Option<RobustRanking>,
     pub engine: String,
     pub engine_seconds: f64,
     pub arm_steps: u64,
@@ -124,11 +128,11 @@ fn sweep_claimed(a: &SweepSpec, inv: &Invocation, claim: &Claim) -> anyhow::Resu
     let axes = sweep_axes(a, base)?;
     let arms = a.arms_per_point.unwrap_or(base.sweep.arms_per_point);
     let points = sweep::build_points(base, &axes, arms)?;
-    let criterion = criterion(&a.objective, base, &points)?;
+    let (members, robust) = RobustSpec::split(&a.objective, &axes)?;
+    let criterion = criterion(&members, base, &points)?;
     let heat = heatmap_spec(a, &axes, &criterion)?;
     let steps = points.iter().map(|p| p.plan.sim.steps).max().unwrap_or(0);
     checks::check_horizon(a.engine.flags.backend, steps)?;
-    let out = inv.out.as_path();
     let (recorded, mode, shard) = precheck(a, inv, &points)?;
     if inv.dry_run {
         return Ok(SweepOutcome::DryRun(dry_run(
@@ -150,7 +154,7 @@ fn sweep_claimed(a: &SweepSpec, inv: &Invocation, claim: &Claim) -> anyhow::Resu
     )?;
     spec.claim = Some(claim);
     let t0 = Instant::now();
-    let dir = StudyDir::new(out);
+    let dir = StudyDir::new(inv.out.as_path());
     let res = match stream::run_streamed(eng.as_mut(), &mut spec, shard, &dir, inv.resume)? {
         Ran::Whole(res) => res,
         Ran::Shard(done) => return Ok(SweepOutcome::Shard(done)),
@@ -160,9 +164,10 @@ fn sweep_claimed(a: &SweepSpec, inv: &Invocation, claim: &Claim) -> anyhow::Resu
     let stats = point_stats(&points, &res);
     let order = ranking::rank(&criterion, &stats);
     let stability = ranking::stability(&criterion, &stats, &order, 5);
-    let inferred = inferred(&criterion, &stats, &res, &order);
+    let (inferred, robust) = inferred(&criterion, &stats, &res, &order, (robust, &axes));
     let done = Finished {
         inferred: &inferred,
+        robust: robust.as_ref(),
         base,
         axes: &axes,
         points: &points,
@@ -195,6 +200,7 @@ fn sweep_claimed(a: &SweepSpec, inv: &Invocation, claim: &Claim) -> anyhow::Resu
         order,
         criterion,
         inferred,
+        robust,
     })))
 }
 
@@ -241,15 +247,19 @@ fn sweep_axes(a: &SweepSpec, base: &Config) -> anyhow::Result<Vec<Axis>> {
 }
 
 /// The intervals and paired comparisons of the ranking's top ten (from every arm's values,
-/// sorted by arm, when the study kept them; else from the points' states).
+/// sorted by arm, when the study kept them; else from the points' states), and the robust
+/// ranking of `robust` over the grid's `axes`.
 fn inferred(
     c: &Criterion,
     stats: &[PointStats],
     res: &Streamed,
     order: &[usize],
-) -> sweep_files::Inferred {
+    (robust, axes): (Option<RobustSpec>, &[Axis]),
+) -> (sweep_files::Inferred, Option<RobustRanking>) {
     let rows: Vec<_> = res.states.iter().map(|s| s.arm_rows()).collect();
-    sweep_files::Inferred::new(c, stats, &rows, &res.states, order, 10)
+    let robust = robust.map(|r| RobustRanking::new(r, axes, c, stats, &rows, &res.states));
+    let inferred = sweep_files::Inferred::new(c, stats, &rows, &res.states, order, 10);
+    (inferred, robust)
 }
 
 /// The checks before any work: `--out` (or the study to resume), the shard, the statistics
@@ -374,6 +384,7 @@ struct Finished<'a> {
     criterion: &'a Criterion,
     stability: Option<&'a Stability>,
     inferred: &'a sweep_files::Inferred,
+    robust: Option<&'a RobustRanking>,
     backend: EngineKind,
     engine: String,
     /// The adapter (manifest.json) and the arms that ran on the CPU after a GPU failure.
@@ -458,7 +469,7 @@ fn write_outputs(
     let points_csv = sweep_files::points_csv(d.axes, d.points)?;
     let summary_csv = sweep_files::summary_csv(d.axes, d.points, d.stats)?;
     let conv_csv = sweep_files::convergence_csv(d.axes, d.points, d.stats)?;
-    let best = sweep_files::best_json(
+    let mut best = sweep_files::best_json(
         d.axes,
         d.points,
         d.stats,
@@ -467,6 +478,10 @@ fn write_outputs(
         d.inferred,
         d.stability,
     );
+    if let Some(r) = d.robust {
+        best["objective_over"] = r.spec.given.clone().into();
+        best["robust"] = sweep_robust::robust_json(d.axes, d.points, r);
+    }
     let wall = d.t0.elapsed().as_secs_f64();
     let mut man = manifest(spec, d, verify, wall);
     let mut written = crate::runtime::run_study::write_rows(dir, spec, d.run, spec.rows)?;
@@ -499,6 +514,11 @@ fn write_outputs(
         .map(String::from),
     );
     written.extend(figs.iter().map(|f| f.file.clone()));
+    if let Some(r) = d.robust {
+        let csv = sweep_robust::robust_csv(d.axes, d.points, r)?;
+        files::write_atomic(&out.join("robust.csv"), &csv)?;
+        written.push("robust.csv".into());
+    }
     written.push("manifest.json".into());
     man.files = Some(written);
     stream::check_stop(spec, dir)?;
@@ -536,6 +556,7 @@ fn write_report(
             stability: d.stability,
             figs,
             inferred: d.inferred,
+            robust: d.robust,
         },
     );
     files::write_atomic(&out.join("report.md"), md.as_bytes())?;
@@ -555,7 +576,10 @@ fn manifest(spec: &Spec, d: &Finished, verify: serde_json::Value, wall: f64) -> 
     m.config = Some(d.base.clone());
     m.objective = Some(d.criterion.objective.name());
     m.objective_trial = Some(d.criterion.trial.map(|j| j + 1));
-    m.objective_over = Some(d.criterion.over.name().into());
+    m.objective_over = Some(
+        d.robust
+            .map_or(d.criterion.over.name().into(), |r| r.spec.given.clone()),
+    );
     m.max_diverged = Some(d.criterion.max_diverged);
     m.backend = Some(d.backend);
     m.engine = Some(d.engine.clone());

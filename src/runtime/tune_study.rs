@@ -91,6 +91,13 @@ fn candidates(a: &TuneSpec, base: &Config) -> anyhow::Result<Candidates> {
 
 /// The spec's checks before anything else.
 fn check_spec(a: &TuneSpec) -> anyhow::Result<()> {
+    if let Some((word, _)) = a.objective.over.split_once(':') {
+        crate::usage!(
+            "--objective-over {}: tune takes single, worst or mean (over trials), not {word}:AXIS: its race drops candidates one by one, so the points a robust point combines would be eliminated apart, and a Latin-hypercube design has no grid values to group by; use `ilcsweep sweep --objective-over {}` (docs/tune.md)",
+            a.objective.over,
+            a.objective.over
+        );
+    }
     if a.first_arms == 0 {
         crate::usage!("--first-arms 0: need at least one arm");
     }

@@ -109,8 +109,9 @@ fn value_at(c: &Criterion, rows: &[&ArmRow], j: usize, k: usize) -> Option<f64> 
     }
 }
 
-/// Combines per-trial values as the criterion does (`single`, `worst`, `mean`).
-fn combine(over: Over, v: &[f64]) -> Option<f64> {
+/// Combines per-trial values as the criterion does (`single`, `worst`, `mean`), and the members
+/// of a robust point as `--objective-over worst:AXIS` or `mean:AXIS` does.
+pub(crate) fn combine(over: Over, v: &[f64]) -> Option<f64> {
     match over {
         Over::Single => v.first().copied(),
         Over::Worst => v.iter().copied().reduce(f64::max),

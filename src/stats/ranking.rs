@@ -17,14 +17,20 @@ fn key_order(x: Option<f64>) -> f64 {
 pub const TIES: &str =
     "broken by the p95 tail error (worse joint), then the diverged share (both over the same trials and arms as the objective), then the point number";
 
-/// Point indices from best to worst: feasible points first, then by the objective, the p95
-/// tail error, the diverged share and the point number.
-pub fn rank(c: &Criterion, stats: &[PointStats]) -> Vec<usize> {
-    let tie = c.with(Objective::Metric {
+/// The criteria of the tie-breaks ([`TIES`]): the p95 tail error (worse joint) and the diverged
+/// share, over the same trials and arms as `c`.
+pub fn tie_breaks(c: &Criterion) -> [Criterion; 2] {
+    let tail = c.with(Objective::Metric {
         stat: "p95".into(),
         metric: "tail".into(),
     });
-    let div = c.with(Objective::Diverged);
+    [tail, c.with(Objective::Diverged)]
+}
+
+/// Point indices from best to worst: feasible points first, then by the objective, the p95
+/// tail error, the diverged share and the point number.
+pub fn rank(c: &Criterion, stats: &[PointStats]) -> Vec<usize> {
+    let [tie, div] = tie_breaks(c);
     let keys: Vec<[f64; 4]> = stats
         .iter()
         .map(|s| {
@@ -36,7 +42,14 @@ pub fn rank(c: &Criterion, stats: &[PointStats]) -> Vec<usize> {
             ]
         })
         .collect();
-    let mut idx: Vec<usize> = (0..stats.len()).collect();
+    order_by_keys(&keys)
+}
+
+/// Item indices sorted by their keys (compared in order; `total_cmp`), then by the index: the
+/// order of every ranking, of points ([`rank`]) and of robust points
+/// ([`crate::stats::robust::rank`]) alike.
+pub fn order_by_keys(keys: &[[f64; 4]]) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..keys.len()).collect();
     idx.sort_by(|&a, &b| {
         keys[a]
             .iter()

@@ -26,13 +26,18 @@
 //! point only): then it is `p_perm` alone, at the full level. `b + c` is the same under every swap,
 //! so choosing by it keeps the level exactly. For the `diverged` objective read at one trial
 //! (or `worst`, the same share), McNemar alone is the exact paired test of the objective.
+//!
+//! The same rules rank **robust points** (`--objective-over worst:AXIS`, [`crate::stats::robust`]):
+//! an item compared is then several points (its members, one per value of the axis), combined as
+//! their objectives are ([`Paired::of_members`]), and a point is the item of one member.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::stats::convergence::PointStats;
 use crate::stats::interval::{
-    self, interval_of_state, key, metric_cols, objective_of, quantile_of, Interval, BOOT_SEED,
+    self, combine, interval_of_state, key, metric_cols, objective_of, quantile_of, Interval,
+    BOOT_SEED,
 };
 use crate::stats::objective::{Basis, Criterion, Objective, Over};
 use crate::stats::paired::ArmRow;
@@ -111,9 +116,17 @@ pub fn binomial_half_upper(n: usize, b: usize) -> f64 {
 }
 
 /// The paired comparison of points against the best on the same arms (the module's test).
+///
+/// An item compared has one or more **members** (a point: one; a robust point: one per value of
+/// its axis, in the axis's order), each its arms' rows sorted by arm; the item's objective is its
+/// members' objectives combined by `over` (`Single`: the one member's). Member `m` of an item is
+/// paired with member `m` of the best, each arm swapped at every member at once, and an arm
+/// *fails* at an item when it fails at one of its members.
 pub struct Paired {
-    best: Vec<ArmRow>,
-    k: usize,
+    /// The best's members: the rows and the trials of each.
+    best: Vec<(Vec<ArmRow>, usize)>,
+    /// How the members' objectives combine.
+    over: Over,
     /// The level of each comparison: [`ALPHA`]`/(points − 1)`.
     pub level: f64,
     swaps: usize,
@@ -123,28 +136,47 @@ impl Paired {
     /// Prepares the comparison with the best point's rows (sorted by arm), its trials and the
     /// number of points the best was chosen from.
     pub fn new(best: Vec<ArmRow>, k: usize, points: usize) -> Paired {
+        Paired::of_members(vec![(best, k)], Over::Single, points)
+    }
+
+    /// Prepares the comparison with a best of several members (each its rows sorted by arm and
+    /// its trials) whose objectives combine by `over`, chosen from `points` items.
+    pub fn of_members(best: Vec<(Vec<ArmRow>, usize)>, over: Over, points: usize) -> Paired {
         let level = ALPHA / points.saturating_sub(1).max(1) as f64;
         let swaps = ((20.0 / level).ceil() as usize).clamp(1000, 20_000);
         Paired {
             best,
-            k,
+            over,
             level,
             swaps,
         }
     }
 
-    /// Whether `rows` hold the same arms as the best.
-    fn same_arms(&self, rows: &[ArmRow]) -> bool {
-        let n = rows.len();
-        n > 0 && n == self.best.len() && rows.iter().zip(&self.best).all(|(a, b)| a.arm == b.arm)
+    /// Whether the members `rows` hold the same arms as the best's.
+    fn same_arms(&self, rows: &[&[ArmRow]]) -> bool {
+        let same = |r: &[ArmRow], b: &[ArmRow]| {
+            let n = r.len();
+            n > 0 && n == b.len() && r.iter().zip(b).all(|(a, b)| a.arm == b.arm)
+        };
+        rows.len() == self.best.len() && rows.iter().zip(&self.best).all(|(r, b)| same(r, &b.0))
     }
 
     /// The exact McNemar p-value of "`rows` fail on more arms than the best" and the number of
     /// discordant arms (`b + c`).
     pub fn failure_p_value(&self, c: &Criterion, rows: &[ArmRow]) -> (f64, usize) {
+        self.failure_p_value_of(c, &[rows])
+    }
+
+    /// [`failure_p_value`](Self::failure_p_value) of an item's members (an arm fails at the
+    /// item when it fails at one of them).
+    pub fn failure_p_value_of(&self, c: &Criterion, rows: &[&[ArmRow]]) -> (f64, usize) {
         let (mut b, mut cc) = (0, 0);
-        for (r, best) in rows.iter().zip(&self.best) {
-            match (failed(c, r, self.k), failed(c, best, self.k)) {
+        let lens = rows.iter().map(|r| r.len());
+        let n = (lens.chain(self.best.iter().map(|m| m.0.len()))).min();
+        for i in 0..n.unwrap_or(0) {
+            let here = (rows.iter().zip(&self.best)).any(|(r, m)| failed(c, &r[i], m.1));
+            let there = self.best.iter().any(|m| failed(c, &m.0[i], m.1));
+            match (here, there) {
                 (true, false) => b += 1,
                 (false, true) => cc += 1,
                 _ => {}
@@ -155,19 +187,30 @@ impl Paired {
 
     /// The permutation test's p-value of the objective's excess over the best's.
     pub fn permutation_p_value(&self, c: &Criterion, rows: &[ArmRow]) -> f64 {
-        let n = rows.len();
+        self.permutation_p_value_of(c, &[rows])
+    }
+
+    /// [`permutation_p_value`](Self::permutation_p_value) of an item's members (each arm
+    /// swapped at every member at once).
+    pub fn permutation_p_value_of(&self, c: &Criterion, rows: &[&[ArmRow]]) -> f64 {
+        let n = rows[0].len();
         let stat = |swap: &dyn Fn(usize) -> bool| {
-            let (mut x, mut y): (Vec<&ArmRow>, Vec<&ArmRow>) = (Vec::new(), Vec::new());
-            for i in 0..n {
-                let (p, b) = if swap(i) {
-                    (&self.best[i], &rows[i])
-                } else {
-                    (&rows[i], &self.best[i])
-                };
-                x.push(p);
-                y.push(b);
+            let (mut x, mut y) = (Vec::new(), Vec::new());
+            for (r, (best, k)) in rows.iter().zip(&self.best) {
+                let (mut xm, mut ym): (Vec<&ArmRow>, Vec<&ArmRow>) = (Vec::new(), Vec::new());
+                for i in 0..n {
+                    let (p, b) = if swap(i) {
+                        (&best[i], &r[i])
+                    } else {
+                        (&r[i], &best[i])
+                    };
+                    xm.push(p);
+                    ym.push(b);
+                }
+                x.push(key(objective_of(c, &xm, *k)));
+                y.push(key(objective_of(c, &ym, *k)));
             }
-            difference(objective_of(c, &x, self.k), objective_of(c, &y, self.k))
+            difference(combine(self.over, &x), combine(self.over, &y))
         };
         let observed = stat(&|_| false);
         let (mut at_least, mut total) = (0usize, 0usize);
@@ -196,15 +239,21 @@ impl Paired {
     /// The combined p-value of "`rows` (sorted by arm) are worse than the best" (the module's
     /// test); `None` when the two points do not hold the same arms.
     pub fn p_value(&self, c: &Criterion, rows: &[ArmRow]) -> Option<f64> {
+        self.p_value_of(c, &[rows])
+    }
+
+    /// [`p_value`](Self::p_value) of an item's members; `None` when they do not hold the same
+    /// arms as the best's. McNemar alone decides only for a one-member item's share diverged.
+    pub fn p_value_of(&self, c: &Criterion, rows: &[&[ArmRow]]) -> Option<f64> {
         if !self.same_arms(rows) {
             return None;
         }
-        let (p_fail, discordant) = self.failure_p_value(c, rows);
+        let (p_fail, discordant) = self.failure_p_value_of(c, rows);
         let share = matches!(c.over, Over::Single | Over::Worst);
-        if c.objective == Objective::Diverged && share {
+        if c.objective == Objective::Diverged && share && self.best.len() == 1 {
             return Some(p_fail);
         }
-        let p_perm = self.permutation_p_value(c, rows);
+        let p_perm = self.permutation_p_value_of(c, rows);
         if 0.5f64.powi(discordant.min(2000) as i32) > self.level / 2.0 {
             return Some(p_perm);
         }
@@ -232,13 +281,30 @@ pub struct Inference {
     pub worse_by: Option<WorseBy>,
 }
 
+/// What the rules compare of an item (a point, or a robust point): its objective's value
+/// (`None`: undefined, ranked as +∞) and whether it meets the constraint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Standing {
+    pub value: Option<f64>,
+    pub feasible: bool,
+}
+
+impl Standing {
+    /// A point's standing under `c`.
+    pub fn of(c: &Criterion, ps: &PointStats) -> Standing {
+        Standing {
+            value: c.value(ps),
+            feasible: c.feasible(ps),
+        }
+    }
+}
+
 /// The best point as the others are compared with it.
 pub struct Judge<'a> {
     c: &'a Criterion,
     paired: Option<Paired>,
-    value: Option<f64>,
+    best: Standing,
     interval: Option<Interval>,
-    feasible: bool,
 }
 
 impl<'a> Judge<'a> {
@@ -251,12 +317,23 @@ impl<'a> Judge<'a> {
         interval: Option<Interval>,
         points: usize,
     ) -> Judge<'a> {
+        let paired = rows.map(|r| Paired::new(r, best.trials.len(), points));
+        Judge::of(c, Standing::of(c, best), paired, interval)
+    }
+
+    /// The judge of items against a best of this standing, paired test and interval (a robust
+    /// point's: [`crate::stats::robust`]).
+    pub fn of(
+        c: &'a Criterion,
+        best: Standing,
+        paired: Option<Paired>,
+        interval: Option<Interval>,
+    ) -> Judge<'a> {
         Judge {
             c,
-            paired: rows.map(|r| Paired::new(r, best.trials.len(), points)),
-            value: c.value(best),
+            paired,
+            best,
             interval,
-            feasible: c.feasible(best),
         }
     }
 
@@ -274,15 +351,29 @@ impl<'a> Judge<'a> {
         interval: &dyn Fn() -> Option<Interval>,
         full: bool,
     ) -> Inference {
+        let one = rows.map(|r| [r]);
+        let members = one.as_ref().map(|m| &m[..]);
+        self.judge_item(Standing::of(self.c, ps), members, interval, full)
+    }
+
+    /// [`judge`](Self::judge) of an item of this standing and these members' rows (each sorted
+    /// by arm; `None`: not kept).
+    pub fn judge_item(
+        &self,
+        item: Standing,
+        rows: Option<&[&[ArmRow]]>,
+        interval: &dyn Fn() -> Option<Interval>,
+        full: bool,
+    ) -> Inference {
         let c = self.c;
         let iv = interval();
         let p = || match (&self.paired, rows) {
-            (Some(t), Some(r)) => t.p_value(c, r),
+            (Some(t), Some(r)) => t.p_value_of(c, r),
             _ => None,
         };
-        let infinite = key(c.value(ps)) == f64::INFINITY && key(self.value) < f64::INFINITY;
+        let infinite = key(item.value) == f64::INFINITY && key(self.best.value) < f64::INFINITY;
         let above = (iv.as_ref().zip(self.interval.as_ref())).is_some_and(|(a, b)| a.lo > b.hi);
-        let rule = if self.feasible && !c.feasible(ps) {
+        let rule = if self.best.feasible && !item.feasible {
             Some(WorseBy::Infeasible)
         } else if infinite {
             Some(WorseBy::Infinite)
@@ -338,15 +429,7 @@ pub fn ranking_inference(
     order: &[usize],
     top: usize,
 ) -> RankingInference {
-    let interval_of = |i: usize| match &rows[i] {
-        Some(r) => {
-            let counts: Vec<(usize, usize)> = (stats[i].trials.iter())
-                .map(|t| (t.diverged, t.arms))
-                .collect();
-            interval::interval(c, &counts, Some(r), stats[i].trials.len())
-        }
-        None => states.get(i).and_then(|s| interval_of_state(c, s)),
-    };
+    let interval_of = |i: usize| point_interval(c, &stats[i], rows[i].as_deref(), states.get(i));
     let Some(&best) = order.first() else {
         return RankingInference {
             rows: Vec::new(),
@@ -381,6 +464,24 @@ pub fn ranking_inference(
     }
 }
 
+/// The 95% interval of a point's objective: from its arms' rows sorted by arm when kept, else
+/// from its state ([`interval_of_state`]); `None` when unavailable.
+pub fn point_interval(
+    c: &Criterion,
+    ps: &PointStats,
+    rows: Option<&[ArmRow]>,
+    state: Option<&PointState>,
+) -> Option<Interval> {
+    match rows {
+        Some(r) => {
+            let counts: Vec<(usize, usize)> =
+                ps.trials.iter().map(|t| (t.diverged, t.arms)).collect();
+            interval::interval(c, &counts, Some(r), ps.trials.len())
+        }
+        None => state.and_then(|s| interval_of_state(c, s)),
+    }
+}
+
 /// What a ranking's best rests on when its objective cannot tell it from the next point.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Tie {
@@ -409,9 +510,15 @@ impl Tie {
 /// point's objective is +∞ or undefined, or the best's equals the second's (ties broken by
 /// [`crate::stats::ranking::TIES`]); `None` when the objective decided.
 pub fn tie(c: &Criterion, stats: &[PointStats], order: &[usize]) -> Option<Tie> {
+    let items: Vec<Standing> = stats.iter().map(|ps| Standing::of(c, ps)).collect();
+    tie_of(&items, order)
+}
+
+/// [`tie`] of items of these standings (points or robust points) ranked in `order`.
+pub fn tie_of(items: &[Standing], order: &[usize]) -> Option<Tie> {
     let (&best, rest) = order.split_first()?;
-    let v = |i: usize| key(c.value(&stats[i]));
-    let feasible = |i: usize| c.feasible(&stats[i]);
+    let v = |i: usize| key(items[i].value);
+    let feasible = |i: usize| items[i].feasible;
     if order.iter().all(|&i| v(i) == f64::INFINITY) {
         return Some(Tie::AllInfinite);
     }

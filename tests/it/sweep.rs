@@ -923,3 +923,333 @@ fn too_few_arms_for_a_finite_interval_are_announced() {
         .unwrap();
     assert!(String::from_utf8_lossy(&o.stdout).contains("(here 72: enough)"));
 }
+
+/// A small two-axis grid for robust selection: 3 gains × 3 plant mismatches, 8 arms, 3 trials
+/// of 0.3 s (the p50 tail error is finite and differs between points).
+const ROBUST: [&str; 14] = [
+    "sweep",
+    "--grid",
+    "gamma=50,100,200",
+    "--grid",
+    "mismatch=0,0.1,0.2",
+    "--set",
+    "sim.t_end=0.3",
+    "--arms-per-point",
+    "8",
+    "--trials",
+    "3",
+    "--backend",
+    "cpu",
+    "--quiet",
+];
+
+/// Runs the ROBUST sweep with `extra` into `out` (objective p50-tail unless `extra` names
+/// one): its stdout.
+fn robust_sweep(out: &Path, extra: &[&str]) -> String {
+    let objective = if extra.contains(&"--objective") {
+        &[][..]
+    } else {
+        &["--objective", "p50-tail"][..]
+    };
+    let o = bin()
+        .args(ROBUST)
+        .args(objective)
+        .args(extra)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{extra:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// Per point of a sweep in `out`: (gamma, mismatch, the p50 tail error of the worse joint at
+/// the last trial, the share diverged there), from points.csv and summary.csv.
+fn point_objectives(out: &Path) -> Vec<(String, String, f64, f64)> {
+    let pts = read_csv(&out.join("points.csv"));
+    let summ = read_csv(&out.join("summary.csv"));
+    pts.iter()
+        .map(|p| {
+            let last = (summ.iter())
+                .filter(|r| r["point"] == p["point"])
+                .max_by_key(|r| num(r, "trial").unwrap() as u64)
+                .unwrap();
+            let v = num(last, "tail1_p50")
+                .unwrap()
+                .max(num(last, "tail2_p50").unwrap());
+            let d = num(last, "diverged_fraction").unwrap();
+            (p["gamma"].clone(), p["mismatch"].clone(), v, d)
+        })
+        .collect()
+}
+
+#[test]
+fn worst_over_an_axis_ranks_the_other_axes_by_their_worst_point() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("worst");
+    let stdout = robust_sweep(&out, &["--objective-over", "worst:mismatch"]);
+    let per = point_objectives(&out);
+    let rows = read_csv(&out.join("robust.csv"));
+    assert_eq!(rows.len(), 3, "one robust point per gamma");
+    let head: Vec<&str> = rows[0].keys().map(String::as_str).collect();
+    for col in [
+        "rank",
+        "robust_point",
+        "gamma",
+        "axis",
+        "combine",
+        "members",
+        "objective",
+        "ci_lo",
+        "ci_hi",
+        "ci_coverage_at_least",
+        "worst_at",
+        "worst_point",
+        "diverged_fraction",
+        "feasible",
+        "indistinguishable_from_best",
+    ] {
+        assert!(head.contains(&col), "robust.csv lacks {col}: {head:?}");
+    }
+    assert!(
+        !head.contains(&"mismatch"),
+        "the combined axis is no column of its own"
+    );
+    let mut last = f64::NEG_INFINITY;
+    for (r, row) in rows.iter().enumerate() {
+        assert_eq!(num(row, "rank"), Some((r + 1) as f64));
+        assert_eq!(
+            (row["axis"].as_str(), row["combine"].as_str()),
+            ("mismatch", "worst")
+        );
+        assert_eq!(num(row, "members"), Some(3.0));
+        // The members are the points of this gamma; the value their worst objective.
+        let members: Vec<&(String, String, f64, f64)> =
+            per.iter().filter(|p| p.0 == row["gamma"]).collect();
+        assert_eq!(members.len(), 3);
+        let worst = members
+            .iter()
+            .map(|m| m.2)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let at = members.iter().position(|m| m.2 == worst).unwrap();
+        assert_eq!(num(row, "objective"), Some(worst), "{row:?}");
+        assert_eq!(row["worst_at"], members[at].1, "{row:?}");
+        let div = members.iter().map(|m| m.3).fold(0.0, f64::max);
+        assert_eq!(num(row, "diverged_fraction"), Some(div));
+        let point = per
+            .iter()
+            .position(|p| std::ptr::eq(p, members[at]))
+            .unwrap();
+        assert_eq!(num(row, "worst_point"), Some(point as f64));
+        let (lo, hi) = (num(row, "ci_lo").unwrap(), num(row, "ci_hi").unwrap());
+        assert!(lo <= worst && worst <= hi, "{row:?}");
+        // The worst of 3 members' 95% intervals: at least 1 − 4 · 2.5%, not 95%.
+        assert!(
+            close(num(row, "ci_coverage_at_least").unwrap(), 0.9),
+            "{row:?}"
+        );
+        assert!(worst >= last, "ranked by the worst: {rows:?}");
+        last = worst;
+    }
+    assert_eq!(rows[0]["indistinguishable_from_best"], "true");
+    let best = read_json(&out.join("best.json"));
+    assert_eq!(best["objective_over"], "worst:mismatch");
+    let rb = &best["robust"];
+    assert_eq!(
+        (rb["axis"].as_str(), rb["combine"].as_str()),
+        (Some("mismatch"), Some("worst"))
+    );
+    assert_eq!(
+        rb["best"]["robust_point"].as_u64(),
+        num(&rows[0], "robust_point").map(|x| x as u64)
+    );
+    assert_eq!(
+        jnum(&rb["best"]["objective_value"]),
+        num(&rows[0], "objective").unwrap()
+    );
+    assert!(rb["rule"]
+        .as_str()
+        .unwrap()
+        .contains("coverage is at least 1 − 4 · 2.5%"));
+    let m = manifest(&out);
+    assert_eq!(m["objective_over"], "worst:mismatch");
+    assert!(m["files"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|f| f == "robust.csv"));
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("## Robust ranking: worst over `mismatch`"),
+        "{report}"
+    );
+    assert!(
+        stdout.contains("worst over mismatch of p50-tail"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("≥90% interval"), "{stdout}");
+    assert!(
+        stdout.contains("coverage at least 90%, not 95%"),
+        "{stdout}"
+    );
+    assert!(report.contains("| ≥90% interval |"), "{report}");
+    assert!(close(jnum(&rb["ci_coverage_at_least"]), 0.9));
+
+    // The per-point outputs are those of the same sweep without robust selection.
+    let single = dir.path().join("single");
+    robust_sweep(&single, &[]);
+    crate::common::same_files(
+        &out,
+        &single,
+        &[
+            "points.csv",
+            "summary.csv",
+            "convergence.csv",
+            "trials.csv",
+            "heatmap.svg",
+            "profile.svg",
+            "convergence.svg",
+            "hist_t_track.svg",
+        ],
+    );
+    assert!(!single.join("robust.csv").exists());
+    let plain = read_json(&single.join("best.json"));
+    assert_eq!(plain["ranking"], best["ranking"]);
+    assert!(plain.get("robust").is_none());
+
+    // The mean over the axis: the members' mean, no worst_at.
+    let mean = dir.path().join("mean");
+    robust_sweep(&mean, &["--objective-over", "mean:plant.mismatch"]);
+    for row in read_csv(&mean.join("robust.csv")) {
+        let v: Vec<f64> = per
+            .iter()
+            .filter(|p| p.0 == row["gamma"])
+            .map(|p| p.2)
+            .collect();
+        let want = v.iter().sum::<f64>() / v.len() as f64;
+        assert!(
+            close(num(&row, "objective").unwrap(), want),
+            "{row:?} against {v:?}"
+        );
+        assert_eq!(
+            (row["combine"].as_str(), row["worst_at"].as_str()),
+            ("mean", "")
+        );
+        assert!(
+            close(num(&row, "ci_coverage_at_least").unwrap(), 0.85),
+            "{row:?}"
+        );
+    }
+    // Iterations to converge are per point, not per trial: their worst over an axis is
+    // meaningful, and allowed.
+    let itc = dir.path().join("itc");
+    robust_sweep(
+        &itc,
+        &[
+            "--objective",
+            "itc-p50",
+            "--objective-over",
+            "worst:mismatch",
+        ],
+    );
+    assert_eq!(read_csv(&itc.join("robust.csv")).len(), 3);
+}
+
+#[test]
+fn a_robust_point_with_a_failing_member_is_never_as_good_as_the_best() {
+    // DIV: Γ = 2500 diverges on 31 of 32 arms. Over the window factor `a`, each Γ is one
+    // robust point; under --max-diverged 0.1 the Γ = 2500 one is infeasible, ranks last and
+    // is not ≈, though over its survivors its worst objective is the lowest.
+    let dir = tempfile::tempdir().unwrap();
+    let (_, out, _) = div_sweep(
+        dir.path(),
+        "robust",
+        &[
+            "--objective-trial",
+            "1",
+            "--max-diverged",
+            "0.1",
+            "--objective-over",
+            "worst:a",
+        ],
+    );
+    let rows = read_csv(&out.join("robust.csv"));
+    assert_eq!(rows.len(), 3);
+    let last = &rows[2];
+    assert_eq!(last["gamma"], "2500");
+    assert_eq!(
+        (last["feasible"].as_str(), last["worse_by"].as_str()),
+        ("false", "infeasible")
+    );
+    assert_eq!(last["indistinguishable_from_best"], "false");
+    assert!(num(last, "diverged_fraction").unwrap() > 0.9);
+    assert!(rows[..2].iter().all(|r| r["feasible"] == "true"));
+    assert!(num(last, "objective").unwrap() < num(&rows[0], "objective").unwrap());
+    // Without the constraint the failed arms count as +∞: the worst is +∞, worse than a finite best.
+    let (_, out, _) = div_sweep(dir.path(), "plain", &["--objective-over", "worst:a"]);
+    let rows = read_csv(&out.join("robust.csv"));
+    assert_eq!(
+        (rows[2]["gamma"].as_str(), rows[2]["objective"].as_str()),
+        ("2500", "inf")
+    );
+    assert_eq!(rows[2]["worse_by"], "objective-infinite");
+}
+
+#[test]
+fn bad_robust_selections_are_one_line_errors() {
+    let two = ["--grid", "gamma=50,100", "--grid", "mismatch=0,0.1"];
+    let with = |over: &'static str| -> Vec<&'static str> {
+        let mut v = two.to_vec();
+        v.extend(["--objective-over", over]);
+        v
+    };
+    refuse(
+        &with("worst:h"),
+        "--objective-over worst:h: `h` is not an axis of the grid (axes: gamma, mismatch)",
+    );
+    refuse(
+        &with("worst:"),
+        "--objective-over worst:: no axis after the colon",
+    );
+    refuse(
+        &with("best:gamma"),
+        "--objective-over best:gamma: `best` is no combination",
+    );
+    refuse(&with("single:gamma"), "`single` is no combination");
+    refuse(
+        &[
+            "--grid",
+            "mismatch=0,0.1",
+            "--objective-over",
+            "worst:mismatch",
+        ],
+        "the grid has no axis besides `mismatch`: nothing to choose between",
+    );
+    refuse(
+        &[
+            "--grid",
+            "gamma=50",
+            "--grid",
+            "mismatch=0,0.1",
+            "--objective-over",
+            "mean:mismatch",
+        ],
+        "1 combination of values",
+    );
+    let mut tune = crate::common::SMALL_TUNE.to_vec();
+    tune.extend([
+        "--objective-over",
+        "worst:gamma",
+        "--backend",
+        "cpu",
+        "--quiet",
+    ]);
+    crate::common::refused(
+        &tune,
+        "--objective-over worst:gamma: tune takes single, worst or mean",
+    );
+}
