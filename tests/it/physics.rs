@@ -6,10 +6,12 @@ use nalgebra::{Matrix2, Vector2, Vector4};
 use proptest::prelude::*;
 
 use ilcsweep::physics::control::u_model_torque;
-use ilcsweep::physics::law::{rectify_phi, rectify_window, rectifying_vector, Rectify, Reference};
+use ilcsweep::physics::law::{
+    control_step, rectify_phi, rectify_window, rectifying_vector, Rectify, Reference,
+};
 use ilcsweep::physics::model::*;
 use ilcsweep::physics::real::fast_sincos;
-use ilcsweep::physics::rollout::{control_step, rk4_step};
+use ilcsweep::physics::rollout::rk4_step;
 use ilcsweep::physics::trajectory::{desired, Disturbance, Trajectory};
 
 const P: ArmParams<f64> = ArmParams::PAPER;
