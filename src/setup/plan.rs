@@ -70,8 +70,8 @@ fn arm_setup(c: &Config, plant: ArmParams<f64>, nominal: ArmParams<f64>) -> ArmS
     let (t, d, l, pl) = (&c.trajectory, &c.plant.disturbance, &c.law, &c.plant);
     let ua = c.controller.ua_hat;
     let v2 = |v: [f64; 2]| Vector2::new(v[0], v[1]);
-    // A classical law without its current-trial feedback: Kp = Kd = 0.
-    let fb = !(l.kind.is_classical() && !c.ilc.feedback);
+    // The current-trial feedback is on unless a classical law turns it off (Kp = Kd = 0).
+    let fb = !l.kind.is_classical() || c.ilc.feedback;
     let gain = |g: [f64; 2]| if fb { v2(g) } else { Vector2::zeros() };
     ArmSetup {
         plant,
