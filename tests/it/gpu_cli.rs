@@ -352,3 +352,57 @@ fn a_gpu_failure_under_auto_warns_and_the_manifest_says_where_arms_ran() {
         "{err}"
     );
 }
+
+/// `scripts/device-check.sh OUT --expect-gpu` cannot pass without a GPU: on a CPU adapter
+/// (lavapipe, as in CI) or none it exits 3 and names the likely cause, in one line, and writes a
+/// device-check.json that says it did not pass. (On a real GPU it would run the whole check:
+/// that is the device's job, not this test's.)
+#[test]
+fn device_check_expecting_a_gpu_fails_on_a_cpu_adapter() {
+    let devices = bin().arg("devices").output().unwrap();
+    let listed = String::from_utf8_lossy(&devices.stdout).into_owned();
+    let cpu_or_none = !listed.contains("the GPU engine would use")
+        || listed
+            .lines()
+            .filter(|l| l.contains(" | "))
+            .any(|l| l.contains("| Cpu |") && l.starts_with(&chosen_index(&listed)));
+    if !cpu_or_none {
+        eprintln!("skipped: a real GPU is the engine's choice here");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let bin_path = bin().get_program().to_owned();
+    let o = std::process::Command::new("bash")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/scripts/device-check.sh"
+        ))
+        .arg(dir.path())
+        .arg("--expect-gpu")
+        .env("ILCSWEEP_BIN", &bin_path)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("--expect-gpu, but") && err.contains("likely cause: "),
+        "{err}"
+    );
+    let json = std::fs::read_to_string(dir.path().join("device-check.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(v["passed"], false, "{json}");
+    assert!(
+        v["likely_cause"].as_str().is_some_and(|c| !c.is_empty()),
+        "{json}"
+    );
+}
+
+/// The index that `devices` says the GPU engine would use, as the start of its table row.
+fn chosen_index(listed: &str) -> String {
+    let line = listed
+        .lines()
+        .find_map(|l| l.strip_prefix("the GPU engine would use: "))
+        .unwrap_or("");
+    format!("{} | ", line.split_whitespace().next().unwrap_or("?"))
+}
