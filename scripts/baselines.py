@@ -45,12 +45,15 @@ SETTINGS = [
     ),
     (
         "c",
-        "(b) plus 20% plant mismatch and a repeating sinusoidal disturbance",
+        "(b) plus 20% plant mismatch and a sinusoidal disturbance that varies between trials",
         [
             "init.redraw=once",
             "plant.mismatch=0.2",
             "plant.disturbance.amplitude=2",
             "plant.disturbance.omega=3",
+            "plant.disturbance.amplitude_sd=0.5",
+            "plant.disturbance.phase_sd=0.5",
+            "plant.disturbance.rho=0.5",
         ],
     ),
 ]
@@ -568,9 +571,10 @@ def write_report(out, version, results, comparisons):
         "(then a wider grid might do better)."
     )
     L.append(
-        "- Setting (c)'s disturbance repeats exactly in every trial (amplitude 2 N·m, 3 rad/s, on "
-        "both joints): a disturbance that varies between trials is not yet in ilcsweep (issue 27, "
-        "item 2), so (c) tests robustness to plant mismatch, not to trial-varying disturbances."
+        "- Setting (c)'s disturbance varies between trials: 3 rad/s on both joints, amplitude "
+        "2 ± 0.5 N·m (standard deviation, per joint) and phase ± 0.5 rad, AR(1) across trials "
+        "with ρ = 0.5 (docs/model.md §3). The part that differs from trial to trial is what no "
+        "ILC law can learn; (c) asks which law suffers least from it and from 20% mismatch."
     )
     L.append(
         "- **Faster** compares the error after two learning updates, and the proposed law's "

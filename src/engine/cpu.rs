@@ -33,18 +33,24 @@ pub fn run_arm<T: RealScalar>(
     if learner.is_some() {
         errs.resize(sim.steps as usize + 1, Vector2::zeros());
     }
-    let setup = job.setup.cast::<T>();
+    let mut setup = job.setup.cast::<T>();
     let table = desired_table(&setup.traj, sim.dt, sim.steps);
     let mut out = Vec::with_capacity(job.inputs.len());
     let mut diverged = false;
-    for (j, inp) in job.inputs.iter().enumerate() {
+    // Under alignment: the last trial's start and end state.
+    let (mut prev, mut end) = (job.inputs[0].x0, job.inputs[0].x0);
+    for j in 0..job.inputs.len() {
         // A stopped study discards this batch: skip the work.
         if diverged || progress.cancelled() {
             out.push(TrialOutcome::Diverged);
             continue;
         }
-        let input = cast_input::<T>(inp);
-        let o = rollout_trial(
+        let inp = job.aligned_input(sim.controller, j, &prev, end);
+        let input = cast_input::<T>(&inp);
+        if !job.dists.is_empty() {
+            setup = job.trial_setup(j).cast::<T>();
+        }
+        let (o, x_end) = rollout_trial(
             sim,
             &setup,
             &input,
@@ -56,6 +62,7 @@ pub fn run_arm<T: RealScalar>(
             learner.map(|_| &mut errs[..]),
         );
         diverged = matches!(o, TrialOutcome::Diverged);
+        (prev, end) = (inp.x0, x_end.map(|v| v.to_f64()));
         if let (Some(l), false) = (learner, diverged) {
             l.update(sim, &job.setup, stored, errs);
         }

@@ -353,25 +353,43 @@ fn run_trials<const N: usize, M: Mode, Y: DesiredAt<F64s<N>> + ?Sized>(
     let trials = block[0].inputs.len();
     let mut out: Vec<ArmOutcomes> = block.iter().map(|_| Vec::with_capacity(trials)).collect();
     let mut alive = <F64s<N> as Real>::Mask::splat(true);
+    // A disturbance that varies between trials (`ArmJob::dists`) replaces the setup's.
+    let varying = block.iter().any(|j| !j.dists.is_empty());
+    let mut trial_setup = *setup;
+    // Under alignment, each lane's last start and end state, and this trial's inputs.
+    let aligned = block[0].align.is_some();
+    let mut prev: [Vector4<f64>; N] = std::array::from_fn(|i| job(i).inputs[0].x0);
+    let mut ends = prev;
+    let mut inputs: [TrialInput<f64>; N] = std::array::from_fn(|i| job(i).inputs[0]);
     for j in 0..trials {
         // A stopped study discards this batch: skip the work.
         if !alive.any() || progress.cancelled() {
             out.iter_mut().for_each(|o| o.push(TrialOutcome::Diverged));
             continue;
         }
-        let input = gather_input(|i| &job(i).inputs[j]);
-        let trial = j as u32;
+        let input = if aligned {
+            align_inputs(sim, block, j, &prev, &ends, &mut inputs);
+            gather_input(|i| &inputs[i])
+        } else {
+            gather_input(|i| &job(i).inputs[j])
+        };
+        if varying {
+            trial_setup.dist = gather_dist(|i| job(i).dist(j));
+        }
         let end = M::rollout(
             sim,
-            setup,
+            &trial_setup,
             &input,
             &arms,
-            trial,
+            j as u32,
             stored,
             table,
             alive,
             &mut errs[..],
         );
+        if aligned {
+            (prev, ends) = (inputs.map(|i| i.x0), lane_states(&end.x_end));
+        }
         let live = (0..block.len()).filter(|&i| alive.lane(i)).count() as u64;
         progress.add(live * sim.steps as u64);
         let mut next = end.alive;
@@ -394,6 +412,30 @@ fn run_trials<const N: usize, M: Mode, Y: DesiredAt<F64s<N>> + ?Sized>(
         }
     }
     out
+}
+
+/// Trial `j`'s inputs of a block's lanes under alignment ([`ArmJob::aligned_input`]): each
+/// lane from where its trial `j − 1` ended (`ends`), which started at `prev`. Scalar f64, as
+/// the scalar engine computes them; kept out of the block's SIMD function.
+#[inline(never)]
+fn align_inputs<const N: usize>(
+    sim: &SimParams,
+    block: &[ArmJob],
+    j: usize,
+    prev: &[Vector4<f64>; N],
+    ends: &[Vector4<f64>; N],
+    inputs: &mut [TrialInput<f64>; N],
+) {
+    for (i, inp) in inputs.iter_mut().enumerate() {
+        let job = &block[if i < block.len() { i } else { 0 }];
+        *inp = job.aligned_input(sim.controller, j, &prev[i], ends[i]);
+    }
+}
+
+/// Each lane's state out of the lanes.
+#[inline(never)]
+fn lane_states<const N: usize>(x: &Vector4<F64s<N>>) -> [Vector4<f64>; N] {
+    std::array::from_fn(|i| Vector4::from_fn(|k, _| x[k].lane(i)))
 }
 
 /// A classical law's between-trial update of every live lane of a block: each lane's
@@ -473,6 +515,18 @@ fn gather_params<'a, T: Real<Scalar = f64>>(
     }
 }
 
+/// The disturbance whose lane `i` is `f(i)`.
+fn gather_dist<'a, T: Real<Scalar = f64>>(
+    f: impl Fn(usize) -> &'a Disturbance<f64> + Copy,
+) -> Disturbance<T> {
+    Disturbance {
+        constant: v2(|i| f(i).constant),
+        amplitude: v2(|i| f(i).amplitude),
+        omega: T::from_lanes(|i| f(i).omega),
+        phase: T::from_lanes(|i| f(i).phase),
+    }
+}
+
 /// The arm setup whose lane `i` is `f(i)`.
 fn gather_setup<'a, T: Real<Scalar = f64>>(
     f: impl Fn(usize) -> &'a ArmSetup<f64> + Copy,
@@ -487,12 +541,7 @@ fn gather_setup<'a, T: Real<Scalar = f64>>(
             phase: v2(|i| f(i).traj.phase),
             offset: v2(|i| f(i).traj.offset),
         },
-        dist: Disturbance {
-            constant: v2(|i| f(i).dist.constant),
-            amplitude: v2(|i| f(i).dist.amplitude),
-            omega: s(|a| a.dist.omega),
-            phase: s(|a| a.dist.phase),
-        },
+        dist: gather_dist(|i| &f(i).dist),
         ua_hat: v2(|i| f(i).ua_hat),
         gamma_p: v2(|i| f(i).gamma_p),
         gamma_d: v2(|i| f(i).gamma_d),

@@ -386,7 +386,9 @@ pub struct TraceRow<T> {
 /// stored command `stored` (one `v` per control step) in place, as the learning law says.
 /// `yd_table` is [`desired_table`] of the arm's trajectory. `trace`, if given, receives every
 /// sample. `errs`, if given (S + 1 entries), receives the measured error `e_j[n]` of every
-/// sample `n = 0..=S`, which the classical laws learn from. Returns the trial's outcome.
+/// sample `n = 0..=S`, which the classical laws learn from. Returns the trial's outcome and
+/// the state at T (where the next trial starts under `init.redraw = "alignment"`; meaningless
+/// if the trial diverged).
 pub fn rollout_trial<T: RealScalar>(
     sim: &SimParams,
     arm_setup: &ArmSetup<T>,
@@ -397,7 +399,7 @@ pub fn rollout_trial<T: RealScalar>(
     yd_table: &[(Vector2<T>, Vector2<T>)],
     trace: Option<TraceSink<'_, T>>,
     errs: Option<&mut [Vector2<T>]>,
-) -> TrialOutcome {
+) -> (TrialOutcome, Vector4<T>) {
     let (arms, on) = (&[arm], true);
     let end = match errs {
         Some(e) => rollout_lanes(
@@ -416,11 +418,12 @@ pub fn rollout_trial<T: RealScalar>(
             (),
         ),
     };
-    if end.alive {
+    let outcome = if end.alive {
         trial_outcome(&end.acc, end.e_end, sim)
     } else {
         TrialOutcome::Diverged
-    }
+    };
+    (outcome, end.x_end)
 }
 
 /// How a trial ended in each lane: whether the lane stayed within the bound, its metrics and

@@ -186,6 +186,34 @@ pub struct DisturbanceConfig {
     pub omega: f64,
     /// rad
     pub phase: f64,
+    /// Standard deviation of the amplitude's trial-to-trial variation, N·m per joint: trial
+    /// j's amplitude is `amplitude + amplitude_sd · z_j` with `z_j` a unit-variance AR(1)
+    /// sequence over the trials (`rho`), one per joint (docs/model.md §2b). Left out of a
+    /// config's printout when 0.
+    #[serde(skip_serializing_if = "is_zero2")]
+    pub amplitude_sd: [f64; 2],
+    /// Standard deviation of the phase's trial-to-trial variation, rad (as `amplitude_sd`).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub phase_sd: f64,
+    /// Correlation of the variation between consecutive trials, in [0, 1): the AR(1)
+    /// `z_j = rho·z_{j−1} + √(1 − rho²)·w_j`, `w_j` standard normal (0: independent trials).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub rho: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+fn is_zero2(v: &[f64; 2]) -> bool {
+    v.iter().all(|x| *x == 0.0)
+}
+
+impl DisturbanceConfig {
+    /// Whether the disturbance changes from trial to trial (`amplitude_sd` or `phase_sd`).
+    pub fn varies(&self) -> bool {
+        !is_zero2(&self.amplitude_sd) || self.phase_sd != 0.0
+    }
 }
 
 impl Default for DisturbanceConfig {
@@ -195,6 +223,9 @@ impl Default for DisturbanceConfig {
             amplitude: [0.0, 0.0],
             omega: 1.0,
             phase: 0.0,
+            amplitude_sd: [0.0, 0.0],
+            phase_sd: 0.0,
+            rho: 0.0,
         }
     }
 }
@@ -319,7 +350,8 @@ pub struct InitConfig {
     pub sigma: [f64; 4],
     /// How the initial state changes between trials: `"every-trial"` (a fresh draw, the
     /// paper's), `"once"` (trial 1's draw in every trial), `"jitter"` (trial 1's draw plus
-    /// U(±jitter) per trial). Left out of a resolved config while `"every-trial"`.
+    /// U(±jitter) per trial), `"alignment"` (each trial from where the last ended). Left out
+    /// of a resolved config while `"every-trial"`.
     #[serde(skip_serializing_if = "Redraw::is_every_trial")]
     pub redraw: Redraw,
     /// For `jitter`: half widths of the per-trial perturbation for q1, q2 (rad), q̇1, q̇2

@@ -92,6 +92,9 @@ pub enum Redraw {
     /// The arm's draw for trial 1 plus, in every trial, a perturbation uniform on
     /// `±init.jitter` per component, from its own stream.
     Jitter,
+    /// Trial 1 from the arm's draw, every later trial from where the trial before ended:
+    /// `x_j(0) = x_{j−1}(T)` (the alignment condition).
+    Alignment,
 }
 
 impl Redraw {

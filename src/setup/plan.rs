@@ -6,6 +6,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
+use crate::physics::control::ControllerKind;
 use crate::physics::law::{pulse_area, rectify_window, rectifying_vector, Reference};
 use crate::physics::model::ArmParams;
 use crate::physics::noise::noise_key;
@@ -43,6 +44,65 @@ pub struct ArmJob {
     pub sample: u64,
     pub setup: ArmSetup<f64>,
     pub inputs: Vec<TrialInput<f64>>,
+    /// Under `init.redraw = "alignment"`, the rectifying vector's reference: trial `j > 0`
+    /// starts where trial `j − 1` ended, and `inputs[j].x0` (NaN) and `.rect` are computed by
+    /// the engine that ran trial `j − 1` ([`ArmJob::aligned_input`]). `None` otherwise.
+    pub align: Option<Reference>,
+    /// Each trial's disturbance when it varies between trials (`plant.disturbance.amplitude_sd`,
+    /// `.phase_sd`); empty when every trial has `setup.dist`.
+    pub dists: Vec<Disturbance<f64>>,
+}
+
+impl ArmJob {
+    /// The disturbance trial `trial` runs under.
+    pub fn dist(&self, trial: usize) -> &Disturbance<f64> {
+        self.dists.get(trial).unwrap_or(&self.setup.dist)
+    }
+
+    /// Trial `trial`'s input under alignment: from `x0` (the state at which trial `trial − 1`
+    /// ended), with the rectifying vector of eq. 15 under the reference (`prev` is trial
+    /// `trial − 1`'s start, for `law.reference = "previous"`). Without alignment, or in trial
+    /// 0, the planned input.
+    pub fn aligned_input(
+        &self,
+        controller: ControllerKind,
+        trial: usize,
+        prev: &Vector4<f64>,
+        x0: Vector4<f64>,
+    ) -> TrialInput<f64> {
+        let planned = self.inputs[trial];
+        let Some(reference) = self.align.filter(|_| trial > 0) else {
+            return planned;
+        };
+        let s = &self.setup;
+        let rect = if planned.window > 0.0 {
+            let xd0 = desired_state0(&s.traj);
+            rectifying_vector(
+                reference,
+                controller,
+                &s.nominal,
+                s.gamma_p,
+                &xd0,
+                &[*prev, x0],
+                1,
+            )
+        } else {
+            Vector2::zeros()
+        };
+        TrialInput {
+            x0,
+            rect,
+            ..planned
+        }
+    }
+
+    /// The setup trial `trial` runs under: `setup` with that trial's disturbance.
+    pub fn trial_setup(&self, trial: usize) -> ArmSetup<f64> {
+        ArmSetup {
+            dist: *self.dist(trial),
+            ..self.setup
+        }
+    }
 }
 
 /// The parameters every arm of the plan shares.
@@ -124,7 +184,7 @@ impl Plan {
         let base = arm_setup(c, plant, nominal);
         let rho = rho(&plant, c.law.gamma_d);
         let s = &c.sim;
-        Ok(Plan {
+        let plan = Plan {
             sim,
             base,
             trials: s.trials,
@@ -135,7 +195,24 @@ impl Plan {
             ilc_check,
             warnings,
             config,
-        })
+        };
+        plan.check_alignment()?;
+        Ok(plan)
+    }
+
+    /// Alignment with eq. 15 as printed (`law.reference = "next"`) is refused: trial j's
+    /// rectifying vector would need x_{j+1}(0) = x_j(T) before trial j has run.
+    fn check_alignment(&self) -> Result<(), ConfigError> {
+        let c = &self.config;
+        let rectifies = (0..self.trials).any(|j| self.window(j) > 0.0);
+        if c.init.redraw == Redraw::Alignment && c.law.reference == Reference::Next && rectifies {
+            return Err(ConfigError::invalid(
+                "init.redraw",
+                "\"alignment\"",
+                "with law.reference = \"next\" trial j's rectifying vector needs x_{j+1}(0) = x_j(T) before trial j has run; set law.reference = \"previous\" or \"desired\" (or law.rectify = \"none\")",
+            ));
+        }
+        Ok(())
     }
 
     /// How many initial states each arm needs: one per trial, plus the state after the last
@@ -201,12 +278,18 @@ impl Plan {
 
     /// The initial state of trial `trial` of arm `sample`, as `init.redraw` says: a fresh draw
     /// (`every-trial`), trial 0's draw (`once`), or trial 0's draw plus U(±`init.jitter`) per
-    /// component from the arm's own stream (`jitter`; trial 0 is perturbed too).
+    /// component from the arm's own stream (`jitter`; trial 0 is perturbed too); under
+    /// `alignment` trial 0's draw, and NaN for the later trials, which start where the trial
+    /// before ended.
     pub fn initial_state(&self, sample: u64, trial: u32) -> Vector4<f64> {
         let i = &self.config.init;
         match i.redraw {
             Redraw::EveryTrial => self.draw_state(sample, trial),
             Redraw::Once => self.draw_state(sample, 0),
+            // Known only when trial − 1 has run: the engines start from its end state
+            // (`ArmJob::aligned_input`).
+            Redraw::Alignment if trial > 0 => Vector4::repeat(f64::NAN),
+            Redraw::Alignment => self.draw_state(sample, 0),
             Redraw::Jitter => {
                 let mut r = self.rng(sample, 3, trial as u64);
                 let x = self.draw_state(sample, 0);
@@ -260,6 +343,38 @@ impl Plan {
         }
     }
 
+    /// Arm `sample`'s disturbance in each trial when it varies between trials (empty if not):
+    /// amplitude `a + σ_a ∘ z_j` and phase `φ + σ_φ z_j` for three independent unit-variance
+    /// AR(1) sequences `z_0 = w_0`, `z_j = ρ z_{j−1} + √(1 − ρ²) w_j` over the trials (joint 1's
+    /// amplitude, joint 2's, the phase), `w_j` standard normal from block `j` of the arm's
+    /// stream 4. Trial `j`'s values depend on (seed, arm, trials 0..=j) only.
+    pub fn trial_disturbances(&self, sample: u64) -> Vec<Disturbance<f64>> {
+        let d = &self.config.plant.disturbance;
+        if !d.varies() {
+            return Vec::new();
+        }
+        let base = self.base.dist;
+        let innov = (1.0 - d.rho * d.rho).sqrt();
+        let mut z = [0.0f64; 3];
+        (0..self.trials)
+            .map(|j| {
+                let mut r = self.rng(sample, 4, j as u64);
+                for zk in z.iter_mut() {
+                    let w: f64 = r.sample(StandardNormal);
+                    *zk = if j == 0 { w } else { d.rho * *zk + innov * w };
+                }
+                Disturbance {
+                    amplitude: Vector2::new(
+                        base.amplitude[0] + d.amplitude_sd[0] * z[0],
+                        base.amplitude[1] + d.amplitude_sd[1] * z[1],
+                    ),
+                    phase: base.phase + d.phase_sd * z[2],
+                    ..base
+                }
+            })
+            .collect()
+    }
+
     /// The job of arm `sample` with its drawn initial states.
     pub fn job(&self, sample: u64) -> ArmJob {
         let states: Vec<Vector4<f64>> = (0..self.states_per_arm() as u32)
@@ -305,6 +420,8 @@ impl Plan {
             sample,
             setup,
             inputs,
+            align: (self.config.init.redraw == Redraw::Alignment).then_some(l.reference),
+            dists: self.trial_disturbances(sample),
         }
     }
 }

@@ -66,13 +66,21 @@ pub fn schema() -> toml::Table {
         g: Some(a.g),
     };
     let mut t = toml::Table::try_from(&c).expect("default config serialises");
-    // The keys a default config leaves out: `[ilc]`, `init.redraw`, `init.jitter`.
+    // The keys a default config leaves out: `[ilc]`, `init.redraw`, `init.jitter`, the
+    // disturbance's trial-to-trial variation.
     let ilc = toml::Table::try_from(crate::setup::ilc_config::IlcConfig::default())
         .expect("[ilc] serialises");
     t.insert("ilc".into(), toml::Value::Table(ilc));
     let jitter = crate::setup::ilc_config::DEFAULT_JITTER.map(toml::Value::Float);
     set_path(&mut t, "init.jitter", toml::Value::Array(jitter.to_vec())).expect("init is a table");
     set_path(&mut t, "init.redraw", "every-trial".into()).expect("init is a table");
+    for k in ["amplitude_sd", "phase_sd", "rho"] {
+        let v = match k {
+            "amplitude_sd" => toml::Value::Array(vec![0.0.into(), 0.0.into()]),
+            _ => 0.0.into(),
+        };
+        set_path(&mut t, &format!("plant.disturbance.{k}"), v).expect("a disturbance key");
+    }
     let mismatch = toml::Value::Table(Mismatch::default().to_table());
     set_path(&mut t, "plant.mismatch", mismatch).expect("plant.mismatch is a key");
     t

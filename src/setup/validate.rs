@@ -139,6 +139,21 @@ pub fn validate_inputs(c: &Config) -> Result<(), ConfigError> {
     }
     finite("plant.disturbance.omega", d.omega)?;
     finite("plant.disturbance.phase", d.phase)?;
+    if !d.amplitude_sd.iter().all(|x| x.is_finite() && *x >= 0.0) {
+        return Err(ConfigError::invalid(
+            "plant.disturbance.amplitude_sd",
+            fmt2(d.amplitude_sd),
+            "must be finite and ≥ 0 (N·m)",
+        ));
+    }
+    nonneg("plant.disturbance.phase_sd", d.phase_sd)?;
+    if !(d.rho.is_finite() && (0.0..1.0).contains(&d.rho)) {
+        return Err(ConfigError::invalid(
+            "plant.disturbance.rho",
+            d.rho,
+            "must be in [0, 1)",
+        ));
+    }
     let ua = c.controller.ua_hat;
     if !ua.iter().all(|x| x.is_finite()) {
         return Err(ConfigError::invalid(

@@ -452,7 +452,9 @@ fn fmt_state(x: &Vector4<f64>) -> String {
 /// for bit: trials.csv writes the shortest representation that reads back exactly).
 pub fn check_states(r: &Replay, job: &ArmJob, rows: &[RecordedTrial]) -> anyhow::Result<()> {
     for (j, (inp, row)) in job.inputs.iter().zip(rows).enumerate() {
-        if inp.x0 != row.x0 {
+        // Bits, not values: under alignment the later trials' starts are NaN on both sides.
+        let bits = |x: &Vector4<f64>| x.map(f64::to_bits);
+        if bits(&inp.x0) != bits(&row.x0) {
             crate::usage!(
                 "{}: arm {}'s trial {} starts from {} in trials.csv but from {} drawn again from manifest.json (seed {}); was it written by another version of ilcsweep ({})?",
                 from_flag(&r.dir),

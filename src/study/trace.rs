@@ -41,21 +41,24 @@ pub fn trace_job(plan: &Plan, job: &ArmJob) -> Trace {
     let mut samples = Vec::new();
     let mut outcomes = Vec::new();
     let mut diverged = false;
-    for (j, inp) in job.inputs.iter().enumerate() {
+    // Under alignment: the last trial's start and end state.
+    let (mut prev, mut end) = (job.inputs[0].x0, job.inputs[0].x0);
+    for j in 0..job.inputs.len() {
         if diverged {
             outcomes.push(TrialOutcome::Diverged);
             continue;
         }
-        let input = cast_input::<f64>(inp);
+        let inp = job.aligned_input(plan.sim.controller, j, &prev, end);
+        let input = cast_input::<f64>(&inp);
         let mut sink = |r: &TraceRow<f64>| {
             samples.push(TraceSample {
                 trial: j as u32,
                 row: *r,
             })
         };
-        let o = rollout_trial(
+        let (o, x_end) = rollout_trial(
             &plan.sim,
-            &job.setup,
+            &job.trial_setup(j),
             &input,
             job.sample as u32,
             j as u32,
@@ -65,6 +68,7 @@ pub fn trace_job(plan: &Plan, job: &ArmJob) -> Trace {
             learner.as_ref().map(|_| &mut errs[..]),
         );
         diverged = matches!(o, TrialOutcome::Diverged);
+        (prev, end) = (inp.x0, x_end);
         if let (Some(l), false) = (learner.as_ref(), diverged) {
             l.update(&plan.sim, &job.setup, &mut stored, &mut errs);
         }

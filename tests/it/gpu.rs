@@ -141,6 +141,32 @@ fn mismatch_disturbance_noise_agree() {
                 "controller.ua_hat=[0.1,0.05]",
             ],
         ),
+        (
+            "disturbance varying between trials",
+            &[
+                "plant.disturbance.amplitude=[0.5,0.3]",
+                "plant.disturbance.amplitude_sd=[0.3,0.2]",
+                "plant.disturbance.phase_sd=0.5",
+                "plant.disturbance.rho=0.7",
+                "plant.disturbance.omega=4",
+            ],
+        ),
+        (
+            "a varying disturbance switching on the sine",
+            &["plant.disturbance.amplitude_sd=[0.5,0.5]"],
+        ),
+        (
+            "alignment",
+            &["init.redraw=alignment", "law.reference=previous"],
+        ),
+        (
+            "alignment, desired reference, noise",
+            &[
+                "init.redraw=alignment",
+                "law.reference=desired",
+                "plant.noise_q=0.0005",
+            ],
+        ),
     ];
     for (name, extra) in cases {
         let mut sets: Vec<&str> = base.to_vec();

@@ -17,13 +17,13 @@ use crate::common::{bin, refused};
 
 pub const LAWS: [&str; 4] = ["pd", "gradient", "inverse", "norm-optimal"];
 
-fn plan(sets: &[&str]) -> Plan {
+pub fn plan(sets: &[&str]) -> Plan {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let (cfg, _) = table::load(None, "paper", &sets).unwrap();
     Plan::new(cfg).unwrap()
 }
 
-fn outcomes(e: &mut dyn Engine, p: &Plan, chunk: u64) -> Vec<ArmOutcomes> {
+pub fn outcomes(e: &mut dyn Engine, p: &Plan, chunk: u64) -> Vec<ArmOutcomes> {
     run_plan(e, p, chunk, &Progress::hidden())
         .unwrap()
         .records

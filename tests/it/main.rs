@@ -37,3 +37,4 @@ mod streaming;
 mod sweep;
 mod trig;
 mod tune;
+mod uncertainty;

@@ -12,7 +12,9 @@ use super::sizing::{segment_len, MIN_ARMS_IN_FLIGHT};
 use super::types::*;
 use crate::engine::progress::Progress;
 use crate::engine::ArmOutcomes;
-use crate::physics::rollout::{metric_finish, MetricAcc, SimParams, TrialOutcome};
+use nalgebra::Vector4;
+
+use crate::physics::rollout::{metric_finish, MetricAcc, SimParams, TrialInput, TrialOutcome};
 use crate::setup::plan::ArmJob;
 
 /// Bytes of one arm's state on the GPU (and in the readback buffer).
@@ -305,7 +307,11 @@ impl Runner<'_> {
         let steps = sim.steps;
         let trials = jobs[0].inputs.len();
         let bufs = self.bufs.take().expect("buffers ensured");
-        let used = self.write_group(&bufs, sim, jobs, learn);
+        let used = self.write_group(&bufs, sim, jobs, learn, 0);
+        // A disturbance that varies between trials is in the setups: rewritten per trial.
+        let varying = jobs.iter().any(|j| !j.dists.is_empty());
+        let mut inputs: Vec<TrialInput<f64>> = jobs.iter().map(|j| j.inputs[0]).collect();
+        let mut ends: Vec<Vector4<f64>> = inputs.iter().map(|i| i.x0).collect();
         let seg_len = segment_len(
             self.segment_steps,
             n as u64,
@@ -325,25 +331,29 @@ impl Runner<'_> {
                 }
                 continue;
             }
-            self.write_inputs(&bufs, jobs, trial);
-            let mut n0 = 0u32;
-            while n0 < steps {
-                let n1 = (n0 + seg_len).min(steps);
-                *self.stamp = self.stamp.wrapping_add(1);
-                let seg = GpuSegment {
-                    n0,
-                    n1,
-                    trial: trial as u32,
-                    stamp: *self.stamp,
-                };
-                let clear = trial == 0 && n0 == 0;
-                let last = n1 == steps;
-                // A classical law learns after every trial but the last.
-                let learning = learn.filter(|_| last && trial + 1 < trials);
-                self.run_segment(&bufs, &used, pipeline, &seg, clear, last, learning);
-                n0 = n1;
+            if varying && trial > 0 {
+                self.write_group(&bufs, sim, jobs, learn, trial);
             }
+            // Under alignment each arm starts where its last trial ended (read back in f32).
+            for (k, job) in jobs.iter().enumerate() {
+                inputs[k] = job.aligned_input(sim.controller, trial, &inputs[k].x0, ends[k]);
+            }
+            self.write_inputs(&bufs, &inputs);
+            // A classical law learns after every trial but the last.
+            let learning = learn.filter(|_| trial + 1 < trials);
+            self.run_trial(
+                &bufs,
+                &used,
+                pipeline,
+                steps,
+                seg_len,
+                trial as u32,
+                learning,
+            );
             result = self.read_states(&bufs.readback, n).and_then(|states| {
+                for (e, st) in ends.iter_mut().zip(&states) {
+                    *e = Vector4::from_fn(|k, _| st.x[k] as f64);
+                }
                 record_trial(
                     &states,
                     jobs,
@@ -367,13 +377,46 @@ impl Runner<'_> {
         result.map(|_| outcomes)
     }
 
-    /// Writes a group's uniforms and setups; returns the arms of each slot in use.
+    /// Submits trial `trial`'s segments of `seg_len` steps (see [`Self::run_segment`]), with
+    /// the between-trial update `learning` after the last.
+    #[allow(clippy::too_many_arguments)]
+    fn run_trial(
+        &mut self,
+        bufs: &Buffers,
+        used: &[usize],
+        pipeline: &wgpu::ComputePipeline,
+        steps: u32,
+        seg_len: u32,
+        trial: u32,
+        learning: Option<&LearnPass>,
+    ) {
+        let mut n0 = 0u32;
+        while n0 < steps {
+            let n1 = (n0 + seg_len).min(steps);
+            *self.stamp = self.stamp.wrapping_add(1);
+            let seg = GpuSegment {
+                n0,
+                n1,
+                trial,
+                stamp: *self.stamp,
+            };
+            let clear = trial == 0 && n0 == 0;
+            let last = n1 == steps;
+            let learning = learning.filter(|_| last);
+            self.run_segment(bufs, used, pipeline, &seg, clear, last, learning);
+            n0 = n1;
+        }
+    }
+
+    /// Writes a group's uniforms and setups (with trial `trial`'s disturbance); returns the
+    /// arms of each slot in use.
     fn write_group(
         &self,
         bufs: &Buffers,
         sim: &SimParams,
         jobs: &[ArmJob],
         learn: Option<&LearnPass>,
+        trial: usize,
     ) -> Vec<usize> {
         let q = self.queue;
         q.write_buffer(&bufs.sim, 0, bytemuck::bytes_of(&GpuSim::from(sim)));
@@ -383,7 +426,7 @@ impl Runner<'_> {
                 .iter()
                 .enumerate()
                 .map(|(k, j)| {
-                    let mut g = GpuArmSetup::new(&j.setup, j.sample);
+                    let mut g = GpuArmSetup::new(&j.trial_setup(trial), j.sample);
                     g.learn_table = learn.map_or(0, |l| l.tables_of[c * bufs.cap + k]);
                     g
                 })
@@ -401,13 +444,10 @@ impl Runner<'_> {
         used
     }
 
-    /// Writes each chunk's trial inputs of trial `trial`.
-    fn write_inputs(&self, bufs: &Buffers, jobs: &[ArmJob], trial: usize) {
-        for (s, cj) in bufs.slots.iter().zip(jobs.chunks(bufs.cap)) {
-            let inp: Vec<GpuTrialInput> = cj
-                .iter()
-                .map(|j| GpuTrialInput::from(&j.inputs[trial]))
-                .collect();
+    /// Writes each chunk's trial inputs (one per arm of the group).
+    fn write_inputs(&self, bufs: &Buffers, inputs: &[TrialInput<f64>]) {
+        for (s, ci) in bufs.slots.iter().zip(inputs.chunks(bufs.cap)) {
+            let inp: Vec<GpuTrialInput> = ci.iter().map(GpuTrialInput::from).collect();
             self.queue
                 .write_buffer(&s.inputs, 0, bytemuck::cast_slice(&inp));
         }

@@ -43,7 +43,9 @@ impl PipelineKey {
             noisy: jobs
                 .iter()
                 .any(|j| j.setup.noise_q != 0.0 || j.setup.noise_qd != 0.0),
-            dist_sine: jobs.iter().any(|j| j.setup.dist.has_sine()),
+            dist_sine: jobs
+                .iter()
+                .any(|j| j.setup.dist.has_sine() || j.dists.iter().any(|d| d.has_sine())),
             pair: arms_per_invocation == 2,
             substeps: sim.substeps,
         }
