@@ -8,13 +8,14 @@ use std::sync::Mutex;
 use super::adapter::{one_line, take_errors, GpuError};
 use super::learn_pass::{learn_pass, LearnPass};
 use super::pipeline::{entry, PipelineKey, Pipelines};
+use super::readback::{end_states, next_inputs, record_trial};
 use super::sizing::{segment_len, MIN_ARMS_IN_FLIGHT};
 use super::types::*;
 use crate::engine::progress::Progress;
 use crate::engine::ArmOutcomes;
 use nalgebra::Vector4;
 
-use crate::physics::rollout::{metric_finish, MetricAcc, SimParams, TrialInput, TrialOutcome};
+use crate::physics::rollout::{SimParams, TrialInput, TrialOutcome};
 use crate::setup::plan::ArmJob;
 
 /// Bytes of one arm's state on the GPU (and in the readback buffer).
@@ -334,10 +335,7 @@ impl Runner<'_> {
             if varying && trial > 0 {
                 self.write_group(&bufs, sim, jobs, learn, trial);
             }
-            // Under alignment each arm starts where its last trial ended (read back in f32).
-            for (k, job) in jobs.iter().enumerate() {
-                inputs[k] = job.aligned_input(sim.controller, trial, &inputs[k].x0, ends[k]);
-            }
+            next_inputs(sim, jobs, trial, &mut inputs, &ends);
             self.write_inputs(&bufs, &inputs);
             // A classical law learns after every trial but the last.
             let learning = learn.filter(|_| trial + 1 < trials);
@@ -351,9 +349,7 @@ impl Runner<'_> {
                 learning,
             );
             result = self.read_states(&bufs.readback, n).and_then(|states| {
-                for (e, st) in ends.iter_mut().zip(&states) {
-                    *e = Vector4::from_fn(|k, _| st.x[k] as f64);
-                }
+                end_states(&states, &mut ends);
                 record_trial(
                     &states,
                     jobs,
@@ -557,112 +553,5 @@ fn below_floor(e: GpuError, floor: u64) -> GpuError {
             ),
         },
         e => e,
-    }
-}
-
-/// Appends trial `trial`'s outcome to every arm's `outcomes` from the read-back `states` (arms in
-/// slot order, which is job order): every arm must carry the last segment's `stamp` (a stale
-/// one means a submission did not run, and the readback is an earlier trial's); an arm that
-/// diverged in an earlier trial stays diverged; one neither done nor diverged is an error.
-fn record_trial(
-    states: &[GpuArmState],
-    jobs: &[ArmJob],
-    sim: &SimParams,
-    trial: usize,
-    stamp: u32,
-    diverged: &mut [bool],
-    outcomes: &mut [ArmOutcomes],
-) -> Result<(), GpuError> {
-    for (i, s) in states.iter().enumerate().take(jobs.len()) {
-        if s.stamp != stamp {
-            return Err(GpuError::Lost(format!(
-                "arm {} of trial {trial}: the GPU's state carries segment stamp {}, not {stamp}: a submission did not run although the device reported no error",
-                jobs[i].sample, s.stamp
-            )));
-        }
-        if diverged[i] || s.status == STATUS_DIVERGED {
-            diverged[i] = true;
-            outcomes[i].push(TrialOutcome::Diverged);
-        } else if s.status == STATUS_DONE {
-            // The shader marks non-finite metrics diverged; checked again here in IEEE
-            // arithmetic, as the CPU engine does (`metrics_finite`).
-            let finite = [s.sup, s.sumsq, s.tail, s.end]
-                .iter()
-                .all(|v| v.iter().all(|c| c.is_finite()));
-            if finite {
-                outcomes[i].push(TrialOutcome::Done(finish(s, sim)));
-            } else {
-                diverged[i] = true;
-                outcomes[i].push(TrialOutcome::Diverged);
-            }
-        } else {
-            return Err(GpuError::Lost(format!(
-                "arm {} of trial {trial} did not finish (status {})",
-                jobs[i].sample, s.status
-            )));
-        }
-    }
-    Ok(())
-}
-
-/// The metrics of a finished trial from the read-back state (the CPU's `metric_finish`, fed
-/// the shader's f32 accumulators).
-pub fn finish(s: &GpuArmState, sim: &SimParams) -> crate::physics::rollout::TrialMetrics {
-    let v = |a: [f32; 2]| nalgebra::Vector2::new(a[0], a[1]);
-    let acc = MetricAcc::<f32> {
-        sup: v(s.sup),
-        sumsq: v(s.sumsq),
-        tail: v(s.tail),
-        last_bad: s.last_bad as i64,
-    };
-    metric_finish(&acc, v(s.end), sim)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn plan() -> crate::setup::plan::Plan {
-        let sets = ["sim.arms=3".to_string(), "sim.t_end=0.2".to_string()];
-        let (cfg, _) = crate::setup::table::load(None, "paper", &sets).unwrap();
-        crate::setup::plan::Plan::new(cfg).unwrap()
-    }
-
-    fn done(stamp: u32) -> GpuArmState {
-        GpuArmState {
-            status: STATUS_DONE,
-            stamp,
-            ..Default::default()
-        }
-    }
-
-    #[test]
-    fn a_stale_stamp_is_an_error_not_a_result() {
-        let p = plan();
-        let jobs: Vec<ArmJob> = (0..3).map(|a| p.job(a)).collect();
-        let mut div = vec![false; 3];
-        let mut out: Vec<ArmOutcomes> = vec![Vec::new(); 3];
-        let fresh = [done(7), done(7), done(7)];
-        record_trial(&fresh, &jobs, &p.sim, 0, 7, &mut div, &mut out).unwrap();
-        assert!(out.iter().all(|o| matches!(o[0], TrialOutcome::Done(_))));
-        // Arm 1 still carries the previous trial's stamp: its submission did not run.
-        let stale = [done(9), done(7), done(9)];
-        let err = record_trial(&stale, &jobs, &p.sim, 1, 9, &mut div, &mut out).unwrap_err();
-        assert!(err.to_string().contains("stamp 7, not 9"), "{err}");
-    }
-
-    #[test]
-    fn non_finite_metrics_are_diverged() {
-        let p = plan();
-        let jobs: Vec<ArmJob> = (0..3).map(|a| p.job(a)).collect();
-        let mut div = vec![false; 3];
-        let mut out: Vec<ArmOutcomes> = vec![Vec::new(); 3];
-        let mut s = [done(1), done(1), done(1)];
-        s[0].sup[1] = f32::NAN;
-        s[2].sumsq[0] = f32::INFINITY;
-        record_trial(&s, &jobs, &p.sim, 0, 1, &mut div, &mut out).unwrap();
-        assert_eq!(div, [true, false, true]);
-        assert!(matches!(out[0][0], TrialOutcome::Diverged));
-        assert!(matches!(out[1][0], TrialOutcome::Done(_)));
     }
 }

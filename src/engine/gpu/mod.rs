@@ -29,15 +29,17 @@ mod engine;
 mod learn_pass;
 mod pipeline;
 mod probe;
+mod readback;
 mod sizing;
 pub mod types;
 
 pub use self::adapter::{adapter_json, adapters, choose_adapter, choose_index, instance, GpuError};
 pub use self::adapter::{command_layout, default_arms_per_invocation};
-pub use self::dispatch::{device_bytes_per_arm, finish};
+pub use self::dispatch::device_bytes_per_arm;
 pub use self::engine::GpuEngine;
 pub use self::pipeline::{PipelineKey, SHADER_COMMON, SHADER_LEARN, SHADER_ROLLOUT};
 pub use self::probe::{Numerics, Probe};
+pub use self::readback::finish;
 pub use self::sizing::{even_segment, max_segment_steps, segment_len, LOOP_ITERATIONS};
 pub use self::sizing::{MAX_BINDING_BYTES, MAX_GPU_STEPS, MIN_ARMS_IN_FLIGHT};
 pub use self::sizing::{MEMORY_BUDGET, MEMORY_BUDGET_DISCRETE, SUBMIT_ARM_SUBSTEPS};
